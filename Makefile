@@ -1,0 +1,178 @@
+# pvr - parallel volume ray casting with sort-last compositing.
+#
+# The one entry point: make deps | all | demo | test | bench | sanitize |
+# install | clean. Everything is built out of tree under $(BUILD).
+# Backends are switched with PVR_WITH_MPI / PVR_WITH_ZMQ / PVR_WITH_SHM (1/0).
+
+VERSION   := 0.1.0
+SOVERSION := 0
+PREFIX    ?= /usr/local
+BUILD     ?= build
+
+CC  ?= gcc
+CXX ?= g++
+ifeq ($(origin CC),default)
+CC := gcc
+endif
+
+PVR_WITH_MPI ?= 1
+PVR_WITH_ZMQ ?= 1
+PVR_WITH_SHM ?= 1
+
+OPT   ?= -O2 -g
+SAN   ?=
+WARN  := -Wall -Wextra -Werror
+CSTD  := -std=c99 -pedantic
+DEFS  := -D_POSIX_C_SOURCE=200809L -DPVR_VERSION='"$(VERSION)"'
+CPPFLAGS_ALL := -Iinclude -Ilib $(DEFS) -MMD -MP
+CFLAGS_ALL   := $(CSTD) $(WARN) $(OPT) $(SAN) -fPIC -fopenmp -ffp-contract=off
+CXXFLAGS_ALL := -std=c++17 $(WARN) $(OPT) $(SAN) -fPIC
+
+PKG = $(shell pkg-config $(1) 2>/dev/null)
+MPI_CFLAGS := $(call PKG,--cflags ompi-c)
+MPI_LIBS   := $(call PKG,--libs ompi-c)
+ZMQ_CFLAGS := $(call PKG,--cflags libzmq)
+ZMQ_LIBS   := $(call PKG,--libs libzmq)
+OIIO_CFLAGS := $(call PKG,--cflags OpenImageIO)
+OIIO_LIBS   := $(call PKG,--libs OpenImageIO)
+CJSON_CFLAGS := $(call PKG,--cflags libcjson)
+CRIT_LIBS   := $(call PKG,--libs criterion)
+
+# --- sources -----------------------------------------------------------------
+LIB_C   := $(wildcard lib/*.c lib/composite/*.c lib/io/*.c)
+LIB_CXX := $(wildcard lib/io/*.cpp)
+TR_C    :=
+ifeq ($(PVR_WITH_MPI),1)
+TR_C += $(wildcard transports/mpi/*.c)
+DEFS += -DPVR_WITH_MPI
+EXT_LIBS += $(MPI_LIBS)
+endif
+ifeq ($(PVR_WITH_ZMQ),1)
+TR_C += $(wildcard transports/zmq/*.c)
+DEFS += -DPVR_WITH_ZMQ
+EXT_LIBS += $(ZMQ_LIBS)
+endif
+ifeq ($(PVR_WITH_SHM),1)
+TR_C += $(wildcard transports/shm/*.c)
+DEFS += -DPVR_WITH_SHM
+endif
+EXT_LIBS += -lteem -lcjson $(OIIO_LIBS) -lz -lstdc++ -lrt -lpthread -lm -fopenmp
+
+# The embedded default dataset, turned into C by a tiny host tool.
+HEAD_RAW := data/headsq_64x64x93_int16.raw
+HEAD_C   := $(BUILD)/gen/head_data.c
+
+OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(LIB_C) $(TR_C)) \
+       $(patsubst %.cpp,$(BUILD)/obj/%.o,$(LIB_CXX)) $(BUILD)/obj/gen/head_data.o
+
+APPS      := $(filter-out examples,$(notdir $(wildcard apps/*)))
+APP_BINS  := $(foreach a,$(APPS),$(if $(wildcard apps/$(a)/*.c),$(BUILD)/bin/$(a)))
+SUITES    := $(filter-out support progs fuzz stress-data,$(notdir $(wildcard tests/*)))
+TEST_BINS := $(foreach s,$(SUITES),$(if $(wildcard tests/$(s)/*.c),$(BUILD)/tests/test-$(s)))
+PROG_BINS := $(patsubst tests/progs/%.c,$(BUILD)/tests/progs/%,$(wildcard tests/progs/*.c))
+SUPPORT_C := $(wildcard tests/support/*.c)
+SUPPORT_O := $(patsubst %.c,$(BUILD)/obj/%.o,$(SUPPORT_C))
+
+LIBA  := $(BUILD)/lib/libpvr.a
+LIBSO := $(BUILD)/lib/libpvr.so.$(VERSION)
+
+TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspath .)"'
+
+.PHONY: all deps demo test bench sanitize install uninstall clean lib apps tests
+all: lib apps tests
+lib: $(LIBA) $(LIBSO)
+apps: $(APP_BINS)
+tests: $(TEST_BINS) $(PROG_BINS)
+
+# --- compile -----------------------------------------------------------------
+$(BUILD)/obj/transports/mpi/%.o: transports/mpi/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS_ALL) $(CFLAGS_ALL) $(MPI_CFLAGS) -c $< -o $@
+$(BUILD)/obj/transports/zmq/%.o: transports/zmq/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS_ALL) $(CFLAGS_ALL) $(ZMQ_CFLAGS) -c $< -o $@
+$(BUILD)/obj/lib/io/%.o: lib/io/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS_ALL) $(CFLAGS_ALL) $(CJSON_CFLAGS) -c $< -o $@
+$(BUILD)/obj/lib/io/%.o: lib/io/%.cpp
+	@mkdir -p $(@D)
+	$(CXX) $(CPPFLAGS_ALL) $(CXXFLAGS_ALL) $(OIIO_CFLAGS) -c $< -o $@
+$(BUILD)/obj/tests/%.o: tests/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS_ALL) -Itests $(TEST_DEFS) $(CFLAGS_ALL) $(MPI_CFLAGS) -c $< -o $@
+$(BUILD)/obj/apps/%.o: apps/%.c
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS_ALL) $(TEST_DEFS) $(CFLAGS_ALL) $(MPI_CFLAGS) -c $< -o $@
+$(BUILD)/obj/%.o: %.c
+	@mkdir -p $(@D)
+	$(CC) $(CPPFLAGS_ALL) $(CFLAGS_ALL) -c $< -o $@
+
+$(BUILD)/host/bin2c: tools/bin2c.c
+	@mkdir -p $(@D)
+	$(CC) -std=c99 -O2 $< -o $@
+$(HEAD_C): $(HEAD_RAW) $(BUILD)/host/bin2c
+	@mkdir -p $(@D)
+	$(BUILD)/host/bin2c pvri_head_data $< > $@.tmp && mv $@.tmp $@
+$(BUILD)/obj/gen/head_data.o: $(HEAD_C)
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_ALL) -c $< -o $@
+
+# --- link --------------------------------------------------------------------
+$(LIBA): $(OBJ)
+	@mkdir -p $(@D)
+	rm -f $@ && ar rcs $@ $^
+$(LIBSO): $(OBJ)
+	@mkdir -p $(@D)
+	$(CC) -shared -Wl,-soname,libpvr.so.$(SOVERSION) $(SAN) -o $@ $^ $(EXT_LIBS)
+	ln -sf libpvr.so.$(VERSION) $(BUILD)/lib/libpvr.so.$(SOVERSION)
+	ln -sf libpvr.so.$(SOVERSION) $(BUILD)/lib/libpvr.so
+
+.SECONDEXPANSION:
+$(BUILD)/bin/%: $$(patsubst %.c,$(BUILD)/obj/%.o,$$(wildcard apps/$$*/*.c)) $(LIBA)
+	@mkdir -p $(@D)
+	$(CC) $(SAN) -o $@ $(filter %.o,$^) $(LIBA) $(EXT_LIBS)
+$(BUILD)/tests/test-%: $$(patsubst %.c,$(BUILD)/obj/%.o,$$(wildcard tests/$$*/*.c)) $(SUPPORT_O) $(LIBA)
+	@mkdir -p $(@D)
+	$(CC) $(SAN) -o $@ $(filter %.o,$^) $(LIBA) $(CRIT_LIBS) $(EXT_LIBS)
+$(BUILD)/tests/progs/%: $(BUILD)/obj/tests/progs/%.o $(SUPPORT_O) $(LIBA)
+	@mkdir -p $(@D)
+	$(CC) $(SAN) -o $@ $(filter %.o,$^) $(LIBA) $(EXT_LIBS)
+
+# --- the commands of the README ----------------------------------------------
+deps:
+	@sh scripts/deps.sh
+
+demo: deps
+	@$(MAKE) --no-print-directory lib apps
+	$(BUILD)/bin/pvr-render builtin:head --tf opaque --shading phong --size 512x512 -o $(BUILD)/demo.png
+	@echo "demo image: $(BUILD)/demo.png"
+
+test: deps
+	@$(MAKE) --no-print-directory all
+	@sh tests/run.sh $(BUILD)
+
+bench: deps
+	@$(MAKE) --no-print-directory all
+	@sh scripts/bench.sh $(BUILD)
+
+# ASan + UBSan over the whole suite, in its own build tree.
+sanitize: deps
+	@$(MAKE) --no-print-directory BUILD=build-san OPT="-O1 -g" \
+	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all" all
+	@PVR_SANITIZE=1 sh tests/run.sh build-san
+
+install: lib apps
+	install -d $(DESTDIR)$(PREFIX)/include/pvr $(DESTDIR)$(PREFIX)/lib/pkgconfig $(DESTDIR)$(PREFIX)/bin
+	install -m 644 include/pvr/*.h $(DESTDIR)$(PREFIX)/include/pvr/
+	install -m 644 $(LIBA) $(DESTDIR)$(PREFIX)/lib/
+	install -m 755 $(LIBSO) $(DESTDIR)$(PREFIX)/lib/
+	ln -sf libpvr.so.$(VERSION) $(DESTDIR)$(PREFIX)/lib/libpvr.so.$(SOVERSION)
+	ln -sf libpvr.so.$(SOVERSION) $(DESTDIR)$(PREFIX)/lib/libpvr.so
+	install -m 755 $(APP_BINS) $(DESTDIR)$(PREFIX)/bin/
+	sed -e 's|@PREFIX@|$(PREFIX)|' -e 's|@VERSION@|$(VERSION)|' \
+	    -e 's|@LIBS_PRIVATE@|$(EXT_LIBS)|' pvr.pc.in > $(DESTDIR)$(PREFIX)/lib/pkgconfig/pvr.pc
+
+clean:
+	rm -rf $(BUILD) build-san
+
+-include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)

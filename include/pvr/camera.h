@@ -1,0 +1,70 @@
+/*
+ * pvr/camera.h - pinhole (perspective) and orthographic cameras.
+ *
+ * A camera is a plain value (no allocation). World units are those of the
+ * volume (origin + index * spacing). The image has width x height pixels;
+ * pixel (x, y) has its centre at (x + 0.5, y + 0.5), y = 0 is the top row.
+ *
+ * Perspective: rays start at the eye and pass through the image plane, whose
+ * vertical extent is given by fov_deg. Orthographic: rays are parallel to
+ * the view direction; the view's height in world units equals that of the
+ * perspective frustum at the focal distance, so toggling --ortho keeps the
+ * framing; rays start on the plane through the eye.
+ *
+ * Thread safety: cameras are values; ray generation is pure.
+ */
+#ifndef PVR_CAMERA_H
+#define PVR_CAMERA_H
+
+#include "status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct pvr_camera {
+    double eye[3];
+    double focus[3];
+    double up[3];
+    double fov_deg;     /* vertical field of view, (0, 180) */
+    int ortho;          /* 0 perspective, 1 orthographic */
+    int width, height;  /* image size in pixels */
+    /* Derived by pvr_camera_update (read-only for callers): */
+    double fwd[3], right[3], upv[3]; /* orthonormal basis */
+    double half_h, half_w;           /* image-plane half extents at distance 1
+                                        (perspective) or in world units (ortho) */
+} pvr_camera;
+
+/* Look-at form. Fails with PVR_EINVAL when eye == focus, up is parallel to
+ * the view direction, fov is out of (0,180), or the size is not >= 1. */
+pvr_status pvr_camera_lookat(pvr_camera *cam, const double eye[3], const double focus[3],
+                             const double up[3], double fov_deg, int ortho,
+                             int width, int height);
+
+/*
+ * Orbit form around the centre of the box [lo, hi] (world units): the eye
+ * sits at distance d / zoom from the centre, where d makes the box's
+ * bounding sphere just fit the view; azimuth turns about the up axis
+ * (world -z, which puts the embedded head upright), elevation tilts toward
+ * it. azimuth 0, elevation 0 looks along +y. zoom must be > 0; zoom > d/r
+ * puts the eye inside the volume.
+ */
+pvr_status pvr_camera_orbit(pvr_camera *cam, const double lo[3], const double hi[3],
+                            double azimuth_deg, double elevation_deg, double zoom,
+                            double fov_deg, int ortho, int width, int height);
+
+/* Recomputes the derived fields after editing eye/focus/up/fov/size. */
+pvr_status pvr_camera_update(pvr_camera *cam);
+
+/* The ray through image point (px, py) in pixels (pixel centres at +0.5):
+ * origin and unit direction. */
+void pvr_camera_ray(const pvr_camera *cam, double px, double py, double org[3], double dir[3]);
+
+/* Projects a world point to image coordinates (pixels). Returns 0 when the
+ * point is behind the eye (perspective) so the projection is meaningless. */
+int pvr_camera_project(const pvr_camera *cam, const double p[3], double *px, double *py);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

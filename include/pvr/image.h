@@ -1,0 +1,63 @@
+/*
+ * pvr/image.h - RGBA float32 premultiplied images with an active rectangle.
+ *
+ * Pixels are stored row-major, y = 0 the top row, 4 floats each (r,g,b,a),
+ * colour premultiplied by alpha. The active rectangle [x0,x1) x [y0,y1)
+ * bounds every pixel that may be non-zero; pixels outside it are zero.
+ * An empty rectangle (x0 >= x1 or y0 >= y1) means a fully transparent image.
+ *
+ * Ownership: create/destroy; destroy(NULL) is harmless. pvr_image_pixels
+ * returns storage owned by the image.
+ * Thread safety: distinct pixels may be written from distinct threads.
+ */
+#ifndef PVR_IMAGE_H
+#define PVR_IMAGE_H
+
+#include <stddef.h>
+#include "status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct pvr_rect {
+    int x0, y0, x1, y1; /* half-open */
+} pvr_rect;
+
+typedef struct pvr_image pvr_image;
+
+pvr_status pvr_image_create(int width, int height, pvr_image **out);
+void pvr_image_destroy(pvr_image *img);
+int pvr_image_width(const pvr_image *img);
+int pvr_image_height(const pvr_image *img);
+float *pvr_image_pixels(pvr_image *img);
+const float *pvr_image_cpixels(const pvr_image *img);
+pvr_rect pvr_image_active(const pvr_image *img);
+void pvr_image_set_active(pvr_image *img, pvr_rect r);
+/* Zeroes every pixel and empties the active rectangle. */
+void pvr_image_clear(pvr_image *img);
+/* dst = src over dst (front-to-back: src is in front), per pixel, over the
+ * union of active rectangles. Sizes must match (PVR_EINVAL). */
+pvr_status pvr_image_over(pvr_image *dst_back, const pvr_image *src_front);
+/* Largest absolute difference over all channels and pixels. */
+double pvr_image_max_abs_diff(const pvr_image *a, const pvr_image *b);
+
+/* Rect helpers. */
+int pvr_rect_empty(pvr_rect r);
+pvr_rect pvr_rect_intersect(pvr_rect a, pvr_rect b);
+pvr_rect pvr_rect_union(pvr_rect a, pvr_rect b);
+
+/* --- files (lib/io, through OpenImageIO) -------------------------------- */
+
+/* Writes by the file's extension: .png as 8-bit RGB, the image composited
+ * over the background colour bg (NULL = black); .exr as float RGBA,
+ * premultiplied, as rendered. Atomic: written to a temporary file in the same
+ * folder, then renamed; a failed write leaves no file. */
+pvr_status pvr_image_write(const pvr_image *img, const char *path, const float bg[3], pvr_err *err);
+/* Reads a PNG/EXR back (tests, tools) as premultiplied RGBA float. */
+pvr_status pvr_image_read(const char *path, pvr_image **out, pvr_err *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

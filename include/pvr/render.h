@@ -1,0 +1,125 @@
+/*
+ * pvr/render.h - the local ray caster: bricks, render settings, counters.
+ *
+ * A brick is the part of a volume one process renders: an owned box of the
+ * global sample domain plus ghost voxels (1 on each side, clamped to the
+ * volume) so that trilinear samples and central-difference gradients inside
+ * the owned box equal those of the whole volume. The whole volume is the
+ * one-brick case.
+ *
+ * Sample lattice (ARCHITECTURE.md invariant 3): along a ray entering the
+ * whole volume's box at t_entry, sample k lies at t_entry + (k + 0.5) * dt.
+ * A brick takes exactly the samples whose index-space position p lies in
+ * its owned region: lo <= p < hi on each axis, where hi is closed (p <= hi)
+ * on the volume's last voxel plane. So any set of bricks that tiles the
+ * volume takes every sample exactly once, and compositing the brick images
+ * front to back reproduces the one-brick image up to float rounding.
+ *
+ * Ownership: bricks are created and destroyed by the caller.
+ * Thread safety: pvr_render_brick uses OpenMP threads internally; one brick
+ * must not be rendered by two calls at once (it keeps per-frame caches).
+ */
+#ifndef PVR_RENDER_H
+#define PVR_RENDER_H
+
+#include <stdint.h>
+#include "status.h"
+#include "volume.h"
+#include "tf.h"
+#include "camera.h"
+#include "image.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum pvr_shading {
+    PVR_SHADE_NONE = 0,    /* colour and opacity from the TF only */
+    PVR_SHADE_GOURAUD = 1, /* preshaded voxels: (value, shade) interpolated; no specular */
+    PVR_SHADE_PHONG = 2    /* (value, gradient) interpolated; Blinn-Phong per sample */
+} pvr_shading;
+
+const char *pvr_shading_name(pvr_shading s);
+pvr_status pvr_shading_parse(const char *name, pvr_shading *out);
+
+typedef struct pvr_render_params {
+    double rate;          /* samples per voxel (of the smallest spacing), > 0; default 1 */
+    int supersample;      /* k: k x k rays per pixel, >= 1; default 1 */
+    double ert;           /* stop a ray once its opacity reaches this; >= 1 = off; default 0.99 */
+    pvr_shading shading;  /* default PVR_SHADE_PHONG */
+    double ambient, diffuse, specular, shininess; /* 0.2, 0.7, 0.3, 32 */
+    int threads;          /* OpenMP threads, 0 = all cores */
+    int tile;             /* tile edge in pixels, default 16 */
+    int tf_table_size;    /* TF table entries, default 4096 */
+} pvr_render_params;
+
+/* Fills the defaults listed above. */
+void pvr_render_params_default(pvr_render_params *rp);
+/* PVR_EINVAL naming the bad field (rate <= 0, ...) via err. */
+pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err);
+
+typedef struct pvr_counters {
+    uint64_t rays;            /* rays cast (primary rays, supersamples included) */
+    uint64_t samples;         /* samples taken (TF lookups) */
+    uint64_t rays_terminated; /* rays stopped by early termination */
+    uint64_t pixels_active;   /* pixels in the footprint rectangle */
+    uint64_t cells_skipped;   /* macrocells skipped as empty */
+    uint64_t voxels_shaded;   /* voxels preshaded (gouraud) */
+} pvr_counters;
+
+typedef struct pvr_brick pvr_brick;
+
+/*
+ * Makes the brick owning the index box [lo, hi] of volume v (lo < hi,
+ * 0 <= lo, hi <= dims-1, integers, on each axis), copying the owned voxels
+ * plus the ghosts out of v. The brick keeps its own normalised float copy;
+ * v may be destroyed afterwards. range is the global value range (NULL: v's).
+ */
+pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3],
+                            const double range[2], pvr_brick **out, pvr_err *err);
+
+/*
+ * Makes a brick from voxels received from elsewhere (the distributed case):
+ * gdims/spacing/origin/range describe the whole volume; lo/hi the owned box;
+ * slo/shi the stored box (inclusive voxel indices, ghosts included, which
+ * must equal pvr_brick_stored_box(lo, hi, gdims)); data holds the stored
+ * box's voxels as float32 in data units, x fastest. The data is copied.
+ */
+pvr_status pvr_brick_create_from(const int gdims[3], const double spacing[3],
+                                 const double origin[3], const double range[2],
+                                 const int lo[3], const int hi[3],
+                                 const float *data, pvr_brick **out, pvr_err *err);
+/* The stored box (inclusive voxel indices) for an owned box: lo-1 .. hi+1
+ * clamped to the volume. */
+void pvr_brick_stored_box(const int lo[3], const int hi[3], const int gdims[3],
+                          int slo[3], int shi[3]);
+void pvr_brick_destroy(pvr_brick *b);
+void pvr_brick_owned(const pvr_brick *b, int lo[3], int hi[3]);
+/* World-space box of the whole volume and of the brick's owned region. */
+void pvr_brick_world_box(const pvr_brick *b, double lo[3], double hi[3]);
+void pvr_brick_volume_box(const pvr_brick *b, double lo[3], double hi[3]);
+
+/*
+ * The brick's footprint: the pixel rectangle that holds every pixel whose
+ * ray (any supersample) meets the owned box. Conservative by one pixel.
+ */
+pvr_rect pvr_brick_footprint(const pvr_brick *b, const pvr_camera *cam);
+
+/*
+ * Ray casts the brick into img (cleared first, same size as the camera),
+ * inside its footprint; img's active rectangle is set to the footprint.
+ * Counters are added to *cnt when cnt is not NULL.
+ */
+pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *cam,
+                            const pvr_render_params *rp, pvr_image *img,
+                            pvr_counters *cnt, pvr_err *err);
+
+/* Opacity correction a' = 1 - (1 - a)^r for step ratio r = dt/dt_ref,
+ * computed as -expm1(r * log1p(-a)): accurate for tiny a and r, exact at
+ * a = 0 and a = 1. */
+double pvr_opacity_correct(double a, double r);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,133 @@
+/*
+ * pvr/transport.h - the message and one-sided transport that compositors use.
+ *
+ * A transport connects the `size` ranks of one job. Backends: "mpi"
+ * (OpenMPI), "zmq" (libzmq over TCP, one host or several), "shm" (POSIX
+ * shared memory, one host). Which were built in: pvr_transport_available().
+ *
+ * Two-sided: send/recv are blocking, matched per (source, tag) in order.
+ * recv reports the real length and fails with PVR_EPROTO (nothing written
+ * past cap) when the message is longer than cap. Every blocking call fails
+ * with PVR_ETIMEDOUT after the transport's timeout, or PVR_EPEERLOST when a
+ * backend can tell the peer is gone.
+ *
+ * One-sided (caps & PVR_CAP_ONE_SIDED): pvr_transport_expose() is collective
+ * and gives every rank a window of `len` bytes allocated by the backend (in
+ * shared memory for shm, an MPI window for mpi). put/get copy into / out of
+ * a peer's window at a byte offset. fence() is collective: when it returns,
+ * every put and get issued before it by any rank is complete and visible.
+ * With PVR_CAP_NOTIFY, notify(peer, tag)/wait(peer, tag) order puts between
+ * two ranks: puts issued before notify are visible after the matching wait.
+ * PVR_CAP_EMULATED says one-sided calls travel as messages (zmq).
+ *
+ * Errors: after a transport error the handle answers PVR_ESTATE to every
+ * call but close. pvr_transport_errmsg() holds the last detailed message
+ * (backend text, the peer involved).
+ *
+ * Thread safety: one handle is used by one thread at a time (the thread
+ * that calls the compositor); MPI_THREAD_FUNNELED suffices.
+ */
+#ifndef PVR_TRANSPORT_H
+#define PVR_TRANSPORT_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include "status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+enum {
+    PVR_CAP_TWO_SIDED = 1u << 0,
+    PVR_CAP_ONE_SIDED = 1u << 1,
+    PVR_CAP_NOTIFY = 1u << 2,
+    PVR_CAP_EMULATED = 1u << 3,   /* one-sided calls are emulated over messages */
+    PVR_CAP_MULTI_HOST = 1u << 4  /* ranks may live on different hosts */
+};
+
+/* Tags at or above this are reserved for pvr's own collectives. */
+#define PVR_TAG_USER_MAX 0x40000000
+#define PVR_DEFAULT_TIMEOUT_MS 30000
+
+typedef struct pvr_transport pvr_transport;
+
+/*
+ * How to open. Every field may be left 0/NULL to take it from the
+ * environment that pvr-run sets (PVR_RANK, PVR_SIZE, PVR_JOB, PVR_TOKEN,
+ * PVR_ENDPOINTS or PVR_HOSTS_FILE, PVR_TIMEOUT_MS); for mpi, rank and size
+ * always come from the communicator.
+ */
+typedef struct pvr_transport_config {
+    int rank;               /* -1: from the environment */
+    int size;               /* 0: from the environment */
+    const char *job;        /* job id string; NULL: PVR_JOB */
+    const char *token;      /* per-job secret (zmq); NULL: PVR_TOKEN */
+    const char *endpoints;  /* zmq: "host:port,host:port,..." one per rank;
+                               NULL: PVR_ENDPOINTS, else PVR_HOSTS_FILE */
+    int timeout_ms;         /* 0: PVR_TIMEOUT_MS, else PVR_DEFAULT_TIMEOUT_MS */
+    void *mpi_comm;         /* mpi: pointer to an MPI_Comm to dup; NULL: MPI_COMM_WORLD */
+} pvr_transport_config;
+
+/* rank -1, size 0, everything else 0/NULL. */
+void pvr_transport_config_default(pvr_transport_config *cfg);
+
+/* Opens backend `name` ("mpi", "zmq", "shm"). cfg NULL = all defaults.
+ * On failure *out is NULL and err (if given) says why. */
+pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg,
+                              pvr_transport **out, pvr_err *err);
+/* Frees what open took; NULL is harmless. Never finalizes an MPI it did not
+ * initialize; unlinks shm segments it owns. */
+void pvr_transport_close(pvr_transport *t);
+
+/* 1 when backend `name` was built in. */
+int pvr_transport_available(const char *name);
+/* NULL-terminated list of built-in backend names. */
+const char *const *pvr_transport_names(void);
+
+int pvr_transport_rank(const pvr_transport *t);
+int pvr_transport_size(const pvr_transport *t);
+unsigned pvr_transport_caps(const pvr_transport *t);
+const char *pvr_transport_name(const pvr_transport *t);
+const char *pvr_transport_errmsg(const pvr_transport *t);
+int pvr_transport_timeout(const pvr_transport *t);
+pvr_status pvr_transport_set_timeout(pvr_transport *t, int timeout_ms);
+
+/* Two-sided. tag in [0, PVR_TAG_USER_MAX) for callers. */
+pvr_status pvr_send(pvr_transport *t, int dst, int tag, const void *buf, size_t len);
+pvr_status pvr_recv(pvr_transport *t, int src, int tag, void *buf, size_t cap, size_t *len);
+/* Sends to dst and receives from src at once (no deadlock when both sides
+ * call it). dst or src may be -1 to skip that half. */
+pvr_status pvr_sendrecv(pvr_transport *t, int dst, int stag, const void *sbuf, size_t slen,
+                        int src, int rtag, void *rbuf, size_t rcap, size_t *rlen);
+
+/* One-sided (collective expose/unexpose/fence). */
+pvr_status pvr_transport_expose(pvr_transport *t, size_t len, void **base);
+pvr_status pvr_transport_unexpose(pvr_transport *t);
+pvr_status pvr_put(pvr_transport *t, int dst, size_t off, const void *buf, size_t len);
+pvr_status pvr_get(pvr_transport *t, int src, size_t off, void *buf, size_t len);
+pvr_status pvr_fence(pvr_transport *t);
+pvr_status pvr_notify(pvr_transport *t, int dst, int tag);
+pvr_status pvr_wait(pvr_transport *t, int src, int tag);
+
+pvr_status pvr_barrier(pvr_transport *t);
+
+/* --- collectives, written once over the ops (lib/collective.c) ---------- */
+
+/* Binomial-tree broadcast from root (the paper's Figure 4), any size. */
+pvr_status pvr_bcast(pvr_transport *t, int root, void *buf, size_t len);
+
+/*
+ * Binomial-tree gather of variable-size blocks to root. Every rank passes
+ * its block (sbuf, slen). On root, *rbuf receives a malloc'd buffer holding
+ * all blocks in rank order and lens[r] (an array of size entries the caller
+ * provides) each block's length; the caller frees *rbuf. Other ranks may
+ * pass rbuf = lens = NULL.
+ */
+pvr_status pvr_gatherv(pvr_transport *t, int root, const void *sbuf, size_t slen,
+                       void **rbuf, size_t *lens);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,121 @@
+/*
+ * pvr/volume.h - scalar volumes: voxel types, geometry, readers, built-ins.
+ *
+ * A volume is a dense 3-D grid of scalars, x varying fastest, then y, then z.
+ * Voxel (i,j,k) sits at world position origin + (i,j,k) * spacing, so the
+ * volume spans origin .. origin + (dims-1) * spacing. Each dimension must be
+ * at least 2 (trilinear sampling needs a cell).
+ *
+ * Ownership: pvr_volume_create* return a volume the caller frees with
+ * pvr_volume_destroy (NULL is harmless). Readers allocate the same way.
+ * Thread safety: a volume may be read from many threads at once; creating,
+ * filling and destroying it are the caller's to serialise.
+ */
+#ifndef PVR_VOLUME_H
+#define PVR_VOLUME_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include "status.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef enum pvr_voxel_type {
+    PVR_UINT8 = 0,
+    PVR_INT16 = 1,
+    PVR_UINT16 = 2,
+    PVR_FLOAT32 = 3
+} pvr_voxel_type;
+
+typedef struct pvr_volume pvr_volume;
+
+/* Bytes per voxel of a type, 0 for an unknown type. */
+size_t pvr_voxel_size(pvr_voxel_type t);
+/* "uint8", "int16", "uint16", "float32"; NULL for an unknown type. */
+const char *pvr_voxel_type_name(pvr_voxel_type t);
+/* Parses the names above and common aliases (uchar, short, ushort, float,
+ * u8, i16, u16, f32). Returns PVR_EINVAL for anything else. */
+pvr_status pvr_voxel_type_parse(const char *name, pvr_voxel_type *out);
+
+/*
+ * Creates a zero-filled volume. spacing and origin may be NULL (1,1,1 and
+ * 0,0,0). Fails with PVR_EINVAL for a dimension < 2, a non-positive or
+ * non-finite spacing, an unknown type; PVR_EOVERFLOW when the byte size does
+ * not fit in size_t; PVR_ENOMEM.
+ */
+pvr_status pvr_volume_create(pvr_voxel_type type, const int dims[3],
+                             const double spacing[3], const double origin[3],
+                             pvr_volume **out, pvr_err *err);
+void pvr_volume_destroy(pvr_volume *v);
+
+pvr_voxel_type pvr_volume_type(const pvr_volume *v);
+void pvr_volume_dims(const pvr_volume *v, int dims[3]);
+void pvr_volume_spacing(const pvr_volume *v, double spacing[3]);
+void pvr_volume_origin(const pvr_volume *v, double origin[3]);
+/* Raw voxel storage (dims[0]*dims[1]*dims[2] voxels of the volume's type). */
+void *pvr_volume_data(pvr_volume *v);
+const void *pvr_volume_cdata(const pvr_volume *v);
+size_t pvr_volume_bytes(const pvr_volume *v);
+/* Voxel (i,j,k) as double; no bounds check beyond an assert. */
+double pvr_volume_get(const pvr_volume *v, int i, int j, int k);
+
+/*
+ * Finite value range [lo, hi] of the voxels. Non-finite voxels (NaN, +-Inf
+ * in float32 volumes) are ignored here and rendered as fully transparent
+ * (the documented policy). A volume whose voxels are all equal gets
+ * hi = lo + 1 so that the transfer-function domain is never empty.
+ * Computed once and cached; call pvr_volume_touch after changing voxels.
+ */
+void pvr_volume_range(const pvr_volume *v, double range[2]);
+void pvr_volume_touch(pvr_volume *v);
+/* Overrides the range used for the transfer function (lo < hi, finite). */
+pvr_status pvr_volume_set_range(pvr_volume *v, const double range[2]);
+
+/* --- readers (lib/io) --------------------------------------------------- */
+
+/* NRRD (attached .nrrd or detached .nhdr header; raw or gzip encoding),
+ * read through Teem's nrrd library. 3-D scalar data of the four types. */
+pvr_status pvr_volume_read_nrrd(const char *path, pvr_volume **out, pvr_err *err);
+
+typedef enum pvr_endian { PVR_LITTLE_ENDIAN = 0, PVR_BIG_ENDIAN = 1 } pvr_endian;
+
+/* Headerless raw file: dims, type, endianness, spacing (NULL = 1,1,1) from
+ * the caller. The file must hold exactly the bytes the geometry asks for
+ * (PVR_ETRUNCATED when shorter, PVR_EFORMAT when longer). */
+pvr_status pvr_volume_read_raw(const char *path, const int dims[3], pvr_voxel_type type,
+                               pvr_endian endian, const double spacing[3],
+                               pvr_volume **out, pvr_err *err);
+
+/* Parses "XxYxZ:TYPE[:SX,SY,SZ|:S]" as the CLI's --raw takes it, e.g.
+ * "64x64x93:int16:3.2,3.2,1.5" or "256x256x256:uint8". An optional
+ * ":be"/":le" suffix gives the byte order (default little). */
+pvr_status pvr_raw_spec_parse(const char *spec, int dims[3], pvr_voxel_type *type,
+                              double spacing[3], pvr_endian *endian, pvr_err *err);
+
+/* --- built-in volumes --------------------------------------------------- */
+
+/* The embedded default dataset: the VTK "headsq" quarter-resolution CT head
+ * (64x64x93 int16, spacing 3.2 3.2 1.5); see data/PROVENANCE.md. */
+pvr_status pvr_volume_builtin_head(pvr_volume **out, pvr_err *err);
+
+/* Marschner-Lobb test signal (fM = 6, alpha = 0.25) sampled on N^3 float32
+ * voxels over [-1,1]^3 (spacing 2/(N-1), origin -1). */
+pvr_status pvr_volume_marschner_lobb(int n, pvr_volume **out, pvr_err *err);
+/* The analytic Marschner-Lobb function at (x,y,z) in [-1,1]^3, in [0,1]. */
+double pvr_marschner_lobb(double x, double y, double z);
+
+/* Spherical shells: rho(r) = 0.5 + 0.5 cos(2 pi * 4 r) for r = |p| <= 1,
+ * 0 outside, on N^3 float32 voxels over [-1,1]^3. */
+pvr_status pvr_volume_shells(int n, pvr_volume **out, pvr_err *err);
+double pvr_shells(double x, double y, double z);
+
+/* Opens "builtin:head", "builtin:ml:N", "builtin:shells:N", or a path
+ * ending in .nrrd/.nhdr. (Raw files need pvr_volume_read_raw.) */
+pvr_status pvr_volume_open(const char *spec, pvr_volume **out, pvr_err *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,362 @@
+/*
+ * transport.c - the transport registry and the checked wrappers.
+ *
+ * Backends are listed in a static table, each under its build switch
+ * (PVR_WITH_MPI, PVR_WITH_ZMQ, PVR_WITH_SHM). Callers never reach an op
+ * directly: the wrappers below check arguments against the handle (ranks
+ * in range, reserved tags, NULL buffers, caps) before the op runs, and make
+ * any failure sticky so a broken transport cannot be used by accident.
+ */
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "pvr/transport_plugin.h"
+
+#ifdef PVR_WITH_MPI
+extern const pvr_transport_ops pvri_mpi_ops;
+#endif
+#ifdef PVR_WITH_ZMQ
+extern const pvr_transport_ops pvri_zmq_ops;
+#endif
+#ifdef PVR_WITH_SHM
+extern const pvr_transport_ops pvri_shm_ops;
+#endif
+
+static const pvr_transport_ops *const transport_table[] = {
+#ifdef PVR_WITH_MPI
+    &pvri_mpi_ops,
+#endif
+#ifdef PVR_WITH_ZMQ
+    &pvri_zmq_ops,
+#endif
+#ifdef PVR_WITH_SHM
+    &pvri_shm_ops,
+#endif
+    NULL};
+
+static const char *const transport_names[] = {
+#ifdef PVR_WITH_MPI
+    "mpi",
+#endif
+#ifdef PVR_WITH_ZMQ
+    "zmq",
+#endif
+#ifdef PVR_WITH_SHM
+    "shm",
+#endif
+    NULL};
+
+const char *const *pvr_transport_names(void) { return transport_names; }
+
+static const pvr_transport_ops *transport_find(const char *name)
+{
+    for (int i = 0; name && transport_table[i]; i++)
+        if (strcmp(transport_table[i]->name, name) == 0)
+            return transport_table[i];
+    return NULL;
+}
+
+int pvr_transport_available(const char *name) { return transport_find(name) != NULL; }
+
+double pvri_now_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
+}
+
+pvr_status pvri_transport_fail(pvr_transport *t, pvr_status s, const char *fmt, ...)
+{
+    char buf[PVR_ERR_MAX];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    snprintf(t->errmsg, sizeof t->errmsg, "%s: %s", t->ops ? t->ops->name : "transport", buf);
+    return s;
+}
+
+/* Checks a table once, before first use (nng's nni_sp_tran_register). */
+static const char *transport_missing_op(const pvr_transport_ops *o)
+{
+    if (o->version != PVR_TRANSPORT_OPS_V1) return "version";
+    if (!o->open) return "open";
+    if (!o->close) return "close";
+    if (!o->send) return "send";
+    if (!o->recv) return "recv";
+    if (!o->sendrecv) return "sendrecv";
+    if (!o->barrier) return "barrier";
+    if (o->caps & PVR_CAP_ONE_SIDED) {
+        if (!o->expose) return "expose";
+        if (!o->unexpose) return "unexpose";
+        if (!o->put) return "put";
+        if (!o->get) return "get";
+        if (!o->fence) return "fence";
+    }
+    if (o->caps & PVR_CAP_NOTIFY) {
+        if (!o->notify) return "notify";
+        if (!o->wait) return "wait";
+    }
+    return NULL;
+}
+
+void pvr_transport_config_default(pvr_transport_config *cfg)
+{
+    memset(cfg, 0, sizeof *cfg);
+    cfg->rank = -1;
+}
+
+static int env_int(const char *name, int *out)
+{
+    const char *s = getenv(name);
+    char *end;
+    long v;
+    if (!s || !*s) return 0;
+    v = strtol(s, &end, 10);
+    if (*end || v < -1 || v > 1000000) return -1;
+    *out = (int)v;
+    return 1;
+}
+
+pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_in,
+                              pvr_transport **out, pvr_err *err)
+{
+    pvr_transport_config cfg;
+    const pvr_transport_ops *ops;
+    pvr_transport *t;
+    const char *missing;
+    pvr_status s;
+    int r;
+
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "transport: no output handle");
+    *out = NULL;
+    ops = transport_find(name);
+    if (!ops)
+        return pvr_err_set(err, PVR_ENOTSUP, "transport '%s' is not built in (have:%s%s%s)",
+                           name ? name : "(null)",
+                           pvr_transport_available("mpi") ? " mpi" : "",
+                           pvr_transport_available("zmq") ? " zmq" : "",
+                           pvr_transport_available("shm") ? " shm" : "");
+    missing = transport_missing_op(ops);
+    if (missing)
+        return pvr_err_set(err, PVR_EINVAL, "transport '%s': ops table lacks '%s'", ops->name, missing);
+
+    if (cfg_in) cfg = *cfg_in; else pvr_transport_config_default(&cfg);
+    if (cfg.rank < 0 && (r = env_int("PVR_RANK", &cfg.rank)) < 0)
+        return pvr_err_set(err, PVR_EINVAL, "PVR_RANK is not an integer: '%s'", getenv("PVR_RANK"));
+    if (cfg.size <= 0 && (r = env_int("PVR_SIZE", &cfg.size)) < 0)
+        return pvr_err_set(err, PVR_EINVAL, "PVR_SIZE is not an integer: '%s'", getenv("PVR_SIZE"));
+    if (cfg.timeout_ms <= 0) {
+        if ((r = env_int("PVR_TIMEOUT_MS", &cfg.timeout_ms)) < 0 || (r == 1 && cfg.timeout_ms <= 0))
+            return pvr_err_set(err, PVR_EINVAL, "PVR_TIMEOUT_MS must be a positive integer: '%s'",
+                               getenv("PVR_TIMEOUT_MS"));
+        if (r == 0) cfg.timeout_ms = PVR_DEFAULT_TIMEOUT_MS;
+    }
+    if (!cfg.job) cfg.job = getenv("PVR_JOB");
+    if (!cfg.token) cfg.token = getenv("PVR_TOKEN");
+    if (!cfg.endpoints) cfg.endpoints = getenv("PVR_ENDPOINTS");
+
+    t = calloc(1, sizeof *t);
+    if (!t) return pvr_err_set(err, PVR_ENOMEM, "transport: out of memory");
+    t->ops = ops;
+    t->timeout_ms = cfg.timeout_ms;
+    t->rank = -1;
+    if (cfg.job) snprintf(t->job, sizeof t->job, "%s", cfg.job);
+    if (ops->state_size && !(t->state = calloc(1, ops->state_size))) {
+        free(t);
+        return pvr_err_set(err, PVR_ENOMEM, "transport: out of memory");
+    }
+    s = ops->open(t, &cfg);
+    if (s == PVR_OK && (t->size < 1 || t->rank < 0 || t->rank >= t->size)) {
+        s = pvri_transport_fail(t, PVR_EINVAL, "open gave rank %d of size %d", t->rank, t->size);
+    }
+    if (s != PVR_OK) {
+        pvr_err_set(err, s, "%s", t->errmsg[0] ? t->errmsg : pvr_strerror(s));
+        ops->close(t);
+        free(t->state);
+        free(t);
+        return s;
+    }
+    *out = t;
+    return PVR_OK;
+}
+
+void pvr_transport_close(pvr_transport *t)
+{
+    if (!t) return;
+    t->ops->close(t);
+    free(t->state);
+    free(t);
+}
+
+int pvr_transport_rank(const pvr_transport *t) { return t->rank; }
+int pvr_transport_size(const pvr_transport *t) { return t->size; }
+unsigned pvr_transport_caps(const pvr_transport *t) { return t->ops->caps; }
+const char *pvr_transport_name(const pvr_transport *t) { return t->ops->name; }
+const char *pvr_transport_errmsg(const pvr_transport *t) { return t->errmsg; }
+int pvr_transport_timeout(const pvr_transport *t) { return t->timeout_ms; }
+
+pvr_status pvr_transport_set_timeout(pvr_transport *t, int timeout_ms)
+{
+    if (!t || timeout_ms <= 0) return PVR_EINVAL;
+    t->timeout_ms = timeout_ms;
+    return PVR_OK;
+}
+
+/* Common checks. Argument errors are the caller's and leave the handle
+ * usable; any failure inside an op (timeout, lost peer, bad frame, a
+ * message too long for the buffer) is sticky. */
+#define T_ENTER(t)                                                                   \
+    do {                                                                             \
+        if (!(t)) return PVR_EINVAL;                                                 \
+        if ((t)->failed) return PVR_ESTATE;                                          \
+    } while (0)
+#define T_CALL(t, expr)                                                              \
+    do {                                                                             \
+        pvr_status s_ = (expr);                                                      \
+        if (s_ != PVR_OK) (t)->failed = 1;                                           \
+        return s_;                                                                   \
+    } while (0)
+
+static pvr_status check_peer(pvr_transport *t, int peer, const char *what)
+{
+    if (peer < 0 || peer >= t->size)
+        return pvri_transport_fail(t, PVR_EINVAL, "%s: rank %d out of range 0..%d", what, peer,
+                                   t->size - 1);
+    return PVR_OK;
+}
+
+static pvr_status check_tag(pvr_transport *t, int tag)
+{
+    if (tag < 0 || tag >= 0x7fffffff)
+        return pvri_transport_fail(t, PVR_EINVAL, "tag %d out of range", tag);
+    return PVR_OK;
+}
+
+pvr_status pvr_send(pvr_transport *t, int dst, int tag, const void *buf, size_t len)
+{
+    T_ENTER(t);
+    if (check_peer(t, dst, "send") || check_tag(t, tag)) return PVR_EINVAL;
+    if (!buf && len) return pvri_transport_fail(t, PVR_EINVAL, "send: NULL buffer");
+    T_CALL(t, t->ops->send(t, dst, tag, buf, len));
+}
+
+pvr_status pvr_recv(pvr_transport *t, int src, int tag, void *buf, size_t cap, size_t *len)
+{
+    size_t dummy;
+    T_ENTER(t);
+    if (check_peer(t, src, "recv") || check_tag(t, tag)) return PVR_EINVAL;
+    if (!buf && cap) return pvri_transport_fail(t, PVR_EINVAL, "recv: NULL buffer");
+    T_CALL(t, t->ops->recv(t, src, tag, buf, cap, len ? len : &dummy));
+}
+
+pvr_status pvr_sendrecv(pvr_transport *t, int dst, int stag, const void *sbuf, size_t slen,
+                        int src, int rtag, void *rbuf, size_t rcap, size_t *rlen)
+{
+    size_t dummy;
+    T_ENTER(t);
+    if (dst != -1 && (check_peer(t, dst, "sendrecv") || check_tag(t, stag))) return PVR_EINVAL;
+    if (src != -1 && (check_peer(t, src, "sendrecv") || check_tag(t, rtag))) return PVR_EINVAL;
+    if ((!sbuf && slen && dst != -1) || (!rbuf && rcap && src != -1))
+        return pvri_transport_fail(t, PVR_EINVAL, "sendrecv: NULL buffer");
+    if (dst == -1 && src == -1) return PVR_OK;
+    if (dst == -1) T_CALL(t, t->ops->recv(t, src, rtag, rbuf, rcap, rlen ? rlen : &dummy));
+    if (src == -1) T_CALL(t, t->ops->send(t, dst, stag, sbuf, slen));
+    T_CALL(t, t->ops->sendrecv(t, dst, stag, sbuf, slen, src, rtag, rbuf, rcap, rlen ? rlen : &dummy));
+}
+
+static pvr_status need_caps(pvr_transport *t, unsigned caps, const char *what)
+{
+    if ((t->ops->caps & caps) != caps)
+        return pvri_transport_fail(t, PVR_ENOTSUP, "%s is not supported by this backend", what);
+    return PVR_OK;
+}
+
+pvr_status pvr_transport_expose(pvr_transport *t, size_t len, void **base)
+{
+    pvr_status s;
+    T_ENTER(t);
+    if (need_caps(t, PVR_CAP_ONE_SIDED, "expose")) return PVR_ENOTSUP;
+    if (!base) return pvri_transport_fail(t, PVR_EINVAL, "expose: NULL base");
+    if (t->window_len) return pvri_transport_fail(t, PVR_ESTATE, "expose: a window is already exposed");
+    s = t->ops->expose(t, len, base);
+    if (s != PVR_OK) { t->failed = 1; return s; }
+    t->window_len = len ? len : 1;
+    return PVR_OK;
+}
+
+pvr_status pvr_transport_unexpose(pvr_transport *t)
+{
+    pvr_status s;
+    T_ENTER(t);
+    if (need_caps(t, PVR_CAP_ONE_SIDED, "unexpose")) return PVR_ENOTSUP;
+    if (!t->window_len) return pvri_transport_fail(t, PVR_ESTATE, "unexpose: no window");
+    s = t->ops->unexpose(t);
+    t->window_len = 0;
+    if (s != PVR_OK) t->failed = 1;
+    return s;
+}
+
+static pvr_status check_window(pvr_transport *t, size_t off, size_t len, const char *what)
+{
+    if (!t->window_len) return pvri_transport_fail(t, PVR_ESTATE, "%s: no exposed window", what);
+    /* Windows are the same length on every rank (expose is collective). */
+    if (off > t->window_len || len > t->window_len - off)
+        return pvri_transport_fail(t, PVR_ERANGE, "%s: [%zu, %zu) outside the %zu-byte window", what,
+                                   off, off + len, t->window_len);
+    return PVR_OK;
+}
+
+pvr_status pvr_put(pvr_transport *t, int dst, size_t off, const void *buf, size_t len)
+{
+    pvr_status s;
+    T_ENTER(t);
+    if (need_caps(t, PVR_CAP_ONE_SIDED, "put")) return PVR_ENOTSUP;
+    if (check_peer(t, dst, "put")) return PVR_EINVAL;
+    if ((s = check_window(t, off, len, "put"))) return s;
+    if (!buf && len) return pvri_transport_fail(t, PVR_EINVAL, "put: NULL buffer");
+    T_CALL(t, t->ops->put(t, dst, off, buf, len));
+}
+
+pvr_status pvr_get(pvr_transport *t, int src, size_t off, void *buf, size_t len)
+{
+    pvr_status s;
+    T_ENTER(t);
+    if (need_caps(t, PVR_CAP_ONE_SIDED, "get")) return PVR_ENOTSUP;
+    if (check_peer(t, src, "get")) return PVR_EINVAL;
+    if ((s = check_window(t, off, len, "get"))) return s;
+    if (!buf && len) return pvri_transport_fail(t, PVR_EINVAL, "get: NULL buffer");
+    T_CALL(t, t->ops->get(t, src, off, buf, len));
+}
+
+pvr_status pvr_fence(pvr_transport *t)
+{
+    T_ENTER(t);
+    if (need_caps(t, PVR_CAP_ONE_SIDED, "fence")) return PVR_ENOTSUP;
+    if (!t->window_len) return pvri_transport_fail(t, PVR_ESTATE, "fence: no exposed window");
+    T_CALL(t, t->ops->fence(t));
+}
+
+pvr_status pvr_notify(pvr_transport *t, int dst, int tag)
+{
+    T_ENTER(t);
+    if (need_caps(t, PVR_CAP_NOTIFY, "notify")) return PVR_ENOTSUP;
+    if (check_peer(t, dst, "notify") || check_tag(t, tag)) return PVR_EINVAL;
+    T_CALL(t, t->ops->notify(t, dst, tag));
+}
+
+pvr_status pvr_wait(pvr_transport *t, int src, int tag)
+{
+    T_ENTER(t);
+    if (need_caps(t, PVR_CAP_NOTIFY, "wait")) return PVR_ENOTSUP;
+    if (check_peer(t, src, "wait") || check_tag(t, tag)) return PVR_EINVAL;
+    T_CALL(t, t->ops->wait(t, src, tag));
+}
+
+pvr_status pvr_barrier(pvr_transport *t)
+{
+    T_ENTER(t);
+    T_CALL(t, t->ops->barrier(t));
+}
