@@ -24,7 +24,7 @@ SAN   ?=
 WARN  := -Wall -Wextra -Werror
 CSTD  := -std=c99 -pedantic
 DEFS  := -D_POSIX_C_SOURCE=200809L -DPVR_VERSION='"$(VERSION)"'
-CPPFLAGS_ALL := -Iinclude -Ilib $(DEFS) -MMD -MP
+CPPFLAGS_ALL = -Iinclude -Ilib $(DEFS) -MMD -MP
 CFLAGS_ALL   := $(CSTD) $(WARN) $(OPT) $(SAN) -fPIC -fopenmp -ffp-contract=off
 CXXFLAGS_ALL := -std=c++17 $(WARN) $(OPT) $(SAN) -fPIC
 
@@ -127,11 +127,16 @@ $(LIBSO): $(OBJ)
 	ln -sf libpvr.so.$(VERSION) $(BUILD)/lib/libpvr.so.$(SOVERSION)
 	ln -sf libpvr.so.$(SOVERSION) $(BUILD)/lib/libpvr.so
 
+# Objects of one app / one suite ('%' cannot appear literally in a pattern
+# rule's prerequisites, so the lists come from functions).
+app_objs   = $(patsubst %.c,$(BUILD)/obj/%.o,$(wildcard apps/$(1)/*.c))
+suite_objs = $(patsubst %.c,$(BUILD)/obj/%.o,$(wildcard tests/$(1)/*.c))
+
 .SECONDEXPANSION:
-$(BUILD)/bin/%: $$(patsubst %.c,$(BUILD)/obj/%.o,$$(wildcard apps/$$*/*.c)) $(LIBA)
+$(BUILD)/bin/%: $$(call app_objs,$$*) $(LIBA)
 	@mkdir -p $(@D)
 	$(CC) $(SAN) -o $@ $(filter %.o,$^) $(LIBA) $(EXT_LIBS)
-$(BUILD)/tests/test-%: $$(patsubst %.c,$(BUILD)/obj/%.o,$$(wildcard tests/$$*/*.c)) $(SUPPORT_O) $(LIBA)
+$(BUILD)/tests/test-%: $$(call suite_objs,$$*) $(SUPPORT_O) $(LIBA)
 	@mkdir -p $(@D)
 	$(CC) $(SAN) -o $@ $(filter %.o,$^) $(LIBA) $(CRIT_LIBS) $(EXT_LIBS)
 $(BUILD)/tests/progs/%: $(BUILD)/obj/tests/progs/%.o $(SUPPORT_O) $(LIBA)

@@ -69,12 +69,12 @@ double pvri_now_ms(void)
 
 pvr_status pvri_transport_fail(pvr_transport *t, pvr_status s, const char *fmt, ...)
 {
-    char buf[PVR_ERR_MAX];
     va_list ap;
+    int n = snprintf(t->errmsg, sizeof t->errmsg, "%s: ", t->ops ? t->ops->name : "transport");
+    if (n < 0 || (size_t)n >= sizeof t->errmsg) n = 0;
     va_start(ap, fmt);
-    vsnprintf(buf, sizeof buf, fmt, ap);
+    vsnprintf(t->errmsg + n, sizeof t->errmsg - (size_t)n, fmt, ap);
     va_end(ap);
-    snprintf(t->errmsg, sizeof t->errmsg, "%s: %s", t->ops ? t->ops->name : "transport", buf);
     return s;
 }
 

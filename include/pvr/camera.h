@@ -46,7 +46,8 @@ pvr_status pvr_camera_lookat(pvr_camera *cam, const double eye[3], const double 
  * sits at distance d / zoom from the centre, where d makes the box's
  * bounding sphere just fit the view; azimuth turns about the up axis
  * (world -z, which puts the embedded head upright), elevation tilts toward
- * it. azimuth 0, elevation 0 looks along +y. zoom must be > 0; zoom > d/r
+ * it. azimuth 0, elevation 0 looks along -y (the eye on the +y side, which
+ * faces the embedded head). zoom must be > 0; zoom > d/r
  * puts the eye inside the volume.
  */
 pvr_status pvr_camera_orbit(pvr_camera *cam, const double lo[3], const double hi[3],

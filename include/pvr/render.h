@@ -114,6 +114,14 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
                             const pvr_render_params *rp, pvr_image *img,
                             pvr_counters *cnt, pvr_err *err);
 
+/*
+ * Samples the brick at index-space position p (inside its owned region,
+ * else PVR_ERANGE) exactly as the ray caster does: the value trilinearly
+ * interpolated (in data units) and, when grad is not NULL, the trilinearly
+ * interpolated central-difference gradient (data units per world unit).
+ */
+pvr_status pvr_brick_sample(pvr_brick *b, const double p[3], double *value, double grad[3]);
+
 /* Opacity correction a' = 1 - (1 - a)^r for step ratio r = dt/dt_ref,
  * computed as -expm1(r * log1p(-a)): accurate for tiny a and r, exact at
  * a = 0 and a = 1. */

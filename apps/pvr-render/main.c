@@ -1,0 +1,372 @@
+/*
+ * pvr-render - the command-line volume renderer.
+ *
+ * Parses options (getopt_long), opens the volume and transfer function,
+ * sets up the camera, renders, and writes the image atomically. Every bad
+ * input exits non-zero with a message naming the problem; no partial file
+ * is ever left behind.
+ */
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "pvr/pvr.h"
+
+typedef struct opts {
+    const char *volume, *output, *tf, *raw;
+    int width, height;
+    pvr_render_params rp;
+    double az, el, zoom, fov;
+    int have_eye, have_focus, have_up, ortho, json, quiet;
+    double eye[3], focus[3], up[3];
+    float bg[3];
+} opts;
+
+static const char *prog = "pvr-render";
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: pvr-render [OPTIONS] VOLUME\n"
+            "\n"
+            "Ray casts a volume and writes the image.\n"
+            "\n"
+            "  VOLUME                 a .nrrd/.nhdr file; a raw file with --raw XxYxZ:TYPE[:SPACING];\n"
+            "                         or builtin:head | builtin:ml:N | builtin:shells:N\n"
+            "  -o, --output FILE      .png or .exr (default pvr.png)\n"
+            "  -s, --size WxH         image size (default 512x512)\n"
+            "  -t, --tf NAME|FILE     opaque | transparent | a ParaView JSON file (default opaque)\n"
+            "  -S, --shading MODE     phong | gouraud | none (default phong)\n"
+            "  -r, --rate R           samples per voxel along each ray (default 1)\n"
+            "  -k, --supersample K    K x K rays per pixel (default 1)\n"
+            "  -e, --ert A            early ray termination threshold, 1 = off (default 0.99)\n"
+            "      --azimuth DEG --elevation DEG --zoom Z\n"
+            "                         orbit camera around the volume centre (default 0 0 1); zoom 1\n"
+            "                         fits the volume in view, zoom Z moves the eye Z times closer\n"
+            "      --eye X,Y,Z --focus X,Y,Z --up X,Y,Z\n"
+            "                         look-at camera in world units (origin + index * spacing)\n"
+            "      --fov DEG          vertical field of view (default 30)\n"
+            "      --ortho            orthographic instead of perspective\n"
+            "      --raw XxYxZ:TYPE[:SPACING][:be]\n"
+            "                         read VOLUME as headerless raw voxels (TYPE uint8, int16,\n"
+            "                         uint16, float32; SPACING S or SX,SY,SZ)\n"
+            "      --background R,G,B background for PNG output, 0..1 (default 0,0,0)\n"
+            "  -j, --threads N        worker threads (default: all cores)\n"
+            "      --json             print phase times and counters as one JSON object\n"
+            "  -q, --quiet            print nothing on success\n"
+            "  -h, --help             this text\n"
+            "  -V, --version          the version\n"
+            "\n"
+            "examples:\n"
+            "  pvr-render builtin:head -o head.png\n"
+            "  pvr-render builtin:ml:128 --tf transparent --shading gouraud --rate 2 -o ml.exr\n"
+            "  pvr-render data/brainsmall_128x128x84_uint8.nhdr --azimuth 90 --elevation 20\n"
+            "  pvr-render vol.raw --raw 256x256x113:uint16:1,1,2 --tf skin.json --json\n");
+}
+
+static int fail(const char *fmt, const char *a, const char *b)
+{
+    fprintf(stderr, "%s: ", prog);
+    fprintf(stderr, fmt, a, b);
+    fputc('\n', stderr);
+    return 2;
+}
+
+static int parse_double(const char *s, double lo, double hi, int lo_open, double *out)
+{
+    char *end;
+    double v;
+    errno = 0;
+    v = strtod(s, &end);
+    if (end == s || *end || errno || !isfinite(v)) return -1;
+    if (lo_open ? !(v > lo) : !(v >= lo)) return -1;
+    if (!(v <= hi)) return -1;
+    *out = v;
+    return 0;
+}
+
+static int parse_int(const char *s, long lo, long hi, int *out)
+{
+    char *end;
+    long v;
+    errno = 0;
+    v = strtol(s, &end, 10);
+    if (end == s || *end || errno || v < lo || v > hi) return -1;
+    *out = (int)v;
+    return 0;
+}
+
+static int parse_vec3(const char *s, double v[3])
+{
+    char *end;
+    int i;
+    for (i = 0; i < 3; i++) {
+        errno = 0;
+        v[i] = strtod(s, &end);
+        if (end == s || errno || !isfinite(v[i])) return -1;
+        if (i < 2) {
+            if (*end != ',') return -1;
+            s = end + 1;
+        } else if (*end) {
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static int parse_size(const char *s, int *w, int *h)
+{
+    char *end;
+    long a, b;
+    errno = 0;
+    a = strtol(s, &end, 10);
+    if (end == s || (*end != 'x' && *end != 'X') || errno) return -1;
+    s = end + 1;
+    b = strtol(s, &end, 10);
+    if (end == s || *end || errno) return -1;
+    if (a < 1 || b < 1 || a > 16384 || b > 16384) return -1;
+    *w = (int)a;
+    *h = (int)b;
+    return 0;
+}
+
+static int has_ext(const char *path, const char *ext)
+{
+    size_t n = strlen(path), m = strlen(ext), i;
+    if (n <= m) return 0;
+    for (i = 0; i < m; i++) {
+        char c = path[n - m + i];
+        if (c >= 'A' && c <= 'Z') c = (char)(c - 'A' + 'a');
+        if (c != ext[i]) return 0;
+    }
+    return 1;
+}
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+enum {
+    OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
+    OPT_BG
+};
+
+static int parse_args(int argc, char **argv, opts *o)
+{
+    static const struct option longopts[] = {
+        {"output", required_argument, 0, 'o'},   {"size", required_argument, 0, 's'},
+        {"tf", required_argument, 0, 't'},       {"shading", required_argument, 0, 'S'},
+        {"rate", required_argument, 0, 'r'},     {"supersample", required_argument, 0, 'k'},
+        {"ert", required_argument, 0, 'e'},      {"azimuth", required_argument, 0, OPT_AZ},
+        {"elevation", required_argument, 0, OPT_EL}, {"zoom", required_argument, 0, OPT_ZOOM},
+        {"eye", required_argument, 0, OPT_EYE},  {"focus", required_argument, 0, OPT_FOCUS},
+        {"up", required_argument, 0, OPT_UP},    {"fov", required_argument, 0, OPT_FOV},
+        {"ortho", no_argument, 0, OPT_ORTHO},    {"raw", required_argument, 0, OPT_RAW},
+        {"threads", required_argument, 0, 'j'},  {"json", no_argument, 0, OPT_JSON},
+        {"background", required_argument, 0, OPT_BG}, {"quiet", no_argument, 0, 'q'},
+        {"help", no_argument, 0, 'h'},           {"version", no_argument, 0, 'V'},
+        {0, 0, 0, 0}};
+    int c;
+    double v3[3];
+    memset(o, 0, sizeof *o);
+    o->output = "pvr.png";
+    o->tf = "opaque";
+    o->width = o->height = 512;
+    o->zoom = 1;
+    o->fov = 30;
+    pvr_render_params_default(&o->rp);
+    opterr = 0;
+    while ((c = getopt_long(argc, argv, ":o:s:t:S:r:k:e:j:qhV", longopts, NULL)) != -1) {
+        switch (c) {
+        case 'o': o->output = optarg; break;
+        case 's':
+            if (parse_size(optarg, &o->width, &o->height))
+                return fail("--size '%s': expected WxH with 1 <= W, H <= 16384%s", optarg, "");
+            break;
+        case 't': o->tf = optarg; break;
+        case 'S':
+            if (pvr_shading_parse(optarg, &o->rp.shading))
+                return fail("--shading '%s': expected phong, gouraud or none%s", optarg, "");
+            break;
+        case 'r':
+            if (parse_double(optarg, 0, 1024, 1, &o->rp.rate))
+                return fail("--rate '%s': expected samples per voxel in (0, 1024]%s", optarg, "");
+            break;
+        case 'k':
+            if (parse_int(optarg, 1, 16, &o->rp.supersample))
+                return fail("--supersample '%s': expected an integer 1..16%s", optarg, "");
+            break;
+        case 'e':
+            if (parse_double(optarg, 0, 1, 1, &o->rp.ert))
+                return fail("--ert '%s': expected a threshold in (0, 1] (1 = off)%s", optarg, "");
+            break;
+        case OPT_AZ:
+            if (parse_double(optarg, -1e6, 1e6, 0, &o->az)) return fail("--azimuth '%s': expected degrees%s", optarg, "");
+            break;
+        case OPT_EL:
+            if (parse_double(optarg, -90, 90, 0, &o->el))
+                return fail("--elevation '%s': expected degrees in [-90, 90]%s", optarg, "");
+            break;
+        case OPT_ZOOM:
+            if (parse_double(optarg, 0, 1e6, 1, &o->zoom)) return fail("--zoom '%s': expected a number > 0%s", optarg, "");
+            break;
+        case OPT_EYE:
+            if (parse_vec3(optarg, o->eye)) return fail("--eye '%s': expected X,Y,Z%s", optarg, "");
+            o->have_eye = 1;
+            break;
+        case OPT_FOCUS:
+            if (parse_vec3(optarg, o->focus)) return fail("--focus '%s': expected X,Y,Z%s", optarg, "");
+            o->have_focus = 1;
+            break;
+        case OPT_UP:
+            if (parse_vec3(optarg, o->up)) return fail("--up '%s': expected X,Y,Z%s", optarg, "");
+            o->have_up = 1;
+            break;
+        case OPT_FOV:
+            if (parse_double(optarg, 0, 179.9, 1, &o->fov))
+                return fail("--fov '%s': expected degrees in (0, 180)%s", optarg, "");
+            break;
+        case OPT_ORTHO: o->ortho = 1; break;
+        case OPT_RAW: o->raw = optarg; break;
+        case 'j':
+            if (parse_int(optarg, 1, 1024, &o->rp.threads)) return fail("--threads '%s': expected 1..1024%s", optarg, "");
+            break;
+        case OPT_JSON: o->json = 1; break;
+        case OPT_BG:
+            if (parse_vec3(optarg, v3) || v3[0] < 0 || v3[0] > 1 || v3[1] < 0 || v3[1] > 1 || v3[2] < 0 ||
+                v3[2] > 1)
+                return fail("--background '%s': expected R,G,B in [0, 1]%s", optarg, "");
+            o->bg[0] = (float)v3[0]; o->bg[1] = (float)v3[1]; o->bg[2] = (float)v3[2];
+            break;
+        case 'q': o->quiet = 1; break;
+        case 'h': usage(stdout); exit(0);
+        case 'V': printf("pvr-render %s\n", pvr_version()); exit(0);
+        case ':': return fail("option '%s' needs a value%s", argv[optind - 1], "");
+        default: return fail("unknown option '%s' (see --help)%s", argv[optind - 1], "");
+        }
+    }
+    if (optind != argc - 1) {
+        if (optind >= argc) fprintf(stderr, "%s: no VOLUME given\n", prog);
+        else fprintf(stderr, "%s: one VOLUME expected, got extra '%s'\n", prog, argv[optind + 1]);
+        usage(stderr);
+        return 2;
+    }
+    o->volume = argv[optind];
+    if (!has_ext(o->output, ".png") && !has_ext(o->output, ".exr"))
+        return fail("--output '%s': the file must end in .png or .exr%s", o->output, "");
+    if (o->have_eye != o->have_focus)
+        return fail("--eye and --focus go together%s%s", "", "");
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    opts o;
+    pvr_err err = {{0}};
+    pvr_volume *vol = NULL;
+    pvr_tf *tf = NULL;
+    pvr_brick *brick = NULL;
+    pvr_image *img = NULL;
+    pvr_camera cam;
+    pvr_counters cnt;
+    pvr_status s;
+    double t0, t_update, t_render, t_write, range[2];
+    int dims[3], lo[3] = {0, 0, 0}, hi[3], rc = 1, a;
+
+    if ((rc = parse_args(argc, argv, &o))) return rc;
+    rc = 1;
+    memset(&cnt, 0, sizeof cnt);
+    if (o.raw) {
+        int rd[3];
+        pvr_voxel_type ty;
+        double sp[3];
+        pvr_endian en;
+        if ((s = pvr_raw_spec_parse(o.raw, rd, &ty, sp, &en, &err))) {
+            fprintf(stderr, "%s: --raw '%s': %s\n", prog, o.raw, err.msg);
+            return 2;
+        }
+        s = pvr_volume_read_raw(o.volume, rd, ty, en, sp, &vol, &err);
+    } else {
+        s = pvr_volume_open(o.volume, &vol, &err);
+    }
+    if (s) {
+        fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
+        return 1;
+    }
+    if ((s = pvr_tf_open(o.tf, &tf, &err))) {
+        fprintf(stderr, "%s: --tf '%s': %s\n", prog, o.tf, err.msg[0] ? err.msg : pvr_strerror(s));
+        goto out;
+    }
+    t0 = now_s();
+    pvr_volume_dims(vol, dims);
+    for (a = 0; a < 3; a++) hi[a] = dims[a] - 1;
+    pvr_volume_range(vol, range);
+    if ((s = pvr_brick_create(vol, lo, hi, range, &brick, &err))) {
+        fprintf(stderr, "%s: %s\n", prog, err.msg);
+        goto out;
+    }
+    if (o.have_eye) {
+        double up[3] = {0, 0, -1};
+        if (o.have_up) memcpy(up, o.up, sizeof up);
+        s = pvr_camera_lookat(&cam, o.eye, o.focus, up, o.fov, o.ortho, o.width, o.height);
+        if (s) {
+            fprintf(stderr, "%s: bad look-at camera: eye equals focus, or up is parallel to the view\n", prog);
+            goto out;
+        }
+    } else {
+        double wlo[3], whi[3];
+        pvr_brick_volume_box(brick, wlo, whi);
+        if ((s = pvr_camera_orbit(&cam, wlo, whi, o.az, o.el, o.zoom, o.fov, o.ortho, o.width, o.height))) {
+            fprintf(stderr, "%s: bad orbit camera\n", prog);
+            goto out;
+        }
+    }
+    if ((s = pvr_image_create(o.width, o.height, &img))) {
+        fprintf(stderr, "%s: cannot allocate a %dx%d image\n", prog, o.width, o.height);
+        goto out;
+    }
+    t_update = now_s() - t0;
+    t0 = now_s();
+    if ((s = pvr_render_brick(brick, tf, &cam, &o.rp, img, &cnt, &err))) {
+        fprintf(stderr, "%s: render: %s\n", prog, err.msg);
+        goto out;
+    }
+    t_render = now_s() - t0;
+    t0 = now_s();
+    if ((s = pvr_image_write(img, o.output, o.bg, &err))) {
+        fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
+        goto out;
+    }
+    t_write = now_s() - t0;
+    if (o.json) {
+        printf("{\"phases\": {\"update\": %.6f, \"render\": %.6f, \"composite\": %.6f, \"gather\": %.6f},"
+               " \"counters\": {\"rays\": %llu, \"samples\": %llu, \"rays_terminated\": %llu,"
+               " \"pixels_active\": %llu, \"voxels_shaded\": %llu},"
+               " \"write\": %.6f, \"ranks\": 1, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
+               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g}}\n",
+               t_update, t_render, 0.0, 0.0, (unsigned long long)cnt.rays, (unsigned long long)cnt.samples,
+               (unsigned long long)cnt.rays_terminated, (unsigned long long)cnt.pixels_active,
+               (unsigned long long)cnt.voxels_shaded, t_write, o.width, o.height, o.output,
+               pvr_shading_name(o.rp.shading), o.rp.rate, o.rp.supersample, o.rp.ert);
+    } else if (!o.quiet) {
+        printf("%s: %dx%dx%d -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], o.width, o.height,
+               o.output, pvr_shading_name(o.rp.shading));
+        printf("  update %.4f s  render %.4f s  composite %.4f s  gather %.4f s\n", t_update, t_render, 0.0, 0.0);
+        printf("  rays %llu  samples %llu  terminated early %llu  (%.1f Msamples/s)\n",
+               (unsigned long long)cnt.rays, (unsigned long long)cnt.samples,
+               (unsigned long long)cnt.rays_terminated, t_render > 0 ? cnt.samples / t_render * 1e-6 : 0.0);
+    }
+    rc = 0;
+out:
+    pvr_image_destroy(img);
+    pvr_brick_destroy(brick);
+    pvr_tf_destroy(tf);
+    pvr_volume_destroy(vol);
+    return rc;
+}

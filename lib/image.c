@@ -1,0 +1,114 @@
+/*
+ * image.c - premultiplied RGBA float images, the over operator, rects.
+ * File formats are in lib/io/image_io.c.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include "pvri.h"
+
+int pvr_rect_empty(pvr_rect r) { return r.x0 >= r.x1 || r.y0 >= r.y1; }
+
+pvr_rect pvr_rect_intersect(pvr_rect a, pvr_rect b)
+{
+    pvr_rect r;
+    r.x0 = a.x0 > b.x0 ? a.x0 : b.x0;
+    r.y0 = a.y0 > b.y0 ? a.y0 : b.y0;
+    r.x1 = a.x1 < b.x1 ? a.x1 : b.x1;
+    r.y1 = a.y1 < b.y1 ? a.y1 : b.y1;
+    if (pvr_rect_empty(r)) r.x0 = r.y0 = r.x1 = r.y1 = 0;
+    return r;
+}
+
+pvr_rect pvr_rect_union(pvr_rect a, pvr_rect b)
+{
+    pvr_rect r;
+    if (pvr_rect_empty(a)) return b;
+    if (pvr_rect_empty(b)) return a;
+    r.x0 = a.x0 < b.x0 ? a.x0 : b.x0;
+    r.y0 = a.y0 < b.y0 ? a.y0 : b.y0;
+    r.x1 = a.x1 > b.x1 ? a.x1 : b.x1;
+    r.y1 = a.y1 > b.y1 ? a.y1 : b.y1;
+    return r;
+}
+
+pvr_status pvr_image_create(int width, int height, pvr_image **out)
+{
+    pvr_image *img;
+    size_t n;
+    if (!out) return PVR_EINVAL;
+    *out = NULL;
+    if (width < 1 || height < 1 || width > 65536 || height > 65536) return PVR_EINVAL;
+    if (!pvri_mul_size((size_t)width * (size_t)height, 4 * sizeof(float), &n)) return PVR_EOVERFLOW;
+    img = calloc(1, sizeof *img);
+    if (!img) return PVR_ENOMEM;
+    img->px = calloc(1, n);
+    if (!img->px) {
+        free(img);
+        return PVR_ENOMEM;
+    }
+    img->width = width;
+    img->height = height;
+    *out = img;
+    return PVR_OK;
+}
+
+void pvr_image_destroy(pvr_image *img)
+{
+    if (!img) return;
+    free(img->px);
+    free(img);
+}
+
+int pvr_image_width(const pvr_image *img) { return img->width; }
+int pvr_image_height(const pvr_image *img) { return img->height; }
+float *pvr_image_pixels(pvr_image *img) { return img->px; }
+const float *pvr_image_cpixels(const pvr_image *img) { return img->px; }
+pvr_rect pvr_image_active(const pvr_image *img) { return img->active; }
+
+void pvr_image_set_active(pvr_image *img, pvr_rect r)
+{
+    pvr_rect full = {0, 0, img->width, img->height};
+    img->active = pvr_rect_intersect(r, full);
+}
+
+void pvr_image_clear(pvr_image *img)
+{
+    memset(img->px, 0, (size_t)img->width * (size_t)img->height * 4 * sizeof(float));
+    img->active.x0 = img->active.y0 = img->active.x1 = img->active.y1 = 0;
+}
+
+pvr_status pvr_image_over(pvr_image *dst, const pvr_image *src)
+{
+    pvr_rect r;
+    int x, y;
+    if (!dst || !src || dst->width != src->width || dst->height != src->height) return PVR_EINVAL;
+    r = src->active;
+    if (pvr_rect_empty(r)) return PVR_OK;
+    for (y = r.y0; y < r.y1; y++) {
+        float *d = dst->px + 4 * ((size_t)y * (size_t)dst->width + (size_t)r.x0);
+        const float *s = src->px + 4 * ((size_t)y * (size_t)src->width + (size_t)r.x0);
+        for (x = r.x0; x < r.x1; x++, d += 4, s += 4) {
+            float t = 1.0f - s[3];
+            d[0] = s[0] + t * d[0];
+            d[1] = s[1] + t * d[1];
+            d[2] = s[2] + t * d[2];
+            d[3] = s[3] + t * d[3];
+        }
+    }
+    dst->active = pvr_rect_union(dst->active, r);
+    return PVR_OK;
+}
+
+double pvr_image_max_abs_diff(const pvr_image *a, const pvr_image *b)
+{
+    size_t n, i;
+    double m = 0;
+    if (!a || !b || a->width != b->width || a->height != b->height) return INFINITY;
+    n = (size_t)a->width * (size_t)a->height * 4;
+    for (i = 0; i < n; i++) {
+        double d = fabs((double)a->px[i] - (double)b->px[i]);
+        if (!(d <= m)) m = d; /* NaN propagates as the maximum */
+    }
+    return m;
+}

@@ -1,0 +1,44 @@
+/*
+ * pvri.h - internal definitions shared by lib/ files (not installed).
+ */
+#ifndef PVRI_H
+#define PVRI_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include "pvr/pvr.h"
+
+struct pvr_volume {
+    pvr_voxel_type type;
+    int dims[3];
+    double spacing[3];
+    double origin[3];
+    void *data;
+    size_t bytes;
+    int range_valid;
+    int range_user;
+    double range[2];
+};
+
+typedef struct pvri_tf_point {
+    double x;
+    double v[3]; /* rgb, or v[0] = alpha */
+} pvri_tf_point;
+
+struct pvr_tf {
+    int relative;
+    int nrgb, nalpha, caprgb, capalpha;
+    pvri_tf_point *rgb;
+    pvri_tf_point *alpha;
+};
+
+struct pvr_image {
+    int width, height;
+    pvr_rect active;
+    float *px;
+};
+
+/* Checked size arithmetic: returns 0 on overflow. */
+int pvri_mul_size(size_t a, size_t b, size_t *out);
+
+#endif

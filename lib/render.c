@@ -1,0 +1,731 @@
+/*
+ * render.c - bricks and the local ray caster.
+ *
+ * Divided into: bricks (creation from a volume or from received voxels,
+ * per-mode caches: gradients for phong, preshaded voxels for gouraud), the
+ * TF table, the footprint, and the ray loop.
+ *
+ * The ray loop is written once (cast_ray) with the shading mode as a
+ * compile-time constant of three thin wrappers, so each mode gets its own
+ * specialised loop: none interpolates 1 channel, gouraud 2 (value, shade),
+ * phong 4 (value, gradient) per sample, as in the paper.
+ *
+ * Sample positions are computed from the sample index (t = t_entry +
+ * (k + 1/2) dt), never accumulated, so no position drifts along long rays,
+ * and a brick's samples are exactly those of the global lattice that fall in
+ * its owned region (see render.h).
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+#include "pvri.h"
+
+struct pvr_brick {
+    int gdims[3];
+    double spacing[3], origin[3], range[2];
+    int lo[3], hi[3];   /* owned box, voxel indices (inclusive) */
+    int slo[3], shi[3]; /* stored box, inclusive */
+    int sd[3];          /* stored dims */
+    size_t nvox;
+    float *val;         /* normalised value u = (v - r0) / (r1 - r0); NaN = non-finite voxel */
+    float *grad4;       /* phong: (u, gx, gy, gz) per voxel, built once */
+    float *shade2;      /* gouraud: (u, shade) per voxel, rebuilt when the light changes */
+    double shade_key[5];
+    int shade_valid;
+};
+
+/* --- bricks --------------------------------------------------------------- */
+
+void pvr_brick_stored_box(const int lo[3], const int hi[3], const int gdims[3], int slo[3], int shi[3])
+{
+    int a;
+    for (a = 0; a < 3; a++) {
+        slo[a] = lo[a] > 0 ? lo[a] - 1 : 0;
+        shi[a] = hi[a] < gdims[a] - 1 ? hi[a] + 1 : gdims[a] - 1;
+    }
+}
+
+static float brick_norm(double v, double r0, double inv)
+{
+    if (!isfinite(v)) return NAN; /* policy: non-finite voxels are transparent */
+    return (float)((v - r0) * inv);
+}
+
+static pvr_status brick_alloc(const int gdims[3], const double spacing[3], const double origin[3],
+                              const double range[2], const int lo[3], const int hi[3], pvr_brick **out,
+                              pvr_err *err)
+{
+    pvr_brick *b;
+    size_t n = 1;
+    int a;
+    *out = NULL;
+    if (!isfinite(range[0]) || !isfinite(range[1]) || !(range[0] < range[1]))
+        return pvr_err_set(err, PVR_EINVAL, "brick: value range [%g, %g] is empty or not finite", range[0],
+                           range[1]);
+    for (a = 0; a < 3; a++) {
+        if (gdims[a] < 2 || lo[a] < 0 || hi[a] > gdims[a] - 1 || lo[a] >= hi[a])
+            return pvr_err_set(err, PVR_EINVAL, "brick: owned box %c [%d, %d] not inside 0..%d or empty",
+                               "xyz"[a], lo[a], hi[a], gdims[a] - 1);
+        if (!(spacing[a] > 0) || !isfinite(spacing[a]) || !isfinite(origin[a]))
+            return pvr_err_set(err, PVR_EINVAL, "brick: bad spacing or origin on axis %c", "xyz"[a]);
+    }
+    b = calloc(1, sizeof *b);
+    if (!b) return pvr_err_set(err, PVR_ENOMEM, "brick: out of memory");
+    memcpy(b->gdims, gdims, sizeof b->gdims);
+    memcpy(b->spacing, spacing, sizeof b->spacing);
+    memcpy(b->origin, origin, sizeof b->origin);
+    memcpy(b->lo, lo, sizeof b->lo);
+    memcpy(b->hi, hi, sizeof b->hi);
+    b->range[0] = range[0];
+    b->range[1] = range[1];
+    pvr_brick_stored_box(lo, hi, gdims, b->slo, b->shi);
+    for (a = 0; a < 3; a++) {
+        b->sd[a] = b->shi[a] - b->slo[a] + 1;
+        if (!pvri_mul_size(n, (size_t)b->sd[a], &n)) {
+            free(b);
+            return pvr_err_set(err, PVR_EOVERFLOW, "brick: size overflows");
+        }
+    }
+    b->nvox = n;
+    if (n > (size_t)-1 / (4 * sizeof(float)) || !(b->val = malloc(n * sizeof(float)))) {
+        free(b);
+        return pvr_err_set(err, PVR_ENOMEM, "brick: cannot allocate %zu voxels", n);
+    }
+    *out = b;
+    return PVR_OK;
+}
+
+pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3], const double range_in[2],
+                            pvr_brick **out, pvr_err *err)
+{
+    double range[2], inv;
+    pvr_brick *b;
+    pvr_status s;
+    int i, j, k;
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "brick: no output pointer");
+    *out = NULL;
+    if (!v || !lo || !hi) return pvr_err_set(err, PVR_EINVAL, "brick: no volume or box");
+    if (range_in) { range[0] = range_in[0]; range[1] = range_in[1]; }
+    else pvr_volume_range(v, range);
+    if ((s = brick_alloc(v->dims, v->spacing, v->origin, range, lo, hi, &b, err))) return s;
+    inv = 1.0 / (range[1] - range[0]);
+#pragma omp parallel for schedule(static) private(i, j)
+    for (k = 0; k < b->sd[2]; k++)
+        for (j = 0; j < b->sd[1]; j++)
+            for (i = 0; i < b->sd[0]; i++)
+                b->val[(size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k)] =
+                    brick_norm(pvr_volume_get(v, b->slo[0] + i, b->slo[1] + j, b->slo[2] + k), range[0], inv);
+    *out = b;
+    return PVR_OK;
+}
+
+pvr_status pvr_brick_create_from(const int gdims[3], const double spacing[3], const double origin[3],
+                                 const double range[2], const int lo[3], const int hi[3], const float *data,
+                                 pvr_brick **out, pvr_err *err)
+{
+    pvr_brick *b;
+    pvr_status s;
+    double inv;
+    size_t n;
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "brick: no output pointer");
+    *out = NULL;
+    if (!gdims || !spacing || !origin || !range || !lo || !hi || !data)
+        return pvr_err_set(err, PVR_EINVAL, "brick: missing argument");
+    if ((s = brick_alloc(gdims, spacing, origin, range, lo, hi, &b, err))) return s;
+    inv = 1.0 / (range[1] - range[0]);
+    for (n = 0; n < b->nvox; n++) b->val[n] = brick_norm((double)data[n], range[0], inv);
+    *out = b;
+    return PVR_OK;
+}
+
+void pvr_brick_destroy(pvr_brick *b)
+{
+    if (!b) return;
+    free(b->val);
+    free(b->grad4);
+    free(b->shade2);
+    free(b);
+}
+
+void pvr_brick_owned(const pvr_brick *b, int lo[3], int hi[3])
+{
+    memcpy(lo, b->lo, sizeof b->lo);
+    memcpy(hi, b->hi, sizeof b->hi);
+}
+
+void pvr_brick_world_box(const pvr_brick *b, double lo[3], double hi[3])
+{
+    int a;
+    for (a = 0; a < 3; a++) {
+        lo[a] = b->origin[a] + b->lo[a] * b->spacing[a];
+        hi[a] = b->origin[a] + b->hi[a] * b->spacing[a];
+    }
+}
+
+void pvr_brick_volume_box(const pvr_brick *b, double lo[3], double hi[3])
+{
+    int a;
+    for (a = 0; a < 3; a++) {
+        lo[a] = b->origin[a];
+        hi[a] = b->origin[a] + (b->gdims[a] - 1) * b->spacing[a];
+    }
+}
+
+/* Central differences in world units, one-sided on the volume's faces.
+ * Only voxels of the owned box are ever sampled; others get 0. */
+static void brick_gradient(const pvr_brick *b, int i, int j, int k, float g[3])
+{
+    const int c[3] = {i, j, k};
+    const size_t st[3] = {1, (size_t)b->sd[0], (size_t)b->sd[0] * (size_t)b->sd[1]};
+    size_t idx = (size_t)i + st[1] * (size_t)j + st[2] * (size_t)k;
+    int a;
+    for (a = 0; a < 3; a++) {
+        int gi = b->slo[a] + c[a];
+        double d;
+        if (gi == 0) d = ((double)b->val[idx + st[a]] - b->val[idx]) / b->spacing[a];
+        else if (gi == b->gdims[a] - 1) d = ((double)b->val[idx] - b->val[idx - st[a]]) / b->spacing[a];
+        else d = ((double)b->val[idx + st[a]] - b->val[idx - st[a]]) / (2.0 * b->spacing[a]);
+        g[a] = (float)d;
+    }
+}
+
+static int brick_sampled(const pvr_brick *b, int i, int j, int k)
+{
+    int gi = b->slo[0] + i, gj = b->slo[1] + j, gk = b->slo[2] + k;
+    return gi >= b->lo[0] && gi <= b->hi[0] && gj >= b->lo[1] && gj <= b->hi[1] && gk >= b->lo[2] &&
+           gk <= b->hi[2];
+}
+
+static pvr_status brick_build_grad4(pvr_brick *b)
+{
+    int i, j, k;
+    if (b->grad4) return PVR_OK;
+    b->grad4 = malloc(b->nvox * 4 * sizeof(float));
+    if (!b->grad4) return PVR_ENOMEM;
+#pragma omp parallel for schedule(static) private(i, j)
+    for (k = 0; k < b->sd[2]; k++)
+        for (j = 0; j < b->sd[1]; j++)
+            for (i = 0; i < b->sd[0]; i++) {
+                size_t idx = (size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k);
+                float *o = b->grad4 + 4 * idx, g[3] = {0, 0, 0};
+                if (brick_sampled(b, i, j, k)) brick_gradient(b, i, j, k, g);
+                o[0] = b->val[idx];
+                o[1] = g[0];
+                o[2] = g[1];
+                o[3] = g[2];
+            }
+    return PVR_OK;
+}
+
+/* Lambert term of the headlight: two-sided; a vanishing gradient counts as
+ * facing the light (unshaded). Shared by gouraud and phong. */
+static float shade_diffuse(float gx, float gy, float gz, const float L[3], float *nx, float *ny, float *nz)
+{
+    float n2 = gx * gx + gy * gy + gz * gz;
+    if (!(n2 > 1e-20f)) {
+        *nx = *ny = *nz = 0;
+        return 1.0f;
+    }
+    {
+        float inv = 1.0f / sqrtf(n2);
+        *nx = gx * inv;
+        *ny = gy * inv;
+        *nz = gz * inv;
+        return fabsf(*nx * L[0] + *ny * L[1] + *nz * L[2]);
+    }
+}
+
+static pvr_status brick_build_shade2(pvr_brick *b, const float L[3], double ka, double kd, uint64_t *shaded)
+{
+    double key[5] = {L[0], L[1], L[2], ka, kd};
+    int i, j, k;
+    uint64_t n = 0;
+    if (b->shade2 && b->shade_valid && memcmp(key, b->shade_key, sizeof key) == 0) return PVR_OK;
+    if (!b->shade2 && !(b->shade2 = malloc(b->nvox * 2 * sizeof(float)))) return PVR_ENOMEM;
+#pragma omp parallel for schedule(static) private(i, j) reduction(+ : n)
+    for (k = 0; k < b->sd[2]; k++)
+        for (j = 0; j < b->sd[1]; j++)
+            for (i = 0; i < b->sd[0]; i++) {
+                size_t idx = (size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k);
+                float s = 0, g[3], nx, ny, nz;
+                if (brick_sampled(b, i, j, k)) {
+                    brick_gradient(b, i, j, k, g);
+                    s = (float)ka + (float)kd * shade_diffuse(g[0], g[1], g[2], L, &nx, &ny, &nz);
+                    n++;
+                }
+                b->shade2[2 * idx] = b->val[idx];
+                b->shade2[2 * idx + 1] = s;
+            }
+    memcpy(b->shade_key, key, sizeof key);
+    b->shade_valid = 1;
+    *shaded += n;
+    return PVR_OK;
+}
+
+/* --- parameters ------------------------------------------------------------ */
+
+const char *pvr_shading_name(pvr_shading s)
+{
+    switch (s) {
+    case PVR_SHADE_NONE: return "none";
+    case PVR_SHADE_GOURAUD: return "gouraud";
+    case PVR_SHADE_PHONG: return "phong";
+    }
+    return "unknown";
+}
+
+pvr_status pvr_shading_parse(const char *name, pvr_shading *out)
+{
+    if (!name || !out) return PVR_EINVAL;
+    if (strcmp(name, "none") == 0) *out = PVR_SHADE_NONE;
+    else if (strcmp(name, "gouraud") == 0) *out = PVR_SHADE_GOURAUD;
+    else if (strcmp(name, "phong") == 0) *out = PVR_SHADE_PHONG;
+    else return PVR_EINVAL;
+    return PVR_OK;
+}
+
+void pvr_render_params_default(pvr_render_params *rp)
+{
+    memset(rp, 0, sizeof *rp);
+    rp->rate = 1.0;
+    rp->supersample = 1;
+    rp->ert = 0.99;
+    rp->shading = PVR_SHADE_PHONG;
+    rp->ambient = 0.2;
+    rp->diffuse = 0.7;
+    rp->specular = 0.3;
+    rp->shininess = 32;
+    rp->threads = 0;
+    rp->tile = 16;
+    rp->tf_table_size = 4096;
+}
+
+pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err)
+{
+    if (!rp) return pvr_err_set(err, PVR_EINVAL, "render: no parameters");
+    if (!(rp->rate > 0) || !(rp->rate <= 1024))
+        return pvr_err_set(err, PVR_EINVAL, "rate %g: samples per voxel must be in (0, 1024]", rp->rate);
+    if (rp->supersample < 1 || rp->supersample > 16)
+        return pvr_err_set(err, PVR_EINVAL, "supersample %d: must be in 1..16", rp->supersample);
+    if (!(rp->ert > 0) || !(rp->ert <= 1e300))
+        return pvr_err_set(err, PVR_EINVAL, "ert %g: threshold must be in (0, 1] (1 = off)", rp->ert);
+    if ((int)rp->shading < 0 || (int)rp->shading > 2)
+        return pvr_err_set(err, PVR_EINVAL, "shading %d: unknown mode", (int)rp->shading);
+    if (!(rp->ambient >= 0 && rp->ambient <= 1) || !(rp->diffuse >= 0 && rp->diffuse <= 1) ||
+        !(rp->specular >= 0 && rp->specular <= 1) || !(rp->shininess >= 1 && rp->shininess <= 1024))
+        return pvr_err_set(err, PVR_EINVAL, "lighting: ambient/diffuse/specular in [0,1], shininess in [1,1024]");
+    if (rp->threads < 0 || rp->threads > 1024)
+        return pvr_err_set(err, PVR_EINVAL, "threads %d: must be 0 (all) .. 1024", rp->threads);
+    if (rp->tile < 1 || rp->tile > 1024) return pvr_err_set(err, PVR_EINVAL, "tile %d: must be 1..1024", rp->tile);
+    if (rp->tf_table_size < 2 || rp->tf_table_size > (1 << 20))
+        return pvr_err_set(err, PVR_EINVAL, "tf_table_size %d: must be 2..1048576", rp->tf_table_size);
+    return PVR_OK;
+}
+
+double pvr_opacity_correct(double a, double r)
+{
+    if (!(a > 0)) return 0.0;
+    if (a >= 1) return 1.0;
+    return -expm1(r * log1p(-a));
+}
+
+/* --- footprint ------------------------------------------------------------- */
+
+pvr_rect pvr_brick_footprint(const pvr_brick *b, const pvr_camera *cam)
+{
+    pvr_rect full = {0, 0, cam->width, cam->height}, r;
+    double lo[3], hi[3], mnx = INFINITY, mny = INFINITY, mxx = -INFINITY, mxy = -INFINITY;
+    int c;
+    pvr_brick_world_box(b, lo, hi);
+    for (c = 0; c < 8; c++) {
+        double p[3], px, py;
+        p[0] = (c & 1) ? hi[0] : lo[0];
+        p[1] = (c & 2) ? hi[1] : lo[1];
+        p[2] = (c & 4) ? hi[2] : lo[2];
+        if (!pvr_camera_project(cam, p, &px, &py)) return full; /* a corner behind the eye */
+        if (px < mnx) mnx = px;
+        if (px > mxx) mxx = px;
+        if (py < mny) mny = py;
+        if (py > mxy) mxy = py;
+    }
+    if (!(mnx > -1e9 && mxx < 1e9 && mny > -1e9 && mxy < 1e9)) return full;
+    r.x0 = (int)floor(mnx) - 1;
+    r.y0 = (int)floor(mny) - 1;
+    r.x1 = (int)ceil(mxx) + 1;
+    r.y1 = (int)ceil(mxy) + 1;
+    return pvr_rect_intersect(r, full);
+}
+
+/* Trilinear interpolation of n interleaved channels at local cell base
+ * with fractions (fx, fy, fz); sy, sz are voxel strides. One routine for
+ * the ray loop and pvr_brick_sample, so tests check what rendering uses. */
+static inline void trilerp(const float *vol, const int n, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz, float fx,
+                           float fy, float fz, float *out)
+{
+    const float *v = vol + n * base;
+    int ch;
+    sy *= n;
+    sz *= n;
+    for (ch = 0; ch < n; ch++) {
+        float c00 = v[ch] + fx * (v[n + ch] - v[ch]);
+        float c10 = v[sy + ch] + fx * (v[sy + n + ch] - v[sy + ch]);
+        float c01 = v[sz + ch] + fx * (v[sz + n + ch] - v[sz + ch]);
+        float c11 = v[sy + sz + ch] + fx * (v[sy + sz + n + ch] - v[sy + sz + ch]);
+        float c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);
+        out[ch] = c0 + fz * (c1 - c0);
+    }
+}
+
+/* --- the ray loop ---------------------------------------------------------- */
+
+typedef struct ray_ctx {
+    const pvr_brick *b;
+    const float *tab; /* (r, g, b, a') x (ntab + 1), opacity-corrected */
+    float tabmax;     /* ntab - 1 */
+    double dt, ert;
+    float ka, kd, ks, shin;
+    float L[3];
+    const float *vol; /* val, shade2 or grad4 by mode */
+    ptrdiff_t sy, sz; /* strides in voxels */
+    double vlo[3], vhi[3]; /* volume box in index space: 0 .. N-1 */
+    double blo[3], bhi[3]; /* owned box */
+    int closed[3];         /* owned box's upper face is the volume's */
+    int cmax[3];           /* largest cell index: N-2 */
+} ray_ctx;
+
+static int ray_owned(const ray_ctx *c, const double p[3])
+{
+    int a;
+    for (a = 0; a < 3; a++) {
+        if (!(p[a] >= c->blo[a])) return 0;
+        if (c->closed[a] ? !(p[a] <= c->bhi[a]) : !(p[a] < c->bhi[a])) return 0;
+    }
+    return 1;
+}
+
+/* Ray-box slab intersection in index space; returns 0 on a miss. */
+static int ray_slab(const double po[3], const double pd[3], const double lo[3], const double hi[3], double *t0,
+                    double *t1)
+{
+    double a0 = -INFINITY, a1 = INFINITY;
+    int a;
+    for (a = 0; a < 3; a++) {
+        if (pd[a] == 0.0) {
+            if (po[a] < lo[a] || po[a] > hi[a]) return 0;
+        } else {
+            double ta = (lo[a] - po[a]) / pd[a], tb = (hi[a] - po[a]) / pd[a];
+            if (ta > tb) { double t = ta; ta = tb; tb = t; }
+            if (ta > a0) a0 = ta;
+            if (tb < a1) a1 = tb;
+        }
+    }
+    *t0 = a0;
+    *t1 = a1;
+    return a0 <= a1;
+}
+
+static inline void sample_pos(const double po[3], const double pd[3], double te, double dt, long k, double p[3])
+{
+    double t = te + ((double)k + 0.5) * dt;
+    p[0] = po[0] + t * pd[0];
+    p[1] = po[1] + t * pd[1];
+    p[2] = po[2] + t * pd[2];
+}
+
+static inline void tf_lookup(const ray_ctx *c, float u, float out[4])
+{
+    float f = u * c->tabmax;
+    int j;
+    float w;
+    const float *e;
+    if (!(f > 0)) f = 0;
+    if (f > c->tabmax) f = c->tabmax;
+    j = (int)f;
+    w = f - (float)j;
+    e = c->tab + 4 * j;
+    out[0] = e[0] + w * (e[4] - e[0]);
+    out[1] = e[1] + w * (e[5] - e[1]);
+    out[2] = e[2] + w * (e[6] - e[2]);
+    out[3] = e[3] + w * (e[7] - e[3]);
+}
+
+/*
+ * One ray through the brick. mode is a constant in each caller so the
+ * compiler specialises the loop. out = premultiplied (r,g,b,a).
+ */
+static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3], const double dir[3],
+                            float out[4], uint64_t *nsamp, uint64_t *nterm)
+{
+    const pvr_brick *b = c->b;
+    double po[3], pd[3], t0, t1, te, tb0, tb1, p[3], blo[3], bhi[3];
+    float C0 = 0, C1 = 0, C2 = 0, A = 0, H[3] = {0, 0, 0};
+    long k0, k1, k;
+    int a;
+    out[0] = out[1] = out[2] = out[3] = 0;
+    for (a = 0; a < 3; a++) {
+        po[a] = (org[a] - b->origin[a]) / b->spacing[a];
+        pd[a] = dir[a] / b->spacing[a];
+    }
+    if (!ray_slab(po, pd, c->vlo, c->vhi, &t0, &t1)) return;
+    te = t0 > 0 ? t0 : 0; /* an eye inside the volume: the ray starts at the eye */
+    if (t1 < te) return;
+    /* The brick's samples: a slab on a slightly grown box, then the exact
+     * ownership test trims both ends (rounding never double-counts). */
+    for (a = 0; a < 3; a++) {
+        double g = 1e-7 * (1.0 + b->gdims[a]);
+        blo[a] = c->blo[a] - g;
+        bhi[a] = c->bhi[a] + g;
+    }
+    if (!ray_slab(po, pd, blo, bhi, &tb0, &tb1)) return;
+    {
+        double f0 = ceil((tb0 - te) / c->dt - 0.5), f1 = floor((tb1 - te) / c->dt - 0.5);
+        if (f1 < 0) return;
+        if (f0 < 0) f0 = 0;
+        if (f0 > 4e18 || f1 > 4e18) return;
+        k0 = (long)f0;
+        k1 = (long)f1;
+    }
+    while (k0 > 0 && (sample_pos(po, pd, te, c->dt, k0 - 1, p), ray_owned(c, p))) k0--;
+    while (k0 <= k1 && (sample_pos(po, pd, te, c->dt, k0, p), !ray_owned(c, p))) k0++;
+    while (k1 >= k0 && (sample_pos(po, pd, te, c->dt, k1, p), !ray_owned(c, p))) k1--;
+    while ((sample_pos(po, pd, te, c->dt, k1 + 1, p), ray_owned(c, p))) k1++;
+    if (k1 < k0) return;
+    if (mode == PVR_SHADE_PHONG) { /* Blinn halfway vector: light and eye along the ray */
+        double h[3], n;
+        for (a = 0; a < 3; a++) h[a] = c->L[a] - dir[a];
+        n = sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
+        for (a = 0; a < 3; a++) H[a] = n > 0 ? (float)(h[a] / n) : 0.0f;
+    }
+    *nsamp += (uint64_t)(k1 - k0 + 1);
+    for (k = k0; k <= k1; k++) {
+        int i0, j0, l0;
+        float fx, fy, fz, gx, gy, gz, u, rgba[4], s, a_;
+        ptrdiff_t base;
+        sample_pos(po, pd, te, c->dt, k, p);
+        i0 = (int)p[0]; j0 = (int)p[1]; l0 = (int)p[2];
+        if (i0 > c->cmax[0]) i0 = c->cmax[0];
+        if (j0 > c->cmax[1]) j0 = c->cmax[1];
+        if (l0 > c->cmax[2]) l0 = c->cmax[2];
+        fx = (float)(p[0] - i0); fy = (float)(p[1] - j0); fz = (float)(p[2] - l0);
+        base = (ptrdiff_t)(i0 - b->slo[0]) + c->sy * (j0 - b->slo[1]) + c->sz * (l0 - b->slo[2]);
+        if (mode == PVR_SHADE_NONE) {
+            trilerp(c->vol, 1, base, c->sy, c->sz, fx, fy, fz, &u);
+            if (u != u) continue; /* a non-finite voxel nearby: transparent */
+            tf_lookup(c, u, rgba);
+        } else if (mode == PVR_SHADE_GOURAUD) {
+            float r[2];
+            trilerp(c->vol, 2, base, c->sy, c->sz, fx, fy, fz, r);
+            u = r[0];
+            if (u != u) continue;
+            tf_lookup(c, u, rgba);
+            if (rgba[3] <= 0) continue;
+            s = r[1];
+            rgba[0] *= s; rgba[1] *= s; rgba[2] *= s;
+        } else {
+            float r[4], nx, ny, nz, d, sp;
+            trilerp(c->vol, 4, base, c->sy, c->sz, fx, fy, fz, r);
+            u = r[0];
+            if (u != u) continue;
+            tf_lookup(c, u, rgba);
+            if (rgba[3] <= 0) continue;
+            gx = r[1]; gy = r[2]; gz = r[3];
+            if (!(gx == gx && gy == gy && gz == gz)) gx = gy = gz = 0;
+            d = shade_diffuse(gx, gy, gz, c->L, &nx, &ny, &nz);
+            s = c->ka + c->kd * d;
+            sp = 0;
+            if (nx != 0 || ny != 0 || nz != 0) {
+                float nh = fabsf(nx * H[0] + ny * H[1] + nz * H[2]);
+                sp = c->ks * powf(nh, c->shin);
+            }
+            rgba[0] = rgba[0] * s + sp; rgba[1] = rgba[1] * s + sp; rgba[2] = rgba[2] * s + sp;
+            if (rgba[0] > 1) rgba[0] = 1;
+            if (rgba[1] > 1) rgba[1] = 1;
+            if (rgba[2] > 1) rgba[2] = 1;
+        }
+        a_ = rgba[3];
+        if (a_ <= 0) continue;
+        {
+            float w = (1.0f - A) * a_;
+            C0 += w * rgba[0];
+            C1 += w * rgba[1];
+            C2 += w * rgba[2];
+            A += w;
+        }
+        if (A >= c->ert) {
+            *nsamp -= (uint64_t)(k1 - k);
+            (*nterm)++;
+            break;
+        }
+    }
+    out[0] = C0;
+    out[1] = C1;
+    out[2] = C2;
+    out[3] = A;
+}
+
+static void cast_none(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, uint64_t *t)
+{
+    cast_ray(c, PVR_SHADE_NONE, o, d, out, n, t);
+}
+static void cast_gouraud(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
+                         uint64_t *t)
+{
+    cast_ray(c, PVR_SHADE_GOURAUD, o, d, out, n, t);
+}
+static void cast_phong(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
+                       uint64_t *t)
+{
+    cast_ray(c, PVR_SHADE_PHONG, o, d, out, n, t);
+}
+
+/* Bakes the TF into ntab + 1 entries (the last repeats, for interpolation)
+ * over u in [0, 1], with opacity corrected for step ratio r. */
+static float *tf_bake(const pvr_tf *tf, const double range[2], int ntab, double r)
+{
+    float *tab = malloc((size_t)(ntab + 1) * 4 * sizeof(float));
+    int j;
+    if (!tab) return NULL;
+    for (j = 0; j < ntab; j++) {
+        double rgba[4], x = range[0] + (range[1] - range[0]) * (double)j / (double)(ntab - 1);
+        pvr_tf_eval(tf, x, range, rgba);
+        tab[4 * j] = (float)rgba[0];
+        tab[4 * j + 1] = (float)rgba[1];
+        tab[4 * j + 2] = (float)rgba[2];
+        tab[4 * j + 3] = (float)pvr_opacity_correct(rgba[3], r);
+    }
+    memcpy(tab + 4 * ntab, tab + 4 * (ntab - 1), 4 * sizeof(float));
+    return tab;
+}
+
+pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *cam, const pvr_render_params *rp,
+                            pvr_image *img, pvr_counters *cnt, pvr_err *err)
+{
+    void (*cast)(const ray_ctx *, const double[3], const double[3], float[4], uint64_t *, uint64_t *);
+    ray_ctx c;
+    pvr_rect fp;
+    pvr_status s;
+    double minsp;
+    uint64_t nrays = 0, nsamp = 0, nterm = 0, nshaded = 0;
+    int ntx, nty, ntiles, tile, nthreads, ss, a, ti;
+    if (!b || !tf || !cam || !rp || !img) return pvr_err_set(err, PVR_EINVAL, "render: missing argument");
+    if ((s = pvr_render_params_check(rp, err))) return s;
+    if (img->width != cam->width || img->height != cam->height)
+        return pvr_err_set(err, PVR_EINVAL, "render: image is %dx%d but the camera is %dx%d", img->width,
+                           img->height, cam->width, cam->height);
+    pvr_image_clear(img);
+    memset(&c, 0, sizeof c);
+    c.b = b;
+    minsp = b->spacing[0];
+    for (a = 1; a < 3; a++)
+        if (b->spacing[a] < minsp) minsp = b->spacing[a];
+    c.dt = minsp / rp->rate;
+    c.ert = rp->ert >= 1 ? INFINITY : rp->ert;
+    c.ka = (float)rp->ambient;
+    c.kd = (float)rp->diffuse;
+    c.ks = (float)rp->specular;
+    c.shin = (float)rp->shininess;
+    for (a = 0; a < 3; a++) c.L[a] = (float)-cam->fwd[a]; /* headlight */
+    c.sy = b->sd[0];
+    c.sz = (ptrdiff_t)b->sd[0] * b->sd[1];
+    for (a = 0; a < 3; a++) {
+        c.vlo[a] = 0;
+        c.vhi[a] = b->gdims[a] - 1;
+        c.blo[a] = b->lo[a];
+        c.bhi[a] = b->hi[a];
+        c.closed[a] = b->hi[a] == b->gdims[a] - 1;
+        c.cmax[a] = b->gdims[a] - 2;
+    }
+    switch (rp->shading) {
+    case PVR_SHADE_NONE:
+        c.vol = b->val;
+        cast = cast_none;
+        break;
+    case PVR_SHADE_GOURAUD:
+        if (brick_build_shade2(b, c.L, rp->ambient, rp->diffuse, &nshaded))
+            return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate preshaded voxels");
+        c.vol = b->shade2;
+        cast = cast_gouraud;
+        break;
+    default:
+        if (brick_build_grad4(b)) return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate gradients");
+        c.vol = b->grad4;
+        cast = cast_phong;
+        break;
+    }
+    c.tab = tf_bake(tf, b->range, rp->tf_table_size, 1.0 / rp->rate);
+    if (!c.tab) return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate the TF table");
+    c.tabmax = (float)(rp->tf_table_size - 1);
+
+    fp = pvr_brick_footprint(b, cam);
+    img->active = fp;
+    tile = rp->tile;
+    ss = rp->supersample;
+    ntx = (fp.x1 - fp.x0 + tile - 1) / tile;
+    nty = (fp.y1 - fp.y0 + tile - 1) / tile;
+    ntiles = pvr_rect_empty(fp) ? 0 : ntx * nty;
+#ifdef _OPENMP
+    nthreads = rp->threads > 0 ? rp->threads : omp_get_max_threads();
+#else
+    nthreads = 1;
+#endif
+    (void)nthreads;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(nthreads) reduction(+ : nrays, nsamp, nterm)
+    for (ti = 0; ti < ntiles; ti++) {
+        int x0 = fp.x0 + (ti % ntx) * tile, y0 = fp.y0 + (ti / ntx) * tile;
+        int x1 = x0 + tile < fp.x1 ? x0 + tile : fp.x1, y1 = y0 + tile < fp.y1 ? y0 + tile : fp.y1;
+        int x, y, sx, sy;
+        for (y = y0; y < y1; y++)
+            for (x = x0; x < x1; x++) {
+                float acc[4] = {0, 0, 0, 0}, o4[4];
+                float *px = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)x);
+                for (sy = 0; sy < ss; sy++)
+                    for (sx = 0; sx < ss; sx++) {
+                        double org[3], dir[3];
+                        pvr_camera_ray(cam, x + (sx + 0.5) / ss, y + (sy + 0.5) / ss, org, dir);
+                        cast(&c, org, dir, o4, &nsamp, &nterm);
+                        acc[0] += o4[0]; acc[1] += o4[1]; acc[2] += o4[2]; acc[3] += o4[3];
+                        nrays++;
+                    }
+                if (ss > 1) {
+                    float inv = 1.0f / (float)(ss * ss);
+                    acc[0] *= inv; acc[1] *= inv; acc[2] *= inv; acc[3] *= inv;
+                }
+                px[0] = acc[0]; px[1] = acc[1]; px[2] = acc[2]; px[3] = acc[3];
+            }
+    }
+    free((void *)c.tab);
+    if (cnt) {
+        cnt->rays += nrays;
+        cnt->samples += nsamp;
+        cnt->rays_terminated += nterm;
+        cnt->pixels_active += pvr_rect_empty(fp) ? 0 : (uint64_t)(fp.x1 - fp.x0) * (uint64_t)(fp.y1 - fp.y0);
+        cnt->voxels_shaded += nshaded;
+    }
+    return PVR_OK;
+}
+
+pvr_status pvr_brick_sample(pvr_brick *b, const double p[3], double *value, double grad[3])
+{
+    int c[3], a;
+    float f[3], r[4];
+    ptrdiff_t base;
+    if (!b || !p || !value) return PVR_EINVAL;
+    for (a = 0; a < 3; a++) {
+        int closed = b->hi[a] == b->gdims[a] - 1;
+        if (!(p[a] >= b->lo[a]) || (closed ? !(p[a] <= b->hi[a]) : !(p[a] < b->hi[a]))) return PVR_ERANGE;
+        c[a] = (int)p[a];
+        if (c[a] > b->gdims[a] - 2) c[a] = b->gdims[a] - 2;
+        f[a] = (float)(p[a] - c[a]);
+    }
+    if (brick_build_grad4(b)) return PVR_ENOMEM;
+    base = (ptrdiff_t)(c[0] - b->slo[0]) + (ptrdiff_t)b->sd[0] * (c[1] - b->slo[1]) +
+           (ptrdiff_t)b->sd[0] * b->sd[1] * (c[2] - b->slo[2]);
+    trilerp(b->grad4, 4, base, b->sd[0], (ptrdiff_t)b->sd[0] * b->sd[1], f[0], f[1], f[2], r);
+    *value = b->range[0] + (double)r[0] * (b->range[1] - b->range[0]);
+    if (grad)
+        for (a = 0; a < 3; a++) grad[a] = (double)r[1 + a] * (b->range[1] - b->range[0]);
+    return PVR_OK;
+}

@@ -1,0 +1,195 @@
+/*
+ * tf.c - piecewise-linear transfer functions: points, evaluation, presets.
+ * The ParaView JSON importer is in lib/io/tf_json.c; baking into a lookup
+ * table for the renderer is in render.c.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include "pvri.h"
+
+pvr_status pvr_tf_create(int relative, pvr_tf **out)
+{
+    pvr_tf *tf;
+    if (!out) return PVR_EINVAL;
+    *out = NULL;
+    tf = calloc(1, sizeof *tf);
+    if (!tf) return PVR_ENOMEM;
+    tf->relative = relative ? 1 : 0;
+    *out = tf;
+    return PVR_OK;
+}
+
+void pvr_tf_destroy(pvr_tf *tf)
+{
+    if (!tf) return;
+    free(tf->rgb);
+    free(tf->alpha);
+    free(tf);
+}
+
+int pvr_tf_relative(const pvr_tf *tf) { return tf->relative; }
+int pvr_tf_rgb_count(const pvr_tf *tf) { return tf->nrgb; }
+int pvr_tf_alpha_count(const pvr_tf *tf) { return tf->nalpha; }
+
+pvr_status pvr_tf_copy(const pvr_tf *tf, pvr_tf **out)
+{
+    pvr_tf *c;
+    pvr_status s;
+    int i;
+    if (!tf || !out) return PVR_EINVAL;
+    if ((s = pvr_tf_create(tf->relative, &c))) return s;
+    for (i = 0; i < tf->nrgb && !s; i++)
+        s = pvr_tf_add_rgb(c, tf->rgb[i].x, tf->rgb[i].v[0], tf->rgb[i].v[1], tf->rgb[i].v[2]);
+    for (i = 0; i < tf->nalpha && !s; i++) s = pvr_tf_add_alpha(c, tf->alpha[i].x, tf->alpha[i].v[0]);
+    if (s) {
+        pvr_tf_destroy(c);
+        return s;
+    }
+    *out = c;
+    return PVR_OK;
+}
+
+/* Inserts keeping x sorted; equal x keeps insertion order (a step). */
+static pvr_status tf_insert(pvri_tf_point **pts, int *n, int *cap, pvri_tf_point p)
+{
+    int i;
+    if (*n == *cap) {
+        int nc = *cap ? 2 * *cap : 8;
+        pvri_tf_point *np = realloc(*pts, (size_t)nc * sizeof *np);
+        if (!np) return PVR_ENOMEM;
+        *pts = np;
+        *cap = nc;
+    }
+    i = *n;
+    while (i > 0 && (*pts)[i - 1].x > p.x) {
+        (*pts)[i] = (*pts)[i - 1];
+        i--;
+    }
+    (*pts)[i] = p;
+    (*n)++;
+    return PVR_OK;
+}
+
+static int unit(double v) { return isfinite(v) && v >= 0.0 && v <= 1.0; }
+
+pvr_status pvr_tf_add_rgb(pvr_tf *tf, double x, double r, double g, double b)
+{
+    pvri_tf_point p;
+    if (!tf || !isfinite(x) || !unit(r) || !unit(g) || !unit(b)) return PVR_EINVAL;
+    p.x = x;
+    p.v[0] = r;
+    p.v[1] = g;
+    p.v[2] = b;
+    return tf_insert(&tf->rgb, &tf->nrgb, &tf->caprgb, p);
+}
+
+pvr_status pvr_tf_add_alpha(pvr_tf *tf, double x, double a)
+{
+    pvri_tf_point p;
+    if (!tf || !isfinite(x) || !unit(a)) return PVR_EINVAL;
+    memset(&p, 0, sizeof p);
+    p.x = x;
+    p.v[0] = a;
+    return tf_insert(&tf->alpha, &tf->nalpha, &tf->capalpha, p);
+}
+
+static double tf_pos(const pvr_tf *tf, double x, const double range[2])
+{
+    /* Relative TFs are evaluated at the fraction of the range. */
+    if (tf->relative) return (x - range[0]) / (range[1] - range[0]);
+    return x;
+}
+
+static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, double *out)
+{
+    int lo = 0, hi = n - 1, c;
+    if (x <= p[0].x) {
+        for (c = 0; c < ncomp; c++) out[c] = p[0].v[c];
+        return;
+    }
+    if (x >= p[n - 1].x) {
+        for (c = 0; c < ncomp; c++) out[c] = p[n - 1].v[c];
+        return;
+    }
+    while (hi - lo > 1) { /* p[lo].x < x < p[hi].x */
+        int mid = (lo + hi) / 2;
+        if (p[mid].x <= x) lo = mid; else hi = mid;
+    }
+    {
+        double w = p[hi].x > p[lo].x ? (x - p[lo].x) / (p[hi].x - p[lo].x) : 1.0;
+        for (c = 0; c < ncomp; c++) out[c] = p[lo].v[c] + w * (p[hi].v[c] - p[lo].v[c]);
+    }
+}
+
+void pvr_tf_eval(const pvr_tf *tf, double x, const double range[2], double rgba[4])
+{
+    double u = tf_pos(tf, x, range);
+    if (tf->nrgb) tf_eval_pts(tf->rgb, tf->nrgb, 3, u, rgba);
+    else rgba[0] = rgba[1] = rgba[2] = 1.0;
+    if (tf->nalpha) tf_eval_pts(tf->alpha, tf->nalpha, 1, u, rgba + 3);
+    else rgba[3] = 0.0;
+}
+
+double pvr_tf_max_alpha(const pvr_tf *tf, double x0, double x1, const double range[2])
+{
+    double u0, u1, m, a;
+    int i;
+    if (!tf->nalpha) return 0.0;
+    if (x1 < x0) { double t = x0; x0 = x1; x1 = t; }
+    u0 = tf_pos(tf, x0, range);
+    u1 = tf_pos(tf, x1, range);
+    tf_eval_pts(tf->alpha, tf->nalpha, 1, u0, &m);
+    tf_eval_pts(tf->alpha, tf->nalpha, 1, u1, &a);
+    if (a > m) m = a;
+    for (i = 0; i < tf->nalpha; i++) /* a linear piece peaks at a point */
+        if (tf->alpha[i].x > u0 && tf->alpha[i].x < u1 && tf->alpha[i].v[0] > m) m = tf->alpha[i].v[0];
+    return m;
+}
+
+pvr_status pvr_tf_preset(const char *name, pvr_tf **out)
+{
+    pvr_tf *tf;
+    pvr_status s;
+    if (!name || !out) return PVR_EINVAL;
+    *out = NULL;
+    if (strcmp(name, "opaque") == 0) {
+        /* Skin iso-surface (CT skin ~500 of 0..3926 in the embedded head):
+         * a steep ramp to full opacity, so most rays end early. */
+        if ((s = pvr_tf_create(1, &tf))) return s;
+        s = pvr_tf_add_alpha(tf, 0.0, 0.0);
+        if (!s) s = pvr_tf_add_alpha(tf, 0.10, 0.0);
+        if (!s) s = pvr_tf_add_alpha(tf, 0.16, 1.0);
+        if (!s) s = pvr_tf_add_alpha(tf, 1.0, 1.0);
+        if (!s) s = pvr_tf_add_rgb(tf, 0.0, 0.90, 0.62, 0.50);
+        if (!s) s = pvr_tf_add_rgb(tf, 0.20, 0.95, 0.75, 0.62);
+        if (!s) s = pvr_tf_add_rgb(tf, 0.35, 1.00, 0.98, 0.92);
+        if (!s) s = pvr_tf_add_rgb(tf, 1.0, 1.00, 1.00, 1.00);
+    } else if (strcmp(name, "transparent") == 0) {
+        /* Low opacity everywhere: optical depth stays well below what early
+         * termination at 0.99 needs, so every ray runs to the end. */
+        if ((s = pvr_tf_create(1, &tf))) return s;
+        s = pvr_tf_add_alpha(tf, 0.0, 0.0);
+        if (!s) s = pvr_tf_add_alpha(tf, 0.05, 0.0);
+        if (!s) s = pvr_tf_add_alpha(tf, 0.20, 0.006);
+        if (!s) s = pvr_tf_add_alpha(tf, 1.0, 0.008);
+        if (!s) s = pvr_tf_add_rgb(tf, 0.0, 0.30, 0.45, 1.00);
+        if (!s) s = pvr_tf_add_rgb(tf, 0.25, 0.95, 0.85, 0.70);
+        if (!s) s = pvr_tf_add_rgb(tf, 1.0, 1.00, 1.00, 1.00);
+    } else {
+        return PVR_EINVAL;
+    }
+    if (s) {
+        pvr_tf_destroy(tf);
+        return s;
+    }
+    *out = tf;
+    return PVR_OK;
+}
+
+pvr_status pvr_tf_open(const char *spec, pvr_tf **out, pvr_err *err)
+{
+    if (!spec || !out) return pvr_err_set(err, PVR_EINVAL, "tf: no name");
+    if (strcmp(spec, "opaque") == 0 || strcmp(spec, "transparent") == 0) return pvr_tf_preset(spec, out);
+    return pvr_tf_read_paraview(spec, out, err);
+}
