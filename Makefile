@@ -132,6 +132,7 @@ $(LIBSO): $(OBJ)
 app_objs   = $(patsubst %.c,$(BUILD)/obj/%.o,$(wildcard apps/$(1)/*.c))
 suite_objs = $(patsubst %.c,$(BUILD)/obj/%.o,$(wildcard tests/$(1)/*.c))
 
+.SECONDARY:
 .SECONDEXPANSION:
 $(BUILD)/bin/%: $$(call app_objs,$$*) $(LIBA)
 	@mkdir -p $(@D)
