@@ -12,6 +12,9 @@
 #include "image.h"
 #include "render.h"
 #include "transport.h"
+#include "decomp.h"
+#include "composite.h"
+#include "frame.h"
 
 #ifdef __cplusplus
 extern "C" {

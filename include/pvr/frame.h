@@ -1,0 +1,78 @@
+/*
+ * pvr/frame.h - the distributed frame loop (the paper's host/node loop).
+ *
+ * A context ties a transport (NULL for one process), a compositing
+ * strategy and this rank's brick together. The volume is distributed once
+ * (pvr_ctx_distribute: rank 0 reads it, every rank receives its brick plus
+ * ghosts and keeps it across frames); then each pvr_ctx_frame broadcasts the
+ * view, transfer function and render settings from rank 0 ("update"),
+ * renders the local brick ("render"), composites ("composite") and gathers
+ * the image to rank 0 ("gather"), timing each phase.
+ *
+ * Collective: every rank calls the same functions in the same order; the
+ * arguments that matter are rank 0's (others may pass NULL camera/tf/params
+ * and output). A failure on one rank makes the others fail too, by timeout
+ * at worst. After an error the context should be destroyed.
+ *
+ * Thread safety: one context per thread; the renderer itself uses OpenMP.
+ */
+#ifndef PVR_FRAME_H
+#define PVR_FRAME_H
+
+#include <stdint.h>
+#include "status.h"
+#include "volume.h"
+#include "tf.h"
+#include "camera.h"
+#include "image.h"
+#include "render.h"
+#include "transport.h"
+#include "composite.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct pvr_ctx pvr_ctx;
+
+typedef struct pvr_frame_stats {
+    /* this rank */
+    double update, render, composite, gather; /* seconds */
+    pvr_counters counters;
+    pvr_composite_stats comp;
+    /* on rank 0 only: over all ranks (times: the maximum, the paper's way) */
+    double max_update, max_render, max_composite, max_gather;
+    uint64_t total_rays, total_samples;
+    uint64_t max_bytes_sent, total_bytes_sent;
+    int ranks;
+} pvr_frame_stats;
+
+/* compositor: "serial", "direct-send", "binary-swap" (NULL: binary-swap). */
+pvr_status pvr_ctx_create(pvr_transport *t, const char *compositor, pvr_ctx **out, pvr_err *err);
+void pvr_ctx_destroy(pvr_ctx *c);
+int pvr_ctx_rank(const pvr_ctx *c);
+int pvr_ctx_size(const pvr_ctx *c);
+pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor);
+/* Render threads for this rank (0 = all cores); not broadcast. */
+void pvr_ctx_set_threads(pvr_ctx *c, int threads);
+
+/*
+ * Distributes the volume: rank 0 passes it (the others NULL). Rank 0 may
+ * pass NULL too, to abort the job: every rank then returns PVR_ECANCELED.
+ * range (rank 0; NULL = the volume's) is the TF's value range.
+ */
+pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double range[2], pvr_err *err);
+
+/* World-space box of the whole volume (valid after distribute, any rank). */
+void pvr_ctx_volume_box(const pvr_ctx *c, double lo[3], double hi[3]);
+/* This rank's owned box (voxel indices). */
+void pvr_ctx_brick_box(const pvr_ctx *c, int lo[3], int hi[3]);
+
+/* One frame. out: rank 0's final image (the camera's size). */
+pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam, const pvr_tf *tf, const pvr_render_params *rp,
+                         pvr_image *out, pvr_frame_stats *stats, pvr_err *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

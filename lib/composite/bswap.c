@@ -1,0 +1,145 @@
+/*
+ * bswap.c - binary-swap compositing (Ma et al.; the paper's Figure 2).
+ *
+ * The k-d tree (decomp.c) is a balanced binary tree of depth
+ * D = floor(log2 p) whose depth-D nodes hold one rank or two sibling
+ * ranks. Scheme for any p:
+ *   1. Fold: in a depth-D node with two ranks, the second sends its active
+ *      pixels to the first, which blends them in the node's visibility
+ *      order. Siblings' bricks are adjacent in every view, so this is legal.
+ *      The p - 2^D folded ranks hold nothing afterwards.
+ *   2. Swap: the 2^D remaining ranks, indexed e = 0 .. 2^D - 1 in leaf
+ *      order, run D stages. In stage s the partners are e and e ^ (1 << s),
+ *      the two halves of their depth D-1-s ancestor; bit s of e says which
+ *      half (low or high child) a rank is in. Both split their current
+ *      region across its longer side, the low one keeps the first half,
+ *      they swap the other halves (only the pixels inside the senders'
+ *      active rectangles) and blend front over back, the front side being
+ *      the ancestor's child nearer the eye.
+ * After stage D - 1 every remaining rank owns 1/2^D of the image.
+ */
+#include <stdlib.h>
+#include <string.h>
+#include "composite.h"
+
+typedef struct bswap_tree {
+    int D, np2;
+    int *leaf;   /* depth-D nodes in leaf order (np2 entries) */
+    int *parent; /* per node */
+} bswap_tree;
+
+static void bswap_collect(const pvr_decomp *d, int node, int D, bswap_tree *bt, int *k)
+{
+    pvr_decomp_node nd;
+    pvr_decomp_node_get(d, node, &nd);
+    if (nd.depth == D) {
+        bt->leaf[(*k)++] = node;
+        return;
+    }
+    bswap_collect(d, nd.lo_child, D, bt, k);
+    bswap_collect(d, nd.hi_child, D, bt, k);
+}
+
+static pvr_status bswap_tree_build(const pvr_decomp *d, int p, bswap_tree *bt)
+{
+    int nn = pvr_decomp_nodes(d), i, k = 0;
+    bt->D = 0;
+    while ((2 << bt->D) <= p) bt->D++;
+    bt->np2 = 1 << bt->D;
+    bt->leaf = malloc((size_t)bt->np2 * sizeof(int));
+    bt->parent = malloc((size_t)nn * sizeof(int));
+    if (!bt->leaf || !bt->parent) return PVR_ENOMEM;
+    bt->parent[0] = -1;
+    for (i = 0; i < nn; i++) {
+        pvr_decomp_node nd;
+        pvr_decomp_node_get(d, i, &nd);
+        if (nd.lo_child >= 0) {
+            bt->parent[nd.lo_child] = i;
+            bt->parent[nd.hi_child] = i;
+        }
+    }
+    bswap_collect(d, 0, bt->D, bt, &k);
+    return k == bt->np2 ? PVR_OK : PVR_ESTATE;
+}
+
+static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
+{
+    const pvr_composite_job *job = c->job;
+    pvr_image *img = c->img;
+    pvr_rect region = {0, 0, img->width, img->height}, r;
+    bswap_tree bt = {0, 0, NULL, NULL};
+    pvr_decomp_node nd;
+    unsigned char *sbuf = NULL, *rbuf = NULL;
+    size_t cap = pvri_piece_bytes(region), len;
+    pvr_status s;
+    int e, node = -1, st;
+
+    if ((s = bswap_tree_build(job->decomp, c->p, &bt))) {
+        s = pvr_err_set(c->err, s, "binary-swap: cannot build the swap tree");
+        goto out;
+    }
+    sbuf = malloc(cap);
+    rbuf = malloc(cap);
+    if (!sbuf || !rbuf) {
+        s = pvr_err_set(c->err, PVR_ENOMEM, "binary-swap: out of memory");
+        goto out;
+    }
+    for (e = 0; e < bt.np2; e++) { /* my depth-D node */
+        pvr_decomp_node_get(job->decomp, bt.leaf[e], &nd);
+        if (c->rank >= nd.r0 && c->rank < nd.r0 + nd.n) {
+            node = bt.leaf[e];
+            break;
+        }
+    }
+    if (node < 0) {
+        s = pvr_err_set(c->err, PVR_ESTATE, "binary-swap: rank %d is in no leaf", c->rank);
+        goto out;
+    }
+    /* 1. fold */
+    if (nd.n == 2) {
+        int low_first = pvr_decomp_low_first(job->decomp, node, job->cam, job->spacing, job->origin);
+        if (c->rank == nd.r0 + 1) {
+            s = pvri_comp_sendrecv(c, nd.r0, img->active, -1, PVRI_TAG_FOLD, sbuf, NULL, 0, &len);
+            goto out; /* folded away: no piece */
+        }
+        s = pvri_comp_sendrecv(c, -1, region, nd.r0 + 1, PVRI_TAG_FOLD, NULL, rbuf, cap, &len);
+        if (!s) s = pvri_piece_check(c, nd.r0 + 1, rbuf, len, region, &r);
+        if (s) goto out;
+        /* the sender is the high child: in front unless the low side is */
+        c->st.pixels_composited += pvri_piece_blend(img, r, rbuf, !low_first);
+    }
+    /* 2. swap */
+    for (st = 0; st < bt.D; st++) {
+        int anc = bt.leaf[e], k, iam_low = !((e >> st) & 1), pe = e ^ (1 << st), partner, low_first, front;
+        pvr_rect keep = region, give = region;
+        for (k = 0; k <= st; k++) anc = bt.parent[anc];
+        low_first = pvr_decomp_low_first(job->decomp, anc, job->cam, job->spacing, job->origin);
+        pvr_decomp_node_get(job->decomp, bt.leaf[pe], &nd);
+        partner = nd.r0;
+        if (region.x1 - region.x0 >= region.y1 - region.y0) {
+            int mid = region.x0 + (region.x1 - region.x0) / 2;
+            if (iam_low) { keep.x1 = mid; give.x0 = mid; } else { keep.x0 = mid; give.x1 = mid; }
+        } else {
+            int mid = region.y0 + (region.y1 - region.y0) / 2;
+            if (iam_low) { keep.y1 = mid; give.y0 = mid; } else { keep.y0 = mid; give.y1 = mid; }
+        }
+        s = pvri_comp_sendrecv(c, partner, pvr_rect_intersect(img->active, give), partner, PVRI_TAG_COMPOSITE + 2 + st,
+                               sbuf, rbuf, pvri_piece_bytes(keep), &len);
+        if (!s) s = pvri_piece_check(c, partner, rbuf, len, keep, &r);
+        if (s) goto out;
+        img->active = pvr_rect_intersect(img->active, keep);
+        front = low_first ? !iam_low : iam_low; /* is the received half in front? */
+        c->st.pixels_composited += pvri_piece_blend(img, r, rbuf, front);
+        region = keep;
+    }
+    *piece = pvr_rect_intersect(img->active, region);
+out:
+    free(bt.leaf);
+    free(bt.parent);
+    free(sbuf);
+    free(rbuf);
+    return s;
+}
+
+const pvri_compositor_ops pvri_bswap_ops = {.name = "binary-swap", .needs_caps = PVR_CAP_TWO_SIDED,
+                                            .composite = bswap_composite};

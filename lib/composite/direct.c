@@ -1,0 +1,88 @@
+/*
+ * direct.c - direct-send: the image is cut into p row strips; rank q owns
+ * strip q and receives every other rank's pixels of it, then composites
+ * them in visibility order.
+ *
+ * The exchange runs as p - 1 shifted rounds (round k: send to r + k, receive
+ * from r - k), which never deadlocks and keeps one message in flight per
+ * rank. Received pieces are kept until all have come, then blended front to
+ * back; the strip's own partial is one of them.
+ */
+#include <stdlib.h>
+#include <string.h>
+#include "composite.h"
+
+static pvr_rect direct_strip(const pvr_image *img, int q, int p)
+{
+    pvr_rect r;
+    r.x0 = 0;
+    r.x1 = img->width;
+    r.y0 = (int)((long long)img->height * q / p);
+    r.y1 = (int)((long long)img->height * (q + 1) / p);
+    return r;
+}
+
+static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
+{
+    pvr_image *img = c->img;
+    const int p = c->p, me = c->rank;
+    pvr_rect mine = direct_strip(img, me, p), r;
+    size_t cap = pvri_piece_bytes(mine), maxs = 0, *lens;
+    unsigned char *sbuf = NULL, **rbuf;
+    pvr_status s = PVR_OK;
+    int k, i;
+    for (k = 0; k < p; k++) {
+        size_t n = pvri_piece_bytes(pvr_rect_intersect(img->active, direct_strip(img, k, p)));
+        if (n > maxs) maxs = n;
+    }
+    rbuf = calloc((size_t)p, sizeof *rbuf);
+    lens = calloc((size_t)p, sizeof *lens);
+    sbuf = malloc(maxs);
+    if (!rbuf || !lens || !sbuf) {
+        s = pvr_err_set(c->err, PVR_ENOMEM, "direct-send: out of memory");
+        goto out;
+    }
+    /* my own part of my strip */
+    lens[me] = pvri_piece_bytes(pvr_rect_intersect(img->active, mine));
+    if (!(rbuf[me] = malloc(lens[me]))) {
+        s = pvr_err_set(c->err, PVR_ENOMEM, "direct-send: out of memory");
+        goto out;
+    }
+    pvri_piece_pack(img, pvr_rect_intersect(img->active, mine), rbuf[me]);
+    for (k = 1; k < p && !s; k++) {
+        int dst = (me + k) % p, src = (me - k + p) % p;
+        if (!(rbuf[src] = malloc(cap))) {
+            s = pvr_err_set(c->err, PVR_ENOMEM, "direct-send: out of memory");
+            break;
+        }
+        s = pvri_comp_sendrecv(c, dst, pvr_rect_intersect(img->active, direct_strip(img, dst, p)), src,
+                               PVRI_TAG_COMPOSITE + 1, sbuf, rbuf[src], cap, &lens[src]);
+    }
+    if (s) goto out;
+    for (k = 0; k < p && !s; k++) /* check everything before touching pixels */
+        s = pvri_piece_check(c, k, rbuf[k], lens[k], mine, &r);
+    if (s) goto out;
+    /* clear my strip, then blend the pieces behind one another in order */
+    {
+        int y;
+        for (y = mine.y0; y < mine.y1; y++)
+            memset(img->px + 4 * (size_t)y * (size_t)img->width, 0, (size_t)img->width * 4 * sizeof(float));
+    }
+    img->active.x0 = img->active.y0 = img->active.x1 = img->active.y1 = 0;
+    for (i = 0; i < p; i++) {
+        int src = c->order[i];
+        pvri_piece_check(c, src, rbuf[src], lens[src], mine, &r);
+        c->st.pixels_composited += pvri_piece_blend(img, r, rbuf[src], 0);
+    }
+    *piece = pvr_rect_intersect(img->active, mine);
+out:
+    if (rbuf)
+        for (k = 0; k < p; k++) free(rbuf[k]);
+    free(rbuf);
+    free(lens);
+    free(sbuf);
+    return s;
+}
+
+const pvri_compositor_ops pvri_direct_ops = {.name = "direct-send", .needs_caps = PVR_CAP_TWO_SIDED,
+                                             .composite = direct_composite};

@@ -1,0 +1,395 @@
+/*
+ * frame.c - the context and its frame loop: distribute once, then update /
+ * render / composite / gather per frame.
+ *
+ * Wire formats (all broadcast or sent through the transport wrappers):
+ *   distribute: a header of 12 doubles from rank 0 (status, dims, spacing,
+ *     origin, range), then each rank's stored box as float32 voxels in data
+ *     units, sent point to point by rank 0;
+ *   update: a header of 32 doubles (status, compositor, camera, render
+ *     settings, TF point counts), then the TF points as doubles.
+ * Receivers validate every count and value they get.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "pvri.h"
+#include "pvr/frame.h"
+
+#define FRAME_TAG_BRICK 0x3e000000
+#define FRAME_MAX_TF_POINTS 65536
+
+struct pvr_ctx {
+    pvr_transport *t;
+    int rank, p;
+    int compositor; /* index into pvr_compositor_names() */
+    int threads;
+    int gdims[3];
+    double spacing[3], origin[3], range[2];
+    pvr_decomp *decomp;
+    pvr_brick *brick;
+    pvr_image *img;
+    int distributed;
+};
+
+static double frame_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int comp_index(const char *name)
+{
+    const char *const *n = pvr_compositor_names();
+    int i;
+    if (!name) name = "binary-swap";
+    for (i = 0; n[i]; i++)
+        if (strcmp(n[i], name) == 0) return i;
+    return -1;
+}
+
+pvr_status pvr_ctx_create(pvr_transport *t, const char *compositor, pvr_ctx **out, pvr_err *err)
+{
+    pvr_ctx *c;
+    int ci = comp_index(compositor);
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "ctx: no output pointer");
+    *out = NULL;
+    if (ci < 0)
+        return pvr_err_set(err, PVR_EINVAL, "unknown compositor '%s' (have serial, direct-send, binary-swap)", compositor);
+    c = calloc(1, sizeof *c);
+    if (!c) return pvr_err_set(err, PVR_ENOMEM, "ctx: out of memory");
+    c->t = t;
+    c->rank = t ? pvr_transport_rank(t) : 0;
+    c->p = t ? pvr_transport_size(t) : 1;
+    c->compositor = ci;
+    *out = c;
+    return PVR_OK;
+}
+
+void pvr_ctx_destroy(pvr_ctx *c)
+{
+    if (!c) return;
+    pvr_decomp_destroy(c->decomp);
+    pvr_brick_destroy(c->brick);
+    pvr_image_destroy(c->img);
+    free(c);
+}
+
+int pvr_ctx_rank(const pvr_ctx *c) { return c->rank; }
+int pvr_ctx_size(const pvr_ctx *c) { return c->p; }
+void pvr_ctx_set_threads(pvr_ctx *c, int threads) { c->threads = threads < 0 ? 0 : threads; }
+
+pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor)
+{
+    int ci = comp_index(compositor);
+    if (!c || ci < 0) return PVR_EINVAL;
+    c->compositor = ci;
+    return PVR_OK;
+}
+
+void pvr_ctx_volume_box(const pvr_ctx *c, double lo[3], double hi[3])
+{
+    int a;
+    for (a = 0; a < 3; a++) {
+        lo[a] = c->origin[a];
+        hi[a] = c->origin[a] + (c->gdims[a] - 1) * c->spacing[a];
+    }
+}
+
+void pvr_ctx_brick_box(const pvr_ctx *c, int lo[3], int hi[3])
+{
+    if (c->brick) pvr_brick_owned(c->brick, lo, hi);
+    else memset(lo, 0, 3 * sizeof(int)), memset(hi, 0, 3 * sizeof(int));
+}
+
+static pvr_status ctx_bcast(pvr_ctx *c, void *buf, size_t len, pvr_err *err, const char *what)
+{
+    pvr_status s;
+    if (c->p == 1) return PVR_OK;
+    s = pvr_bcast(c->t, 0, buf, len);
+    if (s)
+        return pvr_err_set(err, s, "%s: broadcast failed on rank %d: %s", what, c->rank,
+                           pvr_transport_errmsg(c->t)[0] ? pvr_transport_errmsg(c->t) : pvr_strerror(s));
+    return PVR_OK;
+}
+
+/* Copies the stored box of an owned box out of a volume as float32. */
+static float *ctx_extract(const pvr_volume *v, const int lo[3], const int hi[3], size_t *n)
+{
+    int slo[3], shi[3], i, j, k;
+    float *d;
+    size_t m = 0;
+    pvr_brick_stored_box(lo, hi, v->dims, slo, shi);
+    *n = (size_t)(shi[0] - slo[0] + 1) * (size_t)(shi[1] - slo[1] + 1) * (size_t)(shi[2] - slo[2] + 1);
+    d = malloc(*n * sizeof(float));
+    if (!d) return NULL;
+    for (k = slo[2]; k <= shi[2]; k++)
+        for (j = slo[1]; j <= shi[1]; j++)
+            for (i = slo[0]; i <= shi[0]; i++) d[m++] = (float)pvr_volume_get(v, i, j, k);
+    return d;
+}
+
+pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double range_in[2], pvr_err *err)
+{
+    double hdr[12];
+    pvr_status s;
+    int a, r, lo[3], hi[3];
+    if (!c) return pvr_err_set(err, PVR_EINVAL, "distribute: no context");
+    memset(hdr, 0, sizeof hdr);
+    if (c->rank == 0 && vol) {
+        double range[2];
+        if (range_in) { range[0] = range_in[0]; range[1] = range_in[1]; }
+        else pvr_volume_range(vol, range);
+        hdr[0] = 1;
+        for (a = 0; a < 3; a++) {
+            hdr[1 + a] = vol->dims[a];
+            hdr[4 + a] = vol->spacing[a];
+            hdr[7 + a] = vol->origin[a];
+        }
+        hdr[10] = range[0];
+        hdr[11] = range[1];
+    }
+    if ((s = ctx_bcast(c, hdr, sizeof hdr, err, "distribute"))) return s;
+    if (hdr[0] != 1) return pvr_err_set(err, PVR_ECANCELED, "distribute: rank 0 had no volume; job aborted");
+    for (a = 0; a < 3; a++) {
+        if (!(hdr[1 + a] >= 2 && hdr[1 + a] <= 1 << 20) || !(hdr[4 + a] > 0) || !isfinite(hdr[4 + a]) ||
+            !isfinite(hdr[7 + a]))
+            return pvr_err_set(err, PVR_EPROTO, "distribute: bad volume geometry from rank 0");
+        c->gdims[a] = (int)hdr[1 + a];
+        c->spacing[a] = hdr[4 + a];
+        c->origin[a] = hdr[7 + a];
+    }
+    c->range[0] = hdr[10];
+    c->range[1] = hdr[11];
+    if (!isfinite(c->range[0]) || !isfinite(c->range[1]) || !(c->range[0] < c->range[1]))
+        return pvr_err_set(err, PVR_EPROTO, "distribute: bad value range from rank 0");
+    pvr_decomp_destroy(c->decomp);
+    c->decomp = NULL;
+    pvr_brick_destroy(c->brick);
+    c->brick = NULL;
+    if ((s = pvr_decomp_create(c->gdims, c->p, &c->decomp, err))) return s;
+    if (c->rank == 0) {
+        for (r = c->p - 1; r >= 0; r--) { /* rank 0's own brick last */
+            size_t n;
+            float *d;
+            pvr_decomp_brick(c->decomp, r, lo, hi);
+            d = ctx_extract(vol, lo, hi, &n);
+            if (!d) return pvr_err_set(err, PVR_ENOMEM, "distribute: out of memory");
+            if (r == 0) {
+                s = pvr_brick_create_from(c->gdims, c->spacing, c->origin, c->range, lo, hi, d, &c->brick, err);
+            } else {
+                s = pvr_send(c->t, r, FRAME_TAG_BRICK, d, n * sizeof(float));
+                if (s)
+                    pvr_err_set(err, s, "distribute: sending rank %d its brick: %s", r, pvr_transport_errmsg(c->t));
+            }
+            free(d);
+            if (s) return s;
+        }
+    } else {
+        int slo[3], shi[3];
+        size_t n, len;
+        float *d;
+        pvr_decomp_brick(c->decomp, c->rank, lo, hi);
+        pvr_brick_stored_box(lo, hi, c->gdims, slo, shi);
+        n = (size_t)(shi[0] - slo[0] + 1) * (size_t)(shi[1] - slo[1] + 1) * (size_t)(shi[2] - slo[2] + 1);
+        d = malloc(n * sizeof(float));
+        if (!d) return pvr_err_set(err, PVR_ENOMEM, "distribute: out of memory");
+        s = pvr_recv(c->t, 0, FRAME_TAG_BRICK, d, n * sizeof(float), &len);
+        if (!s && len != n * sizeof(float))
+            s = pvr_err_set(err, PVR_EPROTO, "distribute: brick of %zu bytes, expected %zu", len, n * sizeof(float));
+        else if (s)
+            pvr_err_set(err, s, "distribute: receiving the brick: %s", pvr_transport_errmsg(c->t));
+        if (!s) s = pvr_brick_create_from(c->gdims, c->spacing, c->origin, c->range, lo, hi, d, &c->brick, err);
+        free(d);
+        if (s) return s;
+    }
+    c->distributed = 1;
+    return PVR_OK;
+}
+
+/* --- update: the view, TF and settings from rank 0 --------------------------- */
+
+#define UPD_N 32
+
+static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_in, const pvr_render_params *rp_in,
+                             pvr_camera *cam, pvr_tf **tf, pvr_render_params *rp, pvr_err *err)
+{
+    double h[UPD_N], *pts = NULL;
+    size_t npts;
+    pvr_status s;
+    int i, nrgb, nal;
+    memset(h, 0, sizeof h);
+    if (c->rank == 0) {
+        if (!cam_in || !tf_in || !rp_in) {
+            h[0] = 0;
+        } else {
+            h[0] = 1;
+            h[1] = c->compositor;
+            for (i = 0; i < 3; i++) {
+                h[2 + i] = cam_in->eye[i];
+                h[5 + i] = cam_in->focus[i];
+                h[8 + i] = cam_in->up[i];
+            }
+            h[11] = cam_in->fov_deg; h[12] = cam_in->ortho; h[13] = cam_in->width; h[14] = cam_in->height;
+            h[15] = rp_in->rate; h[16] = rp_in->supersample; h[17] = rp_in->ert; h[18] = (double)rp_in->shading;
+            h[19] = rp_in->ambient; h[20] = rp_in->diffuse; h[21] = rp_in->specular; h[22] = rp_in->shininess;
+            h[23] = rp_in->tile; h[24] = rp_in->tf_table_size;
+            h[25] = tf_in->relative; h[26] = tf_in->nrgb; h[27] = tf_in->nalpha;
+        }
+    }
+    if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
+    if (h[0] != 1) return pvr_err_set(err, PVR_ECANCELED, "update: rank 0 aborted the frame");
+    if (!(h[1] >= 0 && h[1] < 3) || !(h[26] >= 0 && h[26] <= FRAME_MAX_TF_POINTS) ||
+        !(h[27] >= 0 && h[27] <= FRAME_MAX_TF_POINTS))
+        return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0");
+    c->compositor = (int)h[1];
+    nrgb = (int)h[26];
+    nal = (int)h[27];
+    npts = (size_t)(4 * nrgb + 2 * nal);
+    pts = malloc((npts ? npts : 1) * sizeof(double));
+    if (!pts) return pvr_err_set(err, PVR_ENOMEM, "update: out of memory");
+    if (c->rank == 0) {
+        for (i = 0; i < nrgb; i++) {
+            pts[4 * i] = tf_in->rgb[i].x;
+            memcpy(pts + 4 * i + 1, tf_in->rgb[i].v, 3 * sizeof(double));
+        }
+        for (i = 0; i < nal; i++) {
+            pts[4 * nrgb + 2 * i] = tf_in->alpha[i].x;
+            pts[4 * nrgb + 2 * i + 1] = tf_in->alpha[i].v[0];
+        }
+    }
+    if ((s = ctx_bcast(c, pts, npts * sizeof(double), err, "update"))) {
+        free(pts);
+        return s;
+    }
+    memset(cam, 0, sizeof *cam);
+    for (i = 0; i < 3; i++) {
+        cam->eye[i] = h[2 + i];
+        cam->focus[i] = h[5 + i];
+        cam->up[i] = h[8 + i];
+    }
+    cam->fov_deg = h[11]; cam->ortho = h[12] != 0; cam->width = (int)h[13]; cam->height = (int)h[14];
+    pvr_render_params_default(rp);
+    rp->rate = h[15]; rp->supersample = (int)h[16]; rp->ert = h[17]; rp->shading = (pvr_shading)(int)h[18];
+    rp->ambient = h[19]; rp->diffuse = h[20]; rp->specular = h[21]; rp->shininess = h[22];
+    rp->tile = (int)h[23]; rp->tf_table_size = (int)h[24];
+    rp->threads = c->threads;
+    s = pvr_camera_update(cam);
+    if (s) {
+        free(pts);
+        return pvr_err_set(err, PVR_EPROTO, "update: bad camera from rank 0");
+    }
+    if ((s = pvr_render_params_check(rp, err))) {
+        free(pts);
+        return s;
+    }
+    if ((s = pvr_tf_create(h[25] != 0, tf))) {
+        free(pts);
+        return pvr_err_set(err, s, "update: out of memory");
+    }
+    for (i = 0; i < nrgb && !s; i++) s = pvr_tf_add_rgb(*tf, pts[4 * i], pts[4 * i + 1], pts[4 * i + 2], pts[4 * i + 3]);
+    for (i = 0; i < nal && !s; i++) s = pvr_tf_add_alpha(*tf, pts[4 * nrgb + 2 * i], pts[4 * nrgb + 2 * i + 1]);
+    free(pts);
+    if (s) {
+        pvr_tf_destroy(*tf);
+        *tf = NULL;
+        return pvr_err_set(err, PVR_EPROTO, "update: bad transfer function from rank 0");
+    }
+    return PVR_OK;
+}
+
+/* Per-rank stats to rank 0 (max of times, sums and max of counts). */
+static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
+{
+    double mine[8], *all = NULL;
+    size_t *lens = NULL;
+    pvr_status s;
+    int r;
+    mine[0] = st->update; mine[1] = st->render; mine[2] = st->composite; mine[3] = st->gather;
+    mine[4] = (double)st->counters.rays; mine[5] = (double)st->counters.samples;
+    mine[6] = (double)st->comp.bytes_sent; mine[7] = 0;
+    st->ranks = c->p;
+    if (c->p == 1) {
+        st->max_update = st->update; st->max_render = st->render;
+        st->max_composite = st->composite; st->max_gather = st->gather;
+        st->total_rays = st->counters.rays; st->total_samples = st->counters.samples;
+        st->max_bytes_sent = st->total_bytes_sent = st->comp.bytes_sent;
+        return PVR_OK;
+    }
+    if (c->rank == 0 && !(lens = calloc((size_t)c->p, sizeof *lens))) return PVR_ENOMEM;
+    s = pvr_gatherv(c->t, 0, mine, sizeof mine, c->rank == 0 ? (void **)&all : NULL, lens);
+    if (!s && c->rank == 0) {
+        for (r = 0; r < c->p; r++)
+            if (lens[r] != sizeof mine) s = PVR_EPROTO;
+        for (r = 0; r < c->p && !s; r++) {
+            const double *x = all + 8 * r;
+            if (x[0] > st->max_update) st->max_update = x[0];
+            if (x[1] > st->max_render) st->max_render = x[1];
+            if (x[2] > st->max_composite) st->max_composite = x[2];
+            if (x[3] > st->max_gather) st->max_gather = x[3];
+            st->total_rays += (uint64_t)x[4];
+            st->total_samples += (uint64_t)x[5];
+            st->total_bytes_sent += (uint64_t)x[6];
+            if ((uint64_t)x[6] > st->max_bytes_sent) st->max_bytes_sent = (uint64_t)x[6];
+        }
+    }
+    free(all);
+    free(lens);
+    return s;
+}
+
+pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_in, const pvr_render_params *rp_in,
+                         pvr_image *out, pvr_frame_stats *stats, pvr_err *err)
+{
+    pvr_frame_stats st;
+    pvr_camera cam;
+    pvr_render_params rp;
+    pvr_tf *tf = NULL;
+    pvr_composite_job job;
+    pvr_rect piece;
+    pvr_status s;
+    double t0;
+    int a;
+    if (!c) return pvr_err_set(err, PVR_EINVAL, "frame: no context");
+    if (!c->distributed) return pvr_err_set(err, PVR_ESTATE, "frame: call pvr_ctx_distribute first");
+    memset(&st, 0, sizeof st);
+    t0 = frame_now();
+    if ((s = ctx_update(c, cam_in, tf_in, rp_in, &cam, &tf, &rp, err))) return s;
+    st.update = frame_now() - t0;
+    if (c->rank == 0 && (!out || out->width != cam.width || out->height != cam.height)) {
+        pvr_tf_destroy(tf);
+        return pvr_err_set(err, PVR_EINVAL, "frame: rank 0 needs an output image of the camera's size");
+    }
+    if (!c->img || c->img->width != cam.width || c->img->height != cam.height) {
+        pvr_image_destroy(c->img);
+        c->img = NULL;
+        if ((s = pvr_image_create(cam.width, cam.height, &c->img))) {
+            pvr_tf_destroy(tf);
+            return pvr_err_set(err, s, "frame: cannot allocate a %dx%d image", cam.width, cam.height);
+        }
+    }
+    t0 = frame_now();
+    s = pvr_render_brick(c->brick, tf, &cam, &rp, c->img, &st.counters, err);
+    pvr_tf_destroy(tf);
+    if (s) return s;
+    st.render = frame_now() - t0;
+    t0 = frame_now();
+    memset(&job, 0, sizeof job);
+    job.t = c->t;
+    job.decomp = c->decomp;
+    job.cam = &cam;
+    for (a = 0; a < 3; a++) {
+        job.spacing[a] = c->spacing[a];
+        job.origin[a] = c->origin[a];
+    }
+    if ((s = pvr_composite(pvr_compositor_names()[c->compositor], &job, c->img, &piece, &st.comp, err))) return s;
+    st.composite = frame_now() - t0;
+    t0 = frame_now();
+    if ((s = pvr_gather_image(c->t, c->img, piece, c->rank == 0 ? out : NULL, &st.comp, err))) return s;
+    st.gather = frame_now() - t0;
+    if ((s = ctx_reduce_stats(c, &st))) return pvr_err_set(err, s, "frame: collecting statistics failed");
+    if (stats) *stats = st;
+    return PVR_OK;
+}
