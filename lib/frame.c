@@ -309,13 +309,14 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
     int r;
     mine[0] = st->update; mine[1] = st->render; mine[2] = st->composite; mine[3] = st->gather;
     mine[4] = (double)st->counters.rays; mine[5] = (double)st->counters.samples;
-    mine[6] = (double)st->comp.bytes_sent; mine[7] = 0;
+    mine[6] = (double)st->comp.bytes_sent; mine[7] = (double)st->counters.pixels_active;
     st->ranks = c->p;
     if (c->p == 1) {
         st->max_update = st->update; st->max_render = st->render;
         st->max_composite = st->composite; st->max_gather = st->gather;
         st->total_rays = st->counters.rays; st->total_samples = st->counters.samples;
         st->max_bytes_sent = st->total_bytes_sent = st->comp.bytes_sent;
+        st->ranks_idle = st->counters.pixels_active == 0;
         return PVR_OK;
     }
     if (c->rank == 0 && !(lens = calloc((size_t)c->p, sizeof *lens))) return PVR_ENOMEM;
@@ -333,6 +334,7 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
             st->total_samples += (uint64_t)x[5];
             st->total_bytes_sent += (uint64_t)x[6];
             if ((uint64_t)x[6] > st->max_bytes_sent) st->max_bytes_sent = (uint64_t)x[6];
+            if (x[7] == 0) st->ranks_idle++;
         }
     }
     free(all);

@@ -45,6 +45,7 @@ typedef struct pvr_frame_stats {
     uint64_t total_rays, total_samples;
     uint64_t max_bytes_sent, total_bytes_sent;
     int ranks;
+    int ranks_idle;      /* ranks whose brick covered no pixel */
 } pvr_frame_stats;
 
 /* compositor: "serial", "direct-send", "binary-swap" (NULL: binary-swap). */

@@ -20,7 +20,8 @@ int main(int argc, char **argv)
 {
     const char *tname = getenv("PVR_TRANSPORT"), *scene = "builtin:shells:40", *shading = "phong", *tfname = "transparent";
     const char *strategies = "serial,direct-send,binary-swap";
-    int w = 96, h = 80, ortho = 0, i, rank, fails = 0;
+    int w = 96, h = 80, ortho = 0, i, rank, fails = 0, have_look = 0, min_idle = 0;
+    double look[6];
     double az = 30, el = 20, zoom = 1, rate = 1.3, ert = 1, tol = 1e-5;
     pvr_transport *t = NULL;
     pvr_ctx *ctx = NULL;
@@ -49,6 +50,12 @@ int main(int argc, char **argv)
         else if (!strcmp(a, "--ert")) ert = atof(v);
         else if (!strcmp(a, "--tol")) tol = atof(v);
         else if (!strcmp(a, "--strategies")) strategies = v;
+        else if (!strcmp(a, "--min-idle")) min_idle = atoi(v);
+        else if (!strcmp(a, "--lookat")) { /* eye and focus as fractions of the volume box */
+            if (sscanf(v, "%lf,%lf,%lf,%lf,%lf,%lf", &look[0], &look[1], &look[2], &look[3], &look[4], &look[5]) != 6)
+                return 2;
+            have_look = 1;
+        }
         else { fprintf(stderr, "dist_check: unknown option %s\n", a); return 2; }
     }
     if (!tname) { fprintf(stderr, "dist_check: no --transport\n"); return 2; }
@@ -57,6 +64,7 @@ int main(int argc, char **argv)
         return 2;
     }
     rank = pvr_transport_rank(t);
+    if (rank == 0 && getenv("PVR_JOB")) printf("job %s\n", getenv("PVR_JOB"));
     if ((s = pvr_ctx_create(t, "serial", &ctx, &e))) goto fail;
     if (rank == 0) {
         if ((s = pvr_volume_open(scene, &vol, &e))) goto fail;
@@ -70,7 +78,18 @@ int main(int argc, char **argv)
     {
         double lo[3], hi[3];
         pvr_ctx_volume_box(ctx, lo, hi);
-        if ((s = pvr_camera_orbit(&cam, lo, hi, az, el, zoom, 30, ortho, w, h))) goto fail;
+        if (have_look) {
+            double eye[3], foc[3], up[3] = {0, 0, -1};
+            int a;
+            for (a = 0; a < 3; a++) {
+                eye[a] = lo[a] + look[a] * (hi[a] - lo[a]);
+                foc[a] = lo[a] + look[3 + a] * (hi[a] - lo[a]);
+            }
+            s = pvr_camera_lookat(&cam, eye, foc, up, 8, ortho, w, h);
+        } else {
+            s = pvr_camera_orbit(&cam, lo, hi, az, el, zoom, 30, ortho, w, h);
+        }
+        if (s) goto fail;
     }
     if (rank == 0) {
         int d[3], l0[3] = {0, 0, 0}, h0[3];
@@ -97,11 +116,15 @@ int main(int argc, char **argv)
             for (n = 0; n < w * h; n++) if (px[4 * n + 3] > amax) amax = px[4 * n + 3];
             if (tok == list) memcpy(pvr_image_pixels(first), pvr_image_cpixels(img), (size_t)w * h * 16);
             else d2 = pvr_image_max_abs_diff(first, img);
-            printf("dist: %s p %d maxdiff %.3g vs-first %.3g bytes_max %llu samples %llu max_alpha %.3f\n", tok,
+            printf("dist: %s p %d maxdiff %.3g vs-first %.3g bytes_max %llu samples %llu max_alpha %.3f idle %d\n", tok,
                    pvr_transport_size(t), d, d2, (unsigned long long)st.max_bytes_sent,
-                   (unsigned long long)st.total_samples, amax);
+                   (unsigned long long)st.total_samples, amax, st.ranks_idle);
             if (!(d <= tol) || !(d2 <= tol)) fails++;
             if (amax < 0.05) { fprintf(stderr, "dist: the scene shows nothing\n"); fails++; }
+            if (st.ranks_idle < min_idle) {
+                fprintf(stderr, "dist: %d idle ranks, wanted at least %d\n", st.ranks_idle, min_idle);
+                fails++;
+            }
         }
     }
     pvr_image_destroy(img); pvr_image_destroy(ref); pvr_image_destroy(first);

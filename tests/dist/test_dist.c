@@ -1,0 +1,174 @@
+/*
+ * test_dist.c - distributed rendering end to end: the final image of every
+ * strategy on every backend and process count equals the single-process
+ * render of the whole volume within 1e-5 (dist_check), and the compositors
+ * agree with a one-process composite of synthetic images, with binary-swap
+ * sending exactly N (1 - 1/p) pixels for a full-image footprint
+ * (comp_check). Each job runs under a time bound; no /dev/shm segment may
+ * remain afterwards.
+ */
+#define _GNU_SOURCE
+#include <criterion/criterion.h>
+#include <criterion/parameterized.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "pvr/pvr.h"
+#include "support/launch.h"
+
+#define JOB_BOUND_MS 180000
+
+struct job_param {
+    char backend[8];
+    int p;
+};
+
+static int have_mpirun(void)
+{
+    pvrt_result r;
+    char *argv[] = {"sh", "-c", "command -v mpirun >/dev/null 2>&1", NULL};
+    int ok = pvrt_run(argv, NULL, 10000, &r) == 0 && r.exit_code == 0;
+    pvrt_result_free(&r);
+    return ok;
+}
+
+static void skip_unavailable(const char *backend)
+{
+    if (!pvr_transport_available(backend)) cr_skip_test("backend %s is not built in", backend);
+    if (strcmp(backend, "mpi") == 0 && !have_mpirun()) cr_skip_test("mpirun is not in PATH");
+}
+
+/* Runs PROG on p ranks of backend with extra args (NULL-terminated). */
+static void run_job(const char *backend, int p, const char *prog, const char *const *extra)
+{
+    char path[512], runner[512], np[16], *argv[64];
+    pvrt_result r;
+    int n = 0, i;
+    snprintf(np, sizeof np, "%d", p);
+    pvrt_build_path(path, sizeof path, prog);
+    if (strcmp(backend, "mpi") == 0) {
+        argv[n++] = "mpirun";
+        argv[n++] = "--oversubscribe";
+        argv[n++] = "-np";
+        argv[n++] = np;
+    } else {
+        pvrt_build_path(runner, sizeof runner, "bin/pvr-run");
+        argv[n++] = runner;
+        argv[n++] = "-n";
+        argv[n++] = np;
+        argv[n++] = "-t";
+        argv[n++] = (char *)backend;
+        argv[n++] = "--";
+    }
+    argv[n++] = path;
+    argv[n++] = "--transport";
+    argv[n++] = (char *)backend;
+    for (i = 0; extra && extra[i] && n < 62; i++) argv[n++] = (char *)extra[i];
+    argv[n] = NULL;
+    cr_assert_eq(pvrt_run(argv, strcmp(backend, "mpi") == 0 ? pvrt_mpi_env() : NULL, JOB_BOUND_MS, &r), 0);
+    cr_expect(!r.timed_out, "%s p=%d %s timed out:\n%s", backend, p, prog, r.out);
+    cr_expect_eq(r.exit_code, 0, "%s p=%d %s exited %d:\n%s", backend, p, prog, r.exit_code, r.out);
+    {
+        /* this job's segments only (other jobs may run beside a test run) */
+        char prefix[160] = "pvr-", *j = r.out ? strstr(r.out, "job ") : NULL;
+        size_t k = 4;
+        if (j)
+            for (j += 4; *j && *j != '\n' && k < sizeof prefix - 1; j++) prefix[k++] = *j;
+        prefix[k] = 0;
+        cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
+    }
+    pvrt_result_free(&r);
+}
+
+ParameterizedTestParameters(dist, every_strategy_backend_p)
+{
+    static struct job_param params[3 * 7];
+    static const char *const be[] = {"shm", "zmq", "mpi"};
+    static const int ps[] = {1, 2, 3, 4, 5, 8, 16};
+    size_t i, j, n = 0;
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < 7; j++) {
+            snprintf(params[n].backend, sizeof params[n].backend, "%s", be[i]);
+            params[n].p = ps[j];
+            n++;
+        }
+    return cr_make_param_array(struct job_param, params, n);
+}
+
+/* Spherical shells of 40^3 voxels: every brick boundary cuts shells. */
+ParameterizedTest(struct job_param *jp, dist, every_strategy_backend_p, .timeout = 400)
+{
+    static const char *const args[] = {"--scene", "builtin:shells:40", "--size", "72x64", NULL};
+    static const char *const cargs[] = {"--full", "--size", "64x48", NULL};
+    static const char *const sargs[] = {"--empty", "--size", "61x43", "--seed", "5", NULL};
+    skip_unavailable(jp->backend);
+    run_job(jp->backend, jp->p, "tests/progs/dist_check", args);
+    if (jp->p > 1) {
+        run_job(jp->backend, jp->p, "tests/progs/comp_check", cargs);
+        run_job(jp->backend, jp->p, "tests/progs/comp_check", sargs);
+    }
+}
+
+struct view_param {
+    int p;
+    char shading[8];
+    char tf[12];
+    int ortho;
+};
+
+ParameterizedTestParameters(dist, shading_tf_projection)
+{
+    static struct view_param params[2 * 3 * 2 * 2];
+    static const char *const sh[] = {"phong", "gouraud", "none"}, *const tf[] = {"opaque", "transparent"};
+    static const int ps[] = {3, 8};
+    size_t a, b, c, d, n = 0;
+    for (a = 0; a < 2; a++)
+        for (b = 0; b < 3; b++)
+            for (c = 0; c < 2; c++)
+                for (d = 0; d < 2; d++) {
+                    params[n].p = ps[a];
+                    snprintf(params[n].shading, sizeof params[n].shading, "%s", sh[b]);
+                    snprintf(params[n].tf, sizeof params[n].tf, "%s", tf[c]);
+                    params[n].ortho = (int)d;
+                    n++;
+                }
+    return cr_make_param_array(struct view_param, params, n);
+}
+
+/* The embedded head (real data, anisotropic spacing) at p = 3 and 8. */
+ParameterizedTest(struct view_param *vp, dist, shading_tf_projection, .timeout = 200)
+{
+    const char *args[16];
+    int n = 0;
+    skip_unavailable("shm");
+    args[n++] = "--scene"; args[n++] = "builtin:head";
+    args[n++] = "--shading"; args[n++] = vp->shading;
+    args[n++] = "--tf"; args[n++] = vp->tf;
+    args[n++] = "--az"; args[n++] = "160";
+    if (vp->ortho) args[n++] = "--ortho";
+    args[n] = NULL;
+    run_job("shm", vp->p, "tests/progs/dist_check", args);
+}
+
+Test(dist, eye_inside_the_volume, .timeout = 200)
+{
+    static const char *const a[] = {"--zoom", "5", "--shading", "phong", NULL};
+    static const char *const b[] = {"--zoom", "3.5", "--ortho", "--shading", "gouraud", "--az", "200", NULL};
+    skip_unavailable("shm");
+    run_job("shm", 3, "tests/progs/dist_check", a);
+    run_job("shm", 8, "tests/progs/dist_check", a);
+    run_job("shm", 8, "tests/progs/dist_check", b);
+}
+
+Test(dist, ranks_whose_bricks_cover_no_pixel, .timeout = 200)
+{
+    /* a narrow orthographic view of one corner column: most bricks are
+     * outside it and must take part with nothing to give */
+    static const char *const a[] = {"--ortho", "--lookat", "0.2,-1,0.2,0.2,0.5,0.2", "--min-idle", "4", NULL};
+    static const char *const b[] = {"--lookat", "0.15,-0.6,0.15,0.15,0.5,0.15", "--min-idle", "1", NULL};
+    skip_unavailable("shm");
+    run_job("shm", 8, "tests/progs/dist_check", a);
+    run_job("shm", 3, "tests/progs/dist_check", b);
+    skip_unavailable("mpi");
+    run_job("mpi", 8, "tests/progs/dist_check", a);
+}
