@@ -21,6 +21,10 @@ typedef struct opts {
     pvr_render_params rp;
     double az, el, zoom, fov;
     int have_eye, have_focus, have_up, ortho, json, quiet;
+    const char *transport, *compositor;
+    int frames;
+    double orbit;
+    int have_orbit;
     double eye[3], focus[3], up[3];
     float bg[3];
 } opts;
@@ -54,7 +58,12 @@ static void usage(FILE *f)
             "                         read VOLUME as headerless raw voxels (TYPE uint8, int16,\n"
             "                         uint16, float32; SPACING S or SX,SY,SZ)\n"
             "      --background R,G,B background for PNG output, 0..1 (default 0,0,0)\n"
-            "  -j, --threads N        worker threads (default: all cores)\n"
+            "  -j, --threads N        worker threads per rank (default: all cores)\n"
+            "  -T, --transport NAME   mpi | shm | zmq: render distributed over the ranks of a job\n"
+            "                         (default: PVR_TRANSPORT as pvr-run sets it, else one process)\n"
+            "  -c, --compositor NAME  serial | direct-send | binary-swap (default binary-swap)\n"
+            "  -n, --frames N         render N frames with the data resident (default 1)\n"
+            "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --json             print phase times and counters as one JSON object\n"
             "  -q, --quiet            print nothing on success\n"
             "  -h, --help             this text\n"
@@ -64,7 +73,12 @@ static void usage(FILE *f)
             "  pvr-render builtin:head -o head.png\n"
             "  pvr-render builtin:ml:128 --tf transparent --shading gouraud --rate 2 -o ml.exr\n"
             "  pvr-render data/brainsmall_128x128x84_uint8.nhdr --azimuth 90 --elevation 20\n"
-            "  pvr-render vol.raw --raw 256x256x113:uint16:1,1,2 --tf skin.json --json\n");
+            "  pvr-render vol.raw --raw 256x256x113:uint16:1,1,2 --tf skin.json --json\n"
+            "  mpirun -np 8 pvr-render --transport mpi --compositor binary-swap builtin:ml:128\n"
+            "  pvr-run -n 4 -t shm -- pvr-render --frames 36 builtin:head -o 'orbit%%03d.png'\n"
+            "\n"
+            "With --frames, an output name holding a printf %%d pattern gets every frame;\n"
+            "otherwise the last frame is written. Only rank 0 writes.\n");
 }
 
 static int fail(const char *fmt, const char *a, const char *b)
@@ -154,7 +168,7 @@ static double now_s(void)
 
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
-    OPT_BG
+    OPT_BG, OPT_ORBIT
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -171,6 +185,8 @@ static int parse_args(int argc, char **argv, opts *o)
         {"threads", required_argument, 0, 'j'},  {"json", no_argument, 0, OPT_JSON},
         {"background", required_argument, 0, OPT_BG}, {"quiet", no_argument, 0, 'q'},
         {"help", no_argument, 0, 'h'},           {"version", no_argument, 0, 'V'},
+        {"transport", required_argument, 0, 'T'}, {"compositor", required_argument, 0, 'c'},
+        {"frames", required_argument, 0, 'n'},   {"orbit", required_argument, 0, OPT_ORBIT},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -180,9 +196,13 @@ static int parse_args(int argc, char **argv, opts *o)
     o->width = o->height = 512;
     o->zoom = 1;
     o->fov = 30;
+    o->frames = 1;
+    o->compositor = "binary-swap";
+    o->transport = getenv("PVR_TRANSPORT");
+    if (o->transport && !*o->transport) o->transport = NULL;
     pvr_render_params_default(&o->rp);
     opterr = 0;
-    while ((c = getopt_long(argc, argv, ":o:s:t:S:r:k:e:j:qhV", longopts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, ":o:s:t:S:r:k:e:j:T:c:n:qhV", longopts, NULL)) != -1) {
         switch (c) {
         case 'o': o->output = optarg; break;
         case 's':
@@ -245,6 +265,24 @@ static int parse_args(int argc, char **argv, opts *o)
             o->bg[0] = (float)v3[0]; o->bg[1] = (float)v3[1]; o->bg[2] = (float)v3[2];
             break;
         case 'q': o->quiet = 1; break;
+        case 'T':
+            if (strcmp(optarg, "mpi") && strcmp(optarg, "shm") && strcmp(optarg, "zmq"))
+                return fail("--transport '%s': expected mpi, shm or zmq%s", optarg, "");
+            o->transport = optarg;
+            break;
+        case 'c':
+            if (!pvr_compositor_available(optarg))
+                return fail("--compositor '%s': expected serial, direct-send or binary-swap%s", optarg, "");
+            o->compositor = optarg;
+            break;
+        case 'n':
+            if (parse_int(optarg, 1, 100000, &o->frames)) return fail("--frames '%s': expected 1..100000%s", optarg, "");
+            break;
+        case OPT_ORBIT:
+            if (parse_double(optarg, -360, 360, 0, &o->orbit))
+                return fail("--orbit '%s': expected degrees in [-360, 360]%s", optarg, "");
+            o->have_orbit = 1;
+            break;
         case 'h': usage(stdout); exit(0);
         case 'V': printf("pvr-render %s\n", pvr_version()); exit(0);
         case ':': return fail("option '%s' needs a value%s", argv[optind - 1], "");
@@ -262,6 +300,77 @@ static int parse_args(int argc, char **argv, opts *o)
         return fail("--output '%s': the file must end in .png or .exr%s", o->output, "");
     if (o->have_eye != o->have_focus)
         return fail("--eye and --focus go together%s%s", "", "");
+    if (!o->have_orbit) o->orbit = o->frames > 1 ? 360.0 / o->frames : 0;
+    return 0;
+}
+
+/* The output name of frame f: a printf pattern gets the frame number. */
+static void frame_name(const opts *o, int f, char *buf, size_t n)
+{
+    const char *pc = strchr(o->output, '%');
+    if (pc && o->frames > 1 && strchr(pc, 'd')) snprintf(buf, n, o->output, f);
+    else snprintf(buf, n, "%s", o->output);
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+static double median(double *v, int n)
+{
+    qsort(v, (size_t)n, sizeof *v, cmp_double);
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+/* Rank 0 reads the volume and TF; a failure is reported and the job told. */
+static int load_inputs(const opts *o, pvr_volume **vol, pvr_tf **tf)
+{
+    pvr_err err = {{0}};
+    pvr_status s;
+    if (o->raw) {
+        int rd[3];
+        pvr_voxel_type ty;
+        double sp[3];
+        pvr_endian en;
+        if (pvr_raw_spec_parse(o->raw, rd, &ty, sp, &en, &err)) {
+            fprintf(stderr, "%s: --raw '%s': %s\n", prog, o->raw, err.msg);
+            return 2;
+        }
+        s = pvr_volume_read_raw(o->volume, rd, ty, en, sp, vol, &err);
+    } else {
+        s = pvr_volume_open(o->volume, vol, &err);
+    }
+    if (s) {
+        fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
+        return 1;
+    }
+    if ((s = pvr_tf_open(o->tf, tf, &err))) {
+        fprintf(stderr, "%s: --tf '%s': %s\n", prog, o->tf, err.msg[0] ? err.msg : pvr_strerror(s));
+        return 1;
+    }
+    return 0;
+}
+
+static int make_camera(const opts *o, const pvr_ctx *ctx, int f, pvr_camera *cam)
+{
+    if (o->have_eye) {
+        double up[3] = {0, 0, -1};
+        if (o->have_up) memcpy(up, o->up, sizeof up);
+        if (pvr_camera_lookat(cam, o->eye, o->focus, up, o->fov, o->ortho, o->width, o->height)) {
+            fprintf(stderr, "%s: bad look-at camera: eye equals focus, or up is parallel to the view\n", prog);
+            return 1;
+        }
+    } else {
+        double wlo[3], whi[3];
+        pvr_ctx_volume_box(ctx, wlo, whi);
+        if (pvr_camera_orbit(cam, wlo, whi, o->az + f * o->orbit, o->el, o->zoom, o->fov, o->ortho, o->width,
+                             o->height)) {
+            fprintf(stderr, "%s: bad orbit camera\n", prog);
+            return 1;
+        }
+    }
     return 0;
 }
 
@@ -269,104 +378,121 @@ int main(int argc, char **argv)
 {
     opts o;
     pvr_err err = {{0}};
+    pvr_transport *t = NULL;
+    pvr_ctx *ctx = NULL;
     pvr_volume *vol = NULL;
     pvr_tf *tf = NULL;
-    pvr_brick *brick = NULL;
     pvr_image *img = NULL;
     pvr_camera cam;
-    pvr_counters cnt;
+    pvr_frame_stats st, last;
     pvr_status s;
-    double t0, t_update, t_render, t_write, range[2];
-    int dims[3], lo[3] = {0, 0, 0}, hi[3], rc = 1, a;
+    double *ph[4] = {NULL, NULL, NULL, NULL}, t_all, t_write = 0, med[4] = {0, 0, 0, 0};
+    int rc, rank = 0, p = 1, f, k, dims[3] = {0, 0, 0};
 
     if ((rc = parse_args(argc, argv, &o))) return rc;
     rc = 1;
-    memset(&cnt, 0, sizeof cnt);
-    if (o.raw) {
-        int rd[3];
-        pvr_voxel_type ty;
-        double sp[3];
-        pvr_endian en;
-        if ((s = pvr_raw_spec_parse(o.raw, rd, &ty, sp, &en, &err))) {
-            fprintf(stderr, "%s: --raw '%s': %s\n", prog, o.raw, err.msg);
-            return 2;
+    if (o.transport) {
+        if ((s = pvr_transport_open(o.transport, NULL, &t, &err))) {
+            fprintf(stderr, "%s: --transport %s: %s\n", prog, o.transport, err.msg[0] ? err.msg : pvr_strerror(s));
+            return 1;
         }
-        s = pvr_volume_read_raw(o.volume, rd, ty, en, sp, &vol, &err);
-    } else {
-        s = pvr_volume_open(o.volume, &vol, &err);
+        rank = pvr_transport_rank(t);
+        p = pvr_transport_size(t);
     }
-    if (s) {
-        fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
-        return 1;
-    }
-    if ((s = pvr_tf_open(o.tf, &tf, &err))) {
-        fprintf(stderr, "%s: --tf '%s': %s\n", prog, o.tf, err.msg[0] ? err.msg : pvr_strerror(s));
-        goto out;
-    }
-    t0 = now_s();
-    pvr_volume_dims(vol, dims);
-    for (a = 0; a < 3; a++) hi[a] = dims[a] - 1;
-    pvr_volume_range(vol, range);
-    if ((s = pvr_brick_create(vol, lo, hi, range, &brick, &err))) {
+    if ((s = pvr_ctx_create(t, o.compositor, &ctx, &err))) {
         fprintf(stderr, "%s: %s\n", prog, err.msg);
         goto out;
     }
-    if (o.have_eye) {
-        double up[3] = {0, 0, -1};
-        if (o.have_up) memcpy(up, o.up, sizeof up);
-        s = pvr_camera_lookat(&cam, o.eye, o.focus, up, o.fov, o.ortho, o.width, o.height);
-        if (s) {
-            fprintf(stderr, "%s: bad look-at camera: eye equals focus, or up is parallel to the view\n", prog);
+    pvr_ctx_set_threads(ctx, o.rp.threads);
+    if (rank == 0) {
+        int lr = load_inputs(&o, &vol, &tf);
+        if (lr) {
+            rc = lr;
+            if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err); /* tell the other ranks */
             goto out;
         }
-    } else {
-        double wlo[3], whi[3];
-        pvr_brick_volume_box(brick, wlo, whi);
-        if ((s = pvr_camera_orbit(&cam, wlo, whi, o.az, o.el, o.zoom, o.fov, o.ortho, o.width, o.height))) {
-            fprintf(stderr, "%s: bad orbit camera\n", prog);
-            goto out;
-        }
+        pvr_volume_dims(vol, dims);
     }
-    if ((s = pvr_image_create(o.width, o.height, &img))) {
+    if ((s = pvr_ctx_distribute(ctx, vol, NULL, &err))) {
+        fprintf(stderr, "%s[%d]: %s\n", prog, rank, err.msg);
+        goto out;
+    }
+    pvr_volume_destroy(vol); /* every rank now holds its brick */
+    vol = NULL;
+    if (rank == 0 && (s = pvr_image_create(o.width, o.height, &img))) {
         fprintf(stderr, "%s: cannot allocate a %dx%d image\n", prog, o.width, o.height);
+        if (p > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err); /* abort the frame */
         goto out;
     }
-    t_update = now_s() - t0;
-    t0 = now_s();
-    if ((s = pvr_render_brick(brick, tf, &cam, &o.rp, img, &cnt, &err))) {
-        fprintf(stderr, "%s: render: %s\n", prog, err.msg);
-        goto out;
+    for (k = 0; k < 4; k++)
+        if (!(ph[k] = calloc((size_t)o.frames, sizeof(double)))) goto out;
+    memset(&last, 0, sizeof last);
+    t_all = now_s();
+    for (f = 0; f < o.frames; f++) {
+        if (rank == 0 && make_camera(&o, ctx, f, &cam)) {
+            if (p > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+            goto out;
+        }
+        if ((s = pvr_ctx_frame(ctx, rank == 0 ? &cam : NULL, tf, rank == 0 ? &o.rp : NULL, img, &st, &err))) {
+            fprintf(stderr, "%s[%d]: frame %d: %s\n", prog, rank, f, err.msg[0] ? err.msg : pvr_strerror(s));
+            goto out;
+        }
+        ph[0][f] = st.max_update; ph[1][f] = st.max_render; ph[2][f] = st.max_composite; ph[3][f] = st.max_gather;
+        last = st;
+        if (rank == 0) {
+            char name[1024];
+            double t0 = now_s();
+            frame_name(&o, f, name, sizeof name);
+            if ((o.frames == 1 || strcmp(name, o.output) != 0 || f == o.frames - 1) &&
+                (s = pvr_image_write(img, name, o.bg, &err))) {
+                fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
+                /* the other ranks finish their frames; we stop after this one */
+                if (f < o.frames - 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+                goto out;
+            }
+            t_write += now_s() - t0;
+            if (!o.json && !o.quiet && o.frames > 1)
+                printf("  frame %3d  update %.4f  render %.4f  composite %.4f  gather %.4f\n", f, ph[0][f], ph[1][f],
+                       ph[2][f], ph[3][f]);
+        }
     }
-    t_render = now_s() - t0;
-    t0 = now_s();
-    if ((s = pvr_image_write(img, o.output, o.bg, &err))) {
-        fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
-        goto out;
-    }
-    t_write = now_s() - t0;
-    if (o.json) {
+    t_all = now_s() - t_all;
+    for (k = 0; k < 4; k++) med[k] = median(ph[k], o.frames);
+    if (rank == 0 && o.json) {
         printf("{\"phases\": {\"update\": %.6f, \"render\": %.6f, \"composite\": %.6f, \"gather\": %.6f},"
                " \"counters\": {\"rays\": %llu, \"samples\": %llu, \"rays_terminated\": %llu,"
-               " \"pixels_active\": %llu, \"voxels_shaded\": %llu},"
-               " \"write\": %.6f, \"ranks\": 1, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
+               " \"pixels_active\": %llu, \"voxels_shaded\": %llu, \"bytes_sent_max_rank\": %llu,"
+               " \"bytes_sent_total\": %llu, \"ranks_idle\": %d},"
+               " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
+               " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
+               " \"volume\": [%d, %d, %d],"
                " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g}}\n",
-               t_update, t_render, 0.0, 0.0, (unsigned long long)cnt.rays, (unsigned long long)cnt.samples,
-               (unsigned long long)cnt.rays_terminated, (unsigned long long)cnt.pixels_active,
-               (unsigned long long)cnt.voxels_shaded, t_write, o.width, o.height, o.output,
-               pvr_shading_name(o.rp.shading), o.rp.rate, o.rp.supersample, o.rp.ert);
-    } else if (!o.quiet) {
-        printf("%s: %dx%dx%d -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], o.width, o.height,
+               med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
+               (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
+               (unsigned long long)last.counters.pixels_active, (unsigned long long)last.counters.voxels_shaded,
+               (unsigned long long)last.max_bytes_sent, (unsigned long long)last.total_bytes_sent, last.ranks_idle, p,
+               o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
+               o.height, o.output, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
+               o.rp.supersample, o.rp.ert);
+    } else if (rank == 0 && !o.quiet) {
+        printf("%s: %dx%dx%d on %d rank%s (%s, %s) -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], p,
+               p > 1 ? "s" : "", o.transport ? o.transport : "one process", o.compositor, o.width, o.height,
                o.output, pvr_shading_name(o.rp.shading));
-        printf("  update %.4f s  render %.4f s  composite %.4f s  gather %.4f s\n", t_update, t_render, 0.0, 0.0);
-        printf("  rays %llu  samples %llu  terminated early %llu  (%.1f Msamples/s)\n",
-               (unsigned long long)cnt.rays, (unsigned long long)cnt.samples,
-               (unsigned long long)cnt.rays_terminated, t_render > 0 ? cnt.samples / t_render * 1e-6 : 0.0);
+        printf("  %s update %.4f s  render %.4f s  composite %.4f s  gather %.4f s\n",
+               o.frames > 1 ? "median" : "", med[0], med[1], med[2], med[3]);
+        printf("  rays %llu  samples %llu  terminated early (rank 0) %llu  bytes sent: max rank %llu, total %llu\n",
+               (unsigned long long)last.total_rays, (unsigned long long)last.total_samples,
+               (unsigned long long)last.counters.rays_terminated, (unsigned long long)last.max_bytes_sent,
+               (unsigned long long)last.total_bytes_sent);
+        if (o.frames > 1) printf("  %d frames in %.3f s: %.2f frames/s\n", o.frames, t_all, o.frames / t_all);
     }
     rc = 0;
 out:
+    for (k = 0; k < 4; k++) free(ph[k]);
     pvr_image_destroy(img);
-    pvr_brick_destroy(brick);
     pvr_tf_destroy(tf);
     pvr_volume_destroy(vol);
+    pvr_ctx_destroy(ctx);
+    pvr_transport_close(t);
     return rc;
 }

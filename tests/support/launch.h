@@ -1,0 +1,54 @@
+/*
+ * launch.h - test helpers to run a multi-process job (pvr-run, mpirun, any
+ * program) under a time bound and collect its exit status and output.
+ *
+ * The job runs in its own process group with stdout and stderr captured
+ * into one buffer. When the bound expires the whole group gets SIGTERM and
+ * one second later SIGKILL, and the result says it timed out. Whatever is
+ * left in the group after the main process exits is killed as well, so a
+ * test never leaves processes behind.
+ *
+ * Not thread-safe (it forks); meant for Criterion tests and test programs.
+ */
+#ifndef PVR_TEST_LAUNCH_H
+#define PVR_TEST_LAUNCH_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct pvrt_result {
+    int timed_out;     /* 1: the bound expired and the group was killed */
+    int exit_code;     /* exit status, or 128 + signal; -1 if never started */
+    int signaled;      /* 1: ended by a signal (exit_code = 128 + signal) */
+    double elapsed_ms; /* wall time from start to exit */
+    char *out;         /* stdout + stderr, NUL-terminated (malloc'd, may be empty) */
+    size_t out_len;
+} pvrt_result;
+
+/*
+ * Runs argv[0] (searched in PATH) with argv, the current environment plus
+ * `env` ("NAME=VALUE" strings, NULL-terminated, may be NULL), for at most
+ * timeout_ms. Output beyond 4 MiB is dropped. Returns 0 when the program
+ * was started (see res for how it ended), -1 when fork/pipe failed.
+ * Free res with pvrt_result_free.
+ */
+int pvrt_run(char *const argv[], char *const env[], int timeout_ms, pvrt_result *res);
+void pvrt_result_free(pvrt_result *res);
+
+/* Number of /dev/shm entries whose name starts with prefix ("pvr-"); the
+ * first one found is copied into first (if given, size firstlen). */
+int pvrt_shm_count(const char *prefix, char *first, size_t firstlen);
+
+/* Writes PVR_BUILD_DIR "/" rel into buf (size len) and returns buf. */
+const char *pvrt_build_path(char *buf, size_t len, const char *rel);
+
+/* Environment needed to run OpenMPI as root, oversubscribed (static list). */
+char *const *pvrt_mpi_env(void);
+
+#ifdef __cplusplus
+}
+#endif
+#endif
