@@ -171,10 +171,14 @@ pvr_status pvr_tf_preset(const char *name, pvr_tf **out)
         if ((s = pvr_tf_create(1, &tf))) return s;
         s = pvr_tf_add_alpha(tf, 0.0, 0.0);
         if (!s) s = pvr_tf_add_alpha(tf, 0.05, 0.0);
-        if (!s) s = pvr_tf_add_alpha(tf, 0.20, 0.006);
-        if (!s) s = pvr_tf_add_alpha(tf, 1.0, 0.008);
+        if (!s) s = pvr_tf_add_alpha(tf, 0.12, 0.003);
+        if (!s) s = pvr_tf_add_alpha(tf, 0.30, 0.010);
+        if (!s) s = pvr_tf_add_alpha(tf, 1.0, 0.010);
+        /* max 0.01 per voxel: even a cube's full diagonal at N = 256
+         * (443 voxels) keeps -ln(1 - A) = 4.4 < ln(100), so A < 0.99 */
         if (!s) s = pvr_tf_add_rgb(tf, 0.0, 0.30, 0.45, 1.00);
-        if (!s) s = pvr_tf_add_rgb(tf, 0.25, 0.95, 0.85, 0.70);
+        if (!s) s = pvr_tf_add_rgb(tf, 0.12, 1.00, 0.55, 0.35);
+        if (!s) s = pvr_tf_add_rgb(tf, 0.30, 1.00, 1.00, 0.95);
         if (!s) s = pvr_tf_add_rgb(tf, 1.0, 1.00, 1.00, 1.00);
     } else {
         return PVR_EINVAL;

@@ -125,8 +125,8 @@ Test(tf, relative_points_follow_the_range)
     cr_expect_eq(pvr_tf_preset("opaque", &tf), PVR_OK);
     pvr_tf_destroy(tf);
     cr_expect_eq(pvr_tf_preset("transparent", &tf), PVR_OK);
-    /* transparent: optical depth of a 256-voxel ray stays below ERT 0.99 */
-    cr_expect(-256 * log1p(-pvr_tf_max_alpha(tf, 0, 1, r1)) < -log(0.01));
+    /* transparent: even the 443-voxel diagonal of a 256^3 cube stays below ERT 0.99 */
+    cr_expect(-443 * log1p(-pvr_tf_max_alpha(tf, 0, 1, r1)) < -log(0.01));
     pvr_tf_destroy(tf);
     cr_expect_eq(pvr_tf_preset("nope", &tf), PVR_EINVAL);
 }
