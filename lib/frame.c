@@ -237,6 +237,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
             h[19] = rp_in->ambient; h[20] = rp_in->diffuse; h[21] = rp_in->specular; h[22] = rp_in->shininess;
             h[23] = rp_in->tile; h[24] = rp_in->tf_table_size;
             h[25] = tf_in->relative; h[26] = tf_in->nrgb; h[27] = tf_in->nalpha;
+            h[28] = rp_in->skip_empty;
         }
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
@@ -275,6 +276,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     rp->rate = h[15]; rp->supersample = (int)h[16]; rp->ert = h[17]; rp->shading = (pvr_shading)(int)h[18];
     rp->ambient = h[19]; rp->diffuse = h[20]; rp->specular = h[21]; rp->shininess = h[22];
     rp->tile = (int)h[23]; rp->tf_table_size = (int)h[24];
+    rp->skip_empty = h[28] != 0;
     rp->threads = c->threads;
     s = pvr_camera_update(cam);
     if (s) {

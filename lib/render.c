@@ -35,9 +35,19 @@ struct pvr_brick {
     float *val;         /* normalised value u = (v - r0) / (r1 - r0); NaN = non-finite voxel */
     float *grad4;       /* phong: (u, gx, gy, gz) per voxel, built once */
     float *shade2;      /* gouraud: (u, shade) per voxel, rebuilt when the light changes */
-    double shade_key[5];
+    double shade_key[7];
     int shade_valid;
+    /* empty-space skipping: macrocells of MC^3 cells, aligned globally */
+    int mlo[3], mcd[3];    /* first global macrocell index, macrocell counts */
+    float *mc_min, *mc_max;
+    unsigned char *mc_empty;
+    float *class_key;      /* the opacity column the classification was made for */
+    int class_n, nonempty;
+    unsigned class_gen;    /* bumped by every reclassification */
+    int nelo[3], nehi[3];  /* voxel box of the non-empty macrocells (owned part) */
 };
+
+#define MC 8
 
 /* --- bricks --------------------------------------------------------------- */
 
@@ -65,6 +75,8 @@ void pvr_brick_stored_box(const int lo[3], const int hi[3], const int gdims[3], 
         shi[a] = hi[a] < gdims[a] - 1 ? hi[a] + 1 : gdims[a] - 1;
     }
 }
+
+static pvr_status brick_build_macrocells(pvr_brick *b);
 
 static float brick_norm(double v, double r0, double inv)
 {
@@ -136,6 +148,10 @@ pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3
             for (i = 0; i < b->sd[0]; i++)
                 b->val[(size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k)] =
                     brick_norm(pvr_volume_get(v, b->slo[0] + i, b->slo[1] + j, b->slo[2] + k), range[0], inv);
+    if (brick_build_macrocells(b)) {
+        pvr_brick_destroy(b);
+        return pvr_err_set(err, PVR_ENOMEM, "brick: cannot allocate macrocells");
+    }
     *out = b;
     return PVR_OK;
 }
@@ -155,6 +171,10 @@ pvr_status pvr_brick_create_from(const int gdims[3], const double spacing[3], co
     if ((s = brick_alloc(gdims, spacing, origin, range, lo, hi, &b, err))) return s;
     inv = 1.0 / (range[1] - range[0]);
     for (n = 0; n < b->nvox; n++) b->val[n] = brick_norm((double)data[n], range[0], inv);
+    if (brick_build_macrocells(b)) {
+        pvr_brick_destroy(b);
+        return pvr_err_set(err, PVR_ENOMEM, "brick: cannot allocate macrocells");
+    }
     *out = b;
     return PVR_OK;
 }
@@ -165,6 +185,10 @@ void pvr_brick_destroy(pvr_brick *b)
     free(b->val);
     free(b->grad4);
     free(b->shade2);
+    free(b->mc_min);
+    free(b->mc_max);
+    free(b->mc_empty);
+    free(b->class_key);
     free(b);
 }
 
@@ -217,6 +241,107 @@ static int brick_sampled(const pvr_brick *b, int i, int j, int k)
            gk <= b->hi[2];
 }
 
+/* Min and max value per macrocell over the voxels its owned cells
+ * interpolate (NaN voxels ignored: they render transparent). */
+static pvr_status brick_build_macrocells(pvr_brick *b)
+{
+    int a, m;
+    size_t n;
+    for (a = 0; a < 3; a++) { /* cells lo .. hi-1 are sampled (p = N-1 uses cell N-2) */
+        b->mlo[a] = b->lo[a] / MC;
+        b->mcd[a] = (b->hi[a] - 1) / MC - b->mlo[a] + 1;
+    }
+    n = (size_t)b->mcd[0] * (size_t)b->mcd[1] * (size_t)b->mcd[2];
+    b->mc_min = malloc(n * sizeof(float));
+    b->mc_max = malloc(n * sizeof(float));
+    b->mc_empty = malloc(n);
+    if (!b->mc_min || !b->mc_max || !b->mc_empty) return PVR_ENOMEM;
+#pragma omp parallel for schedule(static)
+    for (m = 0; m < (int)n; m++) {
+        int mi = m % b->mcd[0], mj = (m / b->mcd[0]) % b->mcd[1], mk = m / (b->mcd[0] * b->mcd[1]);
+        int v0[3], v1[3], c[3] = {mi, mj, mk}, i, j, k;
+        float lo = INFINITY, hi = -INFINITY;
+        for (a = 0; a < 3; a++) {
+            int g = (b->mlo[a] + c[a]) * MC;
+            v0[a] = g > b->lo[a] ? g : b->lo[a];
+            v1[a] = g + MC < b->hi[a] ? g + MC : b->hi[a];
+        }
+        for (k = v0[2]; k <= v1[2]; k++)
+            for (j = v0[1]; j <= v1[1]; j++)
+                for (i = v0[0]; i <= v1[0]; i++) {
+                    float v = b->val[(size_t)(i - b->slo[0]) +
+                                     (size_t)b->sd[0] * ((size_t)(j - b->slo[1]) + (size_t)b->sd[1] * (size_t)(k - b->slo[2]))];
+                    if (v < lo) lo = v;
+                    if (v > hi) hi = v;
+                }
+        b->mc_min[m] = lo;
+        b->mc_max[m] = hi;
+    }
+    return PVR_OK;
+}
+
+/* Classifies the macrocells for a baked TF table (opacity in column 3),
+ * unless the table's opacities are those of the last classification. A
+ * prefix count of non-zero entries answers "any opacity in [j0, j1]" in
+ * O(1). Returns the number of non-empty macrocells. */
+static pvr_status brick_classify(pvr_brick *b, const float *tab, int ntab)
+{
+    int *cnt, j, m, n = b->mcd[0] * b->mcd[1] * b->mcd[2], a;
+    float *key;
+    if (b->class_key && b->class_n == ntab) {
+        for (j = 0; j < ntab; j++)
+            if (b->class_key[j] != tab[4 * j + 3]) break;
+        if (j == ntab) return PVR_OK;
+    }
+    key = realloc(b->class_key, (size_t)ntab * sizeof(float));
+    cnt = malloc((size_t)(ntab + 1) * sizeof(int));
+    if (!key || !cnt) {
+        if (key) b->class_key = key;
+        free(cnt);
+        return PVR_ENOMEM;
+    }
+    b->class_key = key;
+    b->class_n = ntab;
+    b->class_gen++;
+    cnt[0] = 0;
+    for (j = 0; j < ntab; j++) {
+        key[j] = tab[4 * j + 3];
+        cnt[j + 1] = cnt[j] + (tab[4 * j + 3] > 0);
+    }
+    b->nonempty = 0;
+    for (a = 0; a < 3; a++) { b->nelo[a] = b->hi[a]; b->nehi[a] = b->lo[a]; }
+    for (m = 0; m < n; m++) {
+        float lo = b->mc_min[m], hi = b->mc_max[m];
+        int j0, j1;
+        if (!(lo <= hi)) { /* only NaN voxels */
+            b->mc_empty[m] = 1;
+            continue;
+        }
+        /* table positions the cell's samples can reach, one entry of slack
+         * for float rounding in interpolation, clamped as the lookup does */
+        lo = lo * (float)(ntab - 1);
+        hi = hi * (float)(ntab - 1);
+        j0 = lo < 1 ? 0 : lo > ntab - 1 ? ntab - 1 : (int)lo - 1;
+        j1 = hi < 0 ? 1 : hi > ntab - 2 ? ntab - 1 : (int)hi + 2;
+        if (j0 < 0) j0 = 0;
+        if (j1 > ntab - 1) j1 = ntab - 1;
+        b->mc_empty[m] = cnt[j1 + 1] - cnt[j0] == 0;
+        if (!b->mc_empty[m]) {
+            int c[3] = {m % b->mcd[0], (m / b->mcd[0]) % b->mcd[1], m / (b->mcd[0] * b->mcd[1])};
+            b->nonempty++;
+            for (a = 0; a < 3; a++) {
+                int g0 = (b->mlo[a] + c[a]) * MC, g1 = g0 + MC;
+                if (g0 < b->lo[a]) g0 = b->lo[a];
+                if (g1 > b->hi[a]) g1 = b->hi[a];
+                if (g0 < b->nelo[a]) b->nelo[a] = g0;
+                if (g1 > b->nehi[a]) b->nehi[a] = g1;
+            }
+        }
+    }
+    free(cnt);
+    return PVR_OK;
+}
+
 static pvr_status brick_build_grad4(pvr_brick *b)
 {
     int i, j, k;
@@ -256,9 +381,31 @@ static float shade_diffuse(float gx, float gy, float gz, const float L[3], float
     }
 }
 
-static pvr_status brick_build_shade2(pvr_brick *b, const float L[3], double ka, double kd, uint64_t *shaded)
+/* 1 when voxel (global g) along axis a is read by a non-empty macrocell:
+ * voxel g is interpolated by cells g-1 and g. */
+static int voxel_visible(const pvr_brick *b, int gi, int gj, int gk)
 {
-    double key[5] = {L[0], L[1], L[2], ka, kd};
+    int m0[3], m1[3], g[3] = {gi, gj, gk}, a, i, j, k;
+    for (a = 0; a < 3; a++) {
+        int c0 = g[a] - 1 < b->lo[a] ? b->lo[a] : g[a] - 1, c1 = g[a] > b->hi[a] - 1 ? b->hi[a] - 1 : g[a];
+        m0[a] = c0 / MC - b->mlo[a];
+        m1[a] = c1 / MC - b->mlo[a];
+    }
+    for (k = m0[2]; k <= m1[2]; k++)
+        for (j = m0[1]; j <= m1[1]; j++)
+            for (i = m0[0]; i <= m1[0]; i++)
+                if (!b->mc_empty[i + b->mcd[0] * (j + b->mcd[1] * k)]) return 1;
+    return 0;
+}
+
+/* Preshades (value, ambient + diffuse) per voxel for gouraud: only voxels
+ * that a sample can read, and with skipping only those of non-empty
+ * macrocells. Rebuilt when the light, the lighting or the classification
+ * changes. */
+static pvr_status brick_build_shade2(pvr_brick *b, const float L[3], double ka, double kd, int only_visible,
+                                     uint64_t *shaded)
+{
+    double key[7] = {L[0], L[1], L[2], ka, kd, only_visible, only_visible ? (double)b->class_gen : 0};
     int i, j, k;
     uint64_t n = 0;
     if (b->shade2 && b->shade_valid && memcmp(key, b->shade_key, sizeof key) == 0) return PVR_OK;
@@ -269,7 +416,8 @@ static pvr_status brick_build_shade2(pvr_brick *b, const float L[3], double ka, 
             for (i = 0; i < b->sd[0]; i++) {
                 size_t idx = (size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k);
                 float s = 0, g[3], nx, ny, nz;
-                if (brick_sampled(b, i, j, k)) {
+                if (brick_sampled(b, i, j, k) &&
+                    (!only_visible || voxel_visible(b, b->slo[0] + i, b->slo[1] + j, b->slo[2] + k))) {
                     brick_gradient(b, i, j, k, g);
                     s = (float)ka + (float)kd * shade_diffuse(g[0], g[1], g[2], L, &nx, &ny, &nz);
                     n++;
@@ -319,6 +467,7 @@ void pvr_render_params_default(pvr_render_params *rp)
     rp->threads = 0;
     rp->tile = 16;
     rp->tf_table_size = 4096;
+    rp->skip_empty = 1;
 }
 
 pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err)
@@ -352,17 +501,15 @@ double pvr_opacity_correct(double a, double r)
 
 /* --- footprint ------------------------------------------------------------- */
 
-pvr_rect pvr_brick_footprint(const pvr_brick *b, const pvr_camera *cam)
+/* Pixel rectangle holding the projection of the voxel box [vlo, vhi]. */
+static pvr_rect footprint_of(const pvr_brick *b, const int vlo[3], const int vhi[3], const pvr_camera *cam)
 {
     pvr_rect full = {0, 0, cam->width, cam->height}, r;
-    double lo[3], hi[3], mnx = INFINITY, mny = INFINITY, mxx = -INFINITY, mxy = -INFINITY;
-    int c;
-    pvr_brick_world_box(b, lo, hi);
+    double mnx = INFINITY, mny = INFINITY, mxx = -INFINITY, mxy = -INFINITY;
+    int c, a;
     for (c = 0; c < 8; c++) {
         double p[3], px, py;
-        p[0] = (c & 1) ? hi[0] : lo[0];
-        p[1] = (c & 2) ? hi[1] : lo[1];
-        p[2] = (c & 4) ? hi[2] : lo[2];
+        for (a = 0; a < 3; a++) p[a] = b->origin[a] + ((c >> a) & 1 ? vhi[a] : vlo[a]) * b->spacing[a];
         if (!pvr_camera_project(cam, p, &px, &py)) return full; /* a corner behind the eye */
         if (px < mnx) mnx = px;
         if (px > mxx) mxx = px;
@@ -375,6 +522,11 @@ pvr_rect pvr_brick_footprint(const pvr_brick *b, const pvr_camera *cam)
     r.x1 = (int)ceil(mxx) + 1;
     r.y1 = (int)ceil(mxy) + 1;
     return pvr_rect_intersect(r, full);
+}
+
+pvr_rect pvr_brick_footprint(const pvr_brick *b, const pvr_camera *cam)
+{
+    return footprint_of(b, b->lo, b->hi, cam);
 }
 
 /* Trilinear interpolation of n interleaved channels at local cell base
@@ -412,6 +564,8 @@ typedef struct ray_ctx {
     double blo[3], bhi[3]; /* owned box */
     int closed[3];         /* owned box's upper face is the volume's */
     int cmax[3];           /* largest cell index: N-2 */
+    const unsigned char *mc_empty; /* NULL: no empty-space skipping */
+    int mlo[3], mcd[3];
 } ray_ctx;
 
 static int ray_owned(const ray_ctx *c, const double p[3])
@@ -475,7 +629,7 @@ static inline void tf_lookup(const ray_ctx *c, float u, float out[4])
  * compiler specialises the loop. out = premultiplied (r,g,b,a).
  */
 static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3], const double dir[3],
-                            float out[4], uint64_t *nsamp, uint64_t *nterm)
+                            float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
 {
     const pvr_brick *b = c->b;
     double po[3], pd[3], t0, t1, te, tb0, tb1, p[3], blo[3], bhi[3];
@@ -517,7 +671,6 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
         n = sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
         for (a = 0; a < 3; a++) H[a] = n > 0 ? (float)(h[a] / n) : 0.0f;
     }
-    *nsamp += (uint64_t)(k1 - k0 + 1);
     for (k = k0; k <= k1; k++) {
         int i0, j0, l0;
         float fx, fy, fz, gx, gy, gz, u, rgba[4], s, a_;
@@ -528,6 +681,28 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
         if (j0 > c->cmax[1]) j0 = c->cmax[1];
         if (l0 > c->cmax[2]) l0 = c->cmax[2];
         fx = (float)(p[0] - i0); fy = (float)(p[1] - j0); fz = (float)(p[2] - l0);
+        if (c->mc_empty) {
+            int mi = (i0 >> 3) - c->mlo[0], mj = (j0 >> 3) - c->mlo[1], mk = (l0 >> 3) - c->mlo[2];
+            if (c->mc_empty[mi + c->mcd[0] * (mj + c->mcd[1] * mk)]) {
+                /* Step to the last sample before the ray leaves this
+                 * macrocell, one short for rounding: every sample skipped
+                 * lies inside the cell, whose opacity is zero. */
+                double tx = INFINITY, f;
+                const int cell[3] = {i0 >> 3, j0 >> 3, l0 >> 3};
+                for (a = 0; a < 3; a++) {
+                    double tb = INFINITY;
+                    if (pd[a] > 0) tb = ((cell[a] + 1) * MC - po[a]) / pd[a];
+                    else if (pd[a] < 0) tb = (cell[a] * MC - po[a]) / pd[a];
+                    if (tb < tx) tx = tb;
+                }
+                f = ceil((tx - te) / c->dt - 0.5) - 2;
+                (*nskip)++;
+                if (f > (double)k && f < (double)k1) k = (long)f;
+                else if (f >= (double)k1) break;
+                continue;
+            }
+        }
+        (*nsamp)++;
         base = (ptrdiff_t)(i0 - b->slo[0]) + c->sy * (j0 - b->slo[1]) + c->sz * (l0 - b->slo[2]);
         if (mode == PVR_SHADE_NONE) {
             trilerp(c->vol, 1, base, c->sy, c->sz, fx, fy, fz, &u);
@@ -573,7 +748,6 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
             A += w;
         }
         if (A >= c->ert) {
-            *nsamp -= (uint64_t)(k1 - k);
             (*nterm)++;
             break;
         }
@@ -584,19 +758,22 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
     out[3] = A;
 }
 
-static void cast_none(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, uint64_t *t)
+typedef void (*cast_fn)(const ray_ctx *, const double[3], const double[3], float[4], uint64_t *, uint64_t *,
+                        uint64_t *);
+static void cast_none(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, uint64_t *t,
+                      uint64_t *s)
 {
-    cast_ray(c, PVR_SHADE_NONE, o, d, out, n, t);
+    cast_ray(c, PVR_SHADE_NONE, o, d, out, n, t, s);
 }
 static void cast_gouraud(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
-                         uint64_t *t)
+                         uint64_t *t, uint64_t *s)
 {
-    cast_ray(c, PVR_SHADE_GOURAUD, o, d, out, n, t);
+    cast_ray(c, PVR_SHADE_GOURAUD, o, d, out, n, t, s);
 }
 static void cast_phong(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
-                       uint64_t *t)
+                       uint64_t *t, uint64_t *s)
 {
-    cast_ray(c, PVR_SHADE_PHONG, o, d, out, n, t);
+    cast_ray(c, PVR_SHADE_PHONG, o, d, out, n, t, s);
 }
 
 /* Bakes the TF into ntab + 1 entries (the last repeats, for interpolation)
@@ -621,12 +798,13 @@ static float *tf_bake(const pvr_tf *tf, const double range[2], int ntab, double 
 pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *cam, const pvr_render_params *rp,
                             pvr_image *img, pvr_counters *cnt, pvr_err *err)
 {
-    void (*cast)(const ray_ctx *, const double[3], const double[3], float[4], uint64_t *, uint64_t *);
+    cast_fn cast;
     ray_ctx c;
     pvr_rect fp;
     pvr_status s;
     double minsp;
-    uint64_t nrays = 0, nsamp = 0, nterm = 0, nshaded = 0;
+    uint64_t nrays = 0, nsamp = 0, nterm = 0, nshaded = 0, nskip = 0;
+    pvr_rect tight = {0, 0, 0, 0};
     int ntx, nty, ntiles, tile, nthreads, ss, a, ti;
     if (!b || !tf || !cam || !rp || !img) return pvr_err_set(err, PVR_EINVAL, "render: missing argument");
     if ((s = pvr_render_params_check(rp, err))) return s;
@@ -656,29 +834,48 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
         c.closed[a] = b->hi[a] == b->gdims[a] - 1;
         c.cmax[a] = b->gdims[a] - 2;
     }
+    c.tab = tf_bake(tf, b->range, rp->tf_table_size, 1.0 / rp->rate);
+    if (!c.tab) return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate the TF table");
+    c.tabmax = (float)(rp->tf_table_size - 1);
+    if (rp->skip_empty && brick_classify(b, c.tab, rp->tf_table_size)) {
+        free((void *)c.tab);
+        return pvr_err_set(err, PVR_ENOMEM, "render: cannot classify macrocells");
+    }
+
     switch (rp->shading) {
     case PVR_SHADE_NONE:
         c.vol = b->val;
         cast = cast_none;
         break;
     case PVR_SHADE_GOURAUD:
-        if (brick_build_shade2(b, c.L, rp->ambient, rp->diffuse, &nshaded))
-            return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate preshaded voxels");
+        if (brick_build_shade2(b, c.L, rp->ambient, rp->diffuse, rp->skip_empty, &nshaded))
+            s = PVR_ENOMEM;
         c.vol = b->shade2;
         cast = cast_gouraud;
         break;
     default:
-        if (brick_build_grad4(b)) return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate gradients");
+        if (brick_build_grad4(b)) s = PVR_ENOMEM;
         c.vol = b->grad4;
         cast = cast_phong;
         break;
     }
-    c.tab = tf_bake(tf, b->range, rp->tf_table_size, 1.0 / rp->rate);
-    if (!c.tab) return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate the TF table");
-    c.tabmax = (float)(rp->tf_table_size - 1);
-
-    fp = pvr_brick_footprint(b, cam);
-    img->active = fp;
+    if (s) {
+        free((void *)c.tab);
+        return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate shading data");
+    }
+    if (rp->skip_empty) {
+        c.mc_empty = b->mc_empty;
+        for (a = 0; a < 3; a++) {
+            c.mlo[a] = b->mlo[a];
+            c.mcd[a] = b->mcd[a];
+        }
+        /* an empty brick casts nothing; otherwise only rays that can meet
+         * a non-empty macrocell */
+        if (b->nonempty == 0) fp.x0 = fp.y0 = fp.x1 = fp.y1 = 0;
+        else fp = footprint_of(b, b->nelo, b->nehi, cam);
+    } else {
+        fp = pvr_brick_footprint(b, cam);
+    }
     tile = rp->tile;
     ss = rp->supersample;
     ntx = (fp.x1 - fp.x0 + tile - 1) / tile;
@@ -690,11 +887,12 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
     nthreads = 1;
 #endif
     (void)nthreads;
-#pragma omp parallel for schedule(dynamic, 1) num_threads(nthreads) reduction(+ : nrays, nsamp, nterm)
+#pragma omp parallel for schedule(dynamic, 1) num_threads(nthreads) reduction(+ : nrays, nsamp, nterm, nskip)
     for (ti = 0; ti < ntiles; ti++) {
         int x0 = fp.x0 + (ti % ntx) * tile, y0 = fp.y0 + (ti / ntx) * tile;
         int x1 = x0 + tile < fp.x1 ? x0 + tile : fp.x1, y1 = y0 + tile < fp.y1 ? y0 + tile : fp.y1;
         int x, y, sx, sy;
+        pvr_rect lit = {x1, y1, x0, y0}; /* pixels this tile made non-zero */
         for (y = y0; y < y1; y++)
             for (x = x0; x < x1; x++) {
                 float acc[4] = {0, 0, 0, 0}, o4[4];
@@ -703,7 +901,7 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
                     for (sx = 0; sx < ss; sx++) {
                         double org[3], dir[3];
                         pvr_camera_ray(cam, x + (sx + 0.5) / ss, y + (sy + 0.5) / ss, org, dir);
-                        cast(&c, org, dir, o4, &nsamp, &nterm);
+                        cast(&c, org, dir, o4, &nsamp, &nterm, &nskip);
                         acc[0] += o4[0]; acc[1] += o4[1]; acc[2] += o4[2]; acc[3] += o4[3];
                         nrays++;
                     }
@@ -712,8 +910,21 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
                     acc[0] *= inv; acc[1] *= inv; acc[2] *= inv; acc[3] *= inv;
                 }
                 px[0] = acc[0]; px[1] = acc[1]; px[2] = acc[2]; px[3] = acc[3];
+                if (acc[0] != 0 || acc[1] != 0 || acc[2] != 0 || acc[3] != 0) {
+                    if (x < lit.x0) lit.x0 = x;
+                    if (x + 1 > lit.x1) lit.x1 = x + 1;
+                    if (y < lit.y0) lit.y0 = y;
+                    if (y + 1 > lit.y1) lit.y1 = y + 1;
+                }
             }
+        if (!pvr_rect_empty(lit)) {
+#pragma omp critical(pvr_render_tight)
+            tight = pvr_rect_union(tight, lit);
+        }
     }
+    /* The active rectangle: the pixels rays actually made non-zero (with
+     * skipping), or the whole footprint (plain path). */
+    img->active = rp->skip_empty ? tight : fp;
     free((void *)c.tab);
     if (cnt) {
         cnt->rays += nrays;
@@ -721,6 +932,7 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
         cnt->rays_terminated += nterm;
         cnt->pixels_active += pvr_rect_empty(fp) ? 0 : (uint64_t)(fp.x1 - fp.x0) * (uint64_t)(fp.y1 - fp.y0);
         cnt->voxels_shaded += nshaded;
+        cnt->cells_skipped += nskip;
     }
     return PVR_OK;
 }

@@ -25,6 +25,7 @@ typedef struct opts {
     int frames;
     double orbit;
     int have_orbit;
+    int no_ert;
     double eye[3], focus[3], up[3];
     float bg[3];
 } opts;
@@ -64,6 +65,9 @@ static void usage(FILE *f)
             "  -c, --compositor NAME  serial | direct-send | binary-swap (default binary-swap)\n"
             "  -n, --frames N         render N frames with the data resident (default 1)\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
+            "      --no-empty-skip    sample empty space too (no macrocell skipping, full footprints)\n"
+            "      --no-skip          the plain path: no empty-space skipping, no early ray\n"
+            "                         termination (same as --no-empty-skip --ert 1)\n"
             "      --json             print phase times and counters as one JSON object\n"
             "  -q, --quiet            print nothing on success\n"
             "  -h, --help             this text\n"
@@ -168,7 +172,7 @@ static double now_s(void)
 
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
-    OPT_BG, OPT_ORBIT
+    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -187,6 +191,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"help", no_argument, 0, 'h'},           {"version", no_argument, 0, 'V'},
         {"transport", required_argument, 0, 'T'}, {"compositor", required_argument, 0, 'c'},
         {"frames", required_argument, 0, 'n'},   {"orbit", required_argument, 0, OPT_ORBIT},
+        {"no-skip", no_argument, 0, OPT_NOSKIP}, {"no-empty-skip", no_argument, 0, OPT_NOEMPTY},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -278,6 +283,8 @@ static int parse_args(int argc, char **argv, opts *o)
         case 'n':
             if (parse_int(optarg, 1, 100000, &o->frames)) return fail("--frames '%s': expected 1..100000%s", optarg, "");
             break;
+        case OPT_NOSKIP: o->rp.skip_empty = 0; o->no_ert = 1; break;
+        case OPT_NOEMPTY: o->rp.skip_empty = 0; break;
         case OPT_ORBIT:
             if (parse_double(optarg, -360, 360, 0, &o->orbit))
                 return fail("--orbit '%s': expected degrees in [-360, 360]%s", optarg, "");
@@ -301,6 +308,7 @@ static int parse_args(int argc, char **argv, opts *o)
     if (o->have_eye != o->have_focus)
         return fail("--eye and --focus go together%s%s", "", "");
     if (!o->have_orbit) o->orbit = o->frames > 1 ? 360.0 / o->frames : 0;
+    if (o->no_ert) o->rp.ert = 1;
     return 0;
 }
 
@@ -461,28 +469,30 @@ int main(int argc, char **argv)
     if (rank == 0 && o.json) {
         printf("{\"phases\": {\"update\": %.6f, \"render\": %.6f, \"composite\": %.6f, \"gather\": %.6f},"
                " \"counters\": {\"rays\": %llu, \"samples\": %llu, \"rays_terminated\": %llu,"
-               " \"pixels_active\": %llu, \"voxels_shaded\": %llu, \"bytes_sent_max_rank\": %llu,"
+               " \"pixels_active\": %llu, \"voxels_shaded\": %llu, \"cells_skipped\": %llu, \"bytes_sent_max_rank\": %llu,"
                " \"bytes_sent_total\": %llu, \"ranks_idle\": %d},"
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
                " \"volume\": [%d, %d, %d],"
-               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g}}\n",
+               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
                (unsigned long long)last.counters.pixels_active, (unsigned long long)last.counters.voxels_shaded,
-               (unsigned long long)last.max_bytes_sent, (unsigned long long)last.total_bytes_sent, last.ranks_idle, p,
+               (unsigned long long)last.counters.cells_skipped, (unsigned long long)last.max_bytes_sent, (unsigned long long)last.total_bytes_sent, last.ranks_idle, p,
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
                o.height, o.output, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
-               o.rp.supersample, o.rp.ert);
+               o.rp.supersample, o.rp.ert, o.rp.skip_empty);
     } else if (rank == 0 && !o.quiet) {
         printf("%s: %dx%dx%d on %d rank%s (%s, %s) -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], p,
                p > 1 ? "s" : "", o.transport ? o.transport : "one process", o.compositor, o.width, o.height,
                o.output, pvr_shading_name(o.rp.shading));
         printf("  %s update %.4f s  render %.4f s  composite %.4f s  gather %.4f s\n",
                o.frames > 1 ? "median" : "", med[0], med[1], med[2], med[3]);
-        printf("  rays %llu  samples %llu  terminated early (rank 0) %llu  bytes sent: max rank %llu, total %llu\n",
+        printf("  rays %llu  samples %llu  (rank 0: terminated early %llu, empty cells crossed %llu)"
+               "  bytes sent: max rank %llu, total %llu\n",
                (unsigned long long)last.total_rays, (unsigned long long)last.total_samples,
-               (unsigned long long)last.counters.rays_terminated, (unsigned long long)last.max_bytes_sent,
+               (unsigned long long)last.counters.rays_terminated, (unsigned long long)last.counters.cells_skipped,
+               (unsigned long long)last.max_bytes_sent,
                (unsigned long long)last.total_bytes_sent);
         if (o.frames > 1) printf("  %d frames in %.3f s: %.2f frames/s\n", o.frames, t_all, o.frames / t_all);
     }

@@ -7,6 +7,13 @@
  * the owned box equal those of the whole volume. The whole volume is the
  * one-brick case.
  *
+ * Empty space: each brick keeps the min and max value of every macrocell
+ * (8^3 cells, aligned to multiples of 8 in global voxel indices). When the
+ * transfer function changes, a macrocell is classified empty when every TF
+ * table entry its value range can reach (one entry of slack on each side)
+ * has zero opacity; such a cell can contribute nothing, so rays step over
+ * it without sampling and the image is unchanged (invariant 5).
+ *
  * Sample lattice (ARCHITECTURE.md invariant 3): along a ray entering the
  * whole volume's box at t_entry, sample k lies at t_entry + (k + 0.5) * dt.
  * A brick takes exactly the samples whose index-space position p lies in
@@ -51,6 +58,9 @@ typedef struct pvr_render_params {
     int threads;          /* OpenMP threads, 0 = all cores */
     int tile;             /* tile edge in pixels, default 16 */
     int tf_table_size;    /* TF table entries, default 4096 */
+    int skip_empty;       /* 1 (default): skip macrocells the TF makes transparent,
+                             shrink footprints to non-empty cells, and render
+                             nothing for an empty brick; 0: plain path */
 } pvr_render_params;
 
 /* Fills the defaults listed above. */
@@ -63,7 +73,7 @@ typedef struct pvr_counters {
     uint64_t samples;         /* samples taken (TF lookups) */
     uint64_t rays_terminated; /* rays stopped by early termination */
     uint64_t pixels_active;   /* pixels in the footprint rectangle */
-    uint64_t cells_skipped;   /* macrocells skipped as empty */
+    uint64_t cells_skipped;   /* macrocells a ray crossed without sampling (empty) */
     uint64_t voxels_shaded;   /* voxels preshaded (gouraud) */
 } pvr_counters;
 

@@ -1,0 +1,287 @@
+/*
+ * test_errors.c - zmq backend: timeouts, short buffers, endpoint lists
+ * (PVR_ENDPOINTS, PVR_HOSTS_FILE, malformed ones), tokens, bind clashes.
+ */
+#include <criterion/criterion.h>
+#include <criterion/parameterized.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include "zmq_util.h"
+
+/* A rank 1 that opens, then stays silent until the pipe closes. */
+struct silent_args {
+    const char *eps, *job, *token;
+    int fd, wfd; /* read end: EOF = parent done; write end (closed in the child) */
+};
+static int silent_rank1(void *p)
+{
+    struct silent_args *a = p;
+    pvr_transport *t = NULL;
+    pvr_err err;
+    char c;
+    close(a->wfd);
+    if (zt_open(1, 2, a->eps, a->job, a->token, 20000, &t, &err)) return 10;
+    while (read(a->fd, &c, 1) > 0) {
+    }
+    pvr_transport_close(t);
+    return 0;
+}
+
+static pid_t start_silent(struct silent_args *a, const char *eps, const char *job, const char *token, int *wfd)
+{
+    int fds[2];
+    pid_t pid;
+    cr_assert_eq(pipe(fds), 0);
+    a->eps = eps;
+    a->job = job;
+    a->token = token;
+    a->fd = fds[0];
+    a->wfd = fds[1];
+    pid = zt_spawn(silent_rank1, a);
+    close(fds[0]);
+    *wfd = fds[1];
+    return pid;
+}
+
+Test(zmq_errors, recv_timeout_names_peer)
+{
+    char eps[256], job[128];
+    struct silent_args a;
+    pvr_transport *t = NULL;
+    pvr_err err;
+    int wfd, buf;
+    size_t len;
+    double t0, dt;
+    pid_t pid;
+    zt_endpoints(2, eps, sizeof eps);
+    zt_job(job, sizeof job, "timeout");
+    pid = start_silent(&a, eps, job, NULL, &wfd);
+    cr_assert_eq(zt_open(0, 2, eps, job, NULL, 10000, &t, &err), PVR_OK, "%s", err.msg);
+    cr_assert_eq(pvr_transport_set_timeout(t, 500), PVR_OK);
+    t0 = zt_now_ms();
+    cr_expect_eq(pvr_recv(t, 1, 4, &buf, sizeof buf, &len), PVR_ETIMEDOUT);
+    dt = zt_now_ms() - t0;
+    cr_expect(dt >= 495 && dt < 500 + 400, "timed out after %.1f ms, want 500", dt);
+    cr_expect(strstr(pvr_transport_errmsg(t), "rank 1") != NULL, "errmsg: %s", pvr_transport_errmsg(t));
+    /* the failure is sticky */
+    cr_expect_eq(pvr_send(t, 1, 1, &buf, sizeof buf), PVR_ESTATE);
+    pvr_transport_close(t);
+    close(wfd);
+    cr_expect_eq(zt_wait(pid, 10000), 0);
+}
+
+Test(zmq_errors, open_times_out_without_peer)
+{
+    char eps[256], job[128];
+    pvr_transport *t = NULL;
+    pvr_err err;
+    double t0 = zt_now_ms(), dt;
+    zt_endpoints(3, eps, sizeof eps);
+    zt_job(job, sizeof job, "nopeer");
+    cr_expect_eq(zt_open(0, 3, eps, job, NULL, 400, &t, &err), PVR_ETIMEDOUT);
+    dt = zt_now_ms() - t0;
+    cr_expect_null(t);
+    cr_expect(dt >= 395 && dt < 400 + 1500, "open took %.1f ms", dt);
+    cr_expect(strstr(err.msg, "rank 1") != NULL && strstr(err.msg, "2 peer(s) missing"), "err: %s", err.msg);
+}
+
+Test(zmq_errors, wrong_token_peer_is_refused)
+{
+    char eps[256], job[128];
+    struct silent_args a;
+    pvr_transport *t = NULL;
+    pvr_err err;
+    int wfd;
+    pid_t pid;
+    zt_endpoints(2, eps, sizeof eps);
+    zt_job(job, sizeof job, "token");
+    pid = start_silent(&a, eps, job, "ffffffffffffffffffffffffffffffff", &wfd);
+    cr_expect_eq(zt_open(0, 2, eps, job, NULL, 1000, &t, &err), PVR_ETIMEDOUT);
+    cr_expect(strstr(err.msg, "wrong job token") != NULL, "err: %s", err.msg);
+    close(wfd);
+    cr_expect_neq(zt_wait(pid, 30000), 0, "the other side must not have connected either");
+}
+
+/* --- recv into a buffer that is too small ---------------------------------- */
+static int small_rank(pvr_transport *t, void *arg)
+{
+    unsigned char buf[100];
+    (void)arg;
+    if (pvr_transport_rank(t) == 1) {
+        zt_fill(buf, sizeof buf, 3);
+        return pvr_send(t, 0, 8, buf, sizeof buf) ? 1 : 0; /* close flushes it */
+    } else {
+        size_t len = 0;
+        pvr_status s;
+        memset(buf, 0xAB, sizeof buf);
+        s = pvr_recv(t, 1, 8, buf, 40, &len);
+        if (s != PVR_EPROTO) return fprintf(stderr, "status %s\n", pvr_status_name(s)), 3;
+        if (len != 100) return fprintf(stderr, "len %zu\n", len), 4;
+        for (size_t i = 40; i < sizeof buf; i++)
+            if (buf[i] != 0xAB) return fprintf(stderr, "byte %zu written past cap\n", i), 5;
+        if (!strstr(pvr_transport_errmsg(t), "longer than")) return 6;
+        return 0; /* rank 1's barrier times out or sees us close; we don't care */
+    }
+}
+
+Test(zmq_errors, recv_too_small_buffer)
+{
+    int rc[2];
+    zt_run(2, small_rank, NULL, 3000, NULL, 20000, rc);
+    cr_expect_eq(rc[0], 0, "rank 0 exited %d", rc[0]);
+}
+
+/* --- malformed endpoint lists ----------------------------------------------- */
+struct bad_ep {
+    char list[64];
+    char needle[48];
+};
+
+ParameterizedTestParameters(zmq_errors, malformed_endpoints)
+{
+    static struct bad_ep cases[] = {
+        {"127.0.0.1", "missing ':port'"},
+        {"127.0.0.1:5000", "1 entries but the job has 2"},
+        {"127.0.0.1:5000,127.0.0.1:5001,127.0.0.1:5002", "3 entries but the job has 2"},
+        {"127.0.0.1:0,127.0.0.1:5001", "outside 1..65535"},
+        {"127.0.0.1:70000,127.0.0.1:5001", "outside 1..65535"},
+        {"127.0.0.1:50a,127.0.0.1:5001", "not a number"},
+        {":5000,127.0.0.1:5001", "empty host"},
+        {"127.0.0.1:5000,,127.0.0.1:5001", "empty endpoint"},
+        {"127.0.0.1:5000,", "empty endpoint"},
+        {"127.0.0.1:,127.0.0.1:5001", "port missing"},
+        {"host name:5000,127.0.0.1:5001", "bad character"},
+        {"[::1:5000,127.0.0.1:5001", "without ']'"},
+        {"::1:5000,127.0.0.1:5001", "more than one ':'"},
+        {"tcp://127.0.0.1:5000,127.0.0.1:5001", "more than one ':'"},
+    };
+    return cr_make_param_array(struct bad_ep, cases, sizeof cases / sizeof *cases);
+}
+
+ParameterizedTest(struct bad_ep *c, zmq_errors, malformed_endpoints)
+{
+    pvr_transport *t = (pvr_transport *)1;
+    pvr_err err;
+    cr_expect_eq(zt_open(0, 2, c->list, "bad", NULL, 500, &t, &err), PVR_EINVAL, "list '%s'", c->list);
+    cr_expect_null(t);
+    cr_expect(strstr(err.msg, c->needle) != NULL, "list '%s': message '%s' lacks '%s'", c->list, err.msg, c->needle);
+}
+
+Test(zmq_errors, bad_token_and_missing_endpoints)
+{
+    pvr_transport *t = NULL;
+    pvr_err err;
+    cr_expect_eq(zt_open(0, 2, "127.0.0.1:1,127.0.0.1:2", "j", "abc", 500, &t, &err), PVR_EINVAL);
+    cr_expect(strstr(err.msg, "token") != NULL, "%s", err.msg);
+    cr_expect_eq(zt_open(0, 2, "127.0.0.1:1,127.0.0.1:2", "j", "0011223344556677889900aabbccddez", 500, &t, &err),
+                 PVR_EINVAL);
+    unsetenv("PVR_ENDPOINTS");
+    unsetenv("PVR_HOSTS_FILE");
+    cr_expect_eq(zt_open(0, 2, NULL, "j", NULL, 500, &t, &err), PVR_EINVAL);
+    cr_expect(strstr(err.msg, "PVR_HOSTS_FILE") != NULL, "%s", err.msg);
+    setenv("PVR_HOSTS_FILE", "/nonexistent/pvr-hosts", 1);
+    cr_expect_eq(zt_open(0, 2, NULL, "j", NULL, 500, &t, &err), PVR_ENOENT);
+    cr_expect(strstr(err.msg, "/nonexistent/pvr-hosts") != NULL, "%s", err.msg);
+    unsetenv("PVR_HOSTS_FILE");
+}
+
+Test(zmq_errors, bind_clash_is_reported)
+{
+    struct sockaddr_in a;
+    socklen_t alen = sizeof a;
+    char eps[128];
+    pvr_transport *t = NULL;
+    pvr_err err;
+    int fd = socket(AF_INET, SOCK_STREAM, 0);
+    memset(&a, 0, sizeof a);
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    cr_assert(fd >= 0 && bind(fd, (struct sockaddr *)&a, sizeof a) == 0 && listen(fd, 1) == 0);
+    cr_assert_eq(getsockname(fd, (struct sockaddr *)&a, &alen), 0);
+    snprintf(eps, sizeof eps, "127.0.0.1:%d,127.0.0.1:%d", ntohs(a.sin_port), zt_free_port());
+    cr_expect_eq(zt_open(0, 2, eps, "clash", NULL, 500, &t, &err), PVR_ETRANSPORT);
+    cr_expect(strstr(err.msg, "cannot bind") != NULL, "%s", err.msg);
+    close(fd);
+}
+
+/* --- PVR_HOSTS_FILE ---------------------------------------------------------- */
+static int hosts_rank(pvr_transport *t, void *arg)
+{
+    int v = 1234, me = pvr_transport_rank(t);
+    size_t len;
+    (void)arg;
+    if (me == 0) return pvr_send(t, 1, 1, &v, sizeof v) ? 1 : pvr_barrier(t) ? 2 : 0;
+    v = 0;
+    if (pvr_recv(t, 0, 1, &v, sizeof v, &len) || v != 1234) return 3;
+    return pvr_barrier(t) ? 4 : 0;
+}
+
+static void write_file(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "w");
+    cr_assert_not_null(f);
+    fputs(text, f);
+    fclose(f);
+}
+
+Test(zmq_errors, endpoints_from_hosts_file)
+{
+    char path[] = "/tmp/pvr-zmq-hostsXXXXXX", text[512];
+    int fd = mkstemp(path), rc[2];
+    pvr_transport *t = NULL;
+    pvr_err err;
+    cr_assert(fd >= 0);
+    close(fd);
+    snprintf(text, sizeof text,
+             "# pvr test hosts\n\n   127.0.0.1:%d   # rank 0\n\t\n# rank 1 below\n127.0.0.1:%d\n\n",
+             zt_free_port(), zt_free_port());
+    write_file(path, text);
+    unsetenv("PVR_ENDPOINTS");
+    setenv("PVR_HOSTS_FILE", path, 1);
+    zt_run(2, hosts_rank, NULL, 5000, NULL, 20000, rc); /* endpoints NULL: from the file */
+    cr_expect(rc[0] == 0 && rc[1] == 0, "ranks exited %d %d", rc[0], rc[1]);
+
+    /* too many entries, and a bad line, name the file and line */
+    write_file(path, "127.0.0.1:5000\n127.0.0.1:5001\n127.0.0.1:5002\n");
+    cr_expect_eq(zt_open(0, 2, NULL, "j", NULL, 500, &t, &err), PVR_EINVAL);
+    cr_expect(strstr(err.msg, path) && strstr(err.msg, ":3"), "%s", err.msg);
+    write_file(path, "127.0.0.1:5000\n# c\n127.0.0.1:port\n");
+    cr_expect_eq(zt_open(0, 2, NULL, "j", NULL, 500, &t, &err), PVR_EINVAL);
+    cr_expect(strstr(err.msg, ":3") && strstr(err.msg, "not a number"), "%s", err.msg);
+    write_file(path, "# only one\n127.0.0.1:5000\n");
+    cr_expect_eq(zt_open(0, 2, NULL, "j", NULL, 500, &t, &err), PVR_EINVAL);
+    cr_expect(strstr(err.msg, "1 endpoints for a 2-rank job"), "%s", err.msg);
+    unsetenv("PVR_HOSTS_FILE");
+    unlink(path);
+}
+
+/* --- other endpoint forms: host names, IPv6, all-interfaces ----------------- */
+Test(zmq_errors, endpoint_forms)
+{
+    char eps[256];
+    int rc[2];
+    snprintf(eps, sizeof eps, "localhost:%d, localhost:%d", zt_free_port(), zt_free_port());
+    zt_run_on(2, eps, hosts_rank, NULL, 5000, NULL, 20000, rc);
+    cr_expect(rc[0] == 0 && rc[1] == 0, "%s: ranks exited %d %d", eps, rc[0], rc[1]);
+    snprintf(eps, sizeof eps, "*:%d,0.0.0.0:%d", zt_free_port(), zt_free_port());
+    zt_run_on(2, eps, hosts_rank, NULL, 5000, NULL, 20000, rc);
+    cr_expect(rc[0] == 0 && rc[1] == 0, "%s: ranks exited %d %d", eps, rc[0], rc[1]);
+    if (system("ip -6 addr show dev lo 2>/dev/null | grep -q '::1'") == 0) {
+        snprintf(eps, sizeof eps, "[::1]:%d,[::1]:%d", zt_free_port(), zt_free_port());
+        zt_run_on(2, eps, hosts_rank, NULL, 5000, NULL, 20000, rc);
+        cr_expect(rc[0] == 0 && rc[1] == 0, "%s: ranks exited %d %d", eps, rc[0], rc[1]);
+    }
+    {
+        pvr_transport *t = NULL;
+        pvr_err err;
+        cr_expect_eq(zt_open(0, 2, "nosuchhost.invalid:5000,127.0.0.1:5001", "j", NULL, 500, &t, &err),
+                     PVR_ETRANSPORT);
+        cr_expect(strstr(err.msg, "does not resolve") != NULL, "%s", err.msg);
+    }
+}

@@ -1,0 +1,1327 @@
+/*
+ * zmq.c - the "zmq" transport: libzmq 4.3 over TCP, one host or several.
+ *
+ * Layout of this file:
+ *   1. wire header helpers (format documented in zmq_internal.h)
+ *   2. endpoint lists (PVR_ENDPOINTS / PVR_HOSTS_FILE) and the token
+ *   3. state, queues, the connection table
+ *   4. sending
+ *   5. receiving and the progress engine (frame checks, dispatch)
+ *   6. the ops: open/close, send/recv/sendrecv, barrier, one-sided, notify
+ *
+ * Sockets. Rank r binds one ROUTER on its own endpoint (the address in the
+ * list: loopback by default, all interfaces only when the list says "*" or
+ * 0.0.0.0) and receives everything there. It sends to peer p over one
+ * DEALER connected to p's endpoint, created at open. The DEALER carries a
+ * fixed routing id ('P', rank, job hash), so a reconnect keeps its
+ * identity and a second connection claiming the same id is refused by the
+ * ROUTER. Per-pair order is the order of one TCP stream.
+ *
+ * Open waits until every peer is reachable: r sends HELLO to each peer and
+ * waits for each peer's ACK (a peer ACKs a HELLO whenever it progresses),
+ * all under the timeout, so ranks may start at different times.
+ *
+ * Checks. Every frame is [routing id][80-byte header][payload]. The
+ * receiver drops (counts, and saves the reason in t->errmsg) a frame with a
+ * wrong part count, header size, magic, version, job id, token, kind, an
+ * out-of-range source, another destination, a payload size that does not
+ * match the header, a connection that belongs to another rank, or a
+ * sequence number already seen. The first fully valid frame on a
+ * connection binds that connection to its source rank. Frames that pass
+ * these checks but break the protocol (a put outside the window, a get
+ * reply nobody asked for, a sequence gap = lost messages) fail the current
+ * call with PVR_EPROTO.
+ *
+ * Progress rule. Nothing happens in the background: incoming frames are
+ * read, checked and acted on only inside a zmq op of this handle (send,
+ * recv, sendrecv, barrier, expose/unexpose, put, get, fence, notify, wait)
+ * or pvri_zmq_progress(). That is when HELLOs are ACKed, puts are applied
+ * to the window, gets are answered, and messages for other (source, tag)
+ * pairs are queued. A rank that computes for a long time without calling
+ * the transport delays its peers' gets (not their puts, which are
+ * buffered). Messages are matched per (source, tag) in arrival order.
+ *
+ * One-sided, emulated over messages (PVR_CAP_EMULATED). expose mallocs the
+ * window, then barriers (so no put can arrive before the window exists).
+ * put = a PUT message the target applies on progress; get = GETREQ
+ * answered by the target's progress with GETREP, blocking until then.
+ * fence = two all-to-all rounds: FDONE after my puts (per-pair order makes
+ * them arrive first), wait for every FDONE, so all puts to me are applied;
+ * then FREADY, wait for every FREADY, so all puts everywhere are applied
+ * before anyone leaves (a get right after the fence sees them). notify is
+ * a NOTIFY message behind the puts on the same pair; wait consumes one.
+ * unexpose = fence + free.
+ *
+ * barrier: gather to rank 0 (BARIN), release (BAROUT), with epoch numbers.
+ *
+ * Queues. High-water marks are 0 (unbounded): a send never blocks, so a
+ * sendrecv cannot deadlock and the progress engine can answer a get from
+ * inside any call. Memory is bounded by what the application sends and
+ * has not yet received. The payload is copied once into a zmq message on
+ * send and once out of it on recv; unmatched messages wait in the queue
+ * without a copy.
+ *
+ * Timeouts and lost peers. Every wait ends after t->timeout_ms with
+ * PVR_ETIMEDOUT naming the rank waited for. Each DEALER has a socket
+ * monitor; when its connection to rank r closes (r died or closed), a wait
+ * for r fails with PVR_EPEERLOST once the connection has stayed down for
+ * min(2 s, timeout) - the grace lets r's last frames, which travel on the
+ * other connection (r -> me), arrive first.
+ *
+ * Close sets ZMQ_LINGER to min(1000 ms, timeout): queued frames get that
+ * long to leave, so close never hangs on a dead peer.
+ *
+ * Encryption: zmqtx_secure() is the one place where sockets get their
+ * security options; CURVE (needs libzmq with libsodium) belongs there.
+ */
+#include <ctype.h>
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <arpa/inet.h>
+#include <netdb.h>
+#include <sys/socket.h>
+#include <zmq.h>
+#include "pvr/transport_plugin.h"
+#include "zmq_internal.h"
+
+#define ZMQTX_MAX_RANKS 4096
+#define ZMQTX_HOST_MAX 256
+#define ZMQTX_LINGER_MAX_MS 1000
+#define ZMQTX_LOST_GRACE_MS 2000
+
+/* ---- 1. header --------------------------------------------------------- */
+
+static void zmqtx_put16(unsigned char *p, uint16_t v)
+{
+    p[0] = (unsigned char)v;
+    p[1] = (unsigned char)(v >> 8);
+}
+static void zmqtx_put32(unsigned char *p, uint32_t v)
+{
+    for (int i = 0; i < 4; i++) p[i] = (unsigned char)(v >> (8 * i));
+}
+static void zmqtx_put64(unsigned char *p, uint64_t v)
+{
+    for (int i = 0; i < 8; i++) p[i] = (unsigned char)(v >> (8 * i));
+}
+static uint16_t zmqtx_get16(const unsigned char *p) { return (uint16_t)(p[0] | (p[1] << 8)); }
+static uint32_t zmqtx_get32(const unsigned char *p)
+{
+    uint32_t v = 0;
+    for (int i = 3; i >= 0; i--) v = (v << 8) | p[i];
+    return v;
+}
+static uint64_t zmqtx_get64(const unsigned char *p)
+{
+    uint64_t v = 0;
+    for (int i = 7; i >= 0; i--) v = (v << 8) | p[i];
+    return v;
+}
+
+void pvri_zmq_hdr_pack(const pvri_zmq_hdr *h, unsigned char *out)
+{
+    zmqtx_put32(out + 0, h->magic);
+    zmqtx_put16(out + 4, h->version);
+    zmqtx_put16(out + 6, h->kind);
+    zmqtx_put64(out + 8, h->job);
+    memcpy(out + 16, h->token, 16);
+    zmqtx_put32(out + 32, h->src);
+    zmqtx_put32(out + 36, h->dst);
+    zmqtx_put32(out + 40, h->tag);
+    zmqtx_put32(out + 44, h->flags);
+    zmqtx_put64(out + 48, h->seq);
+    zmqtx_put64(out + 56, h->len);
+    zmqtx_put64(out + 64, h->off);
+    zmqtx_put64(out + 72, h->aux);
+}
+
+int pvri_zmq_hdr_unpack(const unsigned char *in, size_t n, pvri_zmq_hdr *h)
+{
+    if (n != PVRI_ZMQ_HDR_SIZE) return -1;
+    h->magic = zmqtx_get32(in + 0);
+    h->version = zmqtx_get16(in + 4);
+    h->kind = zmqtx_get16(in + 6);
+    h->job = zmqtx_get64(in + 8);
+    memcpy(h->token, in + 16, 16);
+    h->src = zmqtx_get32(in + 32);
+    h->dst = zmqtx_get32(in + 36);
+    h->tag = zmqtx_get32(in + 40);
+    h->flags = zmqtx_get32(in + 44);
+    h->seq = zmqtx_get64(in + 48);
+    h->len = zmqtx_get64(in + 56);
+    h->off = zmqtx_get64(in + 64);
+    h->aux = zmqtx_get64(in + 72);
+    return 0;
+}
+
+uint64_t pvri_zmq_job_hash(const char *job)
+{
+    uint64_t h = 0xcbf29ce484222325ull;
+    for (const unsigned char *p = (const unsigned char *)(job ? job : ""); *p; p++) {
+        h ^= *p;
+        h *= 0x100000001b3ull;
+    }
+    return h;
+}
+
+static int zmqtx_hexval(int c)
+{
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+    return -1;
+}
+
+int pvri_zmq_parse_token(const char *hex, uint8_t out[16])
+{
+    memset(out, 0, 16);
+    if (!hex || !*hex) return 0;
+    if (strlen(hex) != 32) return -1;
+    for (int i = 0; i < 16; i++) {
+        int hi = zmqtx_hexval((unsigned char)hex[2 * i]), lo = zmqtx_hexval((unsigned char)hex[2 * i + 1]);
+        if (hi < 0 || lo < 0) return -1;
+        out[i] = (uint8_t)(hi << 4 | lo);
+    }
+    return 0;
+}
+
+static const char *zmqtx_kind_name(unsigned k)
+{
+    static const char *const names[] = {"?",      "HELLO", "ACK",    "DATA",  "PUT",   "GETREQ",
+                                        "GETREP", "FDONE", "FREADY", "NOTIFY", "BARIN", "BAROUT"};
+    return k < PVRI_ZMQ_K_MAX_ ? names[k] : "?";
+}
+
+/* ---- 2. endpoints and token -------------------------------------------- */
+
+typedef struct zmqtx_ep {
+    char bind_url[ZMQTX_HOST_MAX + 32];    /* tcp://host:port as given */
+    char connect_url[ZMQTX_HOST_MAX + 32]; /* "*"/0.0.0.0/:: mapped to loopback */
+    char host[ZMQTX_HOST_MAX];
+    long port;
+    int ipv6;
+} zmqtx_ep;
+
+/* Parses one "host:port" (host may be "[v6]") of n bytes. where names the
+ * entry for the message ("PVR_ENDPOINTS entry 2", "hosts.txt:3"). */
+static pvr_status zmqtx_parse_ep(pvr_transport *t, const char *s, size_t n, const char *where,
+                                 zmqtx_ep *ep)
+{
+    char host[ZMQTX_HOST_MAX], portbuf[16];
+    const char *colon, *hs, *he;
+    size_t hl, pl;
+    long port;
+    int v6 = 0;
+
+    while (n && isspace((unsigned char)*s)) s++, n--;
+    while (n && isspace((unsigned char)s[n - 1])) n--;
+    if (n == 0) return pvri_transport_fail(t, PVR_EINVAL, "%s: empty endpoint", where);
+    if (s[0] == '[') {
+        const char *rb = memchr(s, ']', n);
+        if (!rb) return pvri_transport_fail(t, PVR_EINVAL, "%s ('%.*s'): '[' without ']'", where, (int)n, s);
+        hs = s + 1;
+        he = rb;
+        if ((size_t)(rb - s) + 1 >= n || rb[1] != ':')
+            return pvri_transport_fail(t, PVR_EINVAL, "%s ('%.*s'): missing ':port' after ']'", where,
+                                       (int)n, s);
+        colon = rb + 1;
+        v6 = 1;
+    } else {
+        colon = NULL;
+        for (size_t i = 0; i < n; i++)
+            if (s[i] == ':') {
+                if (colon)
+                    return pvri_transport_fail(t, PVR_EINVAL,
+                                               "%s ('%.*s'): more than one ':' (write IPv6 as [addr]:port)",
+                                               where, (int)n, s);
+                colon = s + i;
+            }
+        if (!colon)
+            return pvri_transport_fail(t, PVR_EINVAL, "%s ('%.*s'): missing ':port' (want host:port)", where,
+                                       (int)n, s);
+        hs = s;
+        he = colon;
+    }
+    hl = (size_t)(he - hs);
+    if (hl == 0) return pvri_transport_fail(t, PVR_EINVAL, "%s ('%.*s'): empty host", where, (int)n, s);
+    if (hl >= sizeof host)
+        return pvri_transport_fail(t, PVR_EINVAL, "%s: host longer than %d characters", where,
+                                   (int)sizeof host - 1);
+    for (size_t i = 0; i < hl; i++) {
+        unsigned char c = (unsigned char)hs[i];
+        if (!(isalnum(c) || c == '.' || c == '-' || c == '_' || c == '*' || (v6 && (c == ':' || c == '%'))))
+            return pvri_transport_fail(t, PVR_EINVAL, "%s ('%.*s'): bad character '%c' in host", where,
+                                       (int)n, s, c);
+    }
+    memcpy(host, hs, hl);
+    host[hl] = 0;
+    pl = n - (size_t)(colon + 1 - s);
+    if (pl == 0 || pl >= sizeof portbuf)
+        return pvri_transport_fail(t, PVR_EINVAL, "%s ('%.*s'): port missing or too long", where, (int)n, s);
+    memcpy(portbuf, colon + 1, pl);
+    portbuf[pl] = 0;
+    for (size_t i = 0; i < pl; i++)
+        if (!isdigit((unsigned char)portbuf[i]))
+            return pvri_transport_fail(t, PVR_EINVAL, "%s ('%.*s'): port '%s' is not a number", where,
+                                       (int)n, s, portbuf);
+    port = strtol(portbuf, NULL, 10);
+    if (port < 1 || port > 65535)
+        return pvri_transport_fail(t, PVR_EINVAL, "%s ('%.*s'): port %ld outside 1..65535", where, (int)n, s,
+                                   port);
+    ep->ipv6 = v6;
+    memcpy(ep->host, host, hl + 1);
+    ep->port = port;
+    snprintf(ep->bind_url, sizeof ep->bind_url, v6 ? "tcp://[%s]:%ld" : "tcp://%s:%ld", host, port);
+    if (strcmp(host, "*") == 0 || strcmp(host, "0.0.0.0") == 0)
+        snprintf(ep->connect_url, sizeof ep->connect_url, "tcp://127.0.0.1:%ld", port);
+    else if (v6 && strcmp(host, "::") == 0)
+        snprintf(ep->connect_url, sizeof ep->connect_url, "tcp://[::1]:%ld", port);
+    else
+        snprintf(ep->connect_url, sizeof ep->connect_url, "%s", ep->bind_url);
+    return PVR_OK;
+}
+
+/* "host:port,host:port,..." with exactly size entries. */
+static pvr_status zmqtx_parse_list(pvr_transport *t, const char *list, int size, zmqtx_ep *eps)
+{
+    const char *p = list;
+    int i = 0;
+    for (;;) {
+        const char *comma = strchr(p, ',');
+        size_t n = comma ? (size_t)(comma - p) : strlen(p);
+        char where[64];
+        pvr_status s;
+        if (i >= size) {
+            int extra = 1;
+            for (const char *q = p; (q = strchr(q, ',')); q++) extra++;
+            return pvri_transport_fail(t, PVR_EINVAL, "endpoint list has %d entries but the job has %d ranks",
+                                       size + extra, size);
+        }
+        snprintf(where, sizeof where, "endpoint list entry %d", i);
+        if ((s = zmqtx_parse_ep(t, p, n, where, &eps[i]))) return s;
+        i++;
+        if (!comma) break;
+        p = comma + 1;
+    }
+    if (i != size)
+        return pvri_transport_fail(t, PVR_EINVAL, "endpoint list has %d entries but the job has %d ranks", i,
+                                   size);
+    return PVR_OK;
+}
+
+/* One "host:port" per line; '#' starts a comment; blank lines ignored. */
+static pvr_status zmqtx_parse_hosts_file(pvr_transport *t, const char *path, int size, zmqtx_ep *eps)
+{
+    FILE *f = fopen(path, "r");
+    char line[1024];
+    int i = 0, lineno = 0;
+    pvr_status s = PVR_OK;
+    if (!f)
+        return pvri_transport_fail(t, errno == ENOENT ? PVR_ENOENT : PVR_EIO, "PVR_HOSTS_FILE '%s': %s", path,
+                                   strerror(errno));
+    while (fgets(line, sizeof line, f)) {
+        char *hash, where[PVR_ERR_MAX / 2];
+        size_t n = strlen(line);
+        lineno++;
+        if (n == sizeof line - 1 && line[n - 1] != '\n' && !feof(f)) {
+            s = pvri_transport_fail(t, PVR_EINVAL, "%s:%d: line longer than %d characters", path, lineno,
+                                    (int)sizeof line - 2);
+            break;
+        }
+        if ((hash = strchr(line, '#'))) *hash = 0;
+        n = strlen(line);
+        while (n && isspace((unsigned char)line[n - 1])) line[--n] = 0;
+        {
+            const char *b = line;
+            while (*b && isspace((unsigned char)*b)) b++;
+            if (!*b) continue;
+            if (i >= size) {
+                s = pvri_transport_fail(t, PVR_EINVAL, "%s:%d: more than %d endpoints for a %d-rank job", path,
+                                        lineno, size, size);
+                break;
+            }
+            snprintf(where, sizeof where, "%.200s:%d", path, lineno);
+            if ((s = zmqtx_parse_ep(t, b, strlen(b), where, &eps[i]))) break;
+            i++;
+        }
+    }
+    if (!s && ferror(f)) s = pvri_transport_fail(t, PVR_EIO, "PVR_HOSTS_FILE '%s': read error", path);
+    fclose(f);
+    if (!s && i != size)
+        s = pvri_transport_fail(t, PVR_EINVAL, "%s: %d endpoints for a %d-rank job", path, i, size);
+    return s;
+}
+
+/* ---- 3. state ---------------------------------------------------------- */
+
+typedef struct zmqtx_node {
+    struct zmqtx_node *next;
+    int kind; /* DATA or NOTIFY */
+    int tag;
+    zmq_msg_t msg; /* payload (DATA) */
+} zmqtx_node;
+
+typedef struct zmqtx_queue {
+    zmqtx_node *head, *tail;
+} zmqtx_queue;
+
+typedef struct zmqtx_conn {
+    unsigned char id[256];
+    size_t len; /* 0: no connection bound to this rank yet */
+} zmqtx_conn;
+
+typedef struct zmqtx {
+    void *ctx;
+    void *router;   /* bound on my endpoint; receives everything */
+    void **dealers; /* [size], to each peer; NULL for me */
+    void **mons;    /* [size] PAIR sockets reading each dealer's monitor */
+    zmq_pollitem_t *items; /* [size + 1] router, then the monitors */
+    int nitems;
+    double *lost_at; /* [size] when the connection to a peer closed, 0 while up */
+    zmqtx_ep *eps;
+    int nranks;
+    uint64_t job;
+    uint8_t token[16];
+
+    uint64_t *send_seq, *recv_seq; /* [size] */
+    zmqtx_queue *queue;            /* [size] unmatched DATA / NOTIFY per source */
+    zmqtx_conn *conn;              /* [size] routing id bound to each source */
+
+    unsigned char *acked;     /* [size] open: peer ACKed my HELLO */
+    uint64_t *fdone, *fready; /* [size] counts of FDONE / FREADY received */
+    uint64_t fence_epoch;
+    uint64_t *barin; /* [size] on rank 0: BARIN received */
+    uint64_t barout; /* BAROUT received */
+    uint64_t bar_epoch;
+
+    unsigned char *win;
+    size_t win_len;
+
+    /* the one get in flight */
+    int get_src;
+    uint64_t get_id, get_next;
+    void *get_buf;
+    size_t get_len;
+    int get_state; /* 0 none, 1 waiting, 2 done, 3 refused */
+
+    int in_progress; /* progress engine running: sends must not recurse */
+    uint64_t dropped;
+    char last_drop[PVR_ERR_MAX];
+} zmqtx;
+
+static zmqtx *zmqtx_st(pvr_transport *t) { return (zmqtx *)pvri_tstate(t); }
+
+extern const pvr_transport_ops pvri_zmq_ops;
+
+uint64_t pvri_zmq_dropped(pvr_transport *t)
+{
+    return t && t->ops == &pvri_zmq_ops && t->state ? zmqtx_st(t)->dropped : 0;
+}
+
+const char *pvri_zmq_last_drop(pvr_transport *t)
+{
+    return t && t->ops == &pvri_zmq_ops && t->state ? zmqtx_st(t)->last_drop : "";
+}
+
+static void zmqtx_queue_push(zmqtx_queue *q, zmqtx_node *n)
+{
+    n->next = NULL;
+    if (q->tail) q->tail->next = n; else q->head = n;
+    q->tail = n;
+}
+
+/* Removes and returns the first node of (kind, tag), or NULL. */
+static zmqtx_node *zmqtx_queue_take(zmqtx_queue *q, int kind, int tag)
+{
+    zmqtx_node *prev = NULL;
+    for (zmqtx_node *n = q->head; n; prev = n, n = n->next) {
+        if (n->kind != kind || n->tag != tag) continue;
+        if (prev) prev->next = n->next; else q->head = n->next;
+        if (q->tail == n) q->tail = prev;
+        n->next = NULL;
+        return n;
+    }
+    return NULL;
+}
+
+static void zmqtx_node_free(zmqtx_node *n)
+{
+    zmq_msg_close(&n->msg);
+    free(n);
+}
+
+static pvr_status zmqtx_zfail(pvr_transport *t, const char *what)
+{
+    int e = zmq_errno();
+    return pvri_transport_fail(t, e == ENOMEM ? PVR_ENOMEM : PVR_ETRANSPORT, "%s: %s", what, zmq_strerror(e));
+}
+
+/* Remaining milliseconds until deadline, at least 1 while time is left. */
+static int zmqtx_left(double deadline)
+{
+    double left = deadline - pvri_now_ms();
+    if (left <= 0) return 0;
+    if (left > INT_MAX) return INT_MAX;
+    return (int)ceil(left);
+}
+
+/* ---- 4. sending -------------------------------------------------------- */
+
+/* Sends one frame [header][payload] to peer dst != me. Never blocks in
+ * practice (HWM 0); if libzmq pushes back anyway, waits under the timeout. */
+static pvr_status zmqtx_send_frame(pvr_transport *t, int dst, unsigned kind, uint32_t tag, uint64_t off,
+                                   uint64_t aux, const void *buf, size_t len)
+{
+    zmqtx *z = zmqtx_st(t);
+    unsigned char hb[PVRI_ZMQ_HDR_SIZE];
+    pvri_zmq_hdr h;
+    zmq_msg_t m;
+    void *sock = z->dealers[dst];
+    double deadline = pvri_now_ms() + t->timeout_ms;
+    int rc;
+
+    memset(&h, 0, sizeof h);
+    h.magic = PVRI_ZMQ_MAGIC;
+    h.version = PVRI_ZMQ_VERSION;
+    h.kind = (uint16_t)kind;
+    h.job = z->job;
+    memcpy(h.token, z->token, 16);
+    h.src = (uint32_t)t->rank;
+    h.dst = (uint32_t)dst;
+    h.tag = tag;
+    h.seq = z->send_seq[dst] + 1;
+    h.len = len;
+    h.off = off;
+    h.aux = aux;
+    pvri_zmq_hdr_pack(&h, hb);
+
+    if (zmq_msg_init_size(&m, len) != 0)
+        return pvri_transport_fail(t, PVR_ENOMEM, "send to rank %d: no memory for %zu bytes", dst, len);
+    if (len) memcpy(zmq_msg_data(&m), buf, len);
+
+    /* The first part decides whether the message fits; the rest of a
+     * multi-part message always follows it. */
+    while ((rc = zmq_send(sock, hb, sizeof hb, ZMQ_SNDMORE | ZMQ_DONTWAIT)) < 0) {
+        zmq_pollitem_t it = {sock, 0, ZMQ_POLLOUT, 0};
+        int left;
+        if (zmq_errno() != EAGAIN && zmq_errno() != EINTR) {
+            zmq_msg_close(&m);
+            return zmqtx_zfail(t, "send");
+        }
+        if (!(left = zmqtx_left(deadline))) {
+            zmq_msg_close(&m);
+            return pvri_transport_fail(t, PVR_ETIMEDOUT, "send %s to rank %d: queue full for %d ms",
+                                       zmqtx_kind_name(kind), dst, t->timeout_ms);
+        }
+        if (!z->in_progress) {
+            pvr_status s = pvri_zmq_progress(t, 0);
+            if (s) {
+                zmq_msg_close(&m);
+                return s;
+            }
+            if (left > 10) left = 10;
+        }
+        if (zmq_poll(&it, 1, left) < 0 && zmq_errno() != EINTR) {
+            zmq_msg_close(&m);
+            return zmqtx_zfail(t, "send: poll");
+        }
+    }
+    while (zmq_msg_send(&m, sock, 0) < 0) {
+        if (zmq_errno() == EINTR) continue;
+        zmq_msg_close(&m);
+        return zmqtx_zfail(t, "send payload");
+    }
+    z->send_seq[dst]++;
+    return PVR_OK;
+}
+
+/* ---- 5. receiving ------------------------------------------------------ */
+
+static void zmqtx_drop(pvr_transport *t, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+static void zmqtx_drop(pvr_transport *t, const char *fmt, ...)
+{
+    zmqtx *z = zmqtx_st(t);
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(z->last_drop, sizeof z->last_drop, fmt, ap);
+    va_end(ap);
+    z->dropped++;
+    pvri_transport_fail(t, PVR_OK, "dropped frame #%llu: %s", (unsigned long long)z->dropped, z->last_drop);
+}
+
+static void zmqtx_id_text(const unsigned char *id, size_t n, char *out, size_t cap)
+{
+    size_t o = 0;
+    for (size_t i = 0; i < n && o + 3 < cap; i++) o += (size_t)snprintf(out + o, cap - o, "%02x", id[i]);
+    if (cap) out[o < cap ? o : cap - 1] = 0;
+}
+
+/* Acts on one checked frame. payload is owned by the caller unless moved
+ * into the queue (then *taken = 1). */
+static pvr_status zmqtx_dispatch(pvr_transport *t, const pvri_zmq_hdr *h, zmq_msg_t *payload, int *taken)
+{
+    zmqtx *z = zmqtx_st(t);
+    int src = (int)h->src;
+    const unsigned char *data = zmq_msg_data(payload);
+    size_t len = zmq_msg_size(payload);
+
+    switch (h->kind) {
+    case PVRI_ZMQ_K_HELLO:
+        return zmqtx_send_frame(t, src, PVRI_ZMQ_K_ACK, 0, 0, 0, NULL, 0);
+    case PVRI_ZMQ_K_ACK:
+        z->acked[src] = 1;
+        return PVR_OK;
+    case PVRI_ZMQ_K_DATA:
+    case PVRI_ZMQ_K_NOTIFY: {
+        zmqtx_node *n = malloc(sizeof *n);
+        if (!n) return pvri_transport_fail(t, PVR_ENOMEM, "recv: out of memory queueing a message");
+        n->kind = h->kind;
+        n->tag = (int)h->tag;
+        zmq_msg_init(&n->msg);
+        zmq_msg_move(&n->msg, payload);
+        zmqtx_queue_push(&z->queue[src], n);
+        *taken = 1;
+        return PVR_OK;
+    }
+    case PVRI_ZMQ_K_PUT:
+        if (!z->win)
+            return pvri_transport_fail(t, PVR_EPROTO, "put from rank %d while no window is exposed", src);
+        if (h->off > z->win_len || len > z->win_len - h->off)
+            return pvri_transport_fail(t, PVR_EPROTO,
+                                       "put from rank %d: [%llu, +%zu) outside the %zu-byte window", src,
+                                       (unsigned long long)h->off, len, z->win_len);
+        if (len) memcpy(z->win + h->off, data, len);
+        return PVR_OK;
+    case PVRI_ZMQ_K_GETREQ: {
+        uint64_t want;
+        if (len != 8) return pvri_transport_fail(t, PVR_EPROTO, "get request from rank %d: bad size", src);
+        want = zmqtx_get64(data);
+        if (!z->win || h->off > z->win_len || want > z->win_len - h->off)
+            return zmqtx_send_frame(t, src, PVRI_ZMQ_K_GETREP, 1, h->off, h->aux, NULL, 0);
+        return zmqtx_send_frame(t, src, PVRI_ZMQ_K_GETREP, 0, h->off, h->aux, z->win + h->off, (size_t)want);
+    }
+    case PVRI_ZMQ_K_GETREP:
+        if (z->get_state != 1 || src != z->get_src || h->aux != z->get_id)
+            return pvri_transport_fail(t, PVR_EPROTO, "unexpected get reply from rank %d (id %llu)", src,
+                                       (unsigned long long)h->aux);
+        if (h->tag != 0) {
+            z->get_state = 3;
+            return PVR_OK;
+        }
+        if (len != z->get_len)
+            return pvri_transport_fail(t, PVR_EPROTO, "get reply from rank %d has %zu bytes, asked for %zu",
+                                       src, len, z->get_len);
+        if (len) memcpy(z->get_buf, data, len);
+        z->get_state = 2;
+        return PVR_OK;
+    case PVRI_ZMQ_K_FDONE:
+    case PVRI_ZMQ_K_FREADY: {
+        uint64_t *c = h->kind == PVRI_ZMQ_K_FDONE ? &z->fdone[src] : &z->fready[src];
+        if (h->aux != *c + 1)
+            return pvri_transport_fail(t, PVR_EPROTO, "fence %s from rank %d for epoch %llu, expected %llu",
+                                       zmqtx_kind_name(h->kind), src, (unsigned long long)h->aux,
+                                       (unsigned long long)(*c + 1));
+        (*c)++;
+        return PVR_OK;
+    }
+    case PVRI_ZMQ_K_BARIN:
+        if (t->rank != 0 || h->aux != z->barin[src] + 1)
+            return pvri_transport_fail(t, PVR_EPROTO, "unexpected barrier arrival from rank %d", src);
+        z->barin[src]++;
+        return PVR_OK;
+    case PVRI_ZMQ_K_BAROUT:
+        if (src != 0 || h->aux != z->barout + 1)
+            return pvri_transport_fail(t, PVR_EPROTO, "unexpected barrier release from rank %d", src);
+        z->barout++;
+        return PVR_OK;
+    default:
+        return pvri_transport_fail(t, PVR_EPROTO, "frame kind %u from rank %d", h->kind, src);
+    }
+}
+
+/* Checks one received multi-part message; drops it (counted) or hands it
+ * to dispatch. parts[0] = routing id, parts[1] = header, parts[2] = payload. */
+static pvr_status zmqtx_handle(pvr_transport *t, zmq_msg_t *parts, int nparts)
+{
+    zmqtx *z = zmqtx_st(t);
+    pvri_zmq_hdr h;
+    const unsigned char *id;
+    size_t idlen;
+    char idtxt[64];
+    int src, bound = -1, taken = 0;
+    pvr_status s;
+
+    id = zmq_msg_data(&parts[0]);
+    idlen = zmq_msg_size(&parts[0]);
+    zmqtx_id_text(id, idlen, idtxt, sizeof idtxt);
+    if (nparts != 3) {
+        zmqtx_drop(t, "connection %s: %d parts, expected header + payload", idtxt, nparts - 1);
+        return PVR_OK;
+    }
+    if (pvri_zmq_hdr_unpack(zmq_msg_data(&parts[1]), zmq_msg_size(&parts[1]), &h) != 0) {
+        zmqtx_drop(t, "connection %s: header of %zu bytes, expected %u", idtxt, zmq_msg_size(&parts[1]),
+                   PVRI_ZMQ_HDR_SIZE);
+        return PVR_OK;
+    }
+    if (h.magic != PVRI_ZMQ_MAGIC) {
+        zmqtx_drop(t, "connection %s: bad magic 0x%08x", idtxt, (unsigned)h.magic);
+        return PVR_OK;
+    }
+    if (h.version != PVRI_ZMQ_VERSION) {
+        zmqtx_drop(t, "connection %s: protocol version %u, expected %u", idtxt, h.version, PVRI_ZMQ_VERSION);
+        return PVR_OK;
+    }
+    if (h.job != z->job) {
+        zmqtx_drop(t, "connection %s: frame from another job (job id hash %016llx, ours %016llx)", idtxt,
+                   (unsigned long long)h.job, (unsigned long long)z->job);
+        return PVR_OK;
+    }
+    if (memcmp(h.token, z->token, 16) != 0) {
+        zmqtx_drop(t, "connection %s: wrong job token", idtxt);
+        return PVR_OK;
+    }
+    if (h.src >= (uint32_t)z->nranks || (int)h.src == t->rank) {
+        zmqtx_drop(t, "connection %s: source rank %u out of range (size %d, me %d)", idtxt, (unsigned)h.src,
+                   z->nranks, t->rank);
+        return PVR_OK;
+    }
+    src = (int)h.src;
+    if (h.dst != (uint32_t)t->rank) {
+        zmqtx_drop(t, "connection %s: frame for rank %u reached rank %d", idtxt, (unsigned)h.dst, t->rank);
+        return PVR_OK;
+    }
+    if (h.kind == 0 || h.kind >= PVRI_ZMQ_K_MAX_) {
+        zmqtx_drop(t, "connection %s: unknown frame kind %u", idtxt, h.kind);
+        return PVR_OK;
+    }
+    if (h.len != zmq_msg_size(&parts[2])) {
+        zmqtx_drop(t, "connection %s: header says %llu payload bytes, frame has %zu", idtxt,
+                   (unsigned long long)h.len, zmq_msg_size(&parts[2]));
+        return PVR_OK;
+    }
+    /* Which rank owns this connection? */
+    for (int r = 0; r < z->nranks; r++)
+        if (z->conn[r].len == idlen && idlen && memcmp(z->conn[r].id, id, idlen) == 0) {
+            bound = r;
+            break;
+        }
+    if (bound >= 0 && bound != src) {
+        zmqtx_drop(t, "connection %s belongs to rank %d but the frame claims rank %d", idtxt, bound, src);
+        return PVR_OK;
+    }
+    if (bound < 0 && z->conn[src].len) {
+        zmqtx_drop(t, "connection %s claims rank %d, which already has another connection", idtxt, src);
+        return PVR_OK;
+    }
+    if (h.seq <= z->recv_seq[src]) {
+        zmqtx_drop(t, "rank %d: sequence number %llu already seen (replay?)", src, (unsigned long long)h.seq);
+        return PVR_OK;
+    }
+    if (h.seq != z->recv_seq[src] + 1)
+        return pvri_transport_fail(t, PVR_EPROTO, "rank %d: messages lost (sequence %llu, expected %llu)", src,
+                                   (unsigned long long)h.seq, (unsigned long long)(z->recv_seq[src] + 1));
+    if (bound < 0) {
+        if (idlen == 0 || idlen > sizeof z->conn[src].id) {
+            zmqtx_drop(t, "rank %d: unusable routing id of %zu bytes", src, idlen);
+            return PVR_OK;
+        }
+        memcpy(z->conn[src].id, id, idlen);
+        z->conn[src].len = idlen;
+    }
+    z->recv_seq[src] = h.seq;
+    s = zmqtx_dispatch(t, &h, &parts[2], &taken);
+    return s;
+}
+
+/* Receives one message if one is waiting: 1 got one, 0 none, -1 error. */
+static int zmqtx_recv_one(pvr_transport *t, pvr_status *st)
+{
+    zmqtx *z = zmqtx_st(t);
+    zmq_msg_t parts[3], extra;
+    int n = 0, more = 1, rc;
+    *st = PVR_OK;
+    while (more) {
+        zmq_msg_t *m = n < 3 ? &parts[n] : &extra;
+        zmq_msg_init(m);
+        rc = zmq_msg_recv(m, z->router, n == 0 ? ZMQ_DONTWAIT : 0);
+        if (rc < 0) {
+            int e = zmq_errno();
+            zmq_msg_close(m);
+            if (n == 0 && e == EAGAIN) return 0;
+            if (e == EINTR && n == 0) return 0;
+            for (int i = 0; i < n && i < 3; i++) zmq_msg_close(&parts[i]);
+            *st = pvri_transport_fail(t, PVR_ETRANSPORT, "receive: %s", zmq_strerror(e));
+            return -1;
+        }
+        more = zmq_msg_more(m);
+        if (n >= 3) zmq_msg_close(&extra);
+        n++;
+    }
+    *st = zmqtx_handle(t, parts, n);
+    for (int i = 0; i < n && i < 3; i++) zmq_msg_close(&parts[i]);
+    return *st ? -1 : 1;
+}
+
+/* Reads connection events of the per-peer DEALERs: a DISCONNECTED on the
+ * socket to rank r means r's end went away (process gone, or closed). */
+static void zmqtx_read_monitors(pvr_transport *t)
+{
+    zmqtx *z = zmqtx_st(t);
+    for (int r = 0; r < z->nranks; r++) {
+        if (!z->mons[r]) continue;
+        for (;;) {
+            zmq_msg_t ev;
+            uint16_t id;
+            int more;
+            zmq_msg_init(&ev);
+            if (zmq_msg_recv(&ev, z->mons[r], ZMQ_DONTWAIT) < 0) {
+                zmq_msg_close(&ev);
+                break;
+            }
+            id = zmq_msg_size(&ev) >= 2 ? zmqtx_get16(zmq_msg_data(&ev)) : 0;
+            more = zmq_msg_more(&ev);
+            zmq_msg_close(&ev);
+            while (more) { /* the endpoint part */
+                zmq_msg_init(&ev);
+                more = zmq_msg_recv(&ev, z->mons[r], 0) >= 0 && zmq_msg_more(&ev);
+                zmq_msg_close(&ev);
+            }
+            if (id == ZMQ_EVENT_DISCONNECTED && !z->lost_at[r]) z->lost_at[r] = pvri_now_ms();
+            if (id == ZMQ_EVENT_CONNECTED) z->lost_at[r] = 0;
+        }
+    }
+}
+
+/* PVR_EPEERLOST when the connection to rank r has been down for longer
+ * than a grace period (its last frames may still be arriving on the other
+ * connection, r -> me, when r closed normally). */
+static pvr_status zmqtx_check_peer(pvr_transport *t, int r, const char *what)
+{
+    zmqtx *z = zmqtx_st(t);
+    double grace = t->timeout_ms < ZMQTX_LOST_GRACE_MS ? t->timeout_ms : ZMQTX_LOST_GRACE_MS;
+    if (r < 0 || !z->lost_at || !z->lost_at[r] || pvri_now_ms() - z->lost_at[r] < grace) return PVR_OK;
+    return pvri_transport_fail(t, PVR_EPEERLOST, "%s: rank %d (%s) is gone: its connection closed %.0f ms ago",
+                               what, r, z->eps ? z->eps[r].connect_url : "?", pvri_now_ms() - z->lost_at[r]);
+}
+
+/* Waits up to ms for input, then handles everything that is waiting. */
+pvr_status pvri_zmq_progress(pvr_transport *t, int ms)
+{
+    zmqtx *z;
+    zmq_pollitem_t it;
+    pvr_status s = PVR_OK;
+    int rc;
+    if (!t || t->ops != &pvri_zmq_ops || !t->state) return PVR_EINVAL;
+    z = zmqtx_st(t);
+    if (!z->router) {
+        if (ms > 0) zmq_poll(NULL, 0, ms);
+        return PVR_OK;
+    }
+    it.socket = z->router;
+    it.fd = 0;
+    it.events = ZMQ_POLLIN;
+    it.revents = 0;
+    rc = z->nitems ? zmq_poll(z->items, z->nitems, ms < 0 ? 0 : ms) : zmq_poll(&it, 1, ms < 0 ? 0 : ms);
+    if (rc < 0) {
+        if (zmq_errno() == EINTR) return PVR_OK;
+        return zmqtx_zfail(t, "poll");
+    }
+    if (rc == 0) return PVR_OK;
+    if (z->nitems > 1) zmqtx_read_monitors(t);
+    z->in_progress++;
+    while ((rc = zmqtx_recv_one(t, &s)) > 0) {
+    }
+    z->in_progress--;
+    return rc < 0 ? s : PVR_OK;
+}
+
+/* ---- 6. ops ------------------------------------------------------------ */
+
+static pvr_status zmqtx_secure(pvr_transport *t, void *sock, int server)
+{
+    /* CURVE goes here: server side sets ZMQ_CURVE_SERVER + ZMQ_CURVE_SECRETKEY,
+     * clients ZMQ_CURVE_SERVERKEY/PUBLICKEY/SECRETKEY, keys derived from or
+     * distributed with the job token. Plain TCP for now. */
+    (void)t;
+    (void)sock;
+    (void)server;
+    return PVR_OK;
+}
+
+static pvr_status zmqtx_setopt(pvr_transport *t, void *sock, int opt, int val, const char *name)
+{
+    if (zmq_setsockopt(sock, opt, &val, sizeof val) != 0) return zmqtx_zfail(t, name);
+    return PVR_OK;
+}
+
+/* Binds the ROUTER to ep. libzmq binds to addresses and interface names
+ * only, so a host name ("localhost", "node7") is resolved here first. */
+static pvr_status zmqtx_bind(pvr_transport *t, const zmqtx_ep *ep)
+{
+    zmqtx *z = zmqtx_st(t);
+    struct addrinfo hints, *res = NULL;
+    char addr[INET6_ADDRSTRLEN], url[sizeof ep->bind_url];
+    int e, gai;
+    if (zmq_bind(z->router, ep->bind_url) == 0) return PVR_OK;
+    e = zmq_errno();
+    if (e != ENODEV)
+        return pvri_transport_fail(t, PVR_ETRANSPORT, "rank %d: cannot bind %s: %s", t->rank, ep->bind_url,
+                                   zmq_strerror(e));
+    memset(&hints, 0, sizeof hints);
+    hints.ai_family = ep->ipv6 ? AF_UNSPEC : AF_INET;
+    hints.ai_socktype = SOCK_STREAM;
+    if ((gai = getaddrinfo(ep->host, NULL, &hints, &res)) != 0 || !res)
+        return pvri_transport_fail(t, PVR_ETRANSPORT, "rank %d: cannot bind %s: host '%s' does not resolve (%s)",
+                                   t->rank, ep->bind_url, ep->host, gai_strerror(gai));
+    if (res->ai_family == AF_INET6)
+        inet_ntop(AF_INET6, &((struct sockaddr_in6 *)(void *)res->ai_addr)->sin6_addr, addr, sizeof addr);
+    else
+        inet_ntop(AF_INET, &((struct sockaddr_in *)(void *)res->ai_addr)->sin_addr, addr, sizeof addr);
+    snprintf(url, sizeof url, res->ai_family == AF_INET6 ? "tcp://[%s]:%ld" : "tcp://%s:%ld", addr, ep->port);
+    freeaddrinfo(res);
+    if (zmq_bind(z->router, url) != 0) {
+        e = zmq_errno();
+        return pvri_transport_fail(t, PVR_ETRANSPORT, "rank %d: cannot bind %s (%s): %s", t->rank, url,
+                                   ep->bind_url, zmq_strerror(e));
+    }
+    return PVR_OK;
+}
+
+static void zmqtx_close(pvr_transport *t)
+{
+    zmqtx *z = zmqtx_st(t);
+    int linger;
+    if (!z) return;
+    linger = t->timeout_ms > 0 && t->timeout_ms < ZMQTX_LINGER_MAX_MS ? t->timeout_ms : ZMQTX_LINGER_MAX_MS;
+    if (z->queue)
+        for (int r = 0; r < z->nranks; r++)
+            for (zmqtx_node *n = z->queue[r].head, *next; n; n = next) {
+                next = n->next;
+                zmqtx_node_free(n);
+            }
+    if (z->mons)
+        for (int r = 0; r < z->nranks; r++)
+            if (z->mons[r]) {
+                if (z->dealers && z->dealers[r]) zmq_socket_monitor(z->dealers[r], NULL, 0);
+                zmq_close(z->mons[r]);
+            }
+    if (z->dealers)
+        for (int r = 0; r < z->nranks; r++)
+            if (z->dealers[r]) {
+                zmq_setsockopt(z->dealers[r], ZMQ_LINGER, &linger, sizeof linger);
+                zmq_close(z->dealers[r]);
+            }
+    if (z->router) {
+        int zero = 0;
+        zmq_setsockopt(z->router, ZMQ_LINGER, &zero, sizeof zero);
+        zmq_close(z->router);
+    }
+    if (z->ctx)
+        while (zmq_ctx_term(z->ctx) != 0 && zmq_errno() == EINTR) {
+        }
+    free(z->dealers);
+    free(z->eps);
+    free(z->send_seq);
+    free(z->recv_seq);
+    free(z->queue);
+    free(z->conn);
+    free(z->acked);
+    free(z->fdone);
+    free(z->fready);
+    free(z->barin);
+    free(z->win);
+    free(z->mons);
+    free(z->lost_at);
+    free(z->items);
+    memset(z, 0, sizeof *z);
+}
+
+static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
+{
+    zmqtx *z = zmqtx_st(t);
+    const char *hosts = NULL;
+    int n = cfg->size, me = cfg->rank, ipv6 = 0;
+    pvr_status s;
+    double deadline;
+
+    if (n < 1) return pvri_transport_fail(t, PVR_EINVAL, "job size not set (PVR_SIZE or cfg.size)");
+    if (n > ZMQTX_MAX_RANKS)
+        return pvri_transport_fail(t, PVR_EINVAL, "job size %d exceeds %d ranks", n, ZMQTX_MAX_RANKS);
+    if (me < 0 || me >= n)
+        return pvri_transport_fail(t, PVR_EINVAL, "rank %d out of range 0..%d (PVR_RANK or cfg.rank)", me, n - 1);
+    if (pvri_zmq_parse_token(cfg->token, z->token) != 0)
+        return pvri_transport_fail(t, PVR_EINVAL, "job token must be 32 hexadecimal characters (PVR_TOKEN)");
+    z->job = pvri_zmq_job_hash(cfg->job);
+    z->nranks = n;
+    t->rank = me;
+    t->size = n;
+
+    z->eps = calloc((size_t)n, sizeof *z->eps);
+    z->dealers = calloc((size_t)n, sizeof *z->dealers);
+    z->send_seq = calloc((size_t)n, sizeof *z->send_seq);
+    z->recv_seq = calloc((size_t)n, sizeof *z->recv_seq);
+    z->queue = calloc((size_t)n, sizeof *z->queue);
+    z->conn = calloc((size_t)n, sizeof *z->conn);
+    z->acked = calloc((size_t)n, 1);
+    z->fdone = calloc((size_t)n, sizeof *z->fdone);
+    z->fready = calloc((size_t)n, sizeof *z->fready);
+    z->barin = calloc((size_t)n, sizeof *z->barin);
+    z->mons = calloc((size_t)n, sizeof *z->mons);
+    z->lost_at = calloc((size_t)n, sizeof *z->lost_at);
+    z->items = calloc((size_t)n + 1, sizeof *z->items);
+    if (!z->mons || !z->lost_at || !z->items ||!z->eps || !z->dealers || !z->send_seq || !z->recv_seq || !z->queue || !z->conn || !z->acked ||
+        !z->fdone || !z->fready || !z->barin)
+        return pvri_transport_fail(t, PVR_ENOMEM, "open: out of memory for %d ranks", n);
+
+    if (!cfg->endpoints || !*cfg->endpoints) hosts = getenv("PVR_HOSTS_FILE");
+    if (cfg->endpoints && *cfg->endpoints) {
+        if ((s = zmqtx_parse_list(t, cfg->endpoints, n, z->eps))) return s;
+    } else if (hosts && *hosts) {
+        if ((s = zmqtx_parse_hosts_file(t, hosts, n, z->eps))) return s;
+    } else if (n == 1) {
+        return PVR_OK; /* a job of one needs no sockets */
+    } else {
+        return pvri_transport_fail(t, PVR_EINVAL,
+                                   "no endpoints for a %d-rank job: set PVR_ENDPOINTS or PVR_HOSTS_FILE", n);
+    }
+    for (int r = 0; r < n; r++) ipv6 |= z->eps[r].ipv6;
+
+    if (!(z->ctx = zmq_ctx_new())) return zmqtx_zfail(t, "zmq_ctx_new");
+    if (!(z->router = zmq_socket(z->ctx, ZMQ_ROUTER))) return zmqtx_zfail(t, "socket");
+    if ((s = zmqtx_setopt(t, z->router, ZMQ_RCVHWM, 0, "ZMQ_RCVHWM")) ||
+        (s = zmqtx_setopt(t, z->router, ZMQ_LINGER, 0, "ZMQ_LINGER")) ||
+        (s = zmqtx_setopt(t, z->router, ZMQ_IPV6, ipv6, "ZMQ_IPV6")) || (s = zmqtx_secure(t, z->router, 1)))
+        return s;
+    if ((s = zmqtx_bind(t, &z->eps[me]))) return s;
+    for (int r = 0; r < n; r++) {
+        unsigned char id[9];
+        if (r == me) continue;
+        if (!(z->dealers[r] = zmq_socket(z->ctx, ZMQ_DEALER))) return zmqtx_zfail(t, "socket");
+        id[0] = 'P';
+        zmqtx_put32(id + 1, (uint32_t)me);
+        zmqtx_put32(id + 5, (uint32_t)z->job);
+        if (zmq_setsockopt(z->dealers[r], ZMQ_ROUTING_ID, id, sizeof id) != 0)
+            return zmqtx_zfail(t, "ZMQ_ROUTING_ID");
+        if ((s = zmqtx_setopt(t, z->dealers[r], ZMQ_SNDHWM, 0, "ZMQ_SNDHWM")) ||
+            (s = zmqtx_setopt(t, z->dealers[r], ZMQ_LINGER, 0, "ZMQ_LINGER")) ||
+            (s = zmqtx_setopt(t, z->dealers[r], ZMQ_RECONNECT_IVL, 50, "ZMQ_RECONNECT_IVL")) ||
+            (s = zmqtx_setopt(t, z->dealers[r], ZMQ_RECONNECT_IVL_MAX, 500, "ZMQ_RECONNECT_IVL_MAX")) ||
+            (s = zmqtx_setopt(t, z->dealers[r], ZMQ_IPV6, ipv6, "ZMQ_IPV6")) ||
+            (s = zmqtx_secure(t, z->dealers[r], 0)))
+            return s;
+        {
+            char mon[64];
+            snprintf(mon, sizeof mon, "inproc://pvr-zmq-monitor-%d", r);
+            if (zmq_socket_monitor(z->dealers[r], mon, ZMQ_EVENT_CONNECTED | ZMQ_EVENT_DISCONNECTED) != 0)
+                return zmqtx_zfail(t, "zmq_socket_monitor");
+            if (!(z->mons[r] = zmq_socket(z->ctx, ZMQ_PAIR))) return zmqtx_zfail(t, "socket");
+            if ((s = zmqtx_setopt(t, z->mons[r], ZMQ_LINGER, 0, "ZMQ_LINGER"))) return s;
+            if (zmq_connect(z->mons[r], mon) != 0) return zmqtx_zfail(t, "monitor connect");
+        }
+        if (zmq_connect(z->dealers[r], z->eps[r].connect_url) != 0) {
+            int e = zmq_errno();
+            return pvri_transport_fail(t, PVR_ETRANSPORT, "cannot connect to rank %d at %s: %s", r,
+                                       z->eps[r].connect_url, zmq_strerror(e));
+        }
+        if ((s = zmqtx_send_frame(t, r, PVRI_ZMQ_K_HELLO, 0, 0, 0, NULL, 0))) return s;
+    }
+
+    z->items[0].socket = z->router;
+    z->items[0].events = ZMQ_POLLIN;
+    z->nitems = 1;
+    for (int r = 0; r < n; r++)
+        if (z->mons[r]) {
+            z->items[z->nitems].socket = z->mons[r];
+            z->items[z->nitems].events = ZMQ_POLLIN;
+            z->nitems++;
+        }
+
+    /* Wait until every peer has heard my HELLO (it ACKs from its own open
+     * or any later call). */
+    deadline = pvri_now_ms() + t->timeout_ms;
+    for (;;) {
+        int missing = -1, nmissing = 0, left;
+        for (int r = 0; r < n; r++)
+            if (r != me && !z->acked[r]) {
+                if (missing < 0) missing = r;
+                nmissing++;
+            }
+        if (missing < 0) break;
+        if (!(left = zmqtx_left(deadline))) {
+            char why[PVR_ERR_MAX / 2] = "";
+            if (z->dropped)
+                snprintf(why, sizeof why, "; %llu frame(s) dropped, last: %.200s", (unsigned long long)z->dropped,
+                         z->last_drop);
+            return pvri_transport_fail(t, PVR_ETIMEDOUT,
+                                       "open: rank %d (%s) did not answer within %d ms (%d peer(s) missing; "
+                                       "started, same job and token?)%s",
+                                       missing, z->eps[missing].connect_url, t->timeout_ms, nmissing, why);
+        }
+        if ((s = pvri_zmq_progress(t, left))) return s;
+    }
+    t->errmsg[0] = 0;
+    return PVR_OK;
+}
+
+static pvr_status zmqtx_send(pvr_transport *t, int dst, int tag, const void *buf, size_t len)
+{
+    zmqtx *z = zmqtx_st(t);
+    if (dst == t->rank) {
+        zmqtx_node *n = malloc(sizeof *n);
+        if (!n) return pvri_transport_fail(t, PVR_ENOMEM, "send to self: out of memory");
+        if (zmq_msg_init_size(&n->msg, len) != 0) {
+            free(n);
+            return pvri_transport_fail(t, PVR_ENOMEM, "send to self: no memory for %zu bytes", len);
+        }
+        if (len) memcpy(zmq_msg_data(&n->msg), buf, len);
+        n->kind = PVRI_ZMQ_K_DATA;
+        n->tag = tag;
+        zmqtx_queue_push(&z->queue[dst], n);
+        return PVR_OK;
+    }
+    return zmqtx_send_frame(t, dst, PVRI_ZMQ_K_DATA, (uint32_t)tag, 0, 0, buf, len);
+}
+
+static pvr_status zmqtx_recv(pvr_transport *t, int src, int tag, void *buf, size_t cap, size_t *len)
+{
+    zmqtx *z = zmqtx_st(t);
+    double deadline = pvri_now_ms() + t->timeout_ms;
+    pvr_status s;
+    for (;;) {
+        zmqtx_node *n = zmqtx_queue_take(&z->queue[src], PVRI_ZMQ_K_DATA, tag);
+        int left;
+        if (n) {
+            size_t sz = zmq_msg_size(&n->msg);
+            *len = sz;
+            if (sz > cap) {
+                zmqtx_node_free(n);
+                return pvri_transport_fail(t, PVR_EPROTO,
+                                           "recv from rank %d tag %d: message of %zu bytes is longer than the "
+                                           "%zu-byte buffer",
+                                           src, tag, sz, cap);
+            }
+            if (sz) memcpy(buf, zmq_msg_data(&n->msg), sz);
+            zmqtx_node_free(n);
+            return PVR_OK;
+        }
+        if (!(left = zmqtx_left(deadline)))
+            return pvri_transport_fail(t, PVR_ETIMEDOUT, "recv from rank %d tag %d: nothing within %d ms", src,
+                                       tag, t->timeout_ms);
+        if ((s = zmqtx_check_peer(t, src, "recv"))) return s;
+        if ((s = pvri_zmq_progress(t, left < 100 ? left : 100))) return s;
+    }
+}
+
+static pvr_status zmqtx_sendrecv(pvr_transport *t, int dst, int stag, const void *sbuf, size_t slen, int src,
+                                 int rtag, void *rbuf, size_t rcap, size_t *rlen)
+{
+    /* Sends never block (unbounded queues), so send-then-receive cannot
+     * deadlock when both sides do it. */
+    pvr_status s = zmqtx_send(t, dst, stag, sbuf, slen);
+    if (s) return s;
+    return zmqtx_recv(t, src, rtag, rbuf, rcap, rlen);
+}
+
+/* Waits until counter array c[r] >= target for every r != me (or, with
+ * only >= 0, for that rank only). */
+static pvr_status zmqtx_wait_counts(pvr_transport *t, const uint64_t *c, uint64_t target, int only,
+                                    const char *what)
+{
+    zmqtx *z = zmqtx_st(t);
+    double deadline = pvri_now_ms() + t->timeout_ms;
+    pvr_status s;
+    for (;;) {
+        int missing = -1, left;
+        for (int r = 0; r < z->nranks && missing < 0; r++)
+            if (r != t->rank && (only < 0 || r == only) && c[r] < target) missing = r;
+        if (missing < 0) return PVR_OK;
+        if (!(left = zmqtx_left(deadline)))
+            return pvri_transport_fail(t, PVR_ETIMEDOUT, "%s: waited %d ms for rank %d", what, t->timeout_ms,
+                                       missing);
+        if ((s = zmqtx_check_peer(t, missing, what))) return s;
+        if ((s = pvri_zmq_progress(t, left < 100 ? left : 100))) return s;
+    }
+}
+
+static pvr_status zmqtx_barrier(pvr_transport *t)
+{
+    zmqtx *z = zmqtx_st(t);
+    uint64_t e = ++z->bar_epoch;
+    pvr_status s;
+    double deadline;
+    if (z->nranks == 1) return PVR_OK;
+    if (t->rank == 0) {
+        if ((s = zmqtx_wait_counts(t, z->barin, e, -1, "barrier"))) return s;
+        for (int r = 1; r < z->nranks; r++)
+            if ((s = zmqtx_send_frame(t, r, PVRI_ZMQ_K_BAROUT, 0, 0, e, NULL, 0))) return s;
+        return PVR_OK;
+    }
+    if ((s = zmqtx_send_frame(t, 0, PVRI_ZMQ_K_BARIN, 0, 0, e, NULL, 0))) return s;
+    deadline = pvri_now_ms() + t->timeout_ms;
+    while (z->barout < e) {
+        int left = zmqtx_left(deadline);
+        if (!left)
+            return pvri_transport_fail(t, PVR_ETIMEDOUT, "barrier: waited %d ms for the release from rank 0",
+                                       t->timeout_ms);
+        if ((s = zmqtx_check_peer(t, 0, "barrier"))) return s;
+        if ((s = pvri_zmq_progress(t, left < 100 ? left : 100))) return s;
+    }
+    return PVR_OK;
+}
+
+static pvr_status zmqtx_fence(pvr_transport *t)
+{
+    zmqtx *z = zmqtx_st(t);
+    uint64_t e = ++z->fence_epoch;
+    pvr_status s;
+    for (int r = 0; r < z->nranks; r++)
+        if (r != t->rank && (s = zmqtx_send_frame(t, r, PVRI_ZMQ_K_FDONE, 0, 0, e, NULL, 0))) return s;
+    if ((s = zmqtx_wait_counts(t, z->fdone, e, -1, "fence (puts to me)"))) return s;
+    for (int r = 0; r < z->nranks; r++)
+        if (r != t->rank && (s = zmqtx_send_frame(t, r, PVRI_ZMQ_K_FREADY, 0, 0, e, NULL, 0))) return s;
+    return zmqtx_wait_counts(t, z->fready, e, -1, "fence (peers applying puts)");
+}
+
+static pvr_status zmqtx_expose(pvr_transport *t, size_t len, void **base)
+{
+    zmqtx *z = zmqtx_st(t);
+    size_t n = len ? len : 1;
+    pvr_status s;
+    if (z->win) return pvri_transport_fail(t, PVR_ESTATE, "expose: a window is already exposed");
+    if (!(z->win = calloc(1, n)))
+        return pvri_transport_fail(t, PVR_ENOMEM, "expose: no memory for a %zu-byte window", len);
+    z->win_len = n;
+    if ((s = zmqtx_barrier(t))) return s;
+    *base = z->win;
+    return PVR_OK;
+}
+
+static pvr_status zmqtx_unexpose(pvr_transport *t)
+{
+    zmqtx *z = zmqtx_st(t);
+    pvr_status s = zmqtx_fence(t);
+    free(z->win);
+    z->win = NULL;
+    z->win_len = 0;
+    return s;
+}
+
+static pvr_status zmqtx_put(pvr_transport *t, int dst, size_t off, const void *buf, size_t len)
+{
+    zmqtx *z = zmqtx_st(t);
+    if (off > z->win_len || len > z->win_len - off)
+        return pvri_transport_fail(t, PVR_ERANGE, "put: [%zu, +%zu) outside the %zu-byte window", off, len,
+                                   z->win_len);
+    if (dst == t->rank) {
+        if (len) memmove(z->win + off, buf, len);
+        return PVR_OK;
+    }
+    return zmqtx_send_frame(t, dst, PVRI_ZMQ_K_PUT, 0, off, 0, buf, len);
+}
+
+static pvr_status zmqtx_get(pvr_transport *t, int src, size_t off, void *buf, size_t len)
+{
+    zmqtx *z = zmqtx_st(t);
+    unsigned char want[8];
+    double deadline;
+    pvr_status s;
+    if (off > z->win_len || len > z->win_len - off)
+        return pvri_transport_fail(t, PVR_ERANGE, "get: [%zu, +%zu) outside the %zu-byte window", off, len,
+                                   z->win_len);
+    if (src == t->rank) {
+        if (len) memmove(buf, z->win + off, len);
+        return PVR_OK;
+    }
+    z->get_src = src;
+    z->get_id = ++z->get_next;
+    z->get_buf = buf;
+    z->get_len = len;
+    z->get_state = 1;
+    zmqtx_put64(want, len);
+    if ((s = zmqtx_send_frame(t, src, PVRI_ZMQ_K_GETREQ, 0, off, z->get_id, want, sizeof want))) {
+        z->get_state = 0;
+        return s;
+    }
+    deadline = pvri_now_ms() + t->timeout_ms;
+    while (z->get_state == 1) {
+        int left = zmqtx_left(deadline);
+        if (!left) s = pvri_transport_fail(t, PVR_ETIMEDOUT, "get from rank %d: no reply within %d ms", src,
+                                           t->timeout_ms);
+        else if (!(s = zmqtx_check_peer(t, src, "get")))
+            s = pvri_zmq_progress(t, left < 100 ? left : 100);
+        if (s) {
+            z->get_state = 0;
+            return s;
+        }
+    }
+    s = z->get_state == 2 ? PVR_OK
+                          : pvri_transport_fail(t, PVR_EPROTO, "get from rank %d: [%zu, +%zu) refused (outside its "
+                                                "window or no window)", src, off, len);
+    z->get_state = 0;
+    return s;
+}
+
+static pvr_status zmqtx_notify(pvr_transport *t, int dst, int tag)
+{
+    zmqtx *z = zmqtx_st(t);
+    if (dst == t->rank) {
+        zmqtx_node *n = malloc(sizeof *n);
+        if (!n) return pvri_transport_fail(t, PVR_ENOMEM, "notify: out of memory");
+        zmq_msg_init(&n->msg);
+        n->kind = PVRI_ZMQ_K_NOTIFY;
+        n->tag = tag;
+        zmqtx_queue_push(&z->queue[dst], n);
+        return PVR_OK;
+    }
+    return zmqtx_send_frame(t, dst, PVRI_ZMQ_K_NOTIFY, (uint32_t)tag, 0, 0, NULL, 0);
+}
+
+static pvr_status zmqtx_wait(pvr_transport *t, int src, int tag)
+{
+    zmqtx *z = zmqtx_st(t);
+    double deadline = pvri_now_ms() + t->timeout_ms;
+    pvr_status s;
+    for (;;) {
+        zmqtx_node *n = zmqtx_queue_take(&z->queue[src], PVRI_ZMQ_K_NOTIFY, tag);
+        int left;
+        if (n) {
+            zmqtx_node_free(n);
+            return PVR_OK;
+        }
+        if (!(left = zmqtx_left(deadline)))
+            return pvri_transport_fail(t, PVR_ETIMEDOUT, "wait for notify from rank %d tag %d: nothing within %d ms",
+                                       src, tag, t->timeout_ms);
+        if ((s = zmqtx_check_peer(t, src, "wait"))) return s;
+        if ((s = pvri_zmq_progress(t, left < 100 ? left : 100))) return s;
+    }
+}
+
+const pvr_transport_ops pvri_zmq_ops = {
+    .version = PVR_TRANSPORT_OPS_V1,
+    .name = "zmq",
+    .caps = PVR_CAP_TWO_SIDED | PVR_CAP_ONE_SIDED | PVR_CAP_NOTIFY | PVR_CAP_EMULATED | PVR_CAP_MULTI_HOST,
+    .state_size = sizeof(zmqtx),
+    .open = zmqtx_open,
+    .close = zmqtx_close,
+    .send = zmqtx_send,
+    .recv = zmqtx_recv,
+    .sendrecv = zmqtx_sendrecv,
+    .barrier = zmqtx_barrier,
+    .expose = zmqtx_expose,
+    .unexpose = zmqtx_unexpose,
+    .put = zmqtx_put,
+    .get = zmqtx_get,
+    .fence = zmqtx_fence,
+    .notify = zmqtx_notify,
+    .wait = zmqtx_wait,
+};

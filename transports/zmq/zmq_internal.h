@@ -1,0 +1,84 @@
+/*
+ * zmq_internal.h - wire format and test hooks of the zmq backend.
+ *
+ * Not a public header: included by transports/zmq/zmq.c and by the zmq
+ * tests (tests/zmq/), which forge frames with the same encoder to check
+ * that the receiver drops them.
+ *
+ * Wire format. Every message is one ZeroMQ multi-part message of exactly
+ * two parts, sent on a DEALER socket to the peer's bound ROUTER (which
+ * prepends the connection's routing id):
+ *   part 1: an 80-byte header, little-endian, laid out as below;
+ *   part 2: the payload, exactly `len` bytes (may be empty).
+ *
+ *   off size field
+ *    0   4   magic    PVRI_ZMQ_MAGIC ("PVRZ")
+ *    4   2   version  PVRI_ZMQ_VERSION
+ *    6   2   kind     PVRI_ZMQ_K_*
+ *    8   8   job      FNV-1a 64 of the job id string (PVR_JOB)
+ *   16  16   token    the 128-bit job token (PVR_TOKEN, 32 hex chars), else 0
+ *   32   4   src      sending rank
+ *   36   4   dst      receiving rank
+ *   40   4   tag      user tag (DATA, NOTIFY), status (GETREP)
+ *   44   4   flags    0
+ *   48   8   seq      per (src, dst) pair, 1, 2, 3, ...
+ *   56   8   len      payload length in bytes
+ *   64   8   off      window offset (PUT, GETREQ)
+ *   72   8   aux      GETREQ/GETREP request id, epochs, GETREQ length
+ *
+ * Thread safety: the helpers here are pure; the hooks take a handle and
+ * follow the handle's one-thread rule.
+ */
+#ifndef PVRI_ZMQ_INTERNAL_H
+#define PVRI_ZMQ_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include "pvr/transport_plugin.h"
+
+#define PVRI_ZMQ_MAGIC 0x5A525650u /* "PVRZ" read little-endian */
+#define PVRI_ZMQ_VERSION 1u
+#define PVRI_ZMQ_HDR_SIZE 80u
+
+enum {
+    PVRI_ZMQ_K_HELLO = 1,   /* open: "I am up"; answered by ACK */
+    PVRI_ZMQ_K_ACK = 2,     /* open: "I heard your HELLO" */
+    PVRI_ZMQ_K_DATA = 3,    /* two-sided message (tag) */
+    PVRI_ZMQ_K_PUT = 4,     /* one-sided put: payload goes to window[off] */
+    PVRI_ZMQ_K_GETREQ = 5,  /* one-sided get request: aux=id, off, payload = u64 length */
+    PVRI_ZMQ_K_GETREP = 6,  /* get reply: aux=id, tag=0 ok / 1 refused, payload = bytes */
+    PVRI_ZMQ_K_FDONE = 7,   /* fence round 1: "my puts to you are sent", aux=epoch */
+    PVRI_ZMQ_K_FREADY = 8,  /* fence round 2: "all puts to me are applied", aux=epoch */
+    PVRI_ZMQ_K_NOTIFY = 9,  /* notify(tag) */
+    PVRI_ZMQ_K_BARIN = 10,  /* barrier: arrived (to rank 0), aux=epoch */
+    PVRI_ZMQ_K_BAROUT = 11, /* barrier: release (from rank 0), aux=epoch */
+    PVRI_ZMQ_K_MAX_ = 12
+};
+
+typedef struct pvri_zmq_hdr {
+    uint32_t magic;
+    uint16_t version, kind;
+    uint64_t job;
+    uint8_t token[16];
+    uint32_t src, dst, tag, flags;
+    uint64_t seq, len, off, aux;
+} pvri_zmq_hdr;
+
+/* Encodes h into out (PVRI_ZMQ_HDR_SIZE bytes). */
+void pvri_zmq_hdr_pack(const pvri_zmq_hdr *h, unsigned char *out);
+/* Decodes n bytes; 0 on success, -1 when n != PVRI_ZMQ_HDR_SIZE. No field checks. */
+int pvri_zmq_hdr_unpack(const unsigned char *in, size_t n, pvri_zmq_hdr *h);
+/* FNV-1a 64 of a job id string (NULL hashes like ""). */
+uint64_t pvri_zmq_job_hash(const char *job);
+/* Parses a 32-hex-digit token into 16 bytes; NULL or "" gives zeros.
+ * 0 on success, -1 when malformed. */
+int pvri_zmq_parse_token(const char *hex, uint8_t out[16]);
+
+/* Test hooks. dropped/last_drop return 0/"" for a handle of another backend. */
+uint64_t pvri_zmq_dropped(pvr_transport *t);
+const char *pvri_zmq_last_drop(pvr_transport *t);
+/* Runs the progress engine (receives, applies puts, serves gets) for up to
+ * ms milliseconds without waiting for anything in particular. */
+pvr_status pvri_zmq_progress(pvr_transport *t, int ms);
+
+#endif
