@@ -35,6 +35,10 @@ struct pvr_brick {
     float *val;         /* normalised value u = (v - r0) / (r1 - r0); NaN = non-finite voxel */
     float *grad4;       /* phong: (u, gx, gy, gz) per voxel, built once */
     float *shade2;      /* gouraud: (u, shade) per voxel, rebuilt when the light changes */
+    float *nrm3;        /* gouraud: unit normal per sampled voxel (0 = none), built once */
+    unsigned char *vis; /* gouraud: voxel read by a non-empty macrocell, per classification */
+    unsigned vis_gen;   /* what the mask was made for: 2 class_gen + 1, or 0 (all sampled) */
+    int vis_valid;
     double shade_key[7];
     int shade_valid;
     /* empty-space skipping: macrocells of MC^3 cells, aligned globally */
@@ -48,6 +52,7 @@ struct pvr_brick {
 };
 
 #define MC 8
+#define PREFETCH_AHEAD 3
 
 /* --- bricks --------------------------------------------------------------- */
 
@@ -185,6 +190,8 @@ void pvr_brick_destroy(pvr_brick *b)
     free(b->val);
     free(b->grad4);
     free(b->shade2);
+    free(b->nrm3);
+    free(b->vis);
     free(b->mc_min);
     free(b->mc_max);
     free(b->mc_empty);
@@ -398,36 +405,81 @@ static int voxel_visible(const pvr_brick *b, int gi, int gj, int gk)
     return 0;
 }
 
-/* Preshades (value, ambient + diffuse) per voxel for gouraud: only voxels
- * that a sample can read, and with skipping only those of non-empty
- * macrocells. Rebuilt when the light, the lighting or the classification
- * changes. */
-static pvr_status brick_build_shade2(pvr_brick *b, const float L[3], double ka, double kd, int only_visible,
-                                     uint64_t *shaded)
+/* Unit normals of the sampled voxels (zero where the gradient vanishes or
+ * is not finite), built once per brick: a view change then costs one dot
+ * product per voxel. */
+static pvr_status brick_build_normals(pvr_brick *b)
 {
-    double key[7] = {L[0], L[1], L[2], ka, kd, only_visible, only_visible ? (double)b->class_gen : 0};
     int i, j, k;
-    uint64_t n = 0;
-    if (b->shade2 && b->shade_valid && memcmp(key, b->shade_key, sizeof key) == 0) return PVR_OK;
-    if (!b->shade2 && !(b->shade2 = brick_malloc(b->nvox * 2 * sizeof(float)))) return PVR_ENOMEM;
-#pragma omp parallel for schedule(static) private(i, j) reduction(+ : n)
+    if (b->nrm3) return PVR_OK;
+    if (!(b->nrm3 = brick_malloc(b->nvox * 3 * sizeof(float)))) return PVR_ENOMEM;
+#pragma omp parallel for schedule(static) private(i, j)
     for (k = 0; k < b->sd[2]; k++)
         for (j = 0; j < b->sd[1]; j++)
             for (i = 0; i < b->sd[0]; i++) {
                 size_t idx = (size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k);
-                float s = 0, g[3], nx, ny, nz;
-                if (brick_sampled(b, i, j, k) &&
-                    (!only_visible || voxel_visible(b, b->slo[0] + i, b->slo[1] + j, b->slo[2] + k))) {
+                float g[3] = {0, 0, 0}, *n = b->nrm3 + 3 * idx, nx = 0, ny = 0, nz = 0;
+                static const float L0[3] = {0, 0, 0};
+                if (brick_sampled(b, i, j, k)) {
                     brick_gradient(b, i, j, k, g);
-                    s = (float)ka + (float)kd * shade_diffuse(g[0], g[1], g[2], L, &nx, &ny, &nz);
-                    n++;
+                    if (g[0] == g[0] && g[1] == g[1] && g[2] == g[2]) shade_diffuse(g[0], g[1], g[2], L0, &nx, &ny, &nz);
                 }
-                b->shade2[2 * idx] = b->val[idx];
-                b->shade2[2 * idx + 1] = s;
+                n[0] = nx;
+                n[1] = ny;
+                n[2] = nz;
             }
+    return PVR_OK;
+}
+
+/* Which voxels to preshade: those a sample can read, and with skipping
+ * only those a non-empty macrocell reads (per classification). */
+static pvr_status brick_build_vis(pvr_brick *b, int only_visible)
+{
+    unsigned gen = only_visible ? b->class_gen * 2u + 1u : 0u;
+    int i, j, k;
+    if (b->vis && b->vis_valid && b->vis_gen == gen) return PVR_OK;
+    if (!b->vis && !(b->vis = brick_malloc(b->nvox))) return PVR_ENOMEM;
+#pragma omp parallel for schedule(static) private(i, j)
+    for (k = 0; k < b->sd[2]; k++)
+        for (j = 0; j < b->sd[1]; j++)
+            for (i = 0; i < b->sd[0]; i++) {
+                size_t idx = (size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k);
+                b->vis[idx] = brick_sampled(b, i, j, k) &&
+                              (!only_visible || voxel_visible(b, b->slo[0] + i, b->slo[1] + j, b->slo[2] + k));
+            }
+    b->vis_gen = gen;
+    b->vis_valid = 1;
+    return PVR_OK;
+}
+
+/* Preshades (value, ambient + diffuse) per voxel for gouraud: only voxels
+ * that a sample can read, and with skipping only those of non-empty
+ * macrocells. Rebuilt when the light, the lighting or the classification
+ * changes. A vanishing gradient counts as facing the light, as in phong. */
+static pvr_status brick_build_shade2(pvr_brick *b, const float L[3], double ka, double kd, int only_visible,
+                                     uint64_t *shaded)
+{
+    double key[7] = {L[0], L[1], L[2], ka, kd, only_visible, only_visible ? (double)b->class_gen : 0};
+    const float fka = (float)ka, fkd = (float)kd;
+    long n = 0, idx, nv = (long)b->nvox;
+    if (b->shade2 && b->shade_valid && memcmp(key, b->shade_key, sizeof key) == 0) return PVR_OK;
+    if (brick_build_normals(b) || brick_build_vis(b, only_visible)) return PVR_ENOMEM;
+    if (!b->shade2 && !(b->shade2 = brick_malloc(b->nvox * 2 * sizeof(float)))) return PVR_ENOMEM;
+#pragma omp parallel for schedule(static) reduction(+ : n)
+    for (idx = 0; idx < nv; idx++) {
+        const float *q = b->nrm3 + 3 * idx;
+        float sh = 0;
+        if (b->vis[idx]) {
+            if (q[0] != 0 || q[1] != 0 || q[2] != 0) sh = fka + fkd * fabsf(q[0] * L[0] + q[1] * L[1] + q[2] * L[2]);
+            else sh = fka + fkd;
+            n++;
+        }
+        b->shade2[2 * idx] = b->val[idx];
+        b->shade2[2 * idx + 1] = sh;
+    }
     memcpy(b->shade_key, key, sizeof key);
     b->shade_valid = 1;
-    *shaded += n;
+    *shaded += (uint64_t)n;
     return PVR_OK;
 }
 
@@ -549,6 +601,20 @@ static inline void trilerp(const float *vol, const int n, ptrdiff_t base, ptrdif
     }
 }
 
+/* x^n by squaring for a whole-number exponent (the usual shininess); the
+ * general case goes through powf. */
+static inline float spec_pow(float x, float n, int ni)
+{
+    float r = 1.0f;
+    if (ni <= 0) return powf(x, n);
+    while (ni) {
+        if (ni & 1) r *= x;
+        x *= x;
+        ni >>= 1;
+    }
+    return r;
+}
+
 /* --- the ray loop ---------------------------------------------------------- */
 
 typedef struct ray_ctx {
@@ -557,6 +623,7 @@ typedef struct ray_ctx {
     float tabmax;     /* ntab - 1 */
     double dt, ert;
     float ka, kd, ks, shin;
+    int shin_int;      /* shininess as a whole number, 0 when it is not one */
     float L[3];
     const float *vol; /* val, shade2 or grad4 by mode */
     ptrdiff_t sy, sz; /* strides in voxels */
@@ -731,7 +798,7 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
             sp = 0;
             if (nx != 0 || ny != 0 || nz != 0) {
                 float nh = fabsf(nx * H[0] + ny * H[1] + nz * H[2]);
-                sp = c->ks * powf(nh, c->shin);
+                sp = c->ks * spec_pow(nh, c->shin, c->shin_int);
             }
             rgba[0] = rgba[0] * s + sp; rgba[1] = rgba[1] * s + sp; rgba[2] = rgba[2] * s + sp;
             if (rgba[0] > 1) rgba[0] = 1;
@@ -823,6 +890,7 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
     c.kd = (float)rp->diffuse;
     c.ks = (float)rp->specular;
     c.shin = (float)rp->shininess;
+    c.shin_int = rp->shininess == floor(rp->shininess) && rp->shininess <= 1024 ? (int)rp->shininess : 0;
     for (a = 0; a < 3; a++) c.L[a] = (float)-cam->fwd[a]; /* headlight */
     c.sy = b->sd[0];
     c.sz = (ptrdiff_t)b->sd[0] * b->sd[1];

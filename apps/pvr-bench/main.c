@@ -1,0 +1,66 @@
+/*
+ * pvr-bench - benchmarks for pvr. One program, several subcommands:
+ *
+ *   pvr-bench transport [options]   transport latency / bandwidth vs memcpy
+ *   pvr-bench render [options]      ray-casting speed per shading mode
+ *
+ * Each subcommand lives in its own file (bench_<name>.c) and is listed in
+ * the table below as {name, function, one-line help}. To add one: write
+ * `int bench_<name>_main(int argc, char **argv)`, declare it in
+ * bench_util.h, add a row here.
+ */
+#include <stdio.h>
+#include <string.h>
+#include "bench_util.h"
+
+#ifndef PVR_VERSION
+#define PVR_VERSION "unknown"
+#endif
+
+typedef struct bench_cmd {
+    const char *name;
+    int (*run)(int argc, char **argv);
+    const char *help;
+} bench_cmd;
+
+static const bench_cmd bench_cmds[] = {
+    {"transport", bench_transport_main,
+     "latency and bandwidth of each transport backend (two-sided, put) against memcpy"},
+    {"render", bench_render_main, "ray-casting speed per shading mode and thread count (one process)"},
+    {NULL, NULL, NULL},
+};
+
+static void bench_usage(FILE *f)
+{
+    fprintf(f,
+            "usage: pvr-bench COMMAND [options]\n"
+            "       pvr-bench COMMAND --help\n"
+            "       pvr-bench --version\n\n"
+            "commands:\n");
+    for (const bench_cmd *c = bench_cmds; c->name; c++) fprintf(f, "  %-12s %s\n", c->name, c->help);
+    fprintf(f,
+            "\nexamples:\n"
+            "  pvr-bench transport\n"
+            "  pvr-bench transport --backends shm,mpi --sizes 1K,1M,16M --csv transport.csv\n");
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        bench_usage(stderr);
+        return 2;
+    }
+    if (strcmp(argv[1], "--help") == 0 || strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "help") == 0) {
+        bench_usage(stdout);
+        return 0;
+    }
+    if (strcmp(argv[1], "--version") == 0 || strcmp(argv[1], "-V") == 0) {
+        printf("pvr-bench %s\n", PVR_VERSION);
+        return 0;
+    }
+    for (const bench_cmd *c = bench_cmds; c->name; c++)
+        if (strcmp(argv[1], c->name) == 0) return c->run(argc - 1, argv + 1);
+    fprintf(stderr, "pvr-bench: unknown command '%s'\n\n", argv[1]);
+    bench_usage(stderr);
+    return 2;
+}
