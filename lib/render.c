@@ -39,6 +39,10 @@ struct pvr_brick {
     unsigned char *vis; /* gouraud: voxel read by a non-empty macrocell, per classification */
     unsigned vis_gen;   /* what the mask was made for: 2 class_gen + 1, or 0 (all sampled) */
     int vis_valid;
+    float *pit;            /* pre-integration table, pit_n^2 x (r,g,b,a) premultiplied */
+    int pit_n;
+    float *pit_key;        /* the 1-D table (4 x (ntab + 1)) it was built from */
+    int pit_keyn;
     double shade_key[7];
     int shade_valid;
     /* empty-space skipping: macrocells of MC^3 cells, aligned globally */
@@ -76,8 +80,8 @@ void pvr_brick_stored_box(const int lo[3], const int hi[3], const int gdims[3], 
 {
     int a;
     for (a = 0; a < 3; a++) {
-        slo[a] = lo[a] > 0 ? lo[a] - 1 : 0;
-        shi[a] = hi[a] < gdims[a] - 1 ? hi[a] + 1 : gdims[a] - 1;
+        slo[a] = lo[a] > 1 ? lo[a] - 2 : 0;
+        shi[a] = hi[a] < gdims[a] - 2 ? hi[a] + 2 : gdims[a] - 1;
     }
 }
 
@@ -191,6 +195,8 @@ void pvr_brick_destroy(pvr_brick *b)
     free(b->grad4);
     free(b->shade2);
     free(b->nrm3);
+    free(b->pit);
+    free(b->pit_key);
     free(b->vis);
     free(b->mc_min);
     free(b->mc_max);
@@ -241,15 +247,17 @@ static void brick_gradient(const pvr_brick *b, int i, int j, int k, float g[3])
     }
 }
 
+/* Voxels whose value, gradient or shade a sample can read: the owned box
+ * and one voxel around it (pre-integrated segment ends reach half a step
+ * past the box), within the volume. Their central differences need the
+ * second ghost voxel. */
 static int brick_sampled(const pvr_brick *b, int i, int j, int k)
 {
     int gi = b->slo[0] + i, gj = b->slo[1] + j, gk = b->slo[2] + k;
-    return gi >= b->lo[0] && gi <= b->hi[0] && gj >= b->lo[1] && gj <= b->hi[1] && gk >= b->lo[2] &&
-           gk <= b->hi[2];
+    return gi >= b->lo[0] - 1 && gi <= b->hi[0] + 1 && gj >= b->lo[1] - 1 && gj <= b->hi[1] + 1 &&
+           gk >= b->lo[2] - 1 && gk <= b->hi[2] + 1;
 }
 
-/* Min and max value per macrocell over the voxels its owned cells
- * interpolate (NaN voxels ignored: they render transparent). */
 static pvr_status brick_build_macrocells(pvr_brick *b)
 {
     int a, m;
@@ -266,12 +274,17 @@ static pvr_status brick_build_macrocells(pvr_brick *b)
 #pragma omp parallel for schedule(static)
     for (m = 0; m < (int)n; m++) {
         int mi = m % b->mcd[0], mj = (m / b->mcd[0]) % b->mcd[1], mk = m / (b->mcd[0] * b->mcd[1]);
-        int v0[3], v1[3], c[3] = {mi, mj, mk}, i, j, k;
+        int v0[3], v1[3], c[3] = {mi, mj, mk}, i, j, k, ax;
         float lo = INFINITY, hi = -INFINITY;
-        for (a = 0; a < 3; a++) {
-            int g = (b->mlo[a] + c[a]) * MC;
-            v0[a] = g > b->lo[a] ? g : b->lo[a];
-            v1[a] = g + MC < b->hi[a] ? g + MC : b->hi[a];
+        /* voxels the cell's samples interpolate, grown by one voxel (within
+         * the stored box) so that pre-integrated segments, whose ends lie up
+         * to half a step outside the cell, are covered too */
+        for (ax = 0; ax < 3; ax++) {
+            int g = (b->mlo[ax] + c[ax]) * MC;
+            v0[ax] = (g > b->lo[ax] ? g : b->lo[ax]) - 1;
+            v1[ax] = (g + MC < b->hi[ax] ? g + MC : b->hi[ax]) + 1;
+            if (v0[ax] < b->slo[ax]) v0[ax] = b->slo[ax];
+            if (v1[ax] > b->shi[ax]) v1[ax] = b->shi[ax];
         }
         for (k = v0[2]; k <= v1[2]; k++)
             for (j = v0[1]; j <= v1[1]; j++)
@@ -520,6 +533,8 @@ void pvr_render_params_default(pvr_render_params *rp)
     rp->tile = 16;
     rp->tf_table_size = 4096;
     rp->skip_empty = 1;
+    rp->preintegrate = 0;
+    rp->preint_size = 128;
 }
 
 pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err)
@@ -539,6 +554,12 @@ pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err)
     if (rp->threads < 0 || rp->threads > 1024)
         return pvr_err_set(err, PVR_EINVAL, "threads %d: must be 0 (all) .. 1024", rp->threads);
     if (rp->tile < 1 || rp->tile > 1024) return pvr_err_set(err, PVR_EINVAL, "tile %d: must be 1..1024", rp->tile);
+    if (rp->preintegrate && (rp->preint_size < 16 || rp->preint_size > 1024))
+        return pvr_err_set(err, PVR_EINVAL, "preint_size %d: must be 16..1024", rp->preint_size);
+    if (rp->preintegrate && rp->rate < 0.5)
+        return pvr_err_set(err, PVR_EINVAL,
+                           "rate %g: pre-integration needs rate >= 0.5 (segment ends must stay within one ghost voxel)",
+                           rp->rate);
     if (rp->tf_table_size < 2 || rp->tf_table_size > (1 << 20))
         return pvr_err_set(err, PVR_EINVAL, "tf_table_size %d: must be 2..1048576", rp->tf_table_size);
     return PVR_OK;
@@ -549,6 +570,75 @@ double pvr_opacity_correct(double a, double r)
     if (!(a > 0)) return 0.0;
     if (a >= 1) return 1.0;
     return -expm1(r * log1p(-a));
+}
+
+/* --- pre-integration ------------------------------------------------------ */
+
+/*
+ * The segment table from the baked 1-D table (opacity already corrected for
+ * a whole step): entry (i, j) integrates, front to back in M sub-steps, a
+ * scalar going linearly from i/(n-1) to j/(n-1). A sub-step's opacity is
+ * 1 - (1 - a')^(1/M), from the interpolated log-transmittance, so the
+ * table's diagonal equals the 1-D table exactly in the limit.
+ */
+static pvr_status brick_build_preint(pvr_brick *b, const float *tab, int ntab, int n)
+{
+    size_t keyn = (size_t)(ntab + 1) * 4;
+    double *ext;
+    int i;
+    if (b->pit && b->pit_n == n && b->pit_keyn == (int)keyn && memcmp(b->pit_key, tab, keyn * sizeof(float)) == 0)
+        return PVR_OK;
+    free(b->pit);
+    free(b->pit_key);
+    b->pit = malloc((size_t)n * (size_t)n * 4 * sizeof(float));
+    b->pit_key = malloc(keyn * sizeof(float));
+    ext = malloc((size_t)(ntab + 1) * sizeof(double));
+    if (!b->pit || !b->pit_key || !ext) {
+        free(ext);
+        free(b->pit);
+        b->pit = NULL;
+        return PVR_ENOMEM;
+    }
+    memcpy(b->pit_key, tab, keyn * sizeof(float));
+    b->pit_keyn = (int)keyn;
+    b->pit_n = n;
+    for (i = 0; i <= ntab; i++) ext[i] = tab[4 * i + 3] >= 1 ? -INFINITY : log1p(-(double)tab[4 * i + 3]);
+#pragma omp parallel for schedule(dynamic, 4)
+    for (i = 0; i < n; i++) {
+        int j;
+        for (j = 0; j < n; j++) {
+            double uf = (double)i / (n - 1), ub = (double)j / (n - 1), C[3] = {0, 0, 0}, A = 0;
+            int M = 4 + 2 * abs(i - j), m; /* sub-steps: enough for the value span, at most 32 */
+            float *o = b->pit + 4 * ((size_t)i * (size_t)n + (size_t)j);
+            if (M > 32) M = 32;
+            for (m = 0; m < M; m++) {
+                double u = uf + (ub - uf) * (m + 0.5) / M, f = u * (ntab - 1), w, e, as;
+                const float *t0;
+                int q;
+                if (f < 0) f = 0;
+                if (f > ntab - 1) f = ntab - 1;
+                q = (int)f;
+                w = f - q;
+                t0 = tab + 4 * q;
+                if ((ext[q] == -INFINITY && w < 1) || (ext[q + 1] == -INFINITY && w > 0)) e = -INFINITY;
+                else e = ext[q] + w * (ext[q + 1] - ext[q]);
+                as = e == -INFINITY ? 1.0 : -expm1(e / M);
+                if (as > 0) {
+                    double wgt = (1 - A) * as;
+                    C[0] += wgt * (t0[0] + w * (t0[4] - t0[0]));
+                    C[1] += wgt * (t0[1] + w * (t0[5] - t0[1]));
+                    C[2] += wgt * (t0[2] + w * (t0[6] - t0[2]));
+                    A += wgt;
+                }
+            }
+            o[0] = (float)C[0];
+            o[1] = (float)C[1];
+            o[2] = (float)C[2];
+            o[3] = (float)A;
+        }
+    }
+    free(ext);
+    return PVR_OK;
 }
 
 /* --- footprint ------------------------------------------------------------- */
@@ -632,6 +722,8 @@ typedef struct ray_ctx {
     int closed[3];         /* owned box's upper face is the volume's */
     int cmax[3];           /* largest cell index: N-2 */
     const unsigned char *mc_empty; /* NULL: no empty-space skipping */
+    const float *pit;      /* pre-integration table (NULL: off) */
+    int pin;               /* its entries per axis */
     int mlo[3], mcd[3];
 } ray_ctx;
 
@@ -825,6 +917,196 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
     out[3] = A;
 }
 
+/* The n channels of the volume at index-space point q (any point of the
+ * volume box within the stored box), clamped as the sample loop clamps. */
+static inline void interp_at(const ray_ctx *c, const int n, const double q[3], float *out)
+{
+    const pvr_brick *b = c->b;
+    double p[3];
+    int ci[3], a;
+    float f[3];
+    for (a = 0; a < 3; a++) {
+        p[a] = q[a] < 0 ? 0 : q[a] > c->vhi[a] ? c->vhi[a] : q[a];
+        ci[a] = (int)p[a];
+        if (ci[a] > c->cmax[a]) ci[a] = c->cmax[a];
+        if (ci[a] > b->shi[a] - 1) ci[a] = b->shi[a] - 1;
+        if (ci[a] < b->slo[a]) ci[a] = b->slo[a];
+        f[a] = (float)(p[a] - ci[a]);
+    }
+    trilerp(c->vol, n, (ptrdiff_t)(ci[0] - b->slo[0]) + c->sy * (ci[1] - b->slo[1]) + c->sz * (ci[2] - b->slo[2]), c->sy,
+            c->sz, f[0], f[1], f[2], out);
+}
+
+/* Bilinear lookup of the segment table at (front, back). */
+static inline void preint_lookup(const ray_ctx *c, float uf, float ub, float out[4])
+{
+    const float mx = (float)(c->pin - 1);
+    float x = uf * mx, y = ub * mx, wx, wy;
+    int i, j, ch;
+    const float *e00, *e01, *e10, *e11;
+    if (!(x > 0)) x = 0;
+    if (x > mx) x = mx;
+    if (!(y > 0)) y = 0;
+    if (y > mx) y = mx;
+    i = (int)x;
+    j = (int)y;
+    if (i > c->pin - 2) i = c->pin - 2;
+    if (j > c->pin - 2) j = c->pin - 2;
+    wx = x - (float)i;
+    wy = y - (float)j;
+    e00 = c->pit + 4 * ((size_t)i * (size_t)c->pin + (size_t)j);
+    e01 = e00 + 4;
+    e10 = e00 + 4 * (size_t)c->pin;
+    e11 = e10 + 4;
+    for (ch = 0; ch < 4; ch++) {
+        float a0 = e00[ch] + wy * (e01[ch] - e00[ch]), a1 = e10[ch] + wy * (e11[ch] - e10[ch]);
+        out[ch] = a0 + wx * (a1 - a0);
+    }
+}
+
+/*
+ * One ray with pre-integration: the samples k0..k1 are the same as in
+ * cast_ray (midpoints), each now the segment between lattice points k and
+ * k + 1; adjacent segments share their end point, so one interpolation per
+ * segment.
+ */
+static inline void cast_ray_pi(const ray_ctx *c, const int mode, const double org[3], const double dir[3],
+                               float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
+{
+    const int nch = mode == PVR_SHADE_NONE ? 1 : mode == PVR_SHADE_GOURAUD ? 2 : 4;
+    const pvr_brick *b = c->b;
+    double po[3], pd[3], t0, t1, te, tb0, tb1, p[3], blo[3], bhi[3];
+    float C0 = 0, C1 = 0, C2 = 0, A = 0, H[3] = {0, 0, 0}, fr[4], bk[4];
+    long k0, k1, k;
+    int a, have_front = 0;
+    out[0] = out[1] = out[2] = out[3] = 0;
+    for (a = 0; a < 3; a++) {
+        po[a] = (org[a] - b->origin[a]) / b->spacing[a];
+        pd[a] = dir[a] / b->spacing[a];
+    }
+    if (!ray_slab(po, pd, c->vlo, c->vhi, &t0, &t1)) return;
+    te = t0 > 0 ? t0 : 0;
+    if (t1 < te) return;
+    for (a = 0; a < 3; a++) {
+        double g = 1e-7 * (1.0 + b->gdims[a]);
+        blo[a] = c->blo[a] - g;
+        bhi[a] = c->bhi[a] + g;
+    }
+    if (!ray_slab(po, pd, blo, bhi, &tb0, &tb1)) return;
+    {
+        double f0 = ceil((tb0 - te) / c->dt - 0.5), f1 = floor((tb1 - te) / c->dt - 0.5);
+        if (f1 < 0) return;
+        if (f0 < 0) f0 = 0;
+        if (f0 > 4e18 || f1 > 4e18) return;
+        k0 = (long)f0;
+        k1 = (long)f1;
+    }
+    while (k0 > 0 && (sample_pos(po, pd, te, c->dt, k0 - 1, p), ray_owned(c, p))) k0--;
+    while (k0 <= k1 && (sample_pos(po, pd, te, c->dt, k0, p), !ray_owned(c, p))) k0++;
+    while (k1 >= k0 && (sample_pos(po, pd, te, c->dt, k1, p), !ray_owned(c, p))) k1--;
+    while ((sample_pos(po, pd, te, c->dt, k1 + 1, p), ray_owned(c, p))) k1++;
+    if (k1 < k0) return;
+    if (mode == PVR_SHADE_PHONG) {
+        double h[3], n;
+        for (a = 0; a < 3; a++) h[a] = c->L[a] - dir[a];
+        n = sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
+        for (a = 0; a < 3; a++) H[a] = n > 0 ? (float)(h[a] / n) : 0.0f;
+    }
+    for (k = k0; k <= k1; k++) {
+        float seg[4], s = 1.0f, sp = 0.0f;
+        double e[3];
+        int ch;
+        if (c->mc_empty) {
+            int i0, j0, l0, mi, mj, mk;
+            sample_pos(po, pd, te, c->dt, k, p);
+            i0 = (int)p[0]; j0 = (int)p[1]; l0 = (int)p[2];
+            if (i0 > c->cmax[0]) i0 = c->cmax[0];
+            if (j0 > c->cmax[1]) j0 = c->cmax[1];
+            if (l0 > c->cmax[2]) l0 = c->cmax[2];
+            mi = (i0 >> 3) - c->mlo[0]; mj = (j0 >> 3) - c->mlo[1]; mk = (l0 >> 3) - c->mlo[2];
+            if (c->mc_empty[mi + c->mcd[0] * (mj + c->mcd[1] * mk)]) {
+                double tx = INFINITY, f;
+                const int cell[3] = {i0 >> 3, j0 >> 3, l0 >> 3};
+                for (a = 0; a < 3; a++) {
+                    double tb = INFINITY;
+                    if (pd[a] > 0) tb = ((cell[a] + 1) * MC - po[a]) / pd[a];
+                    else if (pd[a] < 0) tb = (cell[a] * MC - po[a]) / pd[a];
+                    if (tb < tx) tx = tb;
+                }
+                f = ceil((tx - te) / c->dt - 0.5) - 2;
+                (*nskip)++;
+                have_front = 0;
+                if (f > (double)k && f < (double)k1) k = (long)f;
+                else if (f >= (double)k1) break;
+                continue;
+            }
+        }
+        (*nsamp)++;
+        if (!have_front) {
+            double t = te + (double)k * c->dt;
+            for (a = 0; a < 3; a++) e[a] = po[a] + t * pd[a];
+            interp_at(c, nch, e, fr);
+        }
+        {
+            double t = te + (double)(k + 1) * c->dt;
+            for (a = 0; a < 3; a++) e[a] = po[a] + t * pd[a];
+            interp_at(c, nch, e, bk);
+        }
+        have_front = 1;
+        if (fr[0] != fr[0] || bk[0] != bk[0]) { /* a non-finite voxel nearby: transparent */
+            for (ch = 0; ch < nch; ch++) fr[ch] = bk[ch];
+            continue;
+        }
+        preint_lookup(c, fr[0], bk[0], seg);
+        if (seg[3] > 0) {
+            if (mode == PVR_SHADE_GOURAUD) {
+                s = 0.5f * (fr[1] + bk[1]);
+            } else if (mode == PVR_SHADE_PHONG) {
+                float gx = 0.5f * (fr[1] + bk[1]), gy = 0.5f * (fr[2] + bk[2]), gz = 0.5f * (fr[3] + bk[3]), nx, ny, nz;
+                if (!(gx == gx && gy == gy && gz == gz)) gx = gy = gz = 0;
+                s = c->ka + c->kd * shade_diffuse(gx, gy, gz, c->L, &nx, &ny, &nz);
+                if (nx != 0 || ny != 0 || nz != 0)
+                    sp = c->ks * spec_pow(fabsf(nx * H[0] + ny * H[1] + nz * H[2]), c->shin, c->shin_int);
+            }
+            {
+                float w = 1.0f - A, r = seg[0] * s + sp * seg[3], g = seg[1] * s + sp * seg[3], bb = seg[2] * s + sp * seg[3];
+                if (r > seg[3]) r = seg[3]; /* a premultiplied colour never exceeds its opacity */
+                if (g > seg[3]) g = seg[3];
+                if (bb > seg[3]) bb = seg[3];
+                C0 += w * r;
+                C1 += w * g;
+                C2 += w * bb;
+                A += w * seg[3];
+            }
+            if (A >= c->ert) {
+                (*nterm)++;
+                break;
+            }
+        }
+        for (ch = 0; ch < nch; ch++) fr[ch] = bk[ch];
+    }
+    out[0] = C0;
+    out[1] = C1;
+    out[2] = C2;
+    out[3] = A;
+}
+
+static void castpi_none(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, uint64_t *t,
+                        uint64_t *s)
+{
+    cast_ray_pi(c, PVR_SHADE_NONE, o, d, out, n, t, s);
+}
+static void castpi_gouraud(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
+                           uint64_t *t, uint64_t *s)
+{
+    cast_ray_pi(c, PVR_SHADE_GOURAUD, o, d, out, n, t, s);
+}
+static void castpi_phong(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
+                         uint64_t *t, uint64_t *s)
+{
+    cast_ray_pi(c, PVR_SHADE_PHONG, o, d, out, n, t, s);
+}
+
 typedef void (*cast_fn)(const ray_ctx *, const double[3], const double[3], float[4], uint64_t *, uint64_t *,
                         uint64_t *);
 static void cast_none(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, uint64_t *t,
@@ -926,6 +1208,12 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
         c.vol = b->grad4;
         cast = cast_phong;
         break;
+    }
+    if (!s && rp->preintegrate) {
+        s = brick_build_preint(b, c.tab, rp->tf_table_size, rp->preint_size);
+        c.pit = b->pit;
+        c.pin = rp->preint_size;
+        cast = rp->shading == PVR_SHADE_NONE ? castpi_none : rp->shading == PVR_SHADE_GOURAUD ? castpi_gouraud : castpi_phong;
     }
     if (s) {
         free((void *)c.tab);

@@ -65,6 +65,7 @@ static void usage(FILE *f)
             "  -c, --compositor NAME  serial | direct-send | binary-swap (default binary-swap)\n"
             "  -n, --frames N         render N frames with the data resident (default 1)\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
+            "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
             "      --no-empty-skip    sample empty space too (no macrocell skipping, full footprints)\n"
             "      --no-skip          the plain path: no empty-space skipping, no early ray\n"
             "                         termination (same as --no-empty-skip --ert 1)\n"
@@ -172,7 +173,7 @@ static double now_s(void)
 
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
-    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY
+    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -192,6 +193,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"transport", required_argument, 0, 'T'}, {"compositor", required_argument, 0, 'c'},
         {"frames", required_argument, 0, 'n'},   {"orbit", required_argument, 0, OPT_ORBIT},
         {"no-skip", no_argument, 0, OPT_NOSKIP}, {"no-empty-skip", no_argument, 0, OPT_NOEMPTY},
+        {"preint", no_argument, 0, OPT_PREINT},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -285,6 +287,7 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case OPT_NOSKIP: o->rp.skip_empty = 0; o->no_ert = 1; break;
         case OPT_NOEMPTY: o->rp.skip_empty = 0; break;
+        case OPT_PREINT: o->rp.preintegrate = 1; break;
         case OPT_ORBIT:
             if (parse_double(optarg, -360, 360, 0, &o->orbit))
                 return fail("--orbit '%s': expected degrees in [-360, 360]%s", optarg, "");
@@ -309,6 +312,10 @@ static int parse_args(int argc, char **argv, opts *o)
         return fail("--eye and --focus go together%s%s", "", "");
     if (!o->have_orbit) o->orbit = o->frames > 1 ? 360.0 / o->frames : 0;
     if (o->no_ert) o->rp.ert = 1;
+    {
+        pvr_err e;
+        if (pvr_render_params_check(&o->rp, &e)) return fail("%s%s", e.msg, "");
+    }
     return 0;
 }
 
@@ -474,14 +481,14 @@ int main(int argc, char **argv)
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
                " \"volume\": [%d, %d, %d],"
-               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d}}\n",
+               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
                (unsigned long long)last.counters.pixels_active, (unsigned long long)last.counters.voxels_shaded,
                (unsigned long long)last.counters.cells_skipped, (unsigned long long)last.max_bytes_sent, (unsigned long long)last.total_bytes_sent, last.ranks_idle, p,
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
                o.height, o.output, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
-               o.rp.supersample, o.rp.ert, o.rp.skip_empty);
+               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate);
     } else if (rank == 0 && !o.quiet) {
         printf("%s: %dx%dx%d on %d rank%s (%s, %s) -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], p,
                p > 1 ? "s" : "", o.transport ? o.transport : "one process", o.compositor, o.width, o.height,

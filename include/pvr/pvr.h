@@ -15,6 +15,7 @@
 #include "decomp.h"
 #include "composite.h"
 #include "frame.h"
+#include "reference.h"
 
 #ifdef __cplusplus
 extern "C" {

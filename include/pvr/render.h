@@ -2,9 +2,10 @@
  * pvr/render.h - the local ray caster: bricks, render settings, counters.
  *
  * A brick is the part of a volume one process renders: an owned box of the
- * global sample domain plus ghost voxels (1 on each side, clamped to the
+ * global sample domain plus ghost voxels (2 on each side, clamped to the
  * volume) so that trilinear samples and central-difference gradients inside
- * the owned box equal those of the whole volume. The whole volume is the
+ * the owned box, and half a step beyond it (pre-integrated segment ends),
+ * equal those of the whole volume. The whole volume is the
  * one-brick case.
  *
  * Empty space: each brick keeps the min and max value of every macrocell
@@ -61,7 +62,26 @@ typedef struct pvr_render_params {
     int skip_empty;       /* 1 (default): skip macrocells the TF makes transparent,
                              shrink footprints to non-empty cells, and render
                              nothing for an empty brick; 0: plain path */
+    int preintegrate;     /* 1: pre-integrated TF (Engel et al. 2001), see below; default 0 */
+    int preint_size;      /* entries per axis of the pre-integration table, default 128 */
 } pvr_render_params;
+
+/*
+ * Pre-integration. Sample k then stands for the segment between the lattice
+ * points t_entry + k dt and t_entry + (k+1) dt (its midpoint is the usual
+ * sample, so ownership and p-invariance are unchanged). The scalar is taken
+ * as linear along the segment between its two end values, and a 2-D table
+ * over (front value, back value) holds the segment's colour and opacity,
+ * integrated with attenuation inside the segment (up to 32 sub-steps per
+ * entry), so coarse steps keep the accuracy of fine ones for the
+ * classification. Shading is evaluated once per segment from the average
+ * of its ends (gouraud: the preshaded values; phong: the gradients) and
+ * scales the segment's emission; phong adds its specular term weighted by
+ * the segment's opacity. For shading none the model is exact up to the
+ * linear-scalar assumption. The segment ends stay within one ghost voxel
+ * of the owned box only for rate >= 0.5, which pvr_render_params_check
+ * enforces.
+ */
 
 /* Fills the defaults listed above. */
 void pvr_render_params_default(pvr_render_params *rp);
@@ -99,7 +119,7 @@ pvr_status pvr_brick_create_from(const int gdims[3], const double spacing[3],
                                  const double origin[3], const double range[2],
                                  const int lo[3], const int hi[3],
                                  const float *data, pvr_brick **out, pvr_err *err);
-/* The stored box (inclusive voxel indices) for an owned box: lo-1 .. hi+1
+/* The stored box (inclusive voxel indices) for an owned box: lo-2 .. hi+2
  * clamped to the volume. */
 void pvr_brick_stored_box(const int lo[3], const int hi[3], const int gdims[3],
                           int slo[3], int shi[3]);

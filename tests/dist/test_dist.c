@@ -172,3 +172,31 @@ Test(dist, ranks_whose_bricks_cover_no_pixel, .timeout = 200)
     skip_unavailable("mpi");
     run_job("mpi", 8, "tests/progs/dist_check", a);
 }
+
+/* Pre-integrated segments straddle brick boundaries: still p-invariant. */
+Test(dist, preintegration_across_bricks, .timeout = 200)
+{
+    static const char *const a[] = {"--preint", "--rate", "0.8", "--shading", "phong", NULL};
+    static const char *const b[] = {"--preint", "--shading", "gouraud", "--ortho", "--tf", "opaque", NULL};
+    static const char *const c[] = {"--preint", "--shading", "none", "--zoom", "4", NULL};
+    skip_unavailable("shm");
+    run_job("shm", 3, "tests/progs/dist_check", a);
+    run_job("shm", 8, "tests/progs/dist_check", b);
+    run_job("shm", 5, "tests/progs/dist_check", c);
+}
+
+/* Skipping on (empty space, tight footprints, sparse pieces) against the
+ * plain one-process render at 1e-6, p in {1, 4, 8}, every strategy. */
+Test(dist, skipping_never_changes_the_image, .timeout = 300)
+{
+    static const char *const o[] = {"--scene", "builtin:head", "--tf", "opaque", "--shading", "phong", "--tol", "1e-6", NULL};
+    static const char *const t[] = {"--scene", "builtin:head", "--tf", "transparent", "--shading", "gouraud", "--tol", "1e-6",
+                                    NULL};
+    static const int ps[] = {1, 4, 8};
+    int i;
+    skip_unavailable("shm");
+    for (i = 0; i < 3; i++) {
+        run_job("shm", ps[i], "tests/progs/dist_check", o);
+        run_job("shm", ps[i], "tests/progs/dist_check", t);
+    }
+}

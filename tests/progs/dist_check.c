@@ -22,6 +22,7 @@ int main(int argc, char **argv)
     const char *strategies = "serial,direct-send,binary-swap";
     int w = 96, h = 80, ortho = 0, i, rank, fails = 0, have_look = 0, min_idle = 0;
     double look[6];
+    int preint = 0, noskip = 0;
     double az = 30, el = 20, zoom = 1, rate = 1.3, ert = 1, tol = 1e-5;
     pvr_transport *t = NULL;
     pvr_ctx *ctx = NULL;
@@ -36,6 +37,8 @@ int main(int argc, char **argv)
     for (i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (!strcmp(a, "--ortho")) { ortho = 1; continue; }
+        if (!strcmp(a, "--preint")) { preint = 1; continue; }
+        if (!strcmp(a, "--no-skip")) { noskip = 1; continue; }
         if (!v) { fprintf(stderr, "dist_check: %s needs a value\n", a); return 2; }
         i++;
         if (!strcmp(a, "--transport")) tname = v;
@@ -74,6 +77,8 @@ int main(int argc, char **argv)
     pvr_render_params_default(&rp);
     rp.rate = rate;
     rp.ert = ert;
+    rp.preintegrate = preint;
+    rp.skip_empty = !noskip;
     if (pvr_shading_parse(shading, &rp.shading)) { fprintf(stderr, "bad shading\n"); goto fail; }
     {
         double lo[3], hi[3];
@@ -98,9 +103,14 @@ int main(int argc, char **argv)
         h0[0] = d[0] - 1; h0[1] = d[1] - 1; h0[2] = d[2] - 1;
         if ((s = pvr_brick_create(vol, l0, h0, NULL, &b, &e))) goto fail;
         pvr_image_create(w, h, &ref);
+        /* the reference is the plain path: no skipping of any kind */
         pvr_image_create(w, h, &img);
         pvr_image_create(w, h, &first);
-        s = pvr_render_brick(b, tf, &cam, &rp, ref, NULL, &e);
+        {
+            pvr_render_params plain = rp;
+            plain.skip_empty = 0;
+            s = pvr_render_brick(b, tf, &cam, &plain, ref, NULL, &e);
+        }
         pvr_brick_destroy(b);
         if (s) goto fail;
     }

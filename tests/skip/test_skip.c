@@ -92,8 +92,9 @@ Test(skip, head_on_off_bitwise_every_mode)
     pvr_volume_destroy(v);
 }
 
-/* A slab 7 voxels thick inside one macrocell layer of a 64^3 volume: ~89%
- * of the volume is transparent, so under 20% of the samples remain. */
+/* A slab 5 voxels thick inside one macrocell layer of a 64^3 volume (92%
+ * transparent; macrocell ranges reach one voxel beyond the cell), so under
+ * 20% of the samples remain. */
 Test(skip, mostly_empty_volume_takes_few_samples)
 {
     int dims[3] = {64, 64, 64}, i, j, k;
@@ -111,7 +112,7 @@ Test(skip, mostly_empty_volume_takes_few_samples)
     for (k = 0; k < 64; k++)
         for (j = 0; j < 64; j++)
             for (i = 0; i < 64; i++)
-                d[i + 64 * (j + 64 * k)] = (k >= 25 && k <= 31) ? (float)(0.6 + 0.4 * sin(0.3 * i) * cos(0.2 * j)) : 0.0f;
+                d[i + 64 * (j + 64 * k)] = (k >= 26 && k <= 30) ? (float)(0.6 + 0.4 * sin(0.3 * i) * cos(0.2 * j)) : 0.0f;
     pvr_volume_touch(v);
     b = whole(v);
     pvr_tf_create(1, &tf);
