@@ -7,6 +7,14 @@
 #include <string.h>
 #include "pvri.h"
 #include "pvr/reference.h"
+#include <time.h>
+
+static double ref_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 void pvr_reference_params_default(pvr_reference_params *p)
 {
@@ -24,6 +32,7 @@ typedef struct ref_ctx {
     double dt, r;          /* step (world) and dt / dt_ref */
     double L[3];
     double vhi[3];         /* index-space box 0..N-1 */
+    double *vg;            /* per voxel: normalised value and gradient (4 doubles), the volume model */
 } ref_ctx;
 
 static double ref_voxel(const ref_ctx *c, int i, int j, int k)
@@ -54,7 +63,7 @@ static void ref_sample(const ref_ctx *c, const double p[3], double *u, double g[
     }
     {
         int ci[3], dx, dy, dz;
-        double f[3], acc = 0, ga[3] = {0, 0, 0};
+        double f[3], acc[4] = {0, 0, 0, 0};
         for (a = 0; a < 3; a++) {
             ci[a] = (int)p[a];
             if (ci[a] > v->dims[a] - 2) ci[a] = v->dims[a] - 2;
@@ -63,22 +72,50 @@ static void ref_sample(const ref_ctx *c, const double p[3], double *u, double g[
         for (dz = 0; dz < 2; dz++)
             for (dy = 0; dy < 2; dy++)
                 for (dx = 0; dx < 2; dx++) {
-                    int q[3] = {ci[0] + dx, ci[1] + dy, ci[2] + dz};
+                    const double *q = c->vg + 4 * ((size_t)(ci[0] + dx) +
+                                                   (size_t)v->dims[0] * ((size_t)(ci[1] + dy) + (size_t)v->dims[1] * (size_t)(ci[2] + dz)));
                     double w = (dx ? f[0] : 1 - f[0]) * (dy ? f[1] : 1 - f[1]) * (dz ? f[2] : 1 - f[2]);
-                    acc += w * ref_voxel(c, q[0], q[1], q[2]);
-                    if (g)
-                        for (a = 0; a < 3; a++) { /* central differences, one-sided on faces */
-                            int lo[3] = {q[0], q[1], q[2]}, hi[3] = {q[0], q[1], q[2]};
-                            double den;
-                            if (q[a] > 0) lo[a]--;
-                            if (q[a] < v->dims[a] - 1) hi[a]++;
-                            den = (hi[a] - lo[a]) * v->spacing[a];
-                            ga[a] += w * (ref_voxel(c, hi[0], hi[1], hi[2]) - ref_voxel(c, lo[0], lo[1], lo[2])) / den;
-                        }
+                    acc[0] += w * q[0];
+                    acc[1] += w * q[1];
+                    acc[2] += w * q[2];
+                    acc[3] += w * q[3];
                 }
-        *u = acc;
-        if (g) memcpy(g, ga, sizeof ga);
+        *u = acc[0];
+        if (g) {
+            g[0] = acc[1];
+            g[1] = acc[2];
+            g[2] = acc[3];
+        }
     }
+}
+
+/* The volume model in double: normalised values and central-difference
+ * gradients (one-sided on faces) per voxel, computed once per call. */
+static double *ref_build_vg(const ref_ctx *c)
+{
+    const pvr_volume *v = c->v;
+    size_t n = (size_t)v->dims[0] * (size_t)v->dims[1] * (size_t)v->dims[2];
+    double *vg = malloc(n * 4 * sizeof(double));
+    int k;
+    if (!vg) return NULL;
+#pragma omp parallel for schedule(static)
+    for (k = 0; k < v->dims[2]; k++) {
+        int i, j, a;
+        for (j = 0; j < v->dims[1]; j++)
+            for (i = 0; i < v->dims[0]; i++) {
+                int q[3] = {i, j, k};
+                double *o = vg + 4 * ((size_t)i + (size_t)v->dims[0] * ((size_t)j + (size_t)v->dims[1] * (size_t)k));
+                o[0] = ref_voxel(c, i, j, k);
+                for (a = 0; a < 3; a++) {
+                    int lo[3] = {i, j, k}, hi[3] = {i, j, k};
+                    if (q[a] > 0) lo[a]--;
+                    if (q[a] < v->dims[a] - 1) hi[a]++;
+                    o[1 + a] = (ref_voxel(c, hi[0], hi[1], hi[2]) - ref_voxel(c, lo[0], lo[1], lo[2])) /
+                               ((hi[a] - lo[a]) * v->spacing[a]);
+                }
+            }
+    }
+    return vg;
 }
 
 static void ref_ray(const ref_ctx *c, const double org[3], const double dir[3], double out[4])
@@ -179,6 +216,7 @@ pvr_status pvr_render_reference(const pvr_volume *v, const pvr_tf *tf, const pvr
         c.vhi[a] = v->dims[a] - 1;
     }
     ss = rf->supersample;
+    if (!c.field && !(c.vg = ref_build_vg(&c))) return pvr_err_set(err, PVR_ENOMEM, "reference: out of memory");
     pvr_image_clear(out);
 #pragma omp parallel for schedule(dynamic, 1)
     for (y = 0; y < cam->height; y++) {
@@ -199,6 +237,7 @@ pvr_status pvr_render_reference(const pvr_volume *v, const pvr_tf *tf, const pvr
     out->active.x0 = out->active.y0 = 0;
     out->active.x1 = out->width;
     out->active.y1 = out->height;
+    free(c.vg);
     return PVR_OK;
 }
 
@@ -217,4 +256,110 @@ pvr_status pvr_image_compare(const pvr_image *img, const pvr_image *ref, pvr_ima
     e->max_abs = mx;
     e->psnr = e->rmse > 0 ? 20.0 * log10(1.0 / e->rmse) : INFINITY;
     return PVR_OK;
+}
+
+static int cmp_d(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+pvr_status pvr_choose_settings(const pvr_volume *v, const pvr_tf *tf, const pvr_camera *cam,
+                               const pvr_render_params *base, double budget, int max_side, pvr_render_params *out,
+                               double *err_out, double *time_out, int *met, pvr_err *err)
+{
+    static const double rates[] = {0.5, 1, 2, 4, 8};
+    static const int sss[] = {1, 2};
+    static const double erts[] = {0.99, 1};
+    pvr_camera small;
+    pvr_image *ref = NULL, *img = NULL;
+    pvr_brick *b = NULL;
+    pvr_reference_params rf;
+    pvr_status s;
+    double scale, best_t = INFINITY, best_e = INFINITY, acc_e = INFINITY, acc_t = 0;
+    int lo[3] = {0, 0, 0}, hi[3], ir, ip, is, ie, have = 0;
+    pvr_render_params acc_rp;
+    if (!v || !tf || !cam || !base || !out || !(budget > 0) || max_side < 8)
+        return pvr_err_set(err, PVR_EINVAL, "calibration: bad arguments (budget must be > 0)");
+    small = *cam;
+    scale = (double)max_side / (cam->width > cam->height ? cam->width : cam->height);
+    if (scale < 1) {
+        small.width = (int)(cam->width * scale + 0.5);
+        small.height = (int)(cam->height * scale + 0.5);
+        if (small.width < 1) small.width = 1;
+        if (small.height < 1) small.height = 1;
+    }
+    if ((s = pvr_camera_update(&small))) return pvr_err_set(err, s, "calibration: bad camera");
+    hi[0] = v->dims[0] - 1; hi[1] = v->dims[1] - 1; hi[2] = v->dims[2] - 1;
+    if ((s = pvr_brick_create(v, lo, hi, NULL, &b, err))) return s;
+    if ((s = pvr_image_create(small.width, small.height, &ref)) || (s = pvr_image_create(small.width, small.height, &img))) {
+        pvr_err_set(err, s, "calibration: out of memory");
+        goto out;
+    }
+    pvr_reference_params_default(&rf);
+    if ((s = pvr_render_reference(v, tf, &small, base, &rf, ref, err))) goto out;
+    acc_rp = *base;
+    /* Candidates in order of expected cost (samples ~ rate x ss^2, a
+     * little more with pre-integration); once one meets the budget, only
+     * those whose expected cost is within 2x of it can still be faster. */
+    {
+        typedef struct cand { double cost; int ir, ip, is, ie; } cand;
+        cand cs[5 * 2 * 2 * 2];
+        int nc = 0, ic, j;
+        double best_cost = INFINITY;
+        for (ir = 0; ir < 5; ir++)
+            for (ip = 0; ip < 2; ip++)
+                for (is = 0; is < 2; is++)
+                    for (ie = 0; ie < 2; ie++) {
+                        cand x = {rates[ir] * sss[is] * sss[is] * (ip ? 1.3 : 1.0) * (ie ? 1.05 : 1.0), ir, ip, is, ie};
+                        for (j = nc; j > 0 && cs[j - 1].cost > x.cost; j--) cs[j] = cs[j - 1];
+                        cs[j] = x;
+                        nc++;
+                    }
+        for (ic = 0; ic < nc; ic++) {
+            pvr_render_params rp = *base;
+            pvr_image_error e;
+            double t[3];
+            int k;
+            if (cs[ic].cost > 2 * best_cost) break;
+            rp.rate = rates[cs[ic].ir];
+            rp.preintegrate = cs[ic].ip;
+            rp.supersample = sss[cs[ic].is];
+            rp.ert = erts[cs[ic].ie];
+            if ((s = pvr_render_brick(b, tf, &small, &rp, img, NULL, err))) goto out; /* warm-up: caches */
+            for (k = 0; k < 3; k++) {
+                double t0 = ref_now();
+                if ((s = pvr_render_brick(b, tf, &small, &rp, img, NULL, err))) goto out;
+                t[k] = ref_now() - t0;
+            }
+            qsort(t, 3, sizeof t[0], cmp_d);
+            pvr_image_compare(img, ref, &e);
+            if (e.rmse < acc_e) {
+                acc_e = e.rmse;
+                acc_t = t[1];
+                acc_rp = rp;
+            }
+            if (e.rmse <= budget && t[1] < best_t) {
+                best_t = t[1];
+                best_e = e.rmse;
+                *out = rp;
+                have = 1;
+                if (cs[ic].cost < best_cost) best_cost = cs[ic].cost;
+            }
+        }
+    }
+    if (!have) {
+        *out = acc_rp;
+        best_e = acc_e;
+        best_t = acc_t;
+    }
+    if (err_out) *err_out = best_e;
+    if (time_out) *time_out = best_t;
+    if (met) *met = have;
+    s = PVR_OK;
+out:
+    pvr_image_destroy(ref);
+    pvr_image_destroy(img);
+    pvr_brick_destroy(b);
+    return s;
 }

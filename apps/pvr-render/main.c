@@ -26,6 +26,7 @@ typedef struct opts {
     double orbit;
     int have_orbit;
     int no_ert;
+    double budget;
     double eye[3], focus[3], up[3];
     float bg[3];
 } opts;
@@ -66,6 +67,10 @@ static void usage(FILE *f)
             "  -n, --frames N         render N frames with the data resident (default 1)\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
+            "      --error-budget E   choose rate, pre-integration, supersampling and early\n"
+            "                         termination: the fastest setting whose RMSE against a fine\n"
+            "                         double-precision reference stays under E, calibrated at low\n"
+            "                         resolution (at most 96 pixels); prints what it chose\n"
             "      --no-empty-skip    sample empty space too (no macrocell skipping, full footprints)\n"
             "      --no-skip          the plain path: no empty-space skipping, no early ray\n"
             "                         termination (same as --no-empty-skip --ert 1)\n"
@@ -173,7 +178,7 @@ static double now_s(void)
 
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
-    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT
+    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -193,7 +198,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"transport", required_argument, 0, 'T'}, {"compositor", required_argument, 0, 'c'},
         {"frames", required_argument, 0, 'n'},   {"orbit", required_argument, 0, OPT_ORBIT},
         {"no-skip", no_argument, 0, OPT_NOSKIP}, {"no-empty-skip", no_argument, 0, OPT_NOEMPTY},
-        {"preint", no_argument, 0, OPT_PREINT},
+        {"preint", no_argument, 0, OPT_PREINT}, {"error-budget", required_argument, 0, OPT_BUDGET},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -288,6 +293,10 @@ static int parse_args(int argc, char **argv, opts *o)
         case OPT_NOSKIP: o->rp.skip_empty = 0; o->no_ert = 1; break;
         case OPT_NOEMPTY: o->rp.skip_empty = 0; break;
         case OPT_PREINT: o->rp.preintegrate = 1; break;
+        case OPT_BUDGET:
+            if (parse_double(optarg, 0, 1, 1, &o->budget))
+                return fail("--error-budget '%s': expected an RMSE in (0, 1]%s", optarg, "");
+            break;
         case OPT_ORBIT:
             if (parse_double(optarg, -360, 360, 0, &o->orbit))
                 return fail("--orbit '%s': expected degrees in [-360, 360]%s", optarg, "");
@@ -432,6 +441,22 @@ int main(int argc, char **argv)
         fprintf(stderr, "%s[%d]: %s\n", prog, rank, err.msg);
         goto out;
     }
+    if (rank == 0 && o.budget > 0) {
+        double ce, ct;
+        int met;
+        if (make_camera(&o, ctx, 0, &cam) ||
+            (s = pvr_choose_settings(vol, tf, &cam, &o.rp, o.budget, 96, &o.rp, &ce, &ct, &met, &err))) {
+            fprintf(stderr, "%s: --error-budget: %s\n", prog, err.msg);
+            if (p > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+            goto out;
+        }
+        fprintf(o.json ? stderr : stdout,
+                "%s: error budget %g: %s rate %g, %s, %dx%d rays per pixel, early termination %s;"
+                " calibration RMSE %.5f in %.4f s at low resolution\n",
+                prog, o.budget, met ? "chose" : "no setting meets it; the most accurate is", o.rp.rate,
+                o.rp.preintegrate ? "pre-integrated" : "point sampled", o.rp.supersample, o.rp.supersample,
+                o.rp.ert >= 1 ? "off" : "0.99", ce, ct);
+    }
     pvr_volume_destroy(vol); /* every rank now holds its brick */
     vol = NULL;
     if (rank == 0 && (s = pvr_image_create(o.width, o.height, &img))) {
@@ -481,14 +506,14 @@ int main(int argc, char **argv)
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
                " \"volume\": [%d, %d, %d],"
-               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d}}\n",
+               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"error_budget\": %g}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
                (unsigned long long)last.counters.pixels_active, (unsigned long long)last.counters.voxels_shaded,
                (unsigned long long)last.counters.cells_skipped, (unsigned long long)last.max_bytes_sent, (unsigned long long)last.total_bytes_sent, last.ranks_idle, p,
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
                o.height, o.output, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
-               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate);
+               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.budget);
     } else if (rank == 0 && !o.quiet) {
         printf("%s: %dx%dx%d on %d rank%s (%s, %s) -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], p,
                p > 1 ? "s" : "", o.transport ? o.transport : "one process", o.compositor, o.width, o.height,

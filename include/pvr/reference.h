@@ -57,6 +57,24 @@ typedef struct pvr_image_error {
 /* Error of img against ref (same size; PVR_EINVAL otherwise). */
 pvr_status pvr_image_compare(const pvr_image *img, const pvr_image *ref, pvr_image_error *e);
 
+/*
+ * Error-budget calibration: renders the scene at low resolution (the
+ * camera scaled so its longer side is at most max_side pixels) once as the
+ * reference (rate 16, 2 x 2 rays, the volume model) and once per candidate
+ * setting — rate 0.5, 1, 2, 4, 8 x pre-integration off/on x supersampling
+ * 1, 2 x early termination 0.99/off, with base's shading and lighting —
+ * timing each (median of 3 after a warm-up), cheapest expected cost first
+ * and stopping once the rest cannot be faster than the best found (2x
+ * margin on the expected cost), and picks the fastest whose RMSE is at
+ * most budget. When none is, the most accurate one is chosen
+ * and *met is 0. out receives base with the chosen rate, preintegrate,
+ * supersample and ert; *err_out the calibration RMSE, *time_out its time.
+ */
+pvr_status pvr_choose_settings(const pvr_volume *v, const pvr_tf *tf, const pvr_camera *cam,
+                               const pvr_render_params *base, double budget, int max_side,
+                               pvr_render_params *out, double *err_out, double *time_out, int *met,
+                               pvr_err *err);
+
 #ifdef __cplusplus
 }
 #endif

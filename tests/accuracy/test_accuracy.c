@@ -265,3 +265,49 @@ Test(preint, refuses_rates_its_ghosts_cannot_serve)
     cr_expect_eq(pvr_render_params_check(&rp, &e), PVR_EINVAL);
     cr_expect(strstr(e.msg, "pre-integration") != NULL, "%s", e.msg);
 }
+
+/* The error budget picks a setting that meets it (checked again by an
+ * independent render against a fresh reference), and reports when no
+ * setting can. */
+Test(budget, chosen_setting_meets_the_budget, .timeout = 180)
+{
+    pvr_volume *v;
+    pvr_tf *tf;
+    pvr_camera cam, small;
+    pvr_render_params rp, out;
+    pvr_reference_params rf;
+    pvr_image *ref, *img;
+    pvr_brick *b;
+    pvr_image_error er;
+    pvr_err e;
+    double lo[3] = {0, 0, 0}, hi[3] = {63 * 3.2, 63 * 3.2, 92 * 1.5}, ce, ct;
+    int met, l0[3] = {0, 0, 0}, h0[3] = {63, 63, 92};
+    cr_assert_eq(pvr_volume_builtin_head(&v, &e), PVR_OK);
+    pvr_tf_preset("opaque", &tf);
+    pvr_camera_orbit(&cam, lo, hi, 30, 10, 1, 30, 0, 256, 256);
+    pvr_render_params_default(&rp);
+    rp.shading = PVR_SHADE_GOURAUD;
+    cr_assert_eq(pvr_choose_settings(v, tf, &cam, &rp, 0.01, 64, &out, &ce, &ct, &met, &e), PVR_OK, "%s", e.msg);
+    cr_expect(met && ce <= 0.01, "met %d rmse %g", met, ce);
+    cr_expect_eq(out.shading, PVR_SHADE_GOURAUD); /* the look is not traded away */
+    small = cam;
+    small.width = small.height = 64;
+    pvr_camera_update(&small);
+    pvr_image_create(64, 64, &ref);
+    pvr_image_create(64, 64, &img);
+    pvr_reference_params_default(&rf);
+    cr_assert_eq(pvr_render_reference(v, tf, &small, &out, &rf, ref, &e), PVR_OK);
+    cr_assert_eq(pvr_brick_create(v, l0, h0, NULL, &b, &e), PVR_OK);
+    cr_assert_eq(pvr_render_brick(b, tf, &small, &out, img, NULL, &e), PVR_OK);
+    pvr_image_compare(img, ref, &er);
+    cr_expect(er.rmse <= 0.01, "re-rendered rmse %g", er.rmse);
+    cr_assert_eq(pvr_choose_settings(v, tf, &cam, &rp, 1e-9, 48, &out, &ce, &ct, &met, &e), PVR_OK);
+    cr_expect(!met, "a budget of 1e-9 cannot be met");
+    cr_expect(ce > 1e-9);
+    cr_expect_eq(pvr_choose_settings(v, tf, &cam, &rp, 0, 48, &out, &ce, &ct, &met, &e), PVR_EINVAL);
+    pvr_brick_destroy(b);
+    pvr_image_destroy(ref);
+    pvr_image_destroy(img);
+    pvr_tf_destroy(tf);
+    pvr_volume_destroy(v);
+}

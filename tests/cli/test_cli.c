@@ -172,3 +172,20 @@ Test(cli, paraview_tf_file_renders)
     cr_expect_eq(run("builtin:head --size 32x32 --tf skin.json -o out.exr -q", out, sizeof out), 0, "%s", out);
     cr_expect(exists("out.exr"));
 }
+
+Test(cli, error_budget_says_what_it_chose)
+{
+    char out[8192];
+    int rc = run("builtin:head --size 64x64 --error-budget 0.02 -o out.png", out, sizeof out);
+    cr_assert_eq(rc, 0, "%s", out);
+    cr_expect(strstr(out, "error budget 0.02: chose rate") != NULL, "%s", out);
+    cr_expect(strstr(out, "calibration RMSE") != NULL, "%s", out);
+    {
+        char p[512];
+        snprintf(p, sizeof p, "%s/out.png", tmpdir);
+        cr_assert(exists("out.png"));
+        remove(p);
+    }
+    expect_fail("builtin:head -o out.png --error-budget 0", "--error-budget");
+    expect_fail("builtin:head -o out.png --preint --rate 0.25", "pre-integration");
+}
