@@ -22,19 +22,35 @@ static const pvri_compositor_ops *comp_find(const char *name)
 
 int pvr_compositor_available(const char *name) { return comp_find(name) != NULL; }
 
-/* --- pieces ---------------------------------------------------------------- */
+/* --- pieces ----------------------------------------------------------------
+ * The wire format is described in composite/composite.h. */
 
-static void put32(unsigned char *b, int v)
+static void put32(unsigned char *b, uint32_t u)
 {
-    unsigned u = (unsigned)v;
     b[0] = (unsigned char)u; b[1] = (unsigned char)(u >> 8); b[2] = (unsigned char)(u >> 16); b[3] = (unsigned char)(u >> 24);
 }
 
-static int get32(const unsigned char *b)
+static uint32_t get32(const unsigned char *b)
 {
-    unsigned u = (unsigned)b[0] | (unsigned)b[1] << 8 | (unsigned)b[2] << 16 | (unsigned)b[3] << 24;
-    return (int)u;
+    return (uint32_t)b[0] | (uint32_t)b[1] << 8 | (uint32_t)b[2] << 16 | (uint32_t)b[3] << 24;
 }
+
+static int geti32(const unsigned char *b)
+{
+    uint32_t u = get32(b);
+    return u <= 0x7fffffffu ? (int)u : -(int)(~u) - 1;
+}
+
+/* A pixel is empty when all four channels are 0 (either sign): the OR of
+ * their bits, sign bits dropped, is 0. Integer form, so that a scan over
+ * empty pixels is one 16-byte load and test each. */
+static int piece_empty(const float *p)
+{
+    uint32_t u[4];
+    memcpy(u, p, sizeof u);
+    return ((u[0] | u[1] | u[2] | u[3]) & 0x7fffffffu) == 0;
+}
+#define PIECE_EMPTY(p) piece_empty(p)
 
 size_t pvri_piece_bytes(pvr_rect r)
 {
@@ -42,59 +58,270 @@ size_t pvri_piece_bytes(pvr_rect r)
     return PVRI_PIECE_HDR + (size_t)(r.x1 - r.x0) * (size_t)(r.y1 - r.y0) * 4 * sizeof(float);
 }
 
-void pvri_piece_pack(const pvr_image *img, pvr_rect r, unsigned char *buf)
+static void piece_header(unsigned char *buf, uint32_t kind, pvr_rect r)
 {
+    put32(buf, PVRI_PIECE_MAGIC | kind);
+    put32(buf + 4, (uint32_t)r.x0); put32(buf + 8, (uint32_t)r.y0);
+    put32(buf + 12, (uint32_t)r.x1); put32(buf + 16, (uint32_t)r.y1);
+}
+
+/*
+ * Predicts from a few rows (1/32 of them, at least one, spread over the
+ * rectangle) whether the sparse form would be at most 90% of the dense
+ * one. A dense piece costs only this sample: it reads ~3% of its pixels and
+ * writes nothing.
+ */
+static int piece_sparse_pays(const pvr_image *img, pvr_rect r)
+{
+    const int w = r.x1 - r.x0, h = r.y1 - r.y0;
+    int rows = h / 32, k, x;
+    uint64_t sparse = 0, dense = 0;
+    if (rows < 1) rows = 1;
+    for (k = 0; k < rows; k++) {
+        int y = r.y0 + (int)((long long)(2 * k + 1) * h / (2 * rows));
+        const float *p = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
+        uint64_t ne = 0, runs = 0;
+        int in = 0;
+        for (x = 0; x < w; x++, p += 4) {
+            int full = !PIECE_EMPTY(p);
+            ne += (uint64_t)full;
+            runs += (uint64_t)(full & !in);
+            in = full;
+        }
+        sparse += 4 + 8 * runs + 16 * ne;
+        dense += 16 * (uint64_t)w;
+    }
+    return sparse * 10 <= dense * 9;
+}
+
+/* Sparse form of img inside r (non-empty) into buf; returns its length, or
+ * 0 as soon as it would reach limit (the dense size). One pass: each run is
+ * found by scanning and copied with one memcpy. */
+static size_t piece_pack_sparse(const pvr_image *img, pvr_rect r, unsigned char *buf, size_t limit, uint64_t *pixels)
+{
+    const int w = r.x1 - r.x0;
+    size_t n = PVRI_PIECE_HDR;
+    uint64_t px = 0;
     int y;
-    size_t row;
-    if (pvr_rect_empty(r)) r.x0 = r.y0 = r.x1 = r.y1 = 0;
-    put32(buf, r.x0); put32(buf + 4, r.y0); put32(buf + 8, r.x1); put32(buf + 12, r.y1);
+    piece_header(buf, PVRI_PIECE_SPARSE, r);
+    for (y = r.y0; y < r.y1; y++) {
+        const float *row = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
+        unsigned char *cnt = buf + n;
+        uint32_t nr = 0;
+        int x = 0;
+        if (n + 4 >= limit) return 0;
+        n += 4;
+        while (x < w) {
+            int s;
+            size_t bytes;
+            while (x < w && PIECE_EMPTY(row + 4 * x)) x++;
+            if (x == w) break;
+            s = x;
+            while (x < w && !PIECE_EMPTY(row + 4 * x)) x++;
+            bytes = (size_t)(x - s) * 4 * sizeof(float);
+            if (n + 8 + bytes >= limit) return 0;
+            put32(buf + n, (uint32_t)s);
+            put32(buf + n + 4, (uint32_t)(x - s));
+            memcpy(buf + n + 8, row + 4 * s, bytes);
+            n += 8 + bytes;
+            px += (uint64_t)(x - s);
+            nr++;
+        }
+        put32(cnt, nr);
+    }
+    *pixels = px;
+    return n;
+}
+
+size_t pvri_piece_pack(const pvr_image *img, pvr_rect r, int allow_sparse, unsigned char *buf, uint64_t *pixels,
+                       int *sparse)
+{
+    size_t dense = pvri_piece_bytes(r), row, n;
+    uint64_t px = 0;
+    int y;
+    if (sparse) *sparse = 0;
+    if (pvr_rect_empty(r)) {
+        r.x0 = r.y0 = r.x1 = r.y1 = 0;
+        piece_header(buf, PVRI_PIECE_DENSE, r);
+        if (pixels) *pixels = 0;
+        return PVRI_PIECE_HDR;
+    }
+    if (allow_sparse && piece_sparse_pays(img, r) && (n = piece_pack_sparse(img, r, buf, dense, &px)) != 0) {
+        if (pixels) *pixels = px;
+        if (sparse) *sparse = 1;
+        return n;
+    }
+    piece_header(buf, PVRI_PIECE_DENSE, r);
     buf += PVRI_PIECE_HDR;
     row = (size_t)(r.x1 - r.x0) * 4 * sizeof(float);
     for (y = r.y0; y < r.y1; y++, buf += row)
         memcpy(buf, img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0), row);
+    if (pixels) *pixels = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
+    return dense;
+}
+
+pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect region, int peer, pvr_rect *out,
+                               pvr_err *err)
+{
+    pvr_rect r;
+    uint32_t fmt, kind;
+    size_t pos, w;
+    int y;
+    if (!buf && len) return pvr_err_set(err, PVR_EINVAL, "composite: no piece buffer");
+    if (len < PVRI_PIECE_HDR)
+        return pvr_err_set(err, PVR_EPROTO, "composite: %zu-byte piece from rank %d is shorter than its header",
+                           len, peer);
+    fmt = get32(buf);
+    kind = fmt & 0xffffu;
+    if ((fmt & 0xffff0000u) != PVRI_PIECE_MAGIC || (kind != PVRI_PIECE_DENSE && kind != PVRI_PIECE_SPARSE))
+        return pvr_err_set(err, PVR_EPROTO, "composite: piece from rank %d has an unknown format word 0x%08lx", peer,
+                           (unsigned long)fmt);
+    r.x0 = geti32(buf + 4); r.y0 = geti32(buf + 8); r.x1 = geti32(buf + 12); r.y1 = geti32(buf + 16);
+    if (!pvr_rect_empty(r) && (r.x0 < region.x0 || r.y0 < region.y0 || r.x1 > region.x1 || r.y1 > region.y1))
+        return pvr_err_set(err, PVR_EPROTO,
+                           "composite: piece [%d,%d)x[%d,%d) from rank %d lies outside its region [%d,%d)x[%d,%d)",
+                           r.x0, r.x1, r.y0, r.y1, peer, region.x0, region.x1, region.y0, region.y1);
+    if (pvr_rect_empty(r)) r.x0 = r.y0 = r.x1 = r.y1 = 0;
+    if (kind == PVRI_PIECE_DENSE) {
+        if (len != pvri_piece_bytes(r))
+            return pvr_err_set(err, PVR_EPROTO,
+                               "composite: dense piece from rank %d has %zu bytes, its header says %zu", peer, len,
+                               pvri_piece_bytes(r));
+        *out = r;
+        return PVR_OK;
+    }
+    if (pvr_rect_empty(r))
+        return pvr_err_set(err, PVR_EPROTO, "composite: sparse piece from rank %d has an empty rectangle", peer);
+    /* Walk the run table; every read is bounded by what is left of len. */
+    w = (size_t)(r.x1 - r.x0);
+    pos = PVRI_PIECE_HDR;
+    for (y = r.y0; y < r.y1; y++) {
+        uint32_t nr, i;
+        size_t end = 0;
+        if (len - pos < 4)
+            return pvr_err_set(err, PVR_EPROTO, "composite: sparse piece from rank %d ends before the run count of row %d",
+                               peer, y);
+        nr = get32(buf + pos);
+        pos += 4;
+        if (nr > (w + 1) / 2)
+            return pvr_err_set(err, PVR_EPROTO,
+                               "composite: sparse piece from rank %d: row %d has %lu runs, more than its %zu pixels allow",
+                               peer, y, (unsigned long)nr, w);
+        for (i = 0; i < nr; i++) {
+            size_t s, l;
+            if (len - pos < 8)
+                return pvr_err_set(err, PVR_EPROTO, "composite: sparse piece from rank %d ends inside run %lu of row %d",
+                                   peer, (unsigned long)i, y);
+            s = get32(buf + pos);
+            l = get32(buf + pos + 4);
+            pos += 8;
+            if (l == 0)
+                return pvr_err_set(err, PVR_EPROTO, "composite: sparse piece from rank %d: run %lu of row %d is empty",
+                                   peer, (unsigned long)i, y);
+            if (s > w || l > w - s)
+                return pvr_err_set(err, PVR_EPROTO,
+                                   "composite: sparse piece from rank %d: run %lu of row %d [%zu,+%zu) leaves the %zu-pixel row",
+                                   peer, (unsigned long)i, y, s, l, w);
+            if (i > 0 && s <= end)
+                return pvr_err_set(err, PVR_EPROTO,
+                                   "composite: sparse piece from rank %d: run %lu of row %d starts at %zu, not after the "
+                                   "previous run's end %zu: runs must be sorted, apart and not overlap",
+                                   peer, (unsigned long)i, y, s, end);
+            if ((len - pos) / (4 * sizeof(float)) < l)
+                return pvr_err_set(err, PVR_EPROTO,
+                                   "composite: sparse piece from rank %d: run %lu of row %d needs %zu pixels, %zu bytes are left",
+                                   peer, (unsigned long)i, y, l, len - pos);
+            pos += l * 4 * sizeof(float);
+            end = s + l;
+        }
+    }
+    if (pos != len)
+        return pvr_err_set(err, PVR_EPROTO, "composite: sparse piece from rank %d has %zu bytes, its runs account for %zu",
+                           peer, len, pos);
+    *out = r;
+    return PVR_OK;
 }
 
 pvr_status pvri_piece_check(pvri_comp *c, int peer, const unsigned char *buf, size_t len, pvr_rect region,
                             pvr_rect *out)
 {
-    pvr_rect r;
-    if (len < PVRI_PIECE_HDR)
-        return pvr_err_set(c->err, PVR_EPROTO, "composite: %zu-byte piece from rank %d is shorter than its header",
-                           len, peer);
-    r.x0 = get32(buf); r.y0 = get32(buf + 4); r.x1 = get32(buf + 8); r.y1 = get32(buf + 12);
-    if (!pvr_rect_empty(r) && (r.x0 < region.x0 || r.y0 < region.y0 || r.x1 > region.x1 || r.y1 > region.y1))
-        return pvr_err_set(c->err, PVR_EPROTO,
-                           "composite: piece [%d,%d)x[%d,%d) from rank %d lies outside its region [%d,%d)x[%d,%d)",
-                           r.x0, r.x1, r.y0, r.y1, peer, region.x0, region.x1, region.y0, region.y1);
-    if (pvr_rect_empty(r)) r.x0 = r.y0 = r.x1 = r.y1 = 0;
-    if (len != pvri_piece_bytes(r))
-        return pvr_err_set(c->err, PVR_EPROTO, "composite: piece from rank %d has %zu bytes, its header says %zu",
-                           peer, len, pvri_piece_bytes(r));
-    *out = r;
-    return PVR_OK;
+    return pvri_piece_validate(buf, len, region, peer, out, c ? c->err : NULL);
+}
+
+static void piece_blend_px(float *d, const float *s, int n, int front)
+{
+    int x;
+    if (front) {
+        for (x = 0; x < n; x++, d += 4, s += 4) {
+            float t = 1.0f - s[3];
+            d[0] = s[0] + t * d[0]; d[1] = s[1] + t * d[1]; d[2] = s[2] + t * d[2]; d[3] = s[3] + t * d[3];
+        }
+    } else {
+        for (x = 0; x < n; x++, d += 4, s += 4) {
+            float t = 1.0f - d[3];
+            d[0] += t * s[0]; d[1] += t * s[1]; d[2] += t * s[2]; d[3] += t * s[3];
+        }
+    }
 }
 
 uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, int front)
 {
-    const float *s = (const float *)(const void *)(buf + PVRI_PIECE_HDR);
-    int x, y;
+    const unsigned char *p = buf + PVRI_PIECE_HDR;
+    uint64_t n = 0;
+    int y;
     if (pvr_rect_empty(r)) return 0;
-    for (y = r.y0; y < r.y1; y++) {
-        float *d = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
-        if (front) {
-            for (x = r.x0; x < r.x1; x++, d += 4, s += 4) {
-                float t = 1.0f - s[3];
-                d[0] = s[0] + t * d[0]; d[1] = s[1] + t * d[1]; d[2] = s[2] + t * d[2]; d[3] = s[3] + t * d[3];
-            }
-        } else {
-            for (x = r.x0; x < r.x1; x++, d += 4, s += 4) {
-                float t = 1.0f - d[3];
-                d[0] += t * s[0]; d[1] += t * s[1]; d[2] += t * s[2]; d[3] += t * s[3];
+    if ((get32(buf) & 0xffffu) == PVRI_PIECE_DENSE) {
+        const int w = r.x1 - r.x0;
+        const float *s = (const float *)(const void *)p;
+        for (y = r.y0; y < r.y1; y++, s += 4 * (size_t)w)
+            piece_blend_px(img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0), s, w, front);
+        n = (uint64_t)w * (uint64_t)(r.y1 - r.y0);
+    } else {
+        for (y = r.y0; y < r.y1; y++) {
+            float *d = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
+            uint32_t nr = get32(p), i;
+            p += 4;
+            for (i = 0; i < nr; i++) {
+                uint32_t s = get32(p), l = get32(p + 4);
+                piece_blend_px(d + 4 * (size_t)s, (const float *)(const void *)(p + 8), (int)l, front);
+                p += 8 + (size_t)l * 4 * sizeof(float);
+                n += l;
             }
         }
     }
     img->active = pvr_rect_union(img->active, r);
-    return (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
+    return n;
+}
+
+void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf)
+{
+    const unsigned char *p = buf + PVRI_PIECE_HDR;
+    const size_t row = (size_t)(r.x1 - r.x0) * 4 * sizeof(float);
+    int y;
+    if (pvr_rect_empty(r)) return;
+    for (y = r.y0; y < r.y1; y++) {
+        float *d = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
+        if ((get32(buf) & 0xffffu) == PVRI_PIECE_DENSE) {
+            memcpy(d, p, row);
+            p += row;
+        } else {
+            uint32_t nr = get32(p), i, x = 0;
+            p += 4;
+            for (i = 0; i < nr; i++) {
+                uint32_t s = get32(p), l = get32(p + 4);
+                memset(d + 4 * (size_t)x, 0, (size_t)(s - x) * 4 * sizeof(float));
+                memcpy(d + 4 * (size_t)s, p + 8, (size_t)l * 4 * sizeof(float));
+                p += 8 + (size_t)l * 4 * sizeof(float);
+                x = s + l;
+            }
+            memset(d + 4 * (size_t)x, 0, row - (size_t)x * 4 * sizeof(float));
+        }
+    }
+}
+
+size_t pvri_comp_pack(pvri_comp *c, pvr_rect r, unsigned char *buf)
+{
+    return pvri_piece_pack(c->img, r, !(c->flags & PVR_COMPOSITE_DENSE), buf, NULL, NULL);
 }
 
 pvr_status pvri_comp_fail(pvri_comp *c, pvr_status s, const char *what)
@@ -109,9 +336,12 @@ pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, i
     size_t slen = 0;
     pvr_status s;
     if (dst >= 0) {
-        slen = pvri_piece_bytes(send_r);
-        pvri_piece_pack(c->img, send_r, sbuf);
+        uint64_t px;
+        int sparse;
+        slen = pvri_piece_pack(c->img, send_r, !(c->flags & PVR_COMPOSITE_DENSE), sbuf, &px, &sparse);
         c->st.bytes_sent += slen;
+        c->st.pixels_sent += px;
+        c->st.sparse_pieces += (uint64_t)sparse;
         c->st.messages_sent++;
     }
     s = pvr_sendrecv(c->t, dst, tag, sbuf, slen, src, tag, rbuf, rcap, rlen);
@@ -135,11 +365,14 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
         return pvr_err_set(err, PVR_EINVAL, "composite: unknown strategy '%s' (have serial, direct-send, binary-swap)",
                            name ? name : "(null)");
     if (!job || !job->decomp || !job->cam || !img) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
+    if (job->flags & ~PVR_COMPOSITE_DENSE)
+        return pvr_err_set(err, PVR_EINVAL, "composite: unknown flags 0x%x in the job", job->flags & ~PVR_COMPOSITE_DENSE);
     memset(&c, 0, sizeof c);
     c.job = job;
     c.t = job->t;
     c.img = img;
     c.err = err;
+    c.flags = job->flags;
     c.p = pvr_decomp_size(job->decomp);
     c.rank = job->t ? pvr_transport_rank(job->t) : 0;
     if ((job->t ? pvr_transport_size(job->t) : 1) != c.p)
@@ -168,6 +401,8 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
         stats->bytes_recv += c.st.bytes_recv;
         stats->messages_sent += c.st.messages_sent;
         stats->pixels_composited += c.st.pixels_composited;
+        stats->pixels_sent += c.st.pixels_sent;
+        stats->sparse_pieces += c.st.sparse_pieces;
     }
     return s;
 }
@@ -177,17 +412,29 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
 pvr_status pvr_gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, pvr_image *out,
                             pvr_composite_stats *stats, pvr_err *err)
 {
+    return pvr_gather_image_ex(t, img, piece, 0, out, stats, err);
+}
+
+pvr_status pvr_gather_image_ex(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_image *out,
+                               pvr_composite_stats *stats, pvr_err *err)
+{
     pvri_comp c;
     unsigned char *sbuf, *all = NULL;
     size_t slen, *lens = NULL, off = 0;
-    pvr_rect full = {0, 0, img->width, img->height}, r;
+    pvr_rect full, r;
     pvr_status s;
-    int p, rank, i;
+    uint64_t px;
+    int p, rank, i, sparse;
     if (!img) return pvr_err_set(err, PVR_EINVAL, "gather: no image");
+    if (flags & ~PVR_COMPOSITE_DENSE)
+        return pvr_err_set(err, PVR_EINVAL, "gather: unknown flags 0x%x", flags & ~PVR_COMPOSITE_DENSE);
+    full.x0 = full.y0 = 0; full.x1 = img->width; full.y1 = img->height;
     p = t ? pvr_transport_size(t) : 1;
     rank = t ? pvr_transport_rank(t) : 0;
     piece = pvr_rect_intersect(piece, full);
     if (p == 1) {
+        if (out && (out->width != img->width || out->height != img->height))
+            return pvr_err_set(err, PVR_EINVAL, "gather: the output image differs in size");
         if (out && out != img) {
             pvr_image_clear(out);
             memcpy(out->px, img->px, (size_t)img->width * (size_t)img->height * 4 * sizeof(float));
@@ -198,31 +445,40 @@ pvr_status pvr_gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, pv
     if (rank == 0 && (!out || out->width != img->width || out->height != img->height))
         return pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
     memset(&c, 0, sizeof c);
-    c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err;
-    slen = pvri_piece_bytes(piece);
-    sbuf = malloc(slen);
+    c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags;
+    sbuf = malloc(pvri_piece_bytes(piece));
     if (!sbuf) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
-    pvri_piece_pack(img, piece, sbuf);
+    slen = pvri_piece_pack(img, piece, !(flags & PVR_COMPOSITE_DENSE), sbuf, &px, &sparse);
     if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) {
         free(sbuf);
         return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
     }
     s = pvr_gatherv(t, 0, sbuf, slen, rank == 0 ? (void **)&all : NULL, lens);
-    if (stats && rank != 0) { stats->bytes_sent += slen; stats->messages_sent++; }
+    if (stats && rank != 0) {
+        stats->bytes_sent += slen;
+        stats->messages_sent++;
+        stats->pixels_sent += px;
+        stats->sparse_pieces += (uint64_t)sparse;
+    }
     free(sbuf);
     if (s) {
         free(lens);
         return pvri_comp_fail(&c, s, "gather");
     }
     if (rank == 0) {
-        /* Every piece is checked (inside the image, length, no overlap via a
-         * coverage mask) before any pixel is copied. */
+        /* Every piece is checked (inside the image, format and length, no
+         * overlap via a coverage mask) before any pixel is copied. */
         unsigned char *mask = calloc((size_t)img->width * (size_t)img->height, 1);
         pvr_image *dst = out;
         pvr_rect act = {0, 0, 0, 0};
         if (!mask) { free(lens); free(all); return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory"); }
         for (i = 0; i < p && !s; i++) {
             int x, y;
+            if (lens[i] % 4 || off % 4) { /* pixels are read in place as floats */
+                s = pvr_err_set(err, PVR_EPROTO, "gather: the %zu-byte piece of rank %d is not a whole number of words",
+                                lens[i], i);
+                break;
+            }
             s = pvri_piece_check(&c, i, all + off, lens[i], full, &r);
             if (s) break;
             for (y = r.y0; y < r.y1 && !s; y++)
@@ -243,13 +499,8 @@ pvr_status pvr_gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, pv
             int x, y;
             off = 0;
             for (i = 0; i < p; i++) {
-                size_t row;
                 pvri_piece_check(&c, i, all + off, lens[i], full, &r);
-                row = (size_t)(r.x1 - r.x0) * 4 * sizeof(float);
-                if (!(i == 0 && dst == img))
-                    for (y = r.y0; y < r.y1; y++)
-                        memcpy(dst->px + 4 * ((size_t)y * (size_t)dst->width + (size_t)r.x0),
-                               all + off + PVRI_PIECE_HDR + (size_t)(y - r.y0) * row, row);
+                if (!(i == 0 && dst == img)) pvri_piece_copy(dst, r, all + off);
                 act = pvr_rect_union(act, r);
                 off += lens[i];
             }

@@ -25,6 +25,7 @@ struct pvr_ctx {
     int rank, p;
     int compositor; /* index into pvr_compositor_names() */
     int threads;
+    unsigned comp_flags; /* PVR_COMPOSITE_* for pvr_composite and the gather */
     int gdims[3];
     double spacing[3], origin[3], range[2];
     pvr_decomp *decomp;
@@ -80,6 +81,7 @@ void pvr_ctx_destroy(pvr_ctx *c)
 int pvr_ctx_rank(const pvr_ctx *c) { return c->rank; }
 int pvr_ctx_size(const pvr_ctx *c) { return c->p; }
 void pvr_ctx_set_threads(pvr_ctx *c, int threads) { c->threads = threads < 0 ? 0 : threads; }
+void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags) { if (c) c->comp_flags = flags; }
 
 pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor)
 {
@@ -238,6 +240,8 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
             h[23] = rp_in->tile; h[24] = rp_in->tf_table_size;
             h[25] = tf_in->relative; h[26] = tf_in->nrgb; h[27] = tf_in->nalpha;
             h[28] = rp_in->skip_empty;
+            h[29] = rp_in->preintegrate;
+            h[30] = rp_in->preint_size;
         }
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
@@ -277,6 +281,8 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     rp->ambient = h[19]; rp->diffuse = h[20]; rp->specular = h[21]; rp->shininess = h[22];
     rp->tile = (int)h[23]; rp->tf_table_size = (int)h[24];
     rp->skip_empty = h[28] != 0;
+    rp->preintegrate = h[29] != 0;
+    rp->preint_size = (int)h[30];
     rp->threads = c->threads;
     s = pvr_camera_update(cam);
     if (s) {
@@ -388,10 +394,11 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
         job.spacing[a] = c->spacing[a];
         job.origin[a] = c->origin[a];
     }
+    job.flags = c->comp_flags;
     if ((s = pvr_composite(pvr_compositor_names()[c->compositor], &job, c->img, &piece, &st.comp, err))) return s;
     st.composite = frame_now() - t0;
     t0 = frame_now();
-    if ((s = pvr_gather_image(c->t, c->img, piece, c->rank == 0 ? out : NULL, &st.comp, err))) return s;
+    if ((s = pvr_gather_image_ex(c->t, c->img, piece, c->comp_flags, c->rank == 0 ? out : NULL, &st.comp, err))) return s;
     st.gather = frame_now() - t0;
     if ((s = ctx_reduce_stats(c, &st))) return pvr_err_set(err, s, "frame: collecting statistics failed");
     if (stats) *stats = st;

@@ -16,6 +16,9 @@
 /* ---- subcommands (one file each) ---- */
 int bench_transport_main(int argc, char **argv);
 int bench_render_main(int argc, char **argv);
+int bench_accuracy_main(int argc, char **argv);
+int bench_skip_main(int argc, char **argv);
+int bench_composite_main(int argc, char **argv);
 
 /* ---- statistics ---- */
 /* Median of n values (n >= 1); v is left untouched. 0 for n == 0. */

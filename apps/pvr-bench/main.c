@@ -27,6 +27,9 @@ static const bench_cmd bench_cmds[] = {
     {"transport", bench_transport_main,
      "latency and bandwidth of each transport backend (two-sided, put) against memcpy"},
     {"render", bench_render_main, "ray-casting speed per shading mode and thread count (one process)"},
+    {"skip", bench_skip_main, "render time, samples and bytes with each skip (empty space, ERT, sparse) on and off"},
+    {"accuracy", bench_accuracy_main, "time against error over rate, pre-integration, shading, supersampling, ERT"},
+    {"composite", bench_composite_main, "compositing strategies x backends x p x image size x empty pixels, checked"},
     {NULL, NULL, NULL},
 };
 

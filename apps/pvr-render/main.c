@@ -26,6 +26,7 @@ typedef struct opts {
     double orbit;
     int have_orbit;
     int no_ert;
+    int dense;
     double budget;
     double eye[3], focus[3], up[3];
     float bg[3];
@@ -72,8 +73,9 @@ static void usage(FILE *f)
             "                         double-precision reference stays under E, calibrated at low\n"
             "                         resolution (at most 96 pixels); prints what it chose\n"
             "      --no-empty-skip    sample empty space too (no macrocell skipping, full footprints)\n"
+            "      --no-sparse        send partial images dense (no run-length encoding)\n"
             "      --no-skip          the plain path: no empty-space skipping, no early ray\n"
-            "                         termination (same as --no-empty-skip --ert 1)\n"
+            "                         termination, dense images (--no-empty-skip --ert 1 --no-sparse)\n"
             "      --json             print phase times and counters as one JSON object\n"
             "  -q, --quiet            print nothing on success\n"
             "  -h, --help             this text\n"
@@ -178,7 +180,7 @@ static double now_s(void)
 
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
-    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET
+    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -199,6 +201,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"frames", required_argument, 0, 'n'},   {"orbit", required_argument, 0, OPT_ORBIT},
         {"no-skip", no_argument, 0, OPT_NOSKIP}, {"no-empty-skip", no_argument, 0, OPT_NOEMPTY},
         {"preint", no_argument, 0, OPT_PREINT}, {"error-budget", required_argument, 0, OPT_BUDGET},
+        {"no-sparse", no_argument, 0, OPT_NOSPARSE},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -290,7 +293,8 @@ static int parse_args(int argc, char **argv, opts *o)
         case 'n':
             if (parse_int(optarg, 1, 100000, &o->frames)) return fail("--frames '%s': expected 1..100000%s", optarg, "");
             break;
-        case OPT_NOSKIP: o->rp.skip_empty = 0; o->no_ert = 1; break;
+        case OPT_NOSKIP: o->rp.skip_empty = 0; o->no_ert = 1; o->dense = 1; break;
+        case OPT_NOSPARSE: o->dense = 1; break;
         case OPT_NOEMPTY: o->rp.skip_empty = 0; break;
         case OPT_PREINT: o->rp.preintegrate = 1; break;
         case OPT_BUDGET:
@@ -428,6 +432,7 @@ int main(int argc, char **argv)
         goto out;
     }
     pvr_ctx_set_threads(ctx, o.rp.threads);
+    pvr_ctx_set_composite_flags(ctx, o.dense ? PVR_COMPOSITE_DENSE : 0);
     if (rank == 0) {
         int lr = load_inputs(&o, &vol, &tf);
         if (lr) {
@@ -502,18 +507,19 @@ int main(int argc, char **argv)
         printf("{\"phases\": {\"update\": %.6f, \"render\": %.6f, \"composite\": %.6f, \"gather\": %.6f},"
                " \"counters\": {\"rays\": %llu, \"samples\": %llu, \"rays_terminated\": %llu,"
                " \"pixels_active\": %llu, \"voxels_shaded\": %llu, \"cells_skipped\": %llu, \"bytes_sent_max_rank\": %llu,"
-               " \"bytes_sent_total\": %llu, \"ranks_idle\": %d},"
+               " \"bytes_sent_total\": %llu, \"pixels_sent_rank0\": %llu, \"ranks_idle\": %d},"
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
                " \"volume\": [%d, %d, %d],"
-               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"error_budget\": %g}}\n",
+               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"error_budget\": %g, \"sparse\": %d}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
                (unsigned long long)last.counters.pixels_active, (unsigned long long)last.counters.voxels_shaded,
-               (unsigned long long)last.counters.cells_skipped, (unsigned long long)last.max_bytes_sent, (unsigned long long)last.total_bytes_sent, last.ranks_idle, p,
+               (unsigned long long)last.counters.cells_skipped, (unsigned long long)last.max_bytes_sent, (unsigned long long)last.total_bytes_sent,
+               (unsigned long long)last.comp.pixels_sent, last.ranks_idle, p,
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
                o.height, o.output, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
-               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.budget);
+               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.budget, !o.dense);
     } else if (rank == 0 && !o.quiet) {
         printf("%s: %dx%dx%d on %d rank%s (%s, %s) -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], p,
                p > 1 ? "s" : "", o.transport ? o.transport : "one process", o.compositor, o.width, o.height,

@@ -15,6 +15,15 @@
  * first). Each sends only the pixels inside the senders' active rectangles
  * and counts what it sends.
  *
+ * Sparse pieces: a piece whose rectangle holds enough empty pixels (all four
+ * channels 0) travels run-length encoded, only its non-empty pixels on the
+ * wire, and is blended run by run without being expanded; a dense piece
+ * stays dense (a small row sample decides, and the packer falls back to
+ * dense whenever the sparse form would not be smaller). Empty pixels leave
+ * the destination unchanged in both "over" directions, so the final image
+ * is the same, bit for bit, with or without sparse pieces.
+ * PVR_COMPOSITE_DENSE in the job's flags turns the sparse form off.
+ *
  * Thread safety: one call per transport at a time.
  */
 #ifndef PVR_COMPOSITE_H
@@ -34,14 +43,24 @@ extern "C" {
 typedef struct pvr_composite_stats {
     uint64_t bytes_sent, bytes_recv;   /* payload + headers, this rank */
     uint64_t messages_sent;
-    uint64_t pixels_composited;        /* pixels blended by this rank */
+    uint64_t pixels_composited;        /* pixels blended by this rank (non-empty
+                                          ones only, for sparse pieces) */
+    uint64_t pixels_sent;              /* pixels carried by the pieces this rank
+                                          sent: every pixel of a dense piece's
+                                          rectangle, only the non-empty pixels of
+                                          a sparse piece */
+    uint64_t sparse_pieces;            /* pieces sent sparse (of messages_sent) */
 } pvr_composite_stats;
+
+/* pvr_composite_job.flags */
+#define PVR_COMPOSITE_DENSE 1u /* send every piece dense (no sparse encoding) */
 
 typedef struct pvr_composite_job {
     pvr_transport *t;            /* may be NULL when the decomposition has 1 rank */
     const pvr_decomp *decomp;    /* the k-d tree the bricks came from */
     const pvr_camera *cam;       /* for the visibility order */
     double spacing[3], origin[3];/* voxel index -> world units */
+    unsigned flags;              /* PVR_COMPOSITE_*; 0 = sparse pieces allowed */
 } pvr_composite_job;
 
 /* NULL-terminated list of strategy names. */
@@ -64,6 +83,9 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
  */
 pvr_status pvr_gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, pvr_image *out,
                             pvr_composite_stats *stats, pvr_err *err);
+/* The same with PVR_COMPOSITE_* flags (pvr_gather_image uses 0). */
+pvr_status pvr_gather_image_ex(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_image *out,
+                               pvr_composite_stats *stats, pvr_err *err);
 
 #ifdef __cplusplus
 }

@@ -56,6 +56,10 @@ int pvr_ctx_size(const pvr_ctx *c);
 pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor);
 /* Render threads for this rank (0 = all cores); not broadcast. */
 void pvr_ctx_set_threads(pvr_ctx *c, int threads);
+/* PVR_COMPOSITE_* flags for compositing and the gather on this rank (0 =
+ * sparse pieces allowed; PVR_COMPOSITE_DENSE sends every piece dense). Not
+ * broadcast: ranks may differ, a receiver takes either form. */
+void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags);
 
 /*
  * Distributes the volume: rank 0 passes it (the others NULL). Rank 0 may

@@ -17,6 +17,9 @@
  *      active rectangles) and blend front over back, the front side being
  *      the ancestor's child nearer the eye.
  * After stage D - 1 every remaining rank owns 1/2^D of the image.
+ * Every exchanged piece travels sparse when that is smaller (empty pixels
+ * neither sent nor blended; see composite.h) unless the job says
+ * PVR_COMPOSITE_DENSE; the receive buffers stay sized for the dense form.
  */
 #include <stdlib.h>
 #include <string.h>

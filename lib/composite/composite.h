@@ -1,6 +1,7 @@
 /*
  * composite.h - internal interface between lib/composite.c (registry,
- * wrappers) and the strategies in lib/composite/<name>.c.
+ * wrappers, the piece wire format) and the strategies in
+ * lib/composite/<name>.c.
  */
 #ifndef PVRI_COMPOSITE_H
 #define PVRI_COMPOSITE_H
@@ -16,6 +17,7 @@ typedef struct pvri_comp {
     const pvr_composite_job *job;
     pvr_transport *t;
     int rank, p;
+    unsigned flags;      /* PVR_COMPOSITE_* of the job */
     int *order;          /* p ranks, front to back */
     int *pos;            /* pos[rank] = place in order */
     pvr_image *img;
@@ -32,27 +34,80 @@ typedef struct pvri_compositor_ops {
 extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_ops;
 
 /* --- pieces: a rectangle of pixels on the wire ---------------------------
- * Header: 4 little-endian int32 (x0, y0, x1, y1), then the rectangle's
- * RGBA float pixels row by row. */
-#define PVRI_PIECE_HDR 16
+ * All fields are little-endian uint32/int32, every offset a multiple of 4.
+ *
+ * Header (PVRI_PIECE_HDR bytes): format word (PVRI_PIECE_MAGIC | kind), then
+ * the rectangle x0, y0, x1, y1 (int32, half-open; all 0 when empty).
+ *
+ * kind PVRI_PIECE_DENSE: the rectangle's RGBA float pixels row by row.
+ *
+ * kind PVRI_PIECE_SPARSE: for each row y0 .. y1-1 of the rectangle:
+ *     u32 nruns, then nruns runs, each
+ *         u32 start (column relative to x0), u32 length (>= 1),
+ *         length RGBA float pixels;
+ *   runs lie inside the row, sorted and not overlapping. Pixels outside the
+ *   runs are empty (all four channels 0), which both over directions leave
+ *   the destination unchanged for, so a sparse piece blends to the same
+ *   bits as its dense form. The runs are written in one pass and blended
+ *   where they lie, never expanded.
+ *
+ * A packer chooses per piece: sparse only when a row sample predicts it at
+ * most 90% of the dense size (a dense piece costs only the sample), and it
+ * falls back to dense as soon as the sparse form would reach the dense
+ * size, so a piece is never larger than pvri_piece_bytes(rect).
+ */
+#define PVRI_PIECE_HDR 20
+#define PVRI_PIECE_MAGIC 0x50560000u /* "PV" in the high half */
+#define PVRI_PIECE_DENSE 0u
+#define PVRI_PIECE_SPARSE 1u
+
+/* Bytes of the dense form of r: the most any piece of r takes. */
 size_t pvri_piece_bytes(pvr_rect r);
-/* Packs img's pixels inside r into buf (pvri_piece_bytes(r) bytes). */
-void pvri_piece_pack(const pvr_image *img, pvr_rect r, unsigned char *buf);
-/* Validates a received piece against the region it may cover: PVR_EPROTO
- * with a message naming the peer when the header or length is wrong. */
+
+/*
+ * Packs img's pixels inside r into buf, which must hold pvri_piece_bytes(r)
+ * bytes; sparse when allowed and smaller. Returns the bytes written;
+ * *pixels (may be NULL) gets the pixels carried (every pixel of a dense
+ * piece, the non-empty ones of a sparse piece) and *sparse (may be NULL)
+ * whether the sparse form was chosen.
+ */
+size_t pvri_piece_pack(const pvr_image *img, pvr_rect r, int allow_sparse, unsigned char *buf, uint64_t *pixels,
+                       int *sparse);
+
+/*
+ * Validates a piece from rank `peer` (len bytes) against the region it may
+ * cover: format word, rectangle inside region, for sparse pieces the whole
+ * run table (runs inside their row, sorted, not overlapping, lengths >= 1,
+ * pixel bytes as counted) and the exact total length. PVR_EPROTO with a
+ * message naming the peer when anything is wrong; reads nothing beyond
+ * buf[len - 1] and does not need buf aligned. *r gets the rectangle.
+ */
+pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect region, int peer, pvr_rect *r,
+                               pvr_err *err);
+/* The same, reporting into c->err (c may be NULL). */
 pvr_status pvri_piece_check(pvri_comp *c, int peer, const unsigned char *buf, size_t len, pvr_rect region,
                             pvr_rect *r);
+
 /*
- * Blends a checked piece into img: front != 0 means the piece is in front of
- * what img holds (img = piece over img), else behind (img = img over piece).
- * Returns pixels blended.
+ * Blends a checked piece (rectangle r, buf 4-byte aligned) into img: front
+ * != 0 means the piece is in front of what img holds (img = piece over
+ * img), else behind (img = img over piece). Sparse pieces are blended run
+ * by run. img's active rectangle grows by r. Returns pixels blended.
  */
 uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, int front);
 
-/* Sends img's part inside r (may be empty) to dst / receives and blends.
- * Helpers that count bytes. */
+/* Replaces img's pixels inside r with a checked piece's (pixels between
+ * the runs of a sparse piece become 0). */
+void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf);
+
+/* Sends img's part inside send_r (may be empty) to dst (-1: none) and
+ * receives a piece from src (-1: none) into rbuf; counts bytes, pixels and
+ * messages. sbuf holds pvri_piece_bytes(send_r). */
 pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, int tag, unsigned char *sbuf,
                               unsigned char *rbuf, size_t rcap, size_t *rlen);
+/* Packs img's part inside r into buf (pvri_piece_bytes(r)) with the job's
+ * flags, without counting it as sent; returns the length. */
+size_t pvri_comp_pack(pvri_comp *c, pvr_rect r, unsigned char *buf);
 pvr_status pvri_comp_fail(pvri_comp *c, pvr_status s, const char *what);
 
 #endif

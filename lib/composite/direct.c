@@ -6,7 +6,8 @@
  * The exchange runs as p - 1 shifted rounds (round k: send to r + k, receive
  * from r - k), which never deadlocks and keeps one message in flight per
  * rank. Received pieces are kept until all have come, then blended front to
- * back; the strip's own partial is one of them.
+ * back; the strip's own partial is one of them. Pieces travel sparse when
+ * that is smaller (composite.h) and are blended run by run.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -43,12 +44,11 @@ static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
         goto out;
     }
     /* my own part of my strip */
-    lens[me] = pvri_piece_bytes(pvr_rect_intersect(img->active, mine));
-    if (!(rbuf[me] = malloc(lens[me]))) {
+    if (!(rbuf[me] = malloc(pvri_piece_bytes(pvr_rect_intersect(img->active, mine))))) {
         s = pvr_err_set(c->err, PVR_ENOMEM, "direct-send: out of memory");
         goto out;
     }
-    pvri_piece_pack(img, pvr_rect_intersect(img->active, mine), rbuf[me]);
+    lens[me] = pvri_comp_pack(c, pvr_rect_intersect(img->active, mine), rbuf[me]);
     for (k = 1; k < p && !s; k++) {
         int dst = (me + k) % p, src = (me - k + p) % p;
         if (!(rbuf[src] = malloc(cap))) {

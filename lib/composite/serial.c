@@ -4,7 +4,8 @@
  *
  * Rank 0 takes the pieces in visibility order and blends each behind what
  * it has accumulated ("under"), so it needs one receive buffer, not p. Its
- * own partial image is set aside first and blended when its turn comes.
+ * own partial image is set aside first (packed like any piece, so sparse
+ * when that is smaller) and blended when its turn comes.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -25,15 +26,14 @@ static pvr_status serial_composite(pvri_comp *c, pvr_rect *piece)
         free(buf);
         return s; /* this rank's piece stays empty */
     }
-    mylen = pvri_piece_bytes(img->active);
     buf = malloc(cap);
-    mine = malloc(mylen);
+    mine = malloc(pvri_piece_bytes(img->active));
     if (!buf || !mine) {
         free(buf);
         free(mine);
         return pvr_err_set(c->err, PVR_ENOMEM, "serial: out of memory");
     }
-    pvri_piece_pack(img, img->active, mine);
+    mylen = pvri_comp_pack(c, img->active, mine);
     pvr_image_clear(img);
     for (i = 0; i < c->p && !s; i++) {
         int src = c->order[i];

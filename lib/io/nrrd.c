@@ -239,7 +239,7 @@ pvr_status pvr_volume_read_nrrd(const char *path, pvr_volume **out, pvr_err *err
     /* Only NRRD: Teem would also read PNM, PNG, VTK and text files, and for
      * those it ignores SkipData (reading all data before we could check). */
     {
-        char magic[4];
+        char magic[10];
         FILE *f = fopen(path, "rb");
         size_t got;
         if (!f) {
@@ -248,7 +248,11 @@ pvr_status pvr_volume_read_nrrd(const char *path, pvr_volume **out, pvr_err *err
         }
         got = fread(magic, 1, sizeof magic, f);
         fclose(f);
-        if (got < sizeof magic || memcmp(magic, "NRRD", 4) != 0)
+        /* The whole magic line, NRRD0001..NRRD0005 and its newline: with
+         * anything else Teem falls back to its plain-text format reader,
+         * which leaks on failure (found by tests/fuzz/fuzz_nrrd.c). */
+        if (got < 9 || memcmp(magic, "NRRD000", 7) != 0 || magic[7] < '1' || magic[7] > '5' ||
+            !(magic[8] == '\n' || (got == 10 && magic[8] == '\r' && magic[9] == '\n')))
             return pvr_err_set(err, PVR_EFORMAT, "%s: not a NRRD file (no \"NRRD000x\" magic)%s", path,
                                got == 0 ? ": file is empty" : "");
     }

@@ -1,21 +1,60 @@
 /*
- * comp_check - one rank of a compositor check on synthetic images.
+ * comp_check - one rank of a compositor check on synthetic images or on
+ * real renders.
  *
- *   comp_check --transport NAME [--size WxH] [--full] [--empty] [--seed S]
- *              [--strategies a,b,c]
+ *   comp_check --transport NAME [--size WxH] [--seed S] [--strategies a,b,c]
+ *              [--full | --empty | --empty-pct X | --scene SPEC [--tf T]]
+ *              [--dense | --compare-dense [--max-ratio R] [--min-ratio R]]
+ *              [--frames N [--warmup W]]
  *
- * Every rank makes the same p random partial images (premultiplied RGBA,
- * alpha 0.1..0.9, each inside a random active rectangle, or the full image
- * with --full; with --empty every third rank has nothing), keeps its own,
- * and runs each strategy + the tree gather. Rank 0 compares the result with
- * the images composited in visibility order in one process. With --full and
- * p a power of two, each rank checks that binary-swap sent exactly
- * N (1 - 1/p) pixels plus one header per stage. Exit 0 when all hold.
+ * Images: every rank can make every rank's partial image, so rank 0 builds
+ * the reference by compositing them in visibility order in one process.
+ *   default        random premultiplied RGBA (alpha 0.1..0.9) inside a random
+ *                  active rectangle; --full: the whole image; --empty: every
+ *                  third rank has nothing;
+ *   --empty-pct X  each row holds one contiguous run of non-empty pixels
+ *                  covering (100 - X)% of the row, at a position that varies
+ *                  from row to row and is shifted a little differently on
+ *                  each rank; the active rectangle is their bounding box;
+ *   --scene SPEC   rank r ray casts its own brick of the volume (the k-d
+ *                  decomposition of pvr_ctx) with TF T (default transparent).
+ *
+ * Each strategy composites and gathers; rank 0 compares the result with the
+ * reference (max abs <= 1e-5). --dense sets PVR_COMPOSITE_DENSE.
+ * --compare-dense runs each strategy dense and then sparse on the same
+ * images: the two final images must be bitwise identical (memcmp), and the
+ * strategy's sparse / dense ratio of composite bytes sent (summed over the
+ * ranks) must lie within --max-ratio / --min-ratio; --verbose prints each
+ * rank's ratio too.
+ * With --full and p a power of two each rank checks that binary-swap sent
+ * exactly N (1 - 1/p) pixels plus one header per stage (a full image is dense,
+ * so this holds with sparse pieces allowed as well).
+ * --frames N: after W warm-up frames (default 3), times N composites per
+ * strategy and mode, modes interleaved (barrier, then pvr_composite; max over ranks per frame)
+ * and prints the median as "time: STRATEGY MODE p P median_ms M bytes B
+ * pixels X" (B, X: totals over ranks per frame).
+ * Exit 0 when all checks hold, 1 when one fails, 2 on a setup error.
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include "pvr/pvr.h"
+#include "composite/composite.h" /* PVRI_PIECE_HDR, for the exact byte count */
+
+typedef struct cc_opts {
+    int full, empty, empty_pct;
+    unsigned seed;
+    const char *scene, *tf;
+} cc_opts;
+
+typedef struct cc_scene {
+    const pvr_camera *cam;
+    pvr_volume *vol;
+    pvr_tf *tf;
+    pvr_render_params rp;
+    const pvr_decomp *d;
+} cc_scene;
 
 static unsigned long long lcg(unsigned long long *s)
 {
@@ -23,54 +62,245 @@ static unsigned long long lcg(unsigned long long *s)
     return *s >> 33;
 }
 
-static void make_image(pvr_image *img, int r, int full, int empty, unsigned seed)
+static double now_ms(void)
 {
-    unsigned long long s = (unsigned long long)seed * 1000003ULL + (unsigned long long)r * 7919ULL + 1;
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return 1e3 * (double)ts.tv_sec + 1e-6 * (double)ts.tv_nsec;
+}
+
+static void put_px(float *p, unsigned long long *s)
+{
+    float al = 0.1f + 0.8f * (float)(lcg(s) % 1000) / 999.0f;
+    p[0] = al * (float)(lcg(s) % 1000) / 999.0f;
+    p[1] = al * (float)(lcg(s) % 1000) / 999.0f;
+    p[2] = al * (float)(lcg(s) % 1000) / 999.0f;
+    p[3] = al;
+}
+
+/* Rank r's partial image (the same on every rank that makes it). */
+static int make_image(pvr_image *img, int r, int p, const cc_opts *o, const cc_scene *sc)
+{
+    unsigned long long s = (unsigned long long)o->seed * 1000003ULL + (unsigned long long)r * 7919ULL + 1;
     int w = pvr_image_width(img), h = pvr_image_height(img), x, y;
     pvr_rect a = {0, 0, w, h};
     float *px = pvr_image_pixels(img);
     pvr_image_clear(img);
-    if (empty && r % 3 == 2) return;
-    if (!full) {
+    if (o->scene) {
+        int lo[3], hi[3];
+        pvr_brick *b;
+        pvr_err e = {{0}};
+        pvr_decomp_brick(sc->d, r, lo, hi);
+        if (pvr_brick_create(sc->vol, lo, hi, NULL, &b, &e)) {
+            fprintf(stderr, "comp_check: brick %d: %s\n", r, e.msg);
+            return -1;
+        }
+        if (pvr_render_brick(b, sc->tf, sc->cam, &sc->rp, img, NULL, &e)) {
+            fprintf(stderr, "comp_check: render %d: %s\n", r, e.msg);
+            pvr_brick_destroy(b);
+            return -1;
+        }
+        pvr_brick_destroy(b);
+        return 0;
+    }
+    if (o->empty && r % 3 == 2) return 0;
+    if (o->empty_pct >= 0) {
+        int len = (int)((long long)w * (100 - o->empty_pct) / 100), room = w - len, k = 0, range;
+        pvr_rect bb = {0, 0, 0, 0};
+        if (p > 1 && room >= p - 1) k = 1; /* rank r's runs sit r pixels to the right */
+        range = room - (p - 1) * k + 1;
+        for (y = 0; y < h && len > 0; y++) {
+            int x0 = (int)(((long long)y * 97 + 13) % range) + r * k;
+            pvr_rect rr;
+            for (x = x0; x < x0 + len; x++) put_px(px + 4 * ((size_t)y * (size_t)w + (size_t)x), &s);
+            rr.x0 = x0; rr.x1 = x0 + len; rr.y0 = y; rr.y1 = y + 1;
+            bb = pvr_rect_union(bb, rr);
+        }
+        pvr_image_set_active(img, bb);
+        return 0;
+    }
+    if (!o->full) {
         a.x0 = (int)(lcg(&s) % (unsigned)w); a.x1 = a.x0 + 1 + (int)(lcg(&s) % (unsigned)(w - a.x0));
         a.y0 = (int)(lcg(&s) % (unsigned)h); a.y1 = a.y0 + 1 + (int)(lcg(&s) % (unsigned)(h - a.y0));
     }
     for (y = a.y0; y < a.y1; y++)
-        for (x = a.x0; x < a.x1; x++) {
-            float *p = px + 4 * ((size_t)y * (size_t)w + (size_t)x);
-            float al = 0.1f + 0.8f * (float)(lcg(&s) % 1000) / 999.0f;
-            p[0] = al * (float)(lcg(&s) % 1000) / 999.0f;
-            p[1] = al * (float)(lcg(&s) % 1000) / 999.0f;
-            p[2] = al * (float)(lcg(&s) % 1000) / 999.0f;
-            p[3] = al;
-        }
+        for (x = a.x0; x < a.x1; x++) put_px(px + 4 * ((size_t)y * (size_t)w + (size_t)x), &s);
     pvr_image_set_active(img, a);
+    return 0;
+}
+
+static void copy_image(pvr_image *dst, const pvr_image *src)
+{
+    memcpy(pvr_image_pixels(dst), pvr_image_cpixels(src),
+           (size_t)pvr_image_width(src) * (size_t)pvr_image_height(src) * 4 * sizeof(float));
+    pvr_image_set_active(dst, pvr_image_active(src));
+}
+
+/* Gathers n doubles from every rank to rank 0 (all: p * n, rank order). */
+static int gather_doubles(pvr_transport *t, const double *mine, int n, double *all)
+{
+    void *buf = NULL;
+    size_t *lens = NULL;
+    int p = pvr_transport_size(t), rank = pvr_transport_rank(t), i;
+    if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) return -1;
+    if (pvr_gatherv(t, 0, mine, (size_t)n * sizeof(double), rank == 0 ? &buf : NULL, lens)) {
+        free(lens);
+        return -1;
+    }
+    if (rank == 0) {
+        for (i = 0; i < p; i++)
+            if (lens[i] != (size_t)n * sizeof(double)) { free(buf); free(lens); return -1; }
+        memcpy(all, buf, (size_t)p * (size_t)n * sizeof(double));
+    }
+    free(buf);
+    free(lens);
+    return 0;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    double x = *(const double *)a, y = *(const double *)b;
+    return x < y ? -1 : x > y;
+}
+
+/*
+ * Times `frames` composites of strategy tok per mode after `warmup` ones,
+ * the modes interleaved frame by frame (their order alternating) so that a
+ * drifting machine load hits them alike. Per frame the time is the maximum
+ * over ranks (barrier, then pvr_composite); rank 0 prints the median.
+ */
+static int time_strategy(pvr_transport *t, const char *tok, const pvr_composite_job *jobs, const char *const *names,
+                         int nmodes, pvr_image *img, const pvr_image *orig, int frames, int warmup)
+{
+    int p = pvr_transport_size(t), rank = pvr_transport_rank(t), f, m, k, q;
+    size_t nf = (size_t)frames;
+    double *ms = malloc((size_t)nmodes * nf * sizeof *ms), *all = NULL, bytes[4] = {0, 0, 0, 0}, *ball = NULL;
+    pvr_err e = {{0}};
+    if (rank == 0) {
+        all = malloc((size_t)p * (size_t)nmodes * nf * sizeof *all);
+        ball = malloc((size_t)p * 4 * sizeof *ball);
+    }
+    for (f = -warmup; f < frames; f++)
+        for (k = 0; k < nmodes; k++) {
+            pvr_composite_stats fst;
+            pvr_rect piece;
+            double t0;
+            m = (f & 1) ? nmodes - 1 - k : k;
+            memset(&fst, 0, sizeof fst);
+            copy_image(img, orig);
+            pvr_barrier(t);
+            t0 = now_ms();
+            if (pvr_composite(tok, &jobs[m], img, &piece, &fst, &e)) {
+                fprintf(stderr, "comp_check[%d] %s: %s\n", rank, tok, e.msg);
+                return 1;
+            }
+            if (f >= 0) ms[(size_t)m * nf + (size_t)f] = now_ms() - t0;
+            bytes[2 * m] = (double)fst.bytes_sent;
+            bytes[2 * m + 1] = (double)fst.pixels_sent;
+        }
+    if (gather_doubles(t, ms, nmodes * frames, all) || gather_doubles(t, bytes, 4, ball)) {
+        fprintf(stderr, "comp_check[%d]: timing gather failed\n", rank);
+        return 1;
+    }
+    if (rank == 0) {
+        double *mx = malloc(nf * sizeof *mx);
+        for (m = 0; m < nmodes; m++) {
+            double tb = 0, tp = 0;
+            for (f = 0; f < frames; f++) {
+                mx[f] = 0;
+                for (q = 0; q < p; q++) {
+                    double v = all[((size_t)q * (size_t)nmodes + (size_t)m) * nf + (size_t)f];
+                    if (v > mx[f]) mx[f] = v;
+                }
+            }
+            for (q = 0; q < p; q++) { tb += ball[4 * q + 2 * m]; tp += ball[4 * q + 2 * m + 1]; }
+            qsort(mx, nf, sizeof *mx, cmp_double);
+            printf("time: %s %s p %d median_ms %.3f bytes %.0f pixels %.0f\n", tok, names[m], p,
+                   frames % 2 ? mx[frames / 2] : 0.5 * (mx[frames / 2 - 1] + mx[frames / 2]), tb, tp);
+        }
+        free(mx);
+    }
+    free(ms);
+    free(all);
+    free(ball);
+    return 0;
+}
+
+/* Exact binary-swap byte count for a full-image footprint and p = 2^k. */
+static int check_bswap_bytes(int rank, int p, int w, int h, const pvr_composite_stats *st)
+{
+    unsigned long long n = (unsigned long long)w * (unsigned long long)h, stages = 0, want = 0, q;
+    pvr_rect reg = {0, 0, w, h};
+    int k, fails = 0;
+    for (q = 1; q < (unsigned long long)p; q <<= 1) stages++;
+    for (k = 0; k < (int)stages; k++) { /* follow this rank's own halving */
+        int bit = (rank >> k) & 1;      /* power-of-two p: effective index = rank */
+        pvr_rect give = reg, keep = reg;
+        if (reg.x1 - reg.x0 >= reg.y1 - reg.y0) {
+            int mid = reg.x0 + (reg.x1 - reg.x0) / 2;
+            if (!bit) { keep.x1 = mid; give.x0 = mid; } else { keep.x0 = mid; give.x1 = mid; }
+        } else {
+            int mid = reg.y0 + (reg.y1 - reg.y0) / 2;
+            if (!bit) { keep.y1 = mid; give.y0 = mid; } else { keep.y0 = mid; give.y1 = mid; }
+        }
+        want += (unsigned long long)(give.x1 - give.x0) * (unsigned long long)(give.y1 - give.y0);
+        reg = keep;
+    }
+    if (st->bytes_sent != want * 16 + stages * PVRI_PIECE_HDR) {
+        fprintf(stderr, "comp_check[%d]: binary-swap sent %llu bytes, expected %llu\n", rank,
+                (unsigned long long)st->bytes_sent, want * 16 + stages * PVRI_PIECE_HDR);
+        fails++;
+    }
+    if (st->pixels_sent != want) {
+        fprintf(stderr, "comp_check[%d]: binary-swap sent %llu pixels, expected %llu\n", rank,
+                (unsigned long long)st->pixels_sent, want);
+        fails++;
+    }
+    if (w % p == 0 && h % p == 0 && want != n - n / (unsigned long long)p) {
+        fprintf(stderr, "comp_check[%d]: %llu pixels is not N(1 - 1/p) = %llu\n", rank, want, n - n / p);
+        fails++;
+    }
+    return fails;
 }
 
 int main(int argc, char **argv)
 {
     const char *tname = getenv("PVR_TRANSPORT"), *strategies = "serial,direct-send,binary-swap";
-    int w = 67, h = 45, full = 0, empty = 0, i, rank, p, fails = 0, dims[3] = {65, 65, 65};
-    unsigned seed = 1;
+    int w = 67, h = 45, i, rank, p, fails = 0, dims[3] = {65, 65, 65}, dense = 0, compare = 0, frames = 0, warmup = 3,
+        verbose = 0;
+    double max_ratio = -1, min_ratio = -1;
+    cc_opts o = {0, 0, -1, 1, NULL, "transparent"};
+    cc_scene sc;
     pvr_transport *t;
     pvr_decomp *d;
     pvr_camera cam;
-    pvr_image *img, *ref = NULL, *out = NULL, *tmp = NULL;
+    pvr_image *img, *orig, *ref = NULL, *out = NULL, *tmp = NULL, *out_dense = NULL;
     pvr_err e = {{0}};
     double sp[3] = {1, 1, 1}, org[3] = {0, 0, 0}, lo[3] = {0, 0, 0}, hi[3] = {64, 64, 64};
     char list[256], *tok, *save;
     int *order;
+    memset(&sc, 0, sizeof sc);
     for (i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (!strcmp(a, "--full")) { full = 1; continue; }
-        if (!strcmp(a, "--empty")) { empty = 1; continue; }
-        if (!v) return 2;
+        if (!strcmp(a, "--full")) { o.full = 1; continue; }
+        if (!strcmp(a, "--empty")) { o.empty = 1; continue; }
+        if (!strcmp(a, "--dense")) { dense = 1; continue; }
+        if (!strcmp(a, "--compare-dense")) { compare = 1; continue; }
+        if (!strcmp(a, "--verbose")) { verbose = 1; continue; }
+        if (!v) { fprintf(stderr, "comp_check: %s needs a value\n", a); return 2; }
         i++;
         if (!strcmp(a, "--transport")) tname = v;
-        else if (!strcmp(a, "--size")) { if (sscanf(v, "%dx%d", &w, &h) != 2) return 2; }
-        else if (!strcmp(a, "--seed")) seed = (unsigned)atoi(v);
+        else if (!strcmp(a, "--size")) { if (sscanf(v, "%dx%d", &w, &h) != 2 || w < 1 || h < 1) return 2; }
+        else if (!strcmp(a, "--seed")) o.seed = (unsigned)atoi(v);
         else if (!strcmp(a, "--strategies")) strategies = v;
-        else return 2;
+        else if (!strcmp(a, "--empty-pct")) { o.empty_pct = atoi(v); if (o.empty_pct < 0 || o.empty_pct > 100) return 2; }
+        else if (!strcmp(a, "--scene")) o.scene = v;
+        else if (!strcmp(a, "--tf")) o.tf = v;
+        else if (!strcmp(a, "--max-ratio")) max_ratio = atof(v);
+        else if (!strcmp(a, "--min-ratio")) min_ratio = atof(v);
+        else if (!strcmp(a, "--frames")) frames = atoi(v);
+        else if (!strcmp(a, "--warmup")) warmup = atoi(v);
+        else { fprintf(stderr, "comp_check: unknown option %s\n", a); return 2; }
     }
     if (!tname || pvr_transport_open(tname, NULL, &t, &e)) {
         fprintf(stderr, "comp_check: cannot open transport: %s\n", e.msg);
@@ -79,78 +309,129 @@ int main(int argc, char **argv)
     rank = pvr_transport_rank(t);
     if (rank == 0 && getenv("PVR_JOB")) printf("job %s\n", getenv("PVR_JOB"));
     p = pvr_transport_size(t);
+    if (o.scene) {
+        if (pvr_volume_open(o.scene, &sc.vol, &e) || pvr_tf_open(o.tf, &sc.tf, &e)) {
+            fprintf(stderr, "comp_check: scene: %s\n", e.msg);
+            return 2;
+        }
+        pvr_volume_dims(sc.vol, dims);
+        pvr_volume_spacing(sc.vol, sp);
+        pvr_volume_origin(sc.vol, org);
+        pvr_render_params_default(&sc.rp);
+    }
     if (pvr_decomp_create(dims, p, &d, &e)) { fprintf(stderr, "%s\n", e.msg); return 2; }
-    pvr_camera_orbit(&cam, lo, hi, 37 + seed, 23, 1, 30, 0, w, h);
+    sc.d = d;
+    if (o.scene) { /* the whole volume's world box, from a brick of it */
+        int l0[3], h0[3];
+        pvr_brick *b;
+        pvr_decomp_brick(d, 0, l0, h0);
+        if (pvr_brick_create(sc.vol, l0, h0, NULL, &b, &e)) { fprintf(stderr, "%s\n", e.msg); return 2; }
+        pvr_brick_volume_box(b, lo, hi);
+        pvr_brick_destroy(b);
+    }
+    pvr_camera_orbit(&cam, lo, hi, 37 + o.seed, 23, 1, 30, 0, w, h);
+    sc.cam = &cam;
     pvr_image_create(w, h, &img);
+    pvr_image_create(w, h, &orig);
     order = malloc((size_t)p * sizeof *order);
     pvr_decomp_order(d, &cam, sp, org, order);
+    if (make_image(orig, rank, p, &o, &sc)) return 2;
     if (rank == 0) { /* the reference, front to back in one process */
         pvr_image_create(w, h, &ref);
         pvr_image_create(w, h, &out);
+        pvr_image_create(w, h, &out_dense);
         pvr_image_create(w, h, &tmp);
-        make_image(ref, order[p - 1], full, empty, seed);
+        if (make_image(ref, order[p - 1], p, &o, &sc)) return 2;
         for (i = p - 2; i >= 0; i--) {
-            make_image(tmp, order[i], full, empty, seed);
+            if (make_image(tmp, order[i], p, &o, &sc)) return 2;
             pvr_image_over(ref, tmp);
         }
     }
     snprintf(list, sizeof list, "%s", strategies);
     for (tok = strtok_r(list, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
-        pvr_composite_job job;
-        pvr_composite_stats st;
-        pvr_rect piece;
-        memset(&job, 0, sizeof job);
-        memset(&st, 0, sizeof st);
-        job.t = t; job.decomp = d; job.cam = &cam;
-        for (i = 0; i < 3; i++) { job.spacing[i] = 1; job.origin[i] = 0; }
-        make_image(img, rank, full, empty, seed);
-        if (pvr_composite(tok, &job, img, &piece, &st, &e) || pvr_gather_image(t, img, piece, out, NULL, &e)) {
-            fprintf(stderr, "comp_check[%d] %s: %s\n", rank, tok, e.msg);
-            return 1;
+        /* mode 0: dense (with --compare-dense), mode 1: as asked */
+        pvr_composite_stats st[2];
+        pvr_composite_job jobs[2];
+        const char *modes[2] = {"dense", dense ? "dense" : "sparse"};
+        int mode;
+        memset(st, 0, sizeof st);
+        for (mode = compare ? 0 : 1; mode < 2; mode++) {
+            pvr_composite_job job;
+            pvr_composite_stats gst;
+            pvr_rect piece;
+            pvr_image *dst = mode == 0 ? out_dense : out;
+            const char *mname = mode == 0 || dense ? "dense" : "sparse";
+            memset(&job, 0, sizeof job);
+            memset(&gst, 0, sizeof gst);
+            job.t = t; job.decomp = d; job.cam = &cam;
+            job.flags = mode == 0 || dense ? PVR_COMPOSITE_DENSE : 0;
+            for (i = 0; i < 3; i++) { job.spacing[i] = sp[i]; job.origin[i] = org[i]; }
+            copy_image(img, orig);
+            if (pvr_composite(tok, &job, img, &piece, &st[mode], &e) ||
+                pvr_gather_image_ex(t, img, piece, job.flags, dst, &gst, &e)) {
+                fprintf(stderr, "comp_check[%d] %s %s: %s\n", rank, tok, mname, e.msg);
+                return 1;
+            }
+            if (!strcmp(tok, "binary-swap") && o.full && (p & (p - 1)) == 0)
+                fails += check_bswap_bytes(rank, p, w, h, &st[mode]);
+            if (rank == 0) {
+                double diff = pvr_image_max_abs_diff(ref, dst);
+                printf("comp: %s %s p %d maxdiff %.3g bytes %llu pixels %llu sparse_pieces %llu gather_bytes %llu\n",
+                       tok, mname, p, diff, (unsigned long long)st[mode].bytes_sent,
+                       (unsigned long long)st[mode].pixels_sent, (unsigned long long)st[mode].sparse_pieces,
+                       (unsigned long long)gst.bytes_sent);
+                if (!(diff <= 1e-5)) fails++;
+            }
+            jobs[mode] = job;
         }
-        if (!strcmp(tok, "binary-swap") && full && (p & (p - 1)) == 0) {
-            unsigned long long n = (unsigned long long)w * h, stages = 0, want, q;
-            for (q = 1; q < (unsigned long long)p; q <<= 1) stages++;
-            /* N (1 - 1/p) pixels when halves split evenly; odd sizes round per stage */
-            want = 0;
-            {
-                pvr_rect reg = {0, 0, w, h};
-                int k, e2 = 0; /* follow this rank's own halving to count exactly */
-                int nn = pvr_decomp_nodes(d);
-                (void)nn; (void)e2;
-                for (k = 0; k < (int)stages; k++) {
-                    int bit = (rank >> k) & 1; /* power-of-two p: effective index = rank */
-                    pvr_rect give = reg, keep = reg;
-                    if (reg.x1 - reg.x0 >= reg.y1 - reg.y0) {
-                        int mid = reg.x0 + (reg.x1 - reg.x0) / 2;
-                        if (!bit) { keep.x1 = mid; give.x0 = mid; } else { keep.x0 = mid; give.x1 = mid; }
-                    } else {
-                        int mid = reg.y0 + (reg.y1 - reg.y0) / 2;
-                        if (!bit) { keep.y1 = mid; give.y0 = mid; } else { keep.y0 = mid; give.y1 = mid; }
-                    }
-                    want += (unsigned long long)(give.x1 - give.x0) * (unsigned long long)(give.y1 - give.y0);
-                    reg = keep;
+        if (frames > 0) {
+            int m0 = compare ? 0 : 1;
+            if (time_strategy(t, tok, jobs + m0, modes + m0, 2 - m0, img, orig, frames, warmup)) return 1;
+        }
+        if (compare) {
+            int hdr_only = st[0].bytes_sent <= st[0].messages_sent * PVRI_PIECE_HDR;
+            double ratio = st[0].bytes_sent ? (double)st[1].bytes_sent / (double)st[0].bytes_sent : 1.0;
+            double mine[3], *all = rank == 0 ? malloc((size_t)p * 3 * sizeof *all) : NULL;
+            mine[0] = (double)st[0].bytes_sent; mine[1] = (double)st[1].bytes_sent; mine[2] = (double)st[1].sparse_pieces;
+            if (gather_doubles(t, mine, 3, all)) {
+                fprintf(stderr, "comp_check[%d]: stats gather failed\n", rank);
+                return 1;
+            }
+            if (rank == 0) { /* the bounds apply to the strategy's total over ranks */
+                double db = 0, sb = 0, np = 0, tr;
+                int q;
+                for (q = 0; q < p; q++) { db += all[3 * q]; sb += all[3 * q + 1]; np += all[3 * q + 2]; }
+                tr = db > 0 ? sb / db : 1.0;
+                printf("total: %s p %d sparse/dense bytes %.4f (%.0f / %.0f) sparse_pieces %.0f\n", tok, p, tr, sb, db, np);
+                if (db > 0 && max_ratio >= 0 && tr > max_ratio) {
+                    fprintf(stderr, "comp_check: %s sent %.4f of the dense bytes, more than %.4f\n", tok, tr, max_ratio);
+                    fails++;
+                }
+                if (db > 0 && min_ratio >= 0 && tr < min_ratio) {
+                    fprintf(stderr, "comp_check: %s sent %.4f of the dense bytes, less than %.4f\n", tok, tr, min_ratio);
+                    fails++;
                 }
             }
-            if (st.bytes_sent != want * 16 + stages * 16) {
-                fprintf(stderr, "comp_check[%d]: binary-swap sent %llu bytes, expected %llu\n", rank,
-                        (unsigned long long)st.bytes_sent, want * 16 + stages * 16);
-                fails++;
+            free(all);
+            if (rank == 0) {
+                int same = memcmp(pvr_image_cpixels(out), pvr_image_cpixels(out_dense),
+                                  (size_t)w * (size_t)h * 4 * sizeof(float)) == 0;
+                pvr_rect a1 = pvr_image_active(out), a0 = pvr_image_active(out_dense);
+                if (a1.x0 != a0.x0 || a1.y0 != a0.y0 || a1.x1 != a0.x1 || a1.y1 != a0.y1) same = 0;
+                printf("compare: %s p %d identical %s\n", tok, p, same ? "yes" : "NO");
+                if (!same) fails++;
             }
-            if (w % p == 0 && h % p == 0 && want != n - n / (unsigned long long)p) {
-                fprintf(stderr, "comp_check[%d]: %llu pixels is not N(1 - 1/p) = %llu\n", rank, want, n - n / p);
-                fails++;
-            }
-        }
-        if (rank == 0) {
-            double diff = pvr_image_max_abs_diff(ref, out);
-            printf("comp: %s p %d maxdiff %.3g bytes %llu\n", tok, p, diff, (unsigned long long)st.bytes_sent);
-            if (!(diff <= 1e-5)) fails++;
+            if (!hdr_only && verbose)
+                printf("ratio[%d]: %s p %d sparse/dense bytes %.4f (%llu / %llu)\n", rank, tok, p, ratio,
+                       (unsigned long long)st[1].bytes_sent, (unsigned long long)st[0].bytes_sent);
         }
     }
-    pvr_image_destroy(img); pvr_image_destroy(ref); pvr_image_destroy(out); pvr_image_destroy(tmp);
+    pvr_image_destroy(img); pvr_image_destroy(orig); pvr_image_destroy(ref); pvr_image_destroy(out);
+    pvr_image_destroy(out_dense); pvr_image_destroy(tmp);
     free(order);
     pvr_decomp_destroy(d);
+    pvr_tf_destroy(sc.tf);
+    pvr_volume_destroy(sc.vol);
     pvr_transport_close(t);
     return fails ? 1 : 0;
 }

@@ -1,0 +1,136 @@
+/*
+ * test_sparse.c - sparse image pieces end to end: for every strategy, on
+ * shm at p = 1, 4, 8 and once on zmq and mpi, compositing with sparse pieces
+ * gives bitwise the same final image as with dense pieces (comp_check
+ * --compare-dense, which also checks both against a one-process composite)
+ * on synthetic images with 0, 50 and 90% empty pixels per row and on real
+ * renders of the embedded head; a half-empty image sends under 60% of the
+ * dense bytes, a 0%-empty one falls back to dense (within 1%), a 90%-empty
+ * one under 20%. Each job runs under a time bound; no /dev/shm segment may
+ * remain afterwards.
+ */
+#define _GNU_SOURCE
+#include <criterion/criterion.h>
+#include <criterion/parameterized.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "pvr/pvr.h"
+#include "support/launch.h"
+
+#define JOB_BOUND_MS 120000
+
+struct sp_param {
+    char backend[8];
+    int p;
+};
+
+static int sp_have_mpirun(void)
+{
+    pvrt_result r;
+    char *argv[] = {"sh", "-c", "command -v mpirun >/dev/null 2>&1", NULL};
+    int ok = pvrt_run(argv, NULL, 10000, &r) == 0 && r.exit_code == 0;
+    pvrt_result_free(&r);
+    return ok;
+}
+
+static void sp_skip_unavailable(const char *backend)
+{
+    if (!pvr_transport_available(backend)) cr_skip_test("backend %s is not built in", backend);
+    if (strcmp(backend, "mpi") == 0 && !sp_have_mpirun()) cr_skip_test("mpirun is not in PATH");
+}
+
+/* Runs comp_check on p ranks of backend with extra args (NULL-terminated);
+ * expects exit 0 and, when p > 1, "identical yes" for every strategy. */
+static void sp_run(const char *backend, int p, const char *const *extra)
+{
+    char path[512], runner[512], np[16], *argv[64];
+    pvrt_result r;
+    int n = 0, i;
+    snprintf(np, sizeof np, "%d", p);
+    pvrt_build_path(path, sizeof path, "tests/progs/comp_check");
+    if (strcmp(backend, "mpi") == 0) {
+        argv[n++] = "mpirun";
+        argv[n++] = "--oversubscribe";
+        argv[n++] = "-np";
+        argv[n++] = np;
+    } else {
+        pvrt_build_path(runner, sizeof runner, "bin/pvr-run");
+        argv[n++] = runner;
+        argv[n++] = "-n";
+        argv[n++] = np;
+        argv[n++] = "-t";
+        argv[n++] = (char *)backend;
+        argv[n++] = "--";
+    }
+    argv[n++] = path;
+    argv[n++] = "--transport";
+    argv[n++] = (char *)backend;
+    argv[n++] = "--compare-dense";
+    for (i = 0; extra && extra[i] && n < 62; i++) argv[n++] = (char *)extra[i];
+    argv[n] = NULL;
+    cr_assert_eq(pvrt_run(argv, strcmp(backend, "mpi") == 0 ? pvrt_mpi_env() : NULL, JOB_BOUND_MS, &r), 0);
+    cr_expect(!r.timed_out, "%s p=%d timed out:\n%s", backend, p, r.out);
+    cr_expect_eq(r.exit_code, 0, "%s p=%d exited %d:\n%s", backend, p, r.exit_code, r.out);
+    if (r.exit_code == 0 && r.out) {
+        static const char *const strat[] = {"serial", "direct-send", "binary-swap"};
+        for (i = 0; i < 3; i++) {
+            char want[64];
+            snprintf(want, sizeof want, "compare: %s p %d identical yes", strat[i], p);
+            cr_expect(strstr(r.out, want) != NULL, "%s p=%d: no '%s' in:\n%s", backend, p, want, r.out);
+        }
+    }
+    {
+        /* this job's segments only (other jobs may run beside a test run) */
+        char prefix[160] = "pvr-", *j = r.out ? strstr(r.out, "job ") : NULL;
+        size_t k = 4;
+        if (j)
+            for (j += 4; *j && *j != '\n' && k < sizeof prefix - 1; j++) prefix[k++] = *j;
+        prefix[k] = 0;
+        /* only shm jobs make segments and print their job id; counting
+         * every "pvr-" entry would see other jobs' live segments */
+        if (j) cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
+        else cr_expect(strcmp(backend, "shm") != 0, "shm p=%d: no job id in the output:\n%s", p, r.out);
+    }
+    pvrt_result_free(&r);
+}
+
+ParameterizedTestParameters(sparse, same_image_fewer_bytes)
+{
+    static struct sp_param params[] = {{"shm", 1}, {"shm", 4}, {"shm", 8}, {"zmq", 4}, {"mpi", 4}};
+    return cr_make_param_array(struct sp_param, params, sizeof params / sizeof params[0]);
+}
+
+ParameterizedTest(struct sp_param *sp, sparse, same_image_fewer_bytes, .timeout = 400)
+{
+    static const char *const half[] = {"--empty-pct", "50", "--size", "256x96", "--max-ratio", "0.6", NULL};
+    static const char *const none[] = {"--empty-pct", "0", "--size", "96x64", "--min-ratio", "0.99",
+                                       "--max-ratio", "1.01", NULL};
+    static const char *const most[] = {"--empty-pct", "90", "--size", "160x72", "--max-ratio", "0.2", NULL};
+    static const char *const rects[] = {"--empty", "--size", "61x43", "--seed", "5", NULL};
+    static const char *const full[] = {"--full", "--size", "64x48", NULL}; /* exact binary-swap byte count */
+    static const char *const head[] = {"--scene", "builtin:head", "--size", "96x80", NULL};
+    static const char *const headop[] = {"--scene", "builtin:head", "--tf", "opaque", "--size", "80x96", "--seed", "3",
+                                         NULL};
+    sp_skip_unavailable(sp->backend);
+    sp_run(sp->backend, sp->p, half);
+    sp_run(sp->backend, sp->p, none);
+    sp_run(sp->backend, sp->p, most);
+    sp_run(sp->backend, sp->p, rects);
+    sp_run(sp->backend, sp->p, full);
+    sp_run(sp->backend, sp->p, head);
+    sp_run(sp->backend, sp->p, headop);
+}
+
+/* The frame loop's switch: pvr_ctx_set_composite_flags reaches the
+ * compositor and the gather (one process: nothing is sent either way, the
+ * call must simply be accepted and the frame unchanged). */
+Test(sparse, ctx_flag_accepted)
+{
+    pvr_ctx *c;
+    pvr_err e = {{0}};
+    cr_assert_eq(pvr_ctx_create(NULL, "binary-swap", &c, &e), PVR_OK, "%s", e.msg);
+    pvr_ctx_set_composite_flags(c, PVR_COMPOSITE_DENSE);
+    pvr_ctx_set_composite_flags(NULL, 0);
+    pvr_ctx_destroy(c);
+}
