@@ -75,7 +75,8 @@ static void run_job(const char *backend, int p, const char *prog, const char *co
         if (j)
             for (j += 4; *j && *j != '\n' && k < sizeof prefix - 1; j++) prefix[k++] = *j;
         prefix[k] = 0;
-        cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
+        /* mpi jobs have no job id and make no pvr- segments */
+        if (j) cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
     }
     pvrt_result_free(&r);
 }
@@ -192,11 +193,17 @@ Test(dist, skipping_never_changes_the_image, .timeout = 300)
     static const char *const o[] = {"--scene", "builtin:head", "--tf", "opaque", "--shading", "phong", "--tol", "1e-6", NULL};
     static const char *const t[] = {"--scene", "builtin:head", "--tf", "transparent", "--shading", "gouraud", "--tol", "1e-6",
                                     NULL};
+    static const char *const o2[] = {"--scene", "builtin:head", "--tf", "opaque", "--shading", "gouraud", "--tol", "1e-6",
+                                     NULL};
+    static const char *const t2[] = {"--scene", "builtin:head", "--tf", "transparent", "--shading", "phong", "--tol",
+                                     "1e-6", NULL};
     static const int ps[] = {1, 4, 8};
     int i;
     skip_unavailable("shm");
     for (i = 0; i < 3; i++) {
         run_job("shm", ps[i], "tests/progs/dist_check", o);
         run_job("shm", ps[i], "tests/progs/dist_check", t);
+        run_job("shm", ps[i], "tests/progs/dist_check", o2);
+        run_job("shm", ps[i], "tests/progs/dist_check", t2);
     }
 }
