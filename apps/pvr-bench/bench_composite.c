@@ -937,14 +937,15 @@ static int bc_parent(const bc_opts *o, const bc_lists *L)
             {
                 char *st = status[njob] + strlen(status[njob]);
                 size_t left = sizeof status[njob] - strlen(status[njob]);
-                size_t got = col.n - before;
+                size_t got = col.n - before, bad = 0;
+                for (size_t i = before; i < col.n; i++) bad += strcmp(col.rows[i].check, "pass") != 0;
                 if (rc == 0 && got > 0)
                     snprintf(st, left, "ok (%zu rows, %.0f s)", got, bench_now() - t0);
                 else {
                     failed_jobs++;
                     if (rc == -2) snprintf(st, left, "FAILED: timed out after %.0f s (%zu rows)", o->timeout_s, got);
                     else if (rc == -1) snprintf(st, left, "FAILED: could not start %s", argv[0]);
-                    else if (rc == 1 && got > 0) snprintf(st, left, "FAILED: a result did not match (%zu rows)", got);
+                    else if (bad) snprintf(st, left, "FAILED: %zu of %zu results did not match", bad, got);
                     else snprintf(st, left, "FAILED: exit status %d (%zu rows)", rc, got);
                 }
             }

@@ -30,6 +30,7 @@ static const bench_cmd bench_cmds[] = {
     {"skip", bench_skip_main, "render time, samples and bytes with each skip (empty space, ERT, sparse) on and off"},
     {"accuracy", bench_accuracy_main, "time against error over rate, pre-integration, shading, supersampling, ERT"},
     {"composite", bench_composite_main, "compositing strategies x backends x p x image size x empty pixels, checked"},
+    {"paper", bench_paper_main, "the binary-swap paper's Tables 2 and 3 (ML 128^3, phases per p, shm ranks)"},
     {NULL, NULL, NULL},
 };
 
