@@ -466,52 +466,40 @@ pvr_status pvr_gather_image_ex(pvr_transport *t, pvr_image *img, pvr_rect piece,
         return pvri_comp_fail(&c, s, "gather");
     }
     if (rank == 0) {
-        /* Every piece is checked (inside the image, format and length, no
-         * overlap via a coverage mask) before any pixel is copied. */
-        unsigned char *mask = calloc((size_t)img->width * (size_t)img->height, 1);
-        pvr_image *dst = out;
-        pvr_rect act = {0, 0, 0, 0};
-        if (!mask) { free(lens); free(all); return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory"); }
+        /* Every piece is checked (inside the image, format and length, and
+         * no two rectangles overlapping: strategies own disjoint pieces)
+         * before any pixel is copied. The gathered buffer holds rank 0's own
+         * piece too, so the output is cleared in one pass and every piece
+         * copied in: no per-pixel coverage bookkeeping. */
+        pvr_rect *rs = malloc((size_t)p * sizeof *rs), act = {0, 0, 0, 0};
+        int j;
+        if (!rs) { free(lens); free(all); return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory"); }
         for (i = 0; i < p && !s; i++) {
-            int x, y;
             if (lens[i] % 4 || off % 4) { /* pixels are read in place as floats */
                 s = pvr_err_set(err, PVR_EPROTO, "gather: the %zu-byte piece of rank %d is not a whole number of words",
                                 lens[i], i);
                 break;
             }
-            s = pvri_piece_check(&c, i, all + off, lens[i], full, &r);
-            if (s) break;
-            for (y = r.y0; y < r.y1 && !s; y++)
-                for (x = r.x0; x < r.x1; x++) {
-                    unsigned char *m = &mask[(size_t)y * (size_t)img->width + (size_t)x];
-                    if (*m) {
-                        s = pvr_err_set(err, PVR_EPROTO, "gather: piece of rank %d overlaps another at %d,%d", i, x, y);
-                        break;
-                    }
-                    *m = 1;
-                }
+            s = pvri_piece_check(&c, i, all + off, lens[i], full, &rs[i]);
+            for (j = 0; j < i && !s; j++)
+                if (!pvr_rect_empty(rs[i]) && !pvr_rect_empty(rs[j]) && !pvr_rect_empty(pvr_rect_intersect(rs[i], rs[j])))
+                    s = pvr_err_set(err, PVR_EPROTO, "gather: piece [%d,%d)x[%d,%d) of rank %d overlaps rank %d's",
+                                    rs[i].x0, rs[i].x1, rs[i].y0, rs[i].y1, i, j);
             off += lens[i];
         }
         if (!s) {
-            /* Copy the peers' pieces in (rank 0's own piece, when dst is img,
-             * is already in place), then zero what no piece covers: those
-             * are stale partial pixels. */
-            int x, y;
+            pvr_image_clear(out);
             off = 0;
             for (i = 0; i < p; i++) {
-                pvri_piece_check(&c, i, all + off, lens[i], full, &r);
-                if (!(i == 0 && dst == img)) pvri_piece_copy(dst, r, all + off);
-                act = pvr_rect_union(act, r);
+                pvri_piece_copy(out, rs[i], all + off);
+                act = pvr_rect_union(act, rs[i]);
                 off += lens[i];
             }
-            for (y = 0; y < dst->height; y++)
-                for (x = 0; x < dst->width; x++)
-                    if (!mask[(size_t)y * (size_t)dst->width + (size_t)x])
-                        memset(dst->px + 4 * ((size_t)y * (size_t)dst->width + (size_t)x), 0, 4 * sizeof(float));
-            dst->active = act;
+            out->active = act;
             if (stats) stats->bytes_recv += off;
         }
-        free(mask);
+        (void)r;
+        free(rs);
     }
     free(lens);
     free(all);
