@@ -33,15 +33,18 @@ static int decomp_build(pvr_decomp *d, int r0, int n, const int lo[3], const int
             axis = a;
         }
     nl = (n + 1) / 2;
-    if (best < n) {
+    /* A split needs a cell on each side; whether the sides can be split
+     * further is the recursion's question (so 48^3 over 64 ranks is the
+     * 4 x 4 x 4 block split, not refused for lacking 64 cells on one axis). */
+    if (best < 2) {
         pvr_err_set(err, PVR_EINVAL,
-                    "decomposition: %d ranks need at least %d cells along some axis, the largest has %d", n, n, best);
+                    "decomposition: %d ranks left for a box of one cell per axis; too many ranks for the volume", n);
         return -1;
     }
-    /* cells divided in proportion nl : n - nl, each side keeping >= its rank count */
+    /* cells divided in proportion nl : n - nl, at least one on each side */
     plane = lo[axis] + (int)(((long long)best * nl + n / 2) / n);
-    if (plane - lo[axis] < nl) plane = lo[axis] + nl;
-    if (hi[axis] - plane < n - nl) plane = hi[axis] - (n - nl);
+    if (plane - lo[axis] < 1) plane = lo[axis] + 1;
+    if (hi[axis] - plane < 1) plane = hi[axis] - 1;
     nd->axis = axis;
     nd->plane = plane;
     memcpy(l2, lo, sizeof l2);

@@ -876,6 +876,10 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
             if (rgba[3] <= 0) continue;
             s = r[1];
             rgba[0] *= s; rgba[1] *= s; rgba[2] *= s;
+            /* ambient + diffuse may exceed 1: clamp as phong does */
+            if (rgba[0] > 1) rgba[0] = 1;
+            if (rgba[1] > 1) rgba[1] = 1;
+            if (rgba[2] > 1) rgba[2] = 1;
         } else {
             float r[4], nx, ny, nz, d, sp;
             trilerp(c->vol, 4, base, c->sy, c->sz, fx, fy, fz, r);

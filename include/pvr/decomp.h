@@ -30,7 +30,7 @@ extern "C" {
 typedef struct pvr_decomp pvr_decomp;
 
 /* PVR_EINVAL when p < 1 or the volume has too few cells to give every
- * rank at least one cell along each split (message says which axis). */
+ * rank at least one cell (the message says so). */
 pvr_status pvr_decomp_create(const int gdims[3], int p, pvr_decomp **out, pvr_err *err);
 void pvr_decomp_destroy(pvr_decomp *d);
 int pvr_decomp_size(const pvr_decomp *d);
