@@ -15,6 +15,8 @@ ifeq ($(origin CC),default)
 CC := gcc
 endif
 
+JOBS ?= $(shell nproc 2>/dev/null || echo 2)
+
 PVR_WITH_MPI ?= 1
 PVR_WITH_ZMQ ?= 1
 PVR_WITH_SHM ?= 1
@@ -51,6 +53,7 @@ ifeq ($(PVR_WITH_ZMQ),1)
 TR_C += $(wildcard transports/zmq/*.c)
 DEFS += -DPVR_WITH_ZMQ
 EXT_LIBS += $(ZMQ_LIBS)
+EXT_LIBS += -lsodium
 endif
 ifeq ($(PVR_WITH_SHM),1)
 TR_C += $(wildcard transports/shm/*.c)
@@ -78,7 +81,7 @@ LIBSO := $(BUILD)/lib/libpvr.so.$(VERSION)
 
 TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspath .)"'
 
-.PHONY: all deps demo test bench sanitize install uninstall clean lib apps tests
+.PHONY: all deps demo test bench sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
 all: lib apps tests
 lib: $(LIBA) $(LIBSO)
 apps: $(APP_BINS)
@@ -149,12 +152,12 @@ deps:
 	@sh scripts/deps.sh
 
 demo: deps
-	@$(MAKE) --no-print-directory lib apps
+	@$(MAKE) --no-print-directory -j$(JOBS) lib apps
 	$(BUILD)/bin/pvr-render builtin:head --tf opaque --shading phong --size 512x512 -o $(BUILD)/demo.png
 	@echo "demo image: $(BUILD)/demo.png"
 
 test: deps
-	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory -j$(JOBS) all
 	@sh tests/run.sh $(BUILD)
 
 bench: deps
@@ -167,7 +170,25 @@ sanitize: deps
 	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all" all
 	@PVR_SANITIZE=1 sh tests/run.sh build-san
 
-install: lib apps
+# libFuzzer harnesses (tests/fuzz/, clang): FUZZ_SECONDS each, seeds first.
+FUZZ_SECONDS ?= 60
+fuzz:
+	@sh scripts/fuzz.sh -t $(FUZZ_SECONDS)
+fuzz-smoke:
+	@sh scripts/fuzz.sh -t 10
+
+# TSan over the threaded ray caster (pvr-render runs built with clang,
+# libomp + Archer, in build-tsan) and valgrind memcheck on the demo render
+# from $(BUILD); see scripts/sanitize.sh.
+tsan:
+	@sh scripts/sanitize.sh tsan
+valgrind:
+	@$(MAKE) --no-print-directory lib apps
+	@sh scripts/sanitize.sh valgrind $(BUILD)
+
+# install / uninstall honour DESTDIR; NOBUILD=1 installs what $(BUILD) holds
+# without building (the install test uses it).
+install: $(if $(NOBUILD),,lib apps)
 	install -d $(DESTDIR)$(PREFIX)/include/pvr $(DESTDIR)$(PREFIX)/lib/pkgconfig $(DESTDIR)$(PREFIX)/bin
 	install -m 644 include/pvr/*.h $(DESTDIR)$(PREFIX)/include/pvr/
 	install -m 644 $(LIBA) $(DESTDIR)$(PREFIX)/lib/
@@ -177,8 +198,14 @@ install: lib apps
 	install -m 755 $(APP_BINS) $(DESTDIR)$(PREFIX)/bin/
 	sed -e 's|@PREFIX@|$(PREFIX)|' -e 's|@VERSION@|$(VERSION)|' \
 	    -e 's|@LIBS_PRIVATE@|$(EXT_LIBS)|' pvr.pc.in > $(DESTDIR)$(PREFIX)/lib/pkgconfig/pvr.pc
+uninstall:
+	rm -f $(addprefix $(DESTDIR)$(PREFIX)/include/pvr/,$(notdir $(wildcard include/pvr/*.h)))
+	-rmdir $(DESTDIR)$(PREFIX)/include/pvr 2>/dev/null
+	rm -f $(DESTDIR)$(PREFIX)/lib/libpvr.a $(DESTDIR)$(PREFIX)/lib/libpvr.so \
+	    $(DESTDIR)$(PREFIX)/lib/libpvr.so.$(SOVERSION) $(DESTDIR)$(PREFIX)/lib/libpvr.so.$(VERSION) \
+	    $(DESTDIR)$(PREFIX)/lib/pkgconfig/pvr.pc $(addprefix $(DESTDIR)$(PREFIX)/bin/,$(APPS))
 
 clean:
-	rm -rf $(BUILD) build-san
+	rm -rf $(BUILD) build-san build-tsan build-fuzz
 
 -include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)

@@ -159,7 +159,9 @@ void pvr_volume_range(const pvr_volume *v_, double range[2])
             if (x > hi) hi = x;
         }
         if (!(lo <= hi)) lo = hi = 0; /* no finite voxel at all */
-        if (hi <= lo) hi = lo + 1;
+        /* a constant volume: widen by 1, or by a relative step where lo + 1
+         * would round back to lo (|lo| >= 2^53; found by tests/fuzz) */
+        if (hi <= lo) hi = lo + (fabs(lo) * 1e-6 > 1 ? fabs(lo) * 1e-6 : 1);
         v->range[0] = lo;
         v->range[1] = hi;
         v->range_valid = 1;

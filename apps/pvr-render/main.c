@@ -8,6 +8,7 @@
  */
 #include <errno.h>
 #include <getopt.h>
+#include <signal.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -332,6 +333,23 @@ static int parse_args(int argc, char **argv, opts *o)
     return 0;
 }
 
+/* Writes atomically with SIGINT/SIGTERM/SIGHUP held off, so a launcher
+ * ending the job mid-write (pvr-run does when a rank fails) lands after
+ * the rename: never a temporary file left behind. */
+static pvr_status write_image(const pvr_image *img, const char *name, const float bg[3], pvr_err *err)
+{
+    sigset_t block, old;
+    pvr_status s;
+    sigemptyset(&block);
+    sigaddset(&block, SIGINT);
+    sigaddset(&block, SIGTERM);
+    sigaddset(&block, SIGHUP);
+    sigprocmask(SIG_BLOCK, &block, &old);
+    s = pvr_image_write(img, name, bg, err);
+    sigprocmask(SIG_SETMASK, &old, NULL);
+    return s;
+}
+
 /* The output name of frame f: a printf pattern gets the frame number. */
 static void frame_name(const opts *o, int f, char *buf, size_t n)
 {
@@ -489,7 +507,7 @@ int main(int argc, char **argv)
             double t0 = now_s();
             frame_name(&o, f, name, sizeof name);
             if ((o.frames == 1 || strcmp(name, o.output) != 0 || f == o.frames - 1) &&
-                (s = pvr_image_write(img, name, o.bg, &err))) {
+                (s = write_image(img, name, o.bg, &err))) {
                 fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
                 /* the other ranks finish their frames; we stop after this one */
                 if (f < o.frames - 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);

@@ -65,7 +65,8 @@ double pvr_volume_get(const pvr_volume *v, int i, int j, int k);
  * Finite value range [lo, hi] of the voxels. Non-finite voxels (NaN, +-Inf
  * in float32 volumes) are ignored here and rendered as fully transparent
  * (the documented policy). A volume whose voxels are all equal gets
- * hi = lo + 1 so that the transfer-function domain is never empty.
+ * hi = lo + max(1, 1e-6 |lo|) so that the transfer-function domain is
+ * never empty.
  * Computed once and cached; call pvr_volume_touch after changing voxels.
  */
 void pvr_volume_range(const pvr_volume *v, double range[2]);

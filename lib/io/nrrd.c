@@ -289,6 +289,27 @@ pvr_status pvr_volume_read_nrrd(const char *path, pvr_volume **out, pvr_err *err
             (st = nrrdio_check_gzip(path, nio->dataFile, need, err)))
             goto done;
     }
+    /* Raw, hex and ascii data need at least bytes, 2 * bytes and one
+     * character per value: refuse a short file before Teem allocates what
+     * the header claims (a 200-byte file saying 13 GB, found by
+     * tests/fuzz/fuzz_nrrd.c). Teem checks the exact length itself. */
+    if (nio->dataFile && nio->dataFNArr->len <= 1 &&
+        (nio->encoding == nrrdEncodingRaw || nio->encoding == nrrdEncodingHex ||
+         nio->encoding == nrrdEncodingAscii)) {
+        struct stat ds;
+        long pos = ftell(nio->dataFile);
+        if (pos >= 0 && fstat(fileno(nio->dataFile), &ds) == 0 && S_ISREG(ds.st_mode)) {
+            unsigned long long have = (unsigned long long)ds.st_size, need = bytes;
+            if (nio->byteSkip >= 0) have = have > (unsigned long long)pos ? have - (unsigned long long)pos : 0;
+            if (nio->encoding == nrrdEncodingHex) need = 2ull * bytes;
+            else if (nio->encoding == nrrdEncodingAscii) need = bytes / pvr_voxel_size(type);
+            if (have < need) {
+                st = pvr_err_set(err, PVR_ETRUNCATED, "%s: header says %llu %s bytes of data, the file has %llu", path,
+                                 (unsigned long long)bytes, nio->encoding->name, have);
+                goto done;
+            }
+        }
+    }
     if (nio->dataFile) {
         fclose(nio->dataFile);
         nio->dataFile = NULL;

@@ -335,9 +335,21 @@ static pvr_status shmtx_block(pvr_transport *t, shmtx_waiter *w, const int *peer
         }
     }
     left = w->last_progress + t->timeout_ms - now;
-    if (left <= 0)
-        return pvri_transport_fail(t, PVR_ETIMEDOUT, "%s: no progress for %d ms", what,
+    if (left <= 0) {
+        /* name the ranks waited for, so a user can tell which one is stuck */
+        char who[96] = "";
+        int k, n = 0;
+        size_t used = 0;
+        for (k = 0; k < (npeers < 0 ? 0 : npeers) && used < sizeof who - 16; k++) {
+            if (peers[k] < 0 || peers[k] == t->rank) continue;
+            used += (size_t)snprintf(who + used, sizeof who - used, "%s%d", n++ ? ", " : "", peers[k]);
+        }
+        if (n)
+            return pvri_transport_fail(t, PVR_ETIMEDOUT, "%s: no progress for %d ms waiting for rank%s %s", what,
+                                       t->timeout_ms, n > 1 ? "s" : "", who);
+        return pvri_transport_fail(t, PVR_ETIMEDOUT, "%s: no progress for %d ms (waiting for all ranks)", what,
                                    t->timeout_ms);
+    }
     shmtx_wait_bell(s, t->rank, w->seen, left < SHMTX_SLICE_MS ? left : SHMTX_SLICE_MS);
     w->seen = __atomic_load_n(&s->bells[t->rank].seq, __ATOMIC_SEQ_CST);
     return PVR_OK;
