@@ -177,7 +177,11 @@ pvr_status pvr_gatherv(pvr_transport *t, int root, const void *sbuf, size_t slen
                       (unsigned long long)n, (unsigned long long)p);
         goto done;
     }
-    {
+    if (root == 0) { /* virtual order is rank order: hand the buffer over, no copy */
+        for (int r = 0; r < p; r++) lens[r] = vlens[r];
+        *rbuf = data;
+        data = NULL;
+    } else {
         size_t split = 0; /* bytes of vr 0 .. P-root-1, i.e. ranks root..P-1 */
         unsigned char *out = malloc(total ? total : 1);
         if (!out) {

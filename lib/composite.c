@@ -324,6 +324,29 @@ size_t pvri_comp_pack(pvri_comp *c, pvr_rect r, unsigned char *buf)
     return pvri_piece_pack(c->img, r, !(c->flags & PVR_COMPOSITE_DENSE), buf, NULL, NULL);
 }
 
+void *pvri_scratch_get(pvr_scratch *s, int slot, size_t n)
+{
+    if (!s || slot < 0 || slot >= PVR_SCRATCH_SLOTS) return NULL;
+    if (n == 0) n = 1;
+    if (s->cap[slot] < n) {
+        free(s->buf[slot]);
+        s->buf[slot] = malloc(n);
+        s->cap[slot] = s->buf[slot] ? n : 0;
+    }
+    return s->buf[slot];
+}
+
+void pvr_scratch_free(pvr_scratch *s)
+{
+    int i;
+    if (!s) return;
+    for (i = 0; i < PVR_SCRATCH_SLOTS; i++) {
+        free(s->buf[i]);
+        s->buf[i] = NULL;
+        s->cap[i] = 0;
+    }
+}
+
 pvr_status pvri_comp_fail(pvri_comp *c, pvr_status s, const char *what)
 {
     return pvr_err_set(c->err, s, "composite: %s on rank %d: %s", what, c->rank,
@@ -393,7 +416,9 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
     }
     pvr_decomp_order(job->decomp, job->cam, job->spacing, job->origin, c.order);
     for (i = 0; i < c.p; i++) c.pos[c.order[i]] = i;
+    c.scratch = job->scratch ? job->scratch : &c.own_scratch;
     s = ops->composite(&c, piece);
+    pvr_scratch_free(&c.own_scratch);
     free(c.order);
     free(c.pos);
     if (stats) {
@@ -415,8 +440,35 @@ pvr_status pvr_gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, pv
     return pvr_gather_image_ex(t, img, piece, 0, out, stats, err);
 }
 
+static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_scratch *scratch,
+                               pvr_image *out, pvr_composite_stats *stats, pvr_err *err);
+
 pvr_status pvr_gather_image_ex(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_image *out,
                                pvr_composite_stats *stats, pvr_err *err)
+{
+    pvr_scratch own;
+    pvr_status s;
+    memset(&own, 0, sizeof own);
+    s = gather_image(t, img, piece, flags, &own, out, stats, err);
+    pvr_scratch_free(&own);
+    return s;
+}
+
+pvr_status pvr_gather_image_job(const pvr_composite_job *job, pvr_image *img, pvr_rect piece, pvr_image *out,
+                                pvr_composite_stats *stats, pvr_err *err)
+{
+    pvr_scratch own;
+    pvr_status s;
+    if (!job) return pvr_err_set(err, PVR_EINVAL, "gather: no job");
+    if (job->scratch) return gather_image(job->t, img, piece, job->flags, job->scratch, out, stats, err);
+    memset(&own, 0, sizeof own);
+    s = gather_image(job->t, img, piece, job->flags, &own, out, stats, err);
+    pvr_scratch_free(&own);
+    return s;
+}
+
+static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_scratch *scratch,
+                               pvr_image *out, pvr_composite_stats *stats, pvr_err *err)
 {
     pvri_comp c;
     unsigned char *sbuf, *all = NULL;
@@ -446,13 +498,10 @@ pvr_status pvr_gather_image_ex(pvr_transport *t, pvr_image *img, pvr_rect piece,
         return pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
     memset(&c, 0, sizeof c);
     c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags;
-    sbuf = malloc(pvri_piece_bytes(piece));
+    sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece));
     if (!sbuf) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
     slen = pvri_piece_pack(img, piece, !(flags & PVR_COMPOSITE_DENSE), sbuf, &px, &sparse);
-    if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) {
-        free(sbuf);
-        return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
-    }
+    if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
     s = pvr_gatherv(t, 0, sbuf, slen, rank == 0 ? (void **)&all : NULL, lens);
     if (stats && rank != 0) {
         stats->bytes_sent += slen;
@@ -460,7 +509,6 @@ pvr_status pvr_gather_image_ex(pvr_transport *t, pvr_image *img, pvr_rect piece,
         stats->pixels_sent += px;
         stats->sparse_pieces += (uint64_t)sparse;
     }
-    free(sbuf);
     if (s) {
         free(lens);
         return pvri_comp_fail(&c, s, "gather");

@@ -26,6 +26,7 @@ struct pvr_ctx {
     int compositor; /* index into pvr_compositor_names() */
     int threads;
     unsigned comp_flags; /* PVR_COMPOSITE_* for pvr_composite and the gather */
+    pvr_scratch scratch;  /* compositing buffers kept across frames */
     int gdims[3];
     double spacing[3], origin[3], range[2];
     pvr_decomp *decomp;
@@ -75,6 +76,7 @@ void pvr_ctx_destroy(pvr_ctx *c)
     pvr_decomp_destroy(c->decomp);
     pvr_brick_destroy(c->brick);
     pvr_image_destroy(c->img);
+    pvr_scratch_free(&c->scratch);
     free(c);
 }
 
@@ -395,10 +397,11 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
         job.origin[a] = c->origin[a];
     }
     job.flags = c->comp_flags;
+    job.scratch = &c->scratch;
     if ((s = pvr_composite(pvr_compositor_names()[c->compositor], &job, c->img, &piece, &st.comp, err))) return s;
     st.composite = frame_now() - t0;
     t0 = frame_now();
-    if ((s = pvr_gather_image_ex(c->t, c->img, piece, c->comp_flags, c->rank == 0 ? out : NULL, &st.comp, err))) return s;
+    if ((s = pvr_gather_image_job(&job, c->img, piece, c->rank == 0 ? out : NULL, &st.comp, err))) return s;
     st.gather = frame_now() - t0;
     if ((s = ctx_reduce_stats(c, &st))) return pvr_err_set(err, s, "frame: collecting statistics failed");
     if (stats) *stats = st;

@@ -437,7 +437,7 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
             t0 = bench_now();
             if ((s = pvr_composite(strat, &job, img, &piece, &cst, &e))) { bc_tfail(w, strat, s, &e); goto done; }
             t1 = bench_now();
-            if ((s = pvr_gather_image_ex(w->t, img, piece, job.flags, out, &gst, &e))) {
+            if ((s = pvr_gather_image_job(&job, img, piece, out, &gst, &e))) {
                 bc_tfail(w, "gather", s, &e);
                 goto done;
             }
@@ -515,8 +515,10 @@ static int bc_worker_main(const bc_opts *o, const bc_lists *L)
     pvr_status s;
     int dims[3] = {65, 65, 65}, rc = 1, fails = 0, si, ei, k, i;
     int *order = NULL;
+    pvr_scratch scratch;
     double sp[3] = {1, 1, 1}, org[3] = {0, 0, 0}, lo[3] = {0, 0, 0}, hi[3] = {64, 64, 64};
 
+    memset(&scratch, 0, sizeof scratch);
     memset(&w, 0, sizeof w);
     w.name = o->backend;
     if ((s = pvr_transport_open(o->backend, NULL, &w.t, &e))) {
@@ -552,6 +554,7 @@ static int bc_worker_main(const bc_opts *o, const bc_lists *L)
         job.t = w.t;
         job.decomp = w.d;
         job.cam = &cam;
+        job.scratch = &scratch; /* buffers kept across frames, as pvr_ctx does */
         for (i = 0; i < 3; i++) { job.spacing[i] = sp[i]; job.origin[i] = org[i]; }
         if (pvr_image_create(width, height, &img) || pvr_image_create(width, height, &orig)) bad = 1;
         if (w.rank == 0 && (pvr_image_create(width, height, &ref) || pvr_image_create(width, height, &out) ||
@@ -599,6 +602,7 @@ static int bc_worker_main(const bc_opts *o, const bc_lists *L)
     }
     rc = fails ? 1 : 0;
 out:
+    pvr_scratch_free(&scratch);
     free(order);
     pvr_decomp_destroy(w.d);
     pvr_transport_close(w.t);

@@ -10,6 +10,9 @@
  * bench_util.h, add a row here.
  */
 #include <stdio.h>
+#if defined(__GLIBC__) || defined(__linux__)
+#include <malloc.h>
+#endif
 #include <string.h>
 #include "bench_util.h"
 
@@ -50,6 +53,14 @@ static void bench_usage(FILE *f)
 
 int main(int argc, char **argv)
 {
+#if defined(M_TRIM_THRESHOLD) && defined(M_MMAP_THRESHOLD)
+    /* Keep freed memory in the process: frames allocate and free
+     * image-sized buffers (transport receives, the tree gather), and with
+     * glibc's defaults each frame page-faults them in anew (measured:
+     * binary-swap + gather at p = 2, 512^2 went from 8.8 to 2.5 ms). */
+    mallopt(M_MMAP_THRESHOLD, 256 << 20);
+    mallopt(M_TRIM_THRESHOLD, 512 << 20);
+#endif
     if (argc < 2) {
         bench_usage(stderr);
         return 2;

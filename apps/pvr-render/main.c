@@ -11,6 +11,9 @@
 #include <signal.h>
 #include <math.h>
 #include <stdio.h>
+#if defined(__GLIBC__) || defined(__linux__)
+#include <malloc.h>
+#endif
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -435,6 +438,14 @@ int main(int argc, char **argv)
     double *ph[4] = {NULL, NULL, NULL, NULL}, t_all, t_write = 0, med[4] = {0, 0, 0, 0};
     int rc, rank = 0, p = 1, f, k, dims[3] = {0, 0, 0};
 
+#if defined(M_TRIM_THRESHOLD) && defined(M_MMAP_THRESHOLD)
+    /* Keep freed memory in the process: frames allocate and free
+     * image-sized buffers (transport receives, the tree gather), and with
+     * glibc's defaults each frame page-faults them in anew (measured:
+     * binary-swap + gather at p = 2, 512^2 went from 8.8 to 2.5 ms). */
+    mallopt(M_MMAP_THRESHOLD, 256 << 20);
+    mallopt(M_TRIM_THRESHOLD, 512 << 20);
+#endif
     if ((rc = parse_args(argc, argv, &o))) return rc;
     rc = 1;
     if (o.transport) {

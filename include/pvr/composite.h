@@ -55,12 +55,27 @@ typedef struct pvr_composite_stats {
 /* pvr_composite_job.flags */
 #define PVR_COMPOSITE_DENSE 1u /* send every piece dense (no sparse encoding) */
 
+/*
+ * Reusable scratch memory for compositing and gathering: image-sized
+ * buffers that would otherwise be allocated and freed (and page-faulted in
+ * anew) every frame — measured at two thirds of binary-swap's time at
+ * p = 2. Zero-initialise one, pass it in every job of a context, free it
+ * with pvr_scratch_free. One scratch per context; not thread-safe.
+ */
+#define PVR_SCRATCH_SLOTS 4
+typedef struct pvr_scratch {
+    void *buf[PVR_SCRATCH_SLOTS];
+    size_t cap[PVR_SCRATCH_SLOTS];
+} pvr_scratch;
+void pvr_scratch_free(pvr_scratch *s);
+
 typedef struct pvr_composite_job {
     pvr_transport *t;            /* may be NULL when the decomposition has 1 rank */
     const pvr_decomp *decomp;    /* the k-d tree the bricks came from */
     const pvr_camera *cam;       /* for the visibility order */
     double spacing[3], origin[3];/* voxel index -> world units */
     unsigned flags;              /* PVR_COMPOSITE_*; 0 = sparse pieces allowed */
+    pvr_scratch *scratch;        /* NULL: buffers are allocated per call */
 } pvr_composite_job;
 
 /* NULL-terminated list of strategy names. */
@@ -81,6 +96,9 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
  * Pieces from peers are checked: a rectangle outside the image, pieces that
  * overlap, or a length that does not match give PVR_EPROTO.
  */
+/* The gather with the job's flags and scratch (see pvr_gather_image_ex). */
+pvr_status pvr_gather_image_job(const pvr_composite_job *job, pvr_image *img, pvr_rect piece, pvr_image *out,
+                                pvr_composite_stats *stats, pvr_err *err);
 pvr_status pvr_gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, pvr_image *out,
                             pvr_composite_stats *stats, pvr_err *err);
 /* The same with PVR_COMPOSITE_* flags (pvr_gather_image uses 0). */

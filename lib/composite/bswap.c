@@ -81,8 +81,8 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
         s = pvr_err_set(c->err, s, "binary-swap: cannot build the swap tree");
         goto out;
     }
-    sbuf = malloc(cap);
-    rbuf = malloc(cap);
+    sbuf = pvri_scratch_get(c->scratch, 0, cap);
+    rbuf = pvri_scratch_get(c->scratch, 1, cap);
     if (!sbuf || !rbuf) {
         s = pvr_err_set(c->err, PVR_ENOMEM, "binary-swap: out of memory");
         goto out;
@@ -139,8 +139,6 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
 out:
     free(bt.leaf);
     free(bt.parent);
-    free(sbuf);
-    free(rbuf);
     return s;
 }
 

@@ -23,6 +23,8 @@ typedef struct pvri_comp {
     pvr_image *img;
     pvr_composite_stats st;
     pvr_err *err;
+    pvr_scratch *scratch;  /* the job's, or own_scratch */
+    pvr_scratch own_scratch;
 } pvri_comp;
 
 typedef struct pvri_compositor_ops {
@@ -109,5 +111,11 @@ pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, i
  * flags, without counting it as sent; returns the length. */
 size_t pvri_comp_pack(pvri_comp *c, pvr_rect r, unsigned char *buf);
 pvr_status pvri_comp_fail(pvri_comp *c, pvr_status s, const char *what);
+
+/* A buffer of at least n bytes in scratch slot `slot` (0 .. PVR_SCRATCH_SLOTS
+ * - 1), kept across calls in the job's scratch, or in the call's own scratch
+ * freed when pvr_composite returns. NULL when out of memory. Contents are
+ * undefined. */
+void *pvri_scratch_get(pvr_scratch *s, int slot, size_t n);
 
 #endif

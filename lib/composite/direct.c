@@ -29,7 +29,7 @@ static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
     const int p = c->p, me = c->rank;
     pvr_rect mine = direct_strip(img, me, p), r;
     size_t cap = pvri_piece_bytes(mine), maxs = 0, *lens;
-    unsigned char *sbuf = NULL, **rbuf;
+    unsigned char *sbuf = NULL, **rbuf, *base;
     pvr_status s = PVR_OK;
     int k, i;
     for (k = 0; k < p; k++) {
@@ -38,23 +38,18 @@ static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
     }
     rbuf = calloc((size_t)p, sizeof *rbuf);
     lens = calloc((size_t)p, sizeof *lens);
-    sbuf = malloc(maxs);
-    if (!rbuf || !lens || !sbuf) {
+    sbuf = pvri_scratch_get(c->scratch, 0, maxs);
+    /* one receive area of p strip pieces, kept in scratch across frames */
+    base = cap && (size_t)p > (size_t)-1 / cap ? NULL : pvri_scratch_get(c->scratch, 1, (size_t)p * cap);
+    if (!rbuf || !lens || !sbuf || !base) {
         s = pvr_err_set(c->err, PVR_ENOMEM, "direct-send: out of memory");
         goto out;
     }
-    /* my own part of my strip */
-    if (!(rbuf[me] = malloc(pvri_piece_bytes(pvr_rect_intersect(img->active, mine))))) {
-        s = pvr_err_set(c->err, PVR_ENOMEM, "direct-send: out of memory");
-        goto out;
-    }
+    for (k = 0; k < p; k++) rbuf[k] = base + (size_t)k * cap;
+    /* my own part of my strip (never larger than the strip) */
     lens[me] = pvri_comp_pack(c, pvr_rect_intersect(img->active, mine), rbuf[me]);
     for (k = 1; k < p && !s; k++) {
         int dst = (me + k) % p, src = (me - k + p) % p;
-        if (!(rbuf[src] = malloc(cap))) {
-            s = pvr_err_set(c->err, PVR_ENOMEM, "direct-send: out of memory");
-            break;
-        }
         s = pvri_comp_sendrecv(c, dst, pvr_rect_intersect(img->active, direct_strip(img, dst, p)), src,
                                PVRI_TAG_COMPOSITE + 1, sbuf, rbuf[src], cap, &lens[src]);
     }
@@ -76,11 +71,8 @@ static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
     }
     *piece = pvr_rect_intersect(img->active, mine);
 out:
-    if (rbuf)
-        for (k = 0; k < p; k++) free(rbuf[k]);
     free(rbuf);
     free(lens);
-    free(sbuf);
     return s;
 }
 

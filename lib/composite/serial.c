@@ -20,17 +20,14 @@ static pvr_status serial_composite(pvri_comp *c, pvr_rect *piece)
     pvr_status s = PVR_OK;
     int i;
     if (c->rank != 0) {
-        buf = malloc(pvri_piece_bytes(img->active));
+        buf = pvri_scratch_get(c->scratch, 0, pvri_piece_bytes(img->active));
         if (!buf) return pvr_err_set(c->err, PVR_ENOMEM, "serial: out of memory");
         s = pvri_comp_sendrecv(c, 0, img->active, -1, PVRI_TAG_COMPOSITE, buf, NULL, 0, &len);
-        free(buf);
         return s; /* this rank's piece stays empty */
     }
-    buf = malloc(cap);
-    mine = malloc(pvri_piece_bytes(img->active));
+    buf = pvri_scratch_get(c->scratch, 0, cap);
+    mine = pvri_scratch_get(c->scratch, 1, pvri_piece_bytes(img->active));
     if (!buf || !mine) {
-        free(buf);
-        free(mine);
         return pvr_err_set(c->err, PVR_ENOMEM, "serial: out of memory");
     }
     mylen = pvri_comp_pack(c, img->active, mine);
@@ -46,8 +43,6 @@ static pvr_status serial_composite(pvri_comp *c, pvr_rect *piece)
             if (!s) c->st.pixels_composited += pvri_piece_blend(img, r, buf, 0);
         }
     }
-    free(mine);
-    free(buf);
     *piece = img->active;
     return s;
 }

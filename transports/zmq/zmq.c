@@ -71,8 +71,46 @@
  * Close sets ZMQ_LINGER to min(1000 ms, timeout): queued frames get that
  * long to leave, so close never hangs on a dead peer.
  *
- * Encryption: zmqtx_secure() is the one place where sockets get their
- * security options; CURVE (needs libzmq with libsodium) belongs there.
+ * Encryption: CURVE (PVR_ZMQ_CURVE=1). Off by default; every rank of a
+ * job must set the same value (pvr-run passes the environment through).
+ * Use it whenever ranks talk over anything but loopback: a shared or
+ * untrusted network, hosts of several users, a --hosts job. Without it the
+ * frames, the job token in every header included, cross the wire in clear,
+ * so anyone who can sniff the network can read the data and then forge
+ * frames with the token they saw.
+ *   Keys come from the per-job token (PVR_TOKEN, 32 hex characters that
+ * pvr-run draws from /dev/urandom), nothing is distributed: server secret
+ * = BLAKE2b-256(token || "pvr-curve-server"), client secret =
+ * BLAKE2b-256(token || "pvr-curve-client") (libsodium crypto_generichash
+ * over the 16 token bytes), public keys by crypto_scalarmult_base. Every
+ * ROUTER is a CURVE server with the server secret; every DEALER a CURVE
+ * client with the client pair and the server's public key; a ZAP handler
+ * (bound in the rank's own context, answered by the progress engine)
+ * admits only the job's client public key. Like everything else it is
+ * answered only inside a zmq op (progress rule), so a peer's reconnect
+ * completes its handshake at my next call (libzmq gives a handshake 30 s).
+ *   What it protects: confidentiality and integrity of every byte on every
+ * connection (CurveZMQ: Curve25519 key exchange, XSalsa20-Poly1305 boxes,
+ * per-connection short-term keys, so traffic recorded today cannot be
+ * decrypted later from the long-term keys alone), and mutual
+ * authentication of peers that hold the token: a client without the token
+ * cannot complete the handshake (it knows neither the server's public key
+ * nor the client secret), and a rank only talks to a server that proves
+ * it holds the server secret. A failed handshake is counted as "refused"
+ * (pvri_zmq_refused, with the reason) and none of that connection's bytes
+ * reach the frame checks; an open that times out names the refusals.
+ *   What it does not protect: anyone who has the token (a leak of PVR_TOKEN
+ * from the environment, /proc/<pid>/environ of the same user, a log) can
+ * derive every key and join or decrypt the job; all ranks share one key
+ * pair, so CURVE does not tell ranks apart (the routing-id/rank binding
+ * below does); it hides contents, not traffic volume or timing; it does
+ * not stop a denial of service by connection floods.
+ *   The job-token frame check and all the other frame checks still apply
+ * inside the encrypted channel, unchanged.
+ * PVR_ZMQ_CURVE=1 without a token is PVR_EINVAL; with a libzmq built
+ * without CURVE (zmq_has("curve") == 0) it is PVR_ENOTSUP; any value but
+ * 0/1 is PVR_EINVAL. zmqtx_secure() is the one place where sockets get
+ * their security options. Cost on loopback: see pvr-bench transport.
  */
 #include <ctype.h>
 #include <errno.h>
@@ -85,6 +123,7 @@
 #include <arpa/inet.h>
 #include <netdb.h>
 #include <sys/socket.h>
+#include <sodium.h>
 #include <zmq.h>
 #include "pvr/transport_plugin.h"
 #include "zmq_internal.h"
@@ -93,6 +132,11 @@
 #define ZMQTX_HOST_MAX 256
 #define ZMQTX_LINGER_MAX_MS 1000
 #define ZMQTX_LOST_GRACE_MS 2000
+#define ZMQTX_ZAP_URL "inproc://zeromq.zap.01" /* fixed by ZAP (RFC 27) */
+#define ZMQTX_ZAP_DOMAIN "pvr"
+#define ZMQTX_ROUTER_MON "inproc://pvr-zmq-monitor-router"
+#define ZMQTX_HS_FAILED \
+    (ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL | ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH)
 
 /* ---- 1. header --------------------------------------------------------- */
 
@@ -412,6 +456,14 @@ typedef struct zmqtx {
     int in_progress; /* progress engine running: sends must not recurse */
     uint64_t dropped;
     char last_drop[PVR_ERR_MAX];
+
+    /* security */
+    int curve;                /* PVR_ZMQ_CURVE=1 */
+    pvri_zmq_curve_keys keys; /* wiped at close */
+    void *zap;                /* ZAP handler (REP), with curve only */
+    void *rmon;               /* PAIR reading the ROUTER's handshake events */
+    uint64_t refused;         /* connections that failed the handshake */
+    char last_refused[PVR_ERR_MAX];
 } zmqtx;
 
 static zmqtx *zmqtx_st(pvr_transport *t) { return (zmqtx *)pvri_tstate(t); }
@@ -426,6 +478,38 @@ uint64_t pvri_zmq_dropped(pvr_transport *t)
 const char *pvri_zmq_last_drop(pvr_transport *t)
 {
     return t && t->ops == &pvri_zmq_ops && t->state ? zmqtx_st(t)->last_drop : "";
+}
+
+uint64_t pvri_zmq_refused(pvr_transport *t)
+{
+    return t && t->ops == &pvri_zmq_ops && t->state ? zmqtx_st(t)->refused : 0;
+}
+
+const char *pvri_zmq_last_refused(pvr_transport *t)
+{
+    return t && t->ops == &pvri_zmq_ops && t->state ? zmqtx_st(t)->last_refused : "";
+}
+
+int pvri_zmq_curve(pvr_transport *t)
+{
+    return t && t->ops == &pvri_zmq_ops && t->state ? zmqtx_st(t)->curve : 0;
+}
+
+int pvri_zmq_curve_derive(const uint8_t token[16], pvri_zmq_curve_keys *k)
+{
+    static const char srv[] = "pvr-curve-server", cli[] = "pvr-curve-client";
+    unsigned char in[16 + sizeof srv];
+    if (sodium_init() < 0) return -1;
+    memcpy(in, token, 16);
+    memcpy(in + 16, srv, sizeof srv - 1);
+    crypto_generichash(k->server_secret, 32, in, 16 + sizeof srv - 1, NULL, 0);
+    memcpy(in + 16, cli, sizeof cli - 1);
+    crypto_generichash(k->client_secret, 32, in, 16 + sizeof cli - 1, NULL, 0);
+    sodium_memzero(in, sizeof in);
+    if (crypto_scalarmult_base(k->server_public, k->server_secret) != 0 ||
+        crypto_scalarmult_base(k->client_public, k->client_secret) != 0)
+        return -1;
+    return 0;
 }
 
 static void zmqtx_queue_push(zmqtx_queue *q, zmqtx_node *n)
@@ -772,33 +856,159 @@ static int zmqtx_recv_one(pvr_transport *t, pvr_status *st)
     return *st ? -1 : 1;
 }
 
-/* Reads connection events of the per-peer DEALERs: a DISCONNECTED on the
- * socket to rank r means r's end went away (process gone, or closed). */
+/* Reads one event from monitor socket mon: 1 got one, 0 none waiting.
+ * Frame 1 is a 16-bit event id and a 32-bit value (host order), frame 2
+ * the endpoint. */
+static int zmqtx_mon_event(void *mon, uint16_t *ev, uint32_t *val, char *ep, size_t epcap)
+{
+    zmq_msg_t m;
+    int more, first = 1;
+    zmq_msg_init(&m);
+    if (zmq_msg_recv(&m, mon, ZMQ_DONTWAIT) < 0) {
+        zmq_msg_close(&m);
+        return 0;
+    }
+    *ev = 0;
+    *val = 0;
+    if (zmq_msg_size(&m) >= 6) {
+        memcpy(ev, zmq_msg_data(&m), 2);
+        memcpy(val, (const unsigned char *)zmq_msg_data(&m) + 2, 4);
+    }
+    more = zmq_msg_more(&m);
+    zmq_msg_close(&m);
+    if (epcap) ep[0] = 0;
+    while (more) { /* the endpoint part */
+        zmq_msg_init(&m);
+        if (zmq_msg_recv(&m, mon, 0) < 0) {
+            zmq_msg_close(&m);
+            break;
+        }
+        if (first && epcap) {
+            size_t n = zmq_msg_size(&m) < epcap - 1 ? zmq_msg_size(&m) : epcap - 1;
+            memcpy(ep, zmq_msg_data(&m), n);
+            ep[n] = 0;
+            for (size_t i = 0; i < n; i++)
+                if (!isprint((unsigned char)ep[i])) ep[i] = '?';
+        }
+        first = 0;
+        more = zmq_msg_more(&m);
+        zmq_msg_close(&m);
+    }
+    return 1;
+}
+
+/* Why a security handshake failed, from a monitor event. */
+static const char *zmqtx_hs_reason(uint16_t ev, uint32_t val, char *buf, size_t n)
+{
+    if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH)
+        snprintf(buf, n, "the ZAP handler refused the client key (status %u): not this job's CURVE key", val);
+    else if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL && val == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH)
+        snprintf(buf, n, "security mechanism mismatch (PVR_ZMQ_CURVE=1 on one side only?)");
+    else if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL && val == ZMQ_PROTOCOL_ERROR_ZMTP_CRYPTOGRAPHIC)
+        snprintf(buf, n, "CURVE cryptographic check failed (keys of another job token?)");
+    else if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL)
+        snprintf(buf, n, "ZMTP handshake protocol error 0x%08x", val);
+    else
+        snprintf(buf, n, "handshake failed: %s (peer hung up: PVR_ZMQ_CURVE on one side only, or not a pvr rank?)",
+                 zmq_strerror((int)val));
+    return buf;
+}
+
+static void zmqtx_refuse(pvr_transport *t, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+static void zmqtx_refuse(pvr_transport *t, const char *fmt, ...)
+{
+    zmqtx *z = zmqtx_st(t);
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(z->last_refused, sizeof z->last_refused, fmt, ap);
+    va_end(ap);
+    z->refused++;
+    pvri_transport_fail(t, PVR_OK, "refused connection #%llu: %s", (unsigned long long)z->refused,
+                        z->last_refused);
+}
+
+/* Reads connection events: a DISCONNECTED on the DEALER to rank r means
+ * r's end went away (process gone, or closed); a failed handshake on any
+ * socket is counted as refused. */
 static void zmqtx_read_monitors(pvr_transport *t)
 {
     zmqtx *z = zmqtx_st(t);
+    char ep[128], why[160];
+    uint16_t id;
+    uint32_t val;
+    if (z->rmon)
+        while (zmqtx_mon_event(z->rmon, &id, &val, ep, sizeof ep))
+            if (id & ZMQTX_HS_FAILED)
+                zmqtx_refuse(t, "incoming connection on %s: %s", ep, zmqtx_hs_reason(id, val, why, sizeof why));
     for (int r = 0; r < z->nranks; r++) {
         if (!z->mons[r]) continue;
-        for (;;) {
-            zmq_msg_t ev;
-            uint16_t id;
-            int more;
-            zmq_msg_init(&ev);
-            if (zmq_msg_recv(&ev, z->mons[r], ZMQ_DONTWAIT) < 0) {
-                zmq_msg_close(&ev);
-                break;
-            }
-            id = zmq_msg_size(&ev) >= 2 ? zmqtx_get16(zmq_msg_data(&ev)) : 0;
-            more = zmq_msg_more(&ev);
-            zmq_msg_close(&ev);
-            while (more) { /* the endpoint part */
-                zmq_msg_init(&ev);
-                more = zmq_msg_recv(&ev, z->mons[r], 0) >= 0 && zmq_msg_more(&ev);
-                zmq_msg_close(&ev);
-            }
+        while (zmqtx_mon_event(z->mons[r], &id, &val, ep, sizeof ep)) {
             if (id == ZMQ_EVENT_DISCONNECTED && !z->lost_at[r]) z->lost_at[r] = pvri_now_ms();
             if (id == ZMQ_EVENT_CONNECTED) z->lost_at[r] = 0;
+            if (id & ZMQTX_HS_FAILED)
+                zmqtx_refuse(t, "connection to rank %d (%s): %s", r, ep, zmqtx_hs_reason(id, val, why, sizeof why));
         }
+    }
+}
+
+static int zmqtx_msg_is(zmq_msg_t *m, const char *s)
+{
+    size_t n = strlen(s);
+    return zmq_msg_size(m) == n && memcmp(zmq_msg_data(m), s, n) == 0;
+}
+
+/* The ZAP handler (RFC 27), served from the progress engine: admits a
+ * CURVE client only when its long-term public key is this job's client
+ * key. A request is [version][request id][domain][address][routing id]
+ * [mechanism][client key]; the reply [version][request id][status code]
+ * [status text][user id][metadata]. */
+static void zmqtx_zap_serve(pvr_transport *t)
+{
+    zmqtx *z = zmqtx_st(t);
+    for (;;) {
+        zmq_msg_t p[7], extra;
+        int n = 0, more = 1, ok;
+        char addr[64] = "?";
+        while (more) {
+            zmq_msg_t *m = n < 7 ? &p[n] : &extra;
+            zmq_msg_init(m);
+            if (zmq_msg_recv(m, z->zap, n == 0 ? ZMQ_DONTWAIT : 0) < 0) {
+                zmq_msg_close(m);
+                if (n == 0) return;
+                break;
+            }
+            more = zmq_msg_more(m);
+            if (n >= 7) zmq_msg_close(&extra);
+            n++;
+        }
+        ok = n == 7 && zmqtx_msg_is(&p[0], "1.0") && zmqtx_msg_is(&p[5], "CURVE") && zmq_msg_size(&p[6]) == 32 &&
+             sodium_memcmp(zmq_msg_data(&p[6]), z->keys.client_public, 32) == 0;
+        if (n >= 4) {
+            size_t l = zmq_msg_size(&p[3]) < sizeof addr - 1 ? zmq_msg_size(&p[3]) : sizeof addr - 1;
+            memcpy(addr, zmq_msg_data(&p[3]), l);
+            addr[l] = 0;
+            for (size_t i = 0; i < l; i++)
+                if (!isprint((unsigned char)addr[i])) addr[i] = '?';
+        }
+        zmq_send(z->zap, "1.0", 3, ZMQ_SNDMORE);
+        if (n >= 2) zmq_send(z->zap, zmq_msg_data(&p[1]), zmq_msg_size(&p[1]), ZMQ_SNDMORE);
+        else zmq_send(z->zap, "", 0, ZMQ_SNDMORE);
+        zmq_send(z->zap, ok ? "200" : "400", 3, ZMQ_SNDMORE);
+        if (ok) zmq_send(z->zap, "OK", 2, ZMQ_SNDMORE);
+        else zmq_send(z->zap, "not a CURVE key of this job", 27, ZMQ_SNDMORE);
+        zmq_send(z->zap, ok ? "pvr" : "", ok ? 3 : 0, ZMQ_SNDMORE);
+        zmq_send(z->zap, "", 0, 0);
+        if (!ok)
+            snprintf(z->last_refused, sizeof z->last_refused, "ZAP: client at %s refused (%s)", addr,
+                     n != 7                           ? "malformed request"
+                     : !zmqtx_msg_is(&p[5], "CURVE") ? "not CURVE"
+                                                      : "unknown client key");
+        for (int i = 0; i < n && i < 7; i++) zmq_msg_close(&p[i]);
     }
 }
 
@@ -838,6 +1048,7 @@ pvr_status pvri_zmq_progress(pvr_transport *t, int ms)
     }
     if (rc == 0) return PVR_OK;
     if (z->nitems > 1) zmqtx_read_monitors(t);
+    if (z->zap) zmqtx_zap_serve(t);
     z->in_progress++;
     while ((rc = zmqtx_recv_one(t, &s)) > 0) {
     }
@@ -847,14 +1058,53 @@ pvr_status pvri_zmq_progress(pvr_transport *t, int ms)
 
 /* ---- 6. ops ------------------------------------------------------------ */
 
+/* Reads PVR_ZMQ_CURVE and, when it is 1, checks that CURVE can work and
+ * derives the job's keys from the token. */
+static pvr_status zmqtx_curve_config(pvr_transport *t, const pvr_transport_config *cfg)
+{
+    zmqtx *z = zmqtx_st(t);
+    const char *v = getenv("PVR_ZMQ_CURVE");
+    if (!v || !*v || strcmp(v, "0") == 0) return PVR_OK;
+    if (strcmp(v, "1") != 0)
+        return pvri_transport_fail(t, PVR_EINVAL, "PVR_ZMQ_CURVE must be 0 or 1, not '%.40s'", v);
+    if (!zmq_has("curve")) {
+        int major, minor, patch;
+        zmq_version(&major, &minor, &patch);
+        return pvri_transport_fail(t, PVR_ENOTSUP,
+                                   "PVR_ZMQ_CURVE=1, but this libzmq %d.%d.%d has no CURVE support "
+                                   "(zmq_has(\"curve\") is 0): use a libzmq built with libsodium, or unset "
+                                   "PVR_ZMQ_CURVE",
+                                   major, minor, patch);
+    }
+    if (!cfg->token || !*cfg->token)
+        return pvri_transport_fail(t, PVR_EINVAL,
+                                   "PVR_ZMQ_CURVE=1 needs the job token the CURVE keys are derived from: set "
+                                   "PVR_TOKEN (32 hex characters; pvr-run sets one) or cfg.token");
+    if (pvri_zmq_curve_derive(z->token, &z->keys) != 0)
+        return pvri_transport_fail(t, PVR_ETRANSPORT, "PVR_ZMQ_CURVE=1: libsodium failed to initialise");
+    z->curve = 1;
+    return PVR_OK;
+}
+
+/* The one place sockets get their security options: with CURVE, the
+ * ROUTER (server) gets the server secret key and the ZAP domain, a DEALER
+ * (client) the client key pair and the server's public key. */
 static pvr_status zmqtx_secure(pvr_transport *t, void *sock, int server)
 {
-    /* CURVE goes here: server side sets ZMQ_CURVE_SERVER + ZMQ_CURVE_SECRETKEY,
-     * clients ZMQ_CURVE_SERVERKEY/PUBLICKEY/SECRETKEY, keys derived from or
-     * distributed with the job token. Plain TCP for now. */
-    (void)t;
-    (void)sock;
-    (void)server;
+    zmqtx *z = zmqtx_st(t);
+    int one = 1;
+    if (!z->curve) return PVR_OK;
+    if (server) {
+        if (zmq_setsockopt(sock, ZMQ_CURVE_SERVER, &one, sizeof one) != 0 ||
+            zmq_setsockopt(sock, ZMQ_CURVE_SECRETKEY, z->keys.server_secret, 32) != 0 ||
+            zmq_setsockopt(sock, ZMQ_ZAP_DOMAIN, ZMQTX_ZAP_DOMAIN, strlen(ZMQTX_ZAP_DOMAIN)) != 0)
+            return zmqtx_zfail(t, "CURVE server options");
+        return PVR_OK;
+    }
+    if (zmq_setsockopt(sock, ZMQ_CURVE_SERVERKEY, z->keys.server_public, 32) != 0 ||
+        zmq_setsockopt(sock, ZMQ_CURVE_PUBLICKEY, z->keys.client_public, 32) != 0 ||
+        zmq_setsockopt(sock, ZMQ_CURVE_SECRETKEY, z->keys.client_secret, 32) != 0)
+        return zmqtx_zfail(t, "CURVE client options");
     return PVR_OK;
 }
 
@@ -923,9 +1173,12 @@ static void zmqtx_close(pvr_transport *t)
             }
     if (z->router) {
         int zero = 0;
+        if (z->rmon) zmq_socket_monitor(z->router, NULL, 0);
         zmq_setsockopt(z->router, ZMQ_LINGER, &zero, sizeof zero);
         zmq_close(z->router);
     }
+    if (z->rmon) zmq_close(z->rmon);
+    if (z->zap) zmq_close(z->zap);
     if (z->ctx)
         while (zmq_ctx_term(z->ctx) != 0 && zmq_errno() == EINTR) {
         }
@@ -943,6 +1196,7 @@ static void zmqtx_close(pvr_transport *t)
     free(z->mons);
     free(z->lost_at);
     free(z->items);
+    sodium_memzero(&z->keys, sizeof z->keys);
     memset(z, 0, sizeof *z);
 }
 
@@ -961,6 +1215,7 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         return pvri_transport_fail(t, PVR_EINVAL, "rank %d out of range 0..%d (PVR_RANK or cfg.rank)", me, n - 1);
     if (pvri_zmq_parse_token(cfg->token, z->token) != 0)
         return pvri_transport_fail(t, PVR_EINVAL, "job token must be 32 hexadecimal characters (PVR_TOKEN)");
+    if ((s = zmqtx_curve_config(t, cfg))) return s;
     z->job = pvri_zmq_job_hash(cfg->job);
     z->nranks = n;
     t->rank = me;
@@ -978,7 +1233,7 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     z->barin = calloc((size_t)n, sizeof *z->barin);
     z->mons = calloc((size_t)n, sizeof *z->mons);
     z->lost_at = calloc((size_t)n, sizeof *z->lost_at);
-    z->items = calloc((size_t)n + 1, sizeof *z->items);
+    z->items = calloc((size_t)n + 3, sizeof *z->items);
     if (!z->mons || !z->lost_at || !z->items ||!z->eps || !z->dealers || !z->send_seq || !z->recv_seq || !z->queue || !z->conn || !z->acked ||
         !z->fdone || !z->fready || !z->barin)
         return pvri_transport_fail(t, PVR_ENOMEM, "open: out of memory for %d ranks", n);
@@ -997,7 +1252,17 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     for (int r = 0; r < n; r++) ipv6 |= z->eps[r].ipv6;
 
     if (!(z->ctx = zmq_ctx_new())) return zmqtx_zfail(t, "zmq_ctx_new");
+    if (z->curve) { /* the ZAP handler must be bound before any handshake */
+        if (!(z->zap = zmq_socket(z->ctx, ZMQ_REP))) return zmqtx_zfail(t, "socket");
+        if ((s = zmqtx_setopt(t, z->zap, ZMQ_LINGER, 0, "ZMQ_LINGER"))) return s;
+        if (zmq_bind(z->zap, ZMQTX_ZAP_URL) != 0) return zmqtx_zfail(t, "bind ZAP handler");
+    }
     if (!(z->router = zmq_socket(z->ctx, ZMQ_ROUTER))) return zmqtx_zfail(t, "socket");
+    if (zmq_socket_monitor(z->router, ZMQTX_ROUTER_MON, ZMQTX_HS_FAILED) != 0)
+        return zmqtx_zfail(t, "zmq_socket_monitor");
+    if (!(z->rmon = zmq_socket(z->ctx, ZMQ_PAIR))) return zmqtx_zfail(t, "socket");
+    if ((s = zmqtx_setopt(t, z->rmon, ZMQ_LINGER, 0, "ZMQ_LINGER"))) return s;
+    if (zmq_connect(z->rmon, ZMQTX_ROUTER_MON) != 0) return zmqtx_zfail(t, "monitor connect");
     if ((s = zmqtx_setopt(t, z->router, ZMQ_RCVHWM, 0, "ZMQ_RCVHWM")) ||
         (s = zmqtx_setopt(t, z->router, ZMQ_LINGER, 0, "ZMQ_LINGER")) ||
         (s = zmqtx_setopt(t, z->router, ZMQ_IPV6, ipv6, "ZMQ_IPV6")) || (s = zmqtx_secure(t, z->router, 1)))
@@ -1022,7 +1287,8 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         {
             char mon[64];
             snprintf(mon, sizeof mon, "inproc://pvr-zmq-monitor-%d", r);
-            if (zmq_socket_monitor(z->dealers[r], mon, ZMQ_EVENT_CONNECTED | ZMQ_EVENT_DISCONNECTED) != 0)
+            if (zmq_socket_monitor(z->dealers[r], mon,
+                                   ZMQ_EVENT_CONNECTED | ZMQ_EVENT_DISCONNECTED | ZMQTX_HS_FAILED) != 0)
                 return zmqtx_zfail(t, "zmq_socket_monitor");
             if (!(z->mons[r] = zmq_socket(z->ctx, ZMQ_PAIR))) return zmqtx_zfail(t, "socket");
             if ((s = zmqtx_setopt(t, z->mons[r], ZMQ_LINGER, 0, "ZMQ_LINGER"))) return s;
@@ -1038,7 +1304,14 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
 
     z->items[0].socket = z->router;
     z->items[0].events = ZMQ_POLLIN;
-    z->nitems = 1;
+    z->items[1].socket = z->rmon;
+    z->items[1].events = ZMQ_POLLIN;
+    z->nitems = 2;
+    if (z->zap) {
+        z->items[2].socket = z->zap;
+        z->items[2].events = ZMQ_POLLIN;
+        z->nitems = 3;
+    }
     for (int r = 0; r < n; r++)
         if (z->mons[r]) {
             z->items[z->nitems].socket = z->mons[r];
@@ -1059,12 +1332,17 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         if (missing < 0) break;
         if (!(left = zmqtx_left(deadline))) {
             char why[PVR_ERR_MAX / 2] = "";
+            size_t o = 0;
             if (z->dropped)
-                snprintf(why, sizeof why, "; %llu frame(s) dropped, last: %.200s", (unsigned long long)z->dropped,
-                         z->last_drop);
+                o = (size_t)snprintf(why, sizeof why, "; %llu frame(s) dropped, last: %.120s",
+                                     (unsigned long long)z->dropped, z->last_drop);
+            if (z->refused && o < sizeof why)
+                snprintf(why + o, sizeof why - o,
+                         "; %llu connection(s) refused in the security handshake, last: %.120s",
+                         (unsigned long long)z->refused, z->last_refused);
             return pvri_transport_fail(t, PVR_ETIMEDOUT,
                                        "open: rank %d (%s) did not answer within %d ms (%d peer(s) missing; "
-                                       "started, same job and token?)%s",
+                                       "started, same job, token and PVR_ZMQ_CURVE?)%s",
                                        missing, z->eps[missing].connect_url, t->timeout_ms, nmissing, why);
         }
         if ((s = pvri_zmq_progress(t, left))) return s;

@@ -74,9 +74,37 @@ uint64_t pvri_zmq_job_hash(const char *job);
  * 0 on success, -1 when malformed. */
 int pvri_zmq_parse_token(const char *hex, uint8_t out[16]);
 
-/* Test hooks. dropped/last_drop return 0/"" for a handle of another backend. */
+/* CURVE keys of a job (PVR_ZMQ_CURVE=1), raw 32-byte Curve25519 keys:
+ *   server_secret = BLAKE2b-256(token[16] || "pvr-curve-server")
+ *   client_secret = BLAKE2b-256(token[16] || "pvr-curve-client")
+ * (libsodium crypto_generichash, unkeyed; token = the 16 bytes the 32 hex
+ * characters of PVR_TOKEN decode to, so upper and lower case agree), each
+ * public key = crypto_scalarmult_base(secret). Every ROUTER is a CURVE
+ * server with server_secret; every DEALER a client with the client pair
+ * and server_public as ZMQ_CURVE_SERVERKEY; the ZAP handler admits only
+ * client_public. */
+typedef struct pvri_zmq_curve_keys {
+    uint8_t server_public[32], server_secret[32];
+    uint8_t client_public[32], client_secret[32];
+} pvri_zmq_curve_keys;
+
+/* Derives the job's keys from its token. 0 on success, -1 when libsodium
+ * cannot be initialised. */
+int pvri_zmq_curve_derive(const uint8_t token[16], pvri_zmq_curve_keys *k);
+
+/* Test hooks. They return 0/"" for a handle of another backend.
+ * dropped/last_drop: frames that reached the frame checks and failed them.
+ * refused/last_refused: connections that failed the ZMTP security
+ * handshake (CURVE off on one side, keys of another token, a client key
+ * the ZAP handler refused), incoming on my ROUTER or outgoing from my
+ * DEALERs, so none of their frames reached the frame checks. They are
+ * read from socket monitors inside the progress engine. curve: 1 when the
+ * handle runs with CURVE. */
 uint64_t pvri_zmq_dropped(pvr_transport *t);
 const char *pvri_zmq_last_drop(pvr_transport *t);
+uint64_t pvri_zmq_refused(pvr_transport *t);
+const char *pvri_zmq_last_refused(pvr_transport *t);
+int pvri_zmq_curve(pvr_transport *t);
 /* Runs the progress engine (receives, applies puts, serves gets) for up to
  * ms milliseconds without waiting for anything in particular. */
 pvr_status pvri_zmq_progress(pvr_transport *t, int ms);
