@@ -48,7 +48,12 @@ static void bench_usage(FILE *f)
     fprintf(f,
             "\nexamples:\n"
             "  pvr-bench transport\n"
-            "  pvr-bench transport --backends shm,mpi --sizes 1K,1M,16M --csv transport.csv\n");
+            "  pvr-bench transport --backends shm,mpi --sizes 1K,1M,16M --csv transport.csv\n"
+            "  pvr-bench render --volume builtin:ml:256 --threads 1,2\n"
+            "  pvr-bench composite --backends shm --procs 2,4,8 --sizes 512x512 --empty 0,90 --plot docs/bench\n"
+            "  pvr-bench skip --size 512 --procs 1,8\n"
+            "  pvr-bench accuracy --csv acc.csv --plot accuracy.png\n"
+            "  pvr-bench paper --procs 2,4,8,16 --md paper.md\n");
 }
 
 int main(int argc, char **argv)

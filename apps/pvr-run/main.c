@@ -57,7 +57,17 @@ static void run_usage(FILE *f)
             "      --timeout MS    transport timeout handed to the ranks as PVR_TIMEOUT_MS\n"
             "      --grace MS      wait between SIGTERM and SIGKILL when ending ranks (default 2000)\n"
             "  -h, --help          this text\n"
-            "  -V, --version       print the version\n",
+            "  -V, --version       print the version\n"
+            "\n"
+            "Starts N ranks of PROGRAM with PVR_RANK, PVR_SIZE, PVR_JOB, PVR_TRANSPORT and a\n"
+            "per-job secret PVR_TOKEN in their environment (zmq: PVR_ENDPOINTS on 127.0.0.1);\n"
+            "exits with the first failing rank's status and ends the others; removes the\n"
+            "job's shared memory.\n"
+            "\n"
+            "examples:\n"
+            "  pvr-run -n 8 -t shm -- pvr-render --transport shm builtin:head -o head.png\n"
+            "  pvr-run -n 4 -t zmq --timeout 5000 -- pvr-render --compositor direct-send builtin:ml:128\n"
+            "  PVR_ZMQ_CURVE=1 pvr-run -n 2 -t zmq --hosts hosts.txt -- ./my-host-app\n",
             RUN_MAX_RANKS);
 }
 
