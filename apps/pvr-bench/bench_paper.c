@@ -236,6 +236,12 @@ static int bp_run(const bp_opts *o, const char *runner, const char *render, cons
     argv[a++] = "--threads";
     argv[a++] = "1";
     argv[a++] = "--json";
+    /* One view, as the paper timed it: the median frame is the steady state
+     * (the first frame also builds per-brick caches, and a moving headlight
+     * would make gouraud preshade every frame, which the paper's fixed-light
+     * Gouraud never paid). */
+    argv[a++] = "--orbit";
+    argv[a++] = "0";
     argv[a++] = "--frames";
     argv[a++] = frames;
     argv[a++] = "--size";
