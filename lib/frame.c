@@ -215,7 +215,7 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
 
 /* --- update: the view, TF and settings from rank 0 --------------------------- */
 
-#define UPD_N 32
+#define UPD_N 40
 
 static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_in, const pvr_render_params *rp_in,
                              pvr_camera *cam, pvr_tf **tf, pvr_render_params *rp, pvr_err *err)
@@ -244,6 +244,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
             h[28] = rp_in->skip_empty;
             h[29] = rp_in->preintegrate;
             h[30] = rp_in->preint_size;
+            h[31] = rp_in->light[0]; h[32] = rp_in->light[1]; h[33] = rp_in->light[2];
         }
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
@@ -285,6 +286,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     rp->skip_empty = h[28] != 0;
     rp->preintegrate = h[29] != 0;
     rp->preint_size = (int)h[30];
+    rp->light[0] = h[31]; rp->light[1] = h[32]; rp->light[2] = h[33];
     rp->threads = c->threads;
     s = pvr_camera_update(cam);
     if (s) {

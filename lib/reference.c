@@ -211,10 +211,8 @@ pvr_status pvr_render_reference(const pvr_volume *v, const pvr_tf *tf, const pvr
         if (v->spacing[a] < minsp) minsp = v->spacing[a];
     c.dt = minsp / rf->rate;
     c.r = 1.0 / rf->rate;
-    for (a = 0; a < 3; a++) {
-        c.L[a] = -cam->fwd[a];
-        c.vhi[a] = v->dims[a] - 1;
-    }
+    pvr_light_dir(rp, cam, c.L);
+    for (a = 0; a < 3; a++) c.vhi[a] = v->dims[a] - 1;
     ss = rf->supersample;
     if (!c.field && !(c.vg = ref_build_vg(&c))) return pvr_err_set(err, PVR_ENOMEM, "reference: out of memory");
     pvr_image_clear(out);

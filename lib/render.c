@@ -554,6 +554,8 @@ pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err)
     if (rp->threads < 0 || rp->threads > 1024)
         return pvr_err_set(err, PVR_EINVAL, "threads %d: must be 0 (all) .. 1024", rp->threads);
     if (rp->tile < 1 || rp->tile > 1024) return pvr_err_set(err, PVR_EINVAL, "tile %d: must be 1..1024", rp->tile);
+    if (!isfinite(rp->light[0]) || !isfinite(rp->light[1]) || !isfinite(rp->light[2]))
+        return pvr_err_set(err, PVR_EINVAL, "light: direction must be finite (0,0,0 = headlight)");
     if (rp->preintegrate && (rp->preint_size < 16 || rp->preint_size > 1024))
         return pvr_err_set(err, PVR_EINVAL, "preint_size %d: must be 16..1024", rp->preint_size);
     if (rp->preintegrate && rp->rate < 0.5)
@@ -563,6 +565,13 @@ pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err)
     if (rp->tf_table_size < 2 || rp->tf_table_size > (1 << 20))
         return pvr_err_set(err, PVR_EINVAL, "tf_table_size %d: must be 2..1048576", rp->tf_table_size);
     return PVR_OK;
+}
+
+void pvr_light_dir(const pvr_render_params *rp, const pvr_camera *cam, double L[3])
+{
+    double n = sqrt(rp->light[0] * rp->light[0] + rp->light[1] * rp->light[1] + rp->light[2] * rp->light[2]);
+    int a;
+    for (a = 0; a < 3; a++) L[a] = n > 0 ? rp->light[a] / n : -cam->fwd[a];
 }
 
 double pvr_opacity_correct(double a, double r)
@@ -1177,7 +1186,11 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
     c.ks = (float)rp->specular;
     c.shin = (float)rp->shininess;
     c.shin_int = rp->shininess == floor(rp->shininess) && rp->shininess <= 1024 ? (int)rp->shininess : 0;
-    for (a = 0; a < 3; a++) c.L[a] = (float)-cam->fwd[a]; /* headlight */
+    {
+        double L[3];
+        pvr_light_dir(rp, cam, L);
+        for (a = 0; a < 3; a++) c.L[a] = (float)L[a];
+    }
     c.sy = b->sd[0];
     c.sz = (ptrdiff_t)b->sd[0] * b->sd[1];
     for (a = 0; a < 3; a++) {

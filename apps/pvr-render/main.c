@@ -65,6 +65,9 @@ static void usage(FILE *f)
             "                         read VOLUME as headerless raw voxels (TYPE uint8, int16,\n"
             "                         uint16, float32; SPACING S or SX,SY,SZ)\n"
             "      --background R,G,B background for PNG output, 0..1 (default 0,0,0)\n"
+            "      --light X,Y,Z      a light fixed in the world, shining from direction X,Y,Z\n"
+            "                         (default: a headlight; with a fixed light gouraud preshades\n"
+            "                         once instead of every view)\n"
             "  -j, --threads N        worker threads per rank (default: all cores)\n"
             "  -T, --transport NAME   mpi | shm | zmq: render distributed over the ranks of a job\n"
             "                         (default: PVR_TRANSPORT as pvr-run sets it, else one process)\n"
@@ -184,7 +187,7 @@ static double now_s(void)
 
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
-    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE
+    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -205,7 +208,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"frames", required_argument, 0, 'n'},   {"orbit", required_argument, 0, OPT_ORBIT},
         {"no-skip", no_argument, 0, OPT_NOSKIP}, {"no-empty-skip", no_argument, 0, OPT_NOEMPTY},
         {"preint", no_argument, 0, OPT_PREINT}, {"error-budget", required_argument, 0, OPT_BUDGET},
-        {"no-sparse", no_argument, 0, OPT_NOSPARSE},
+        {"no-sparse", no_argument, 0, OPT_NOSPARSE}, {"light", required_argument, 0, OPT_LIGHT},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -299,6 +302,11 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case OPT_NOSKIP: o->rp.skip_empty = 0; o->no_ert = 1; o->dense = 1; break;
         case OPT_NOSPARSE: o->dense = 1; break;
+        case OPT_LIGHT:
+            if (parse_vec3(optarg, o->rp.light) ||
+                !(o->rp.light[0] != 0 || o->rp.light[1] != 0 || o->rp.light[2] != 0))
+                return fail("--light '%s': expected a non-zero direction X,Y,Z%s", optarg, "");
+            break;
         case OPT_NOEMPTY: o->rp.skip_empty = 0; break;
         case OPT_PREINT: o->rp.preintegrate = 1; break;
         case OPT_BUDGET:

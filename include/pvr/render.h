@@ -64,7 +64,13 @@ typedef struct pvr_render_params {
                              nothing for an empty brick; 0: plain path */
     int preintegrate;     /* 1: pre-integrated TF (Engel et al. 2001), see below; default 0 */
     int preint_size;      /* entries per axis of the pre-integration table, default 128 */
+    double light[3];      /* direction toward a light fixed in the world; (0,0,0), the
+                             default, is a headlight (toward the eye). With a fixed light
+                             gouraud preshades once, not per view. */
 } pvr_render_params;
+
+/* The unit direction toward the light for a camera (headlight or fixed). */
+void pvr_light_dir(const pvr_render_params *rp, const pvr_camera *cam, double L[3]);
 
 /*
  * Pre-integration. Sample k then stands for the segment between the lattice

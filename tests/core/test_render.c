@@ -371,3 +371,52 @@ Test(render, supersampling_counts_and_preserves_constant)
     pvr_brick_destroy(b);
     pvr_volume_destroy(v);
 }
+
+/* A light fixed in the world: gouraud preshades once, not per view, and
+ * bricks still composite to the whole. */
+Test(render, fixed_light_preshades_once_and_splits_exactly)
+{
+    pvr_volume *v;
+    pvr_brick *b, *b1, *b2;
+    pvr_tf *tf;
+    pvr_camera cam;
+    pvr_render_params rp;
+    pvr_counters c1, c2;
+    pvr_image *i0, *i1, *i2;
+    pvr_err e;
+    double lo[3], hi[3];
+    int l0[3] = {0, 0, 0}, h0[3] = {63, 63, 92}, h1[3] = {31, 63, 92}, l2[3] = {31, 0, 0};
+    cr_assert_eq(pvr_volume_builtin_head(&v, &e), PVR_OK);
+    cr_assert_eq(pvr_brick_create(v, l0, h0, NULL, &b, &e), PVR_OK);
+    pvr_tf_preset("opaque", &tf);
+    pvr_brick_volume_box(b, lo, hi);
+    pvr_render_params_default(&rp);
+    rp.shading = PVR_SHADE_GOURAUD;
+    rp.light[0] = 1; rp.light[1] = 0.5; rp.light[2] = -1;
+    rp.ert = 1;
+    pvr_image_create(48, 48, &i0);
+    memset(&c1, 0, sizeof c1);
+    memset(&c2, 0, sizeof c2);
+    pvr_camera_orbit(&cam, lo, hi, 10, 0, 1, 30, 0, 48, 48);
+    cr_assert_eq(pvr_render_brick(b, tf, &cam, &rp, i0, &c1, &e), PVR_OK);
+    pvr_camera_orbit(&cam, lo, hi, 40, 15, 1, 30, 0, 48, 48);
+    cr_assert_eq(pvr_render_brick(b, tf, &cam, &rp, i0, &c2, &e), PVR_OK);
+    cr_expect(c1.voxels_shaded > 0 && c2.voxels_shaded == 0, "preshaded %llu then %llu voxels",
+              (unsigned long long)c1.voxels_shaded, (unsigned long long)c2.voxels_shaded);
+    cr_assert_eq(pvr_brick_create(v, l0, h1, NULL, &b1, &e), PVR_OK);
+    cr_assert_eq(pvr_brick_create(v, l2, h0, NULL, &b2, &e), PVR_OK);
+    pvr_image_create(48, 48, &i1);
+    pvr_image_create(48, 48, &i2);
+    rp.shading = PVR_SHADE_PHONG;
+    cr_assert_eq(pvr_render_brick(b, tf, &cam, &rp, i0, NULL, &e), PVR_OK);
+    cr_assert_eq(pvr_render_brick(b1, tf, &cam, &rp, i1, NULL, &e), PVR_OK);
+    cr_assert_eq(pvr_render_brick(b2, tf, &cam, &rp, i2, NULL, &e), PVR_OK);
+    if (cam.eye[0] < lo[0] + 31 * 3.2) { pvr_image_over(i2, i1); cr_expect(pvr_image_max_abs_diff(i0, i2) <= 1e-5); }
+    else { pvr_image_over(i1, i2); cr_expect(pvr_image_max_abs_diff(i0, i1) <= 1e-5); }
+    rp.light[0] = NAN;
+    cr_expect_eq(pvr_render_params_check(&rp, &e), PVR_EINVAL);
+    pvr_image_destroy(i0); pvr_image_destroy(i1); pvr_image_destroy(i2);
+    pvr_brick_destroy(b); pvr_brick_destroy(b1); pvr_brick_destroy(b2);
+    pvr_tf_destroy(tf);
+    pvr_volume_destroy(v);
+}

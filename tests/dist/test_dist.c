@@ -180,7 +180,9 @@ Test(dist, preintegration_across_bricks, .timeout = 200)
     static const char *const a[] = {"--preint", "--rate", "0.8", "--shading", "phong", NULL};
     static const char *const b[] = {"--preint", "--shading", "gouraud", "--ortho", "--tf", "opaque", NULL};
     static const char *const c[] = {"--preint", "--shading", "none", "--zoom", "4", NULL};
+    static const char *const d[] = {"--light", "1,0.5,-1", "--shading", "gouraud", NULL};
     skip_unavailable("shm");
+    run_job("shm", 4, "tests/progs/dist_check", d); /* a fixed light reaches every rank */
     run_job("shm", 3, "tests/progs/dist_check", a);
     run_job("shm", 8, "tests/progs/dist_check", b);
     run_job("shm", 5, "tests/progs/dist_check", c);

@@ -23,6 +23,7 @@ int main(int argc, char **argv)
     int w = 96, h = 80, ortho = 0, i, rank, fails = 0, have_look = 0, min_idle = 0;
     double look[6];
     int preint = 0, noskip = 0;
+    double light[3] = {0, 0, 0};
     double az = 30, el = 20, zoom = 1, rate = 1.3, ert = 1, tol = 1e-5;
     pvr_transport *t = NULL;
     pvr_ctx *ctx = NULL;
@@ -54,6 +55,9 @@ int main(int argc, char **argv)
         else if (!strcmp(a, "--tol")) tol = atof(v);
         else if (!strcmp(a, "--strategies")) strategies = v;
         else if (!strcmp(a, "--min-idle")) min_idle = atoi(v);
+        else if (!strcmp(a, "--light")) {
+            if (sscanf(v, "%lf,%lf,%lf", &light[0], &light[1], &light[2]) != 3) return 2;
+        }
         else if (!strcmp(a, "--lookat")) { /* eye and focus as fractions of the volume box */
             if (sscanf(v, "%lf,%lf,%lf,%lf,%lf,%lf", &look[0], &look[1], &look[2], &look[3], &look[4], &look[5]) != 6)
                 return 2;
@@ -79,6 +83,7 @@ int main(int argc, char **argv)
     rp.ert = ert;
     rp.preintegrate = preint;
     rp.skip_empty = !noskip;
+    memcpy(rp.light, light, sizeof light);
     if (pvr_shading_parse(shading, &rp.shading)) { fprintf(stderr, "bad shading\n"); goto fail; }
     {
         double lo[3], hi[3];
