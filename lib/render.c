@@ -793,38 +793,38 @@ static inline void tf_lookup(const ray_ctx *c, float u, float out[4])
 }
 
 /*
- * One ray through the brick. mode is a constant in each caller so the
- * compiler specialises the loop. out = premultiplied (r,g,b,a).
+ * The samples of the global lattice this brick owns along a ray: index-space
+ * origin and direction, where the ray enters the whole volume (t_entry; an
+ * eye inside the volume starts the ray at the eye), and the sample range
+ * k0..k1. A slab on a slightly grown box finds the range, then the exact
+ * ownership test trims both ends, so rounding never double-counts a sample.
+ * Returns 0 when the brick takes no sample of this ray.
  */
-static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3], const double dir[3],
-                            float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
+static inline int ray_span(const ray_ctx *c, const double org[3], const double dir[3], double po[3], double pd[3],
+                           double *te_out, long *k0_out, long *k1_out)
 {
     const pvr_brick *b = c->b;
-    double po[3], pd[3], t0, t1, te, tb0, tb1, p[3], blo[3], bhi[3];
-    float C0 = 0, C1 = 0, C2 = 0, A = 0, H[3] = {0, 0, 0};
-    long k0, k1, k;
+    double t0, t1, te, tb0, tb1, p[3], blo[3], bhi[3];
+    long k0, k1;
     int a;
-    out[0] = out[1] = out[2] = out[3] = 0;
     for (a = 0; a < 3; a++) {
         po[a] = (org[a] - b->origin[a]) / b->spacing[a];
         pd[a] = dir[a] / b->spacing[a];
     }
-    if (!ray_slab(po, pd, c->vlo, c->vhi, &t0, &t1)) return;
-    te = t0 > 0 ? t0 : 0; /* an eye inside the volume: the ray starts at the eye */
-    if (t1 < te) return;
-    /* The brick's samples: a slab on a slightly grown box, then the exact
-     * ownership test trims both ends (rounding never double-counts). */
+    if (!ray_slab(po, pd, c->vlo, c->vhi, &t0, &t1)) return 0;
+    te = t0 > 0 ? t0 : 0;
+    if (t1 < te) return 0;
     for (a = 0; a < 3; a++) {
         double g = 1e-7 * (1.0 + b->gdims[a]);
         blo[a] = c->blo[a] - g;
         bhi[a] = c->bhi[a] + g;
     }
-    if (!ray_slab(po, pd, blo, bhi, &tb0, &tb1)) return;
+    if (!ray_slab(po, pd, blo, bhi, &tb0, &tb1)) return 0;
     {
         double f0 = ceil((tb0 - te) / c->dt - 0.5), f1 = floor((tb1 - te) / c->dt - 0.5);
-        if (f1 < 0) return;
+        if (f1 < 0) return 0;
         if (f0 < 0) f0 = 0;
-        if (f0 > 4e18 || f1 > 4e18) return;
+        if (f0 > 4e18 || f1 > 4e18) return 0;
         k0 = (long)f0;
         k1 = (long)f1;
     }
@@ -832,13 +832,62 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
     while (k0 <= k1 && (sample_pos(po, pd, te, c->dt, k0, p), !ray_owned(c, p))) k0++;
     while (k1 >= k0 && (sample_pos(po, pd, te, c->dt, k1, p), !ray_owned(c, p))) k1--;
     while ((sample_pos(po, pd, te, c->dt, k1 + 1, p), ray_owned(c, p))) k1++;
-    if (k1 < k0) return;
-    if (mode == PVR_SHADE_PHONG) { /* Blinn halfway vector: light and eye along the ray */
-        double h[3], n;
-        for (a = 0; a < 3; a++) h[a] = c->L[a] - dir[a];
-        n = sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
-        for (a = 0; a < 3; a++) H[a] = n > 0 ? (float)(h[a] / n) : 0.0f;
+    if (k1 < k0) return 0;
+    *te_out = te;
+    *k0_out = k0;
+    *k1_out = k1;
+    return 1;
+}
+
+/* Blinn halfway vector: the light and the eye along the ray. */
+static inline void ray_halfway(const ray_ctx *c, const double dir[3], float H[3])
+{
+    double h[3], n;
+    int a;
+    for (a = 0; a < 3; a++) h[a] = c->L[a] - dir[a];
+    n = sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
+    for (a = 0; a < 3; a++) H[a] = n > 0 ? (float)(h[a] / n) : 0.0f;
+}
+
+/*
+ * The sample at k lies in an empty macrocell (cell i0, j0, l0): moves k to
+ * the last sample before the ray leaves that macrocell, one short for
+ * rounding, so every sample skipped lies inside the cell, whose opacity is
+ * zero. The caller's loop then steps to k + 1. Returns 0 when the ray's
+ * owned samples end inside the cell (stop the ray).
+ */
+static inline int skip_cell(const ray_ctx *c, const double po[3], const double pd[3], double te, int i0, int j0,
+                            int l0, long *k, long k1)
+{
+    const int cell[3] = {i0 >> 3, j0 >> 3, l0 >> 3};
+    double tx = INFINITY, f;
+    int a;
+    for (a = 0; a < 3; a++) {
+        double tb = INFINITY;
+        if (pd[a] > 0) tb = ((cell[a] + 1) * MC - po[a]) / pd[a];
+        else if (pd[a] < 0) tb = (cell[a] * MC - po[a]) / pd[a];
+        if (tb < tx) tx = tb;
     }
+    f = ceil((tx - te) / c->dt - 0.5) - 2;
+    if (f >= (double)k1) return 0;
+    if (f > (double)*k) *k = (long)f;
+    return 1;
+}
+
+/*
+ * One ray through the brick. mode is a constant in each caller so the
+ * compiler specialises the loop. out = premultiplied (r,g,b,a).
+ */
+static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3], const double dir[3],
+                            float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
+{
+    const pvr_brick *b = c->b;
+    double po[3], pd[3], te, p[3];
+    float C0 = 0, C1 = 0, C2 = 0, A = 0, H[3] = {0, 0, 0};
+    long k0, k1, k;
+    out[0] = out[1] = out[2] = out[3] = 0;
+    if (!ray_span(c, org, dir, po, pd, &te, &k0, &k1)) return;
+    if (mode == PVR_SHADE_PHONG) ray_halfway(c, dir, H);
     for (k = k0; k <= k1; k++) {
         int i0, j0, l0;
         float fx, fy, fz, gx, gy, gz, u, rgba[4], s, a_;
@@ -852,21 +901,8 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
         if (c->mc_empty) {
             int mi = (i0 >> 3) - c->mlo[0], mj = (j0 >> 3) - c->mlo[1], mk = (l0 >> 3) - c->mlo[2];
             if (c->mc_empty[mi + c->mcd[0] * (mj + c->mcd[1] * mk)]) {
-                /* Step to the last sample before the ray leaves this
-                 * macrocell, one short for rounding: every sample skipped
-                 * lies inside the cell, whose opacity is zero. */
-                double tx = INFINITY, f;
-                const int cell[3] = {i0 >> 3, j0 >> 3, l0 >> 3};
-                for (a = 0; a < 3; a++) {
-                    double tb = INFINITY;
-                    if (pd[a] > 0) tb = ((cell[a] + 1) * MC - po[a]) / pd[a];
-                    else if (pd[a] < 0) tb = (cell[a] * MC - po[a]) / pd[a];
-                    if (tb < tx) tx = tb;
-                }
-                f = ceil((tx - te) / c->dt - 0.5) - 2;
                 (*nskip)++;
-                if (f > (double)k && f < (double)k1) k = (long)f;
-                else if (f >= (double)k1) break;
+                if (!skip_cell(c, po, pd, te, i0, j0, l0, &k, k1)) break;
                 continue;
             }
         }
@@ -987,44 +1023,13 @@ static inline void cast_ray_pi(const ray_ctx *c, const int mode, const double or
                                float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
 {
     const int nch = mode == PVR_SHADE_NONE ? 1 : mode == PVR_SHADE_GOURAUD ? 2 : 4;
-    const pvr_brick *b = c->b;
-    double po[3], pd[3], t0, t1, te, tb0, tb1, p[3], blo[3], bhi[3];
+    double po[3], pd[3], te, p[3];
     float C0 = 0, C1 = 0, C2 = 0, A = 0, H[3] = {0, 0, 0}, fr[4], bk[4];
     long k0, k1, k;
     int a, have_front = 0;
     out[0] = out[1] = out[2] = out[3] = 0;
-    for (a = 0; a < 3; a++) {
-        po[a] = (org[a] - b->origin[a]) / b->spacing[a];
-        pd[a] = dir[a] / b->spacing[a];
-    }
-    if (!ray_slab(po, pd, c->vlo, c->vhi, &t0, &t1)) return;
-    te = t0 > 0 ? t0 : 0;
-    if (t1 < te) return;
-    for (a = 0; a < 3; a++) {
-        double g = 1e-7 * (1.0 + b->gdims[a]);
-        blo[a] = c->blo[a] - g;
-        bhi[a] = c->bhi[a] + g;
-    }
-    if (!ray_slab(po, pd, blo, bhi, &tb0, &tb1)) return;
-    {
-        double f0 = ceil((tb0 - te) / c->dt - 0.5), f1 = floor((tb1 - te) / c->dt - 0.5);
-        if (f1 < 0) return;
-        if (f0 < 0) f0 = 0;
-        if (f0 > 4e18 || f1 > 4e18) return;
-        k0 = (long)f0;
-        k1 = (long)f1;
-    }
-    while (k0 > 0 && (sample_pos(po, pd, te, c->dt, k0 - 1, p), ray_owned(c, p))) k0--;
-    while (k0 <= k1 && (sample_pos(po, pd, te, c->dt, k0, p), !ray_owned(c, p))) k0++;
-    while (k1 >= k0 && (sample_pos(po, pd, te, c->dt, k1, p), !ray_owned(c, p))) k1--;
-    while ((sample_pos(po, pd, te, c->dt, k1 + 1, p), ray_owned(c, p))) k1++;
-    if (k1 < k0) return;
-    if (mode == PVR_SHADE_PHONG) {
-        double h[3], n;
-        for (a = 0; a < 3; a++) h[a] = c->L[a] - dir[a];
-        n = sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
-        for (a = 0; a < 3; a++) H[a] = n > 0 ? (float)(h[a] / n) : 0.0f;
-    }
+    if (!ray_span(c, org, dir, po, pd, &te, &k0, &k1)) return;
+    if (mode == PVR_SHADE_PHONG) ray_halfway(c, dir, H);
     for (k = k0; k <= k1; k++) {
         float seg[4], s = 1.0f, sp = 0.0f;
         double e[3];
@@ -1038,19 +1043,9 @@ static inline void cast_ray_pi(const ray_ctx *c, const int mode, const double or
             if (l0 > c->cmax[2]) l0 = c->cmax[2];
             mi = (i0 >> 3) - c->mlo[0]; mj = (j0 >> 3) - c->mlo[1]; mk = (l0 >> 3) - c->mlo[2];
             if (c->mc_empty[mi + c->mcd[0] * (mj + c->mcd[1] * mk)]) {
-                double tx = INFINITY, f;
-                const int cell[3] = {i0 >> 3, j0 >> 3, l0 >> 3};
-                for (a = 0; a < 3; a++) {
-                    double tb = INFINITY;
-                    if (pd[a] > 0) tb = ((cell[a] + 1) * MC - po[a]) / pd[a];
-                    else if (pd[a] < 0) tb = (cell[a] * MC - po[a]) / pd[a];
-                    if (tb < tx) tx = tb;
-                }
-                f = ceil((tx - te) / c->dt - 0.5) - 2;
                 (*nskip)++;
                 have_front = 0;
-                if (f > (double)k && f < (double)k1) k = (long)f;
-                else if (f >= (double)k1) break;
+                if (!skip_cell(c, po, pd, te, i0, j0, l0, &k, k1)) break;
                 continue;
             }
         }
