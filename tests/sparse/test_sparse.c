@@ -25,19 +25,10 @@ struct sp_param {
     int p;
 };
 
-static int sp_have_mpirun(void)
-{
-    pvrt_result r;
-    char *argv[] = {"sh", "-c", "command -v mpirun >/dev/null 2>&1", NULL};
-    int ok = pvrt_run(argv, NULL, 10000, &r) == 0 && r.exit_code == 0;
-    pvrt_result_free(&r);
-    return ok;
-}
-
 static void sp_skip_unavailable(const char *backend)
 {
     if (!pvr_transport_available(backend)) cr_skip_test("backend %s is not built in", backend);
-    if (strcmp(backend, "mpi") == 0 && !sp_have_mpirun()) cr_skip_test("mpirun is not in PATH");
+    if (strcmp(backend, "mpi") == 0 && !pvrt_have_mpirun()) cr_skip_test("mpirun is not in PATH");
 }
 
 /* Runs comp_check on p ranks of backend with extra args (NULL-terminated);

@@ -171,3 +171,12 @@ char *const *pvrt_mpi_env(void)
                                 "OMPI_MCA_rmaps_base_oversubscribe=1", NULL};
     return env;
 }
+
+int pvrt_have_mpirun(void)
+{
+    pvrt_result r;
+    char *argv[] = {"sh", "-c", "command -v mpirun >/dev/null 2>&1", NULL};
+    int ok = pvrt_run(argv, NULL, 10000, &r) == 0 && r.exit_code == 0;
+    pvrt_result_free(&r);
+    return ok;
+}

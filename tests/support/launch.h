@@ -45,6 +45,9 @@ int pvrt_shm_count(const char *prefix, char *first, size_t firstlen);
 /* Writes PVR_BUILD_DIR "/" rel into buf (size len) and returns buf. */
 const char *pvrt_build_path(char *buf, size_t len, const char *rel);
 
+/* 1 when mpirun is in PATH. */
+int pvrt_have_mpirun(void);
+
 /* Environment needed to run OpenMPI as root, oversubscribed (static list). */
 char *const *pvrt_mpi_env(void);
 

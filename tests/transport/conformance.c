@@ -33,21 +33,12 @@ struct conf_param {
     int p;
 };
 
-static int conf_have_mpirun(void)
-{
-    pvrt_result r;
-    char *argv[] = {"sh", "-c", "command -v mpirun >/dev/null 2>&1", NULL};
-    int ok = pvrt_run(argv, NULL, 10000, &r) == 0 && r.exit_code == 0;
-    pvrt_result_free(&r);
-    return ok;
-}
-
 static void conf_skip_unavailable(const char *backend)
 {
     if (!pvr_transport_available(backend))
         cr_skip_test("backend %s is not built in (make PVR_WITH_%s=1)", backend,
                      strcmp(backend, "mpi") == 0 ? "MPI" : strcmp(backend, "zmq") == 0 ? "ZMQ" : "SHM");
-    if (strcmp(backend, "mpi") == 0 && !conf_have_mpirun())
+    if (strcmp(backend, "mpi") == 0 && !pvrt_have_mpirun())
         cr_skip_test("backend mpi is built in but mpirun is not in PATH");
 }
 
