@@ -13,7 +13,9 @@
  * All ranks share one new process group that pvr-run controls, and each
  * rank gets PR_SET_PDEATHSIG so it dies with pvr-run even after a SIGKILL.
  * The exit status is 0 when every rank exits 0, else the code of the first
- * rank to fail (its exit code, or 128 + signal). When a rank fails, or
+ * rank to fail (its exit code, or 128 + signal; of several found failed at
+ * once, one killed by a signal counts first, as the others' errors are
+ * usually its consequence). When a rank fails, or
  * pvr-run gets SIGINT/SIGTERM/SIGHUP, the other ranks get SIGTERM and,
  * after the grace period (--grace, default 2000 ms), SIGKILL. After the
  * job, /dev/shm/pvr-<job>* is removed. Bad options: usage, exit 2.
@@ -213,7 +215,7 @@ int main(int argc, char **argv)
     run_rank *ranks;
     sigset_t mask, oldmask;
     pid_t pgid = 0;
-    int c, i, live, first_fail = -1, self_sig = 0, status = 0;
+    int c, i, live, first_fail = -1, self_sig = 0, status = 0, batch_fail, batch_sig;
     double kill_at = -1;
 
     opterr = 0;
@@ -379,7 +381,14 @@ int main(int argc, char **argv)
             run_signal_all(ranks, (int)n, pgid, SIGTERM);
             if (kill_at < 0) kill_at = run_now_ms() + (double)grace;
         }
-        /* Reap whatever exited (SIGCHLD may coalesce; poll on every turn). */
+        /* Reap whatever exited (SIGCHLD may coalesce; poll on every turn).
+         * Several ranks can be found dead in one turn: a rank killed by a
+         * signal and the survivors that saw it go (they exit within a
+         * millisecond with PVR_EPEERLOST). waitpid's order among them says
+         * nothing about which came first, so within one turn a death by a
+         * signal pvr-run did not send is the cause, else the lowest rank. */
+        batch_fail = -1;
+        batch_sig = 0;
         while ((pid = waitpid(-1, &ws, WNOHANG)) > 0) {
             int r, code;
             for (r = 0; r < n && ranks[r].pid != pid; r++) {}
@@ -398,11 +407,18 @@ int main(int argc, char **argv)
             }
             ranks[r].code = code;
             if (code && first_fail < 0) {
-                first_fail = code;
-                if (live > 0) {
-                    run_signal_all(ranks, (int)n, pgid, SIGTERM);
-                    if (kill_at < 0) kill_at = run_now_ms() + (double)grace;
+                int by_sig = WIFSIGNALED(ws) ? 1 : 0;
+                if (batch_fail < 0 || (by_sig && !batch_sig)) {
+                    batch_fail = code;
+                    batch_sig = by_sig;
                 }
+            }
+        }
+        if (batch_fail > 0 && first_fail < 0) {
+            first_fail = batch_fail;
+            if (live > 0) {
+                run_signal_all(ranks, (int)n, pgid, SIGTERM);
+                if (kill_at < 0) kill_at = run_now_ms() + (double)grace;
             }
         }
     }

@@ -131,6 +131,24 @@ Test(pvr_run, forwards_exit_status_and_ends_others)
     pvrt_result_free(&r);
 }
 
+Test(pvr_run, a_killed_rank_is_the_cause_when_found_with_its_survivors)
+{
+    pvrt_result r;
+    /* The fault tests' race made deterministic: rank 2 stops pvr-run, then
+     * ranks 0 and 1 exit 3 (the survivors' "peer lost") and rank 2 is killed;
+     * only then is pvr-run continued, so it finds all three dead in one turn.
+     * waitpid hands them back in fork order; the status must still be rank
+     * 2's 137, not the first reaped survivor's 3. */
+    run_sh("3", "shm",
+           "if [ \"$PVR_RANK\" = 2 ]; then kill -STOP $PPID; (sleep 1.2; kill -CONT $PPID) & "
+           "sleep 0.9; kill -9 $$; fi; sleep 0.6; exit 3",
+           20000, &r);
+    cr_expect_eq(r.exit_code, 137, "exit %d; output:\n%s", r.exit_code, r.out);
+    cr_expect(strstr(r.out, "rank 2 killed by signal 9") != NULL, "%s", r.out);
+    cr_expect(strstr(r.out, "rank 0 exited with status 3") != NULL, "%s", r.out);
+    pvrt_result_free(&r);
+}
+
 Test(pvr_run, sigkill_after_grace)
 {
     pvrt_result r;
