@@ -242,10 +242,40 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
     return PVR_OK;
 }
 
+const float *pvri_comp_peer_pixels(pvri_comp *c, int peer)
+{
+    size_t need = (size_t)c->img->width * (size_t)c->img->height * 4 * sizeof(float);
+    if (!c->t || !(pvr_transport_caps(c->t) & PVR_CAP_LOADSTORE) || pvr_transport_window_len(c->t) < need) return NULL;
+    if (peer == c->rank) return NULL; /* our own pieces never come in place */
+    return (const float *)pvr_transport_peer_window(c->t, peer);
+}
+
 pvr_status pvri_piece_check(pvri_comp *c, int peer, const unsigned char *buf, size_t len, pvr_rect region,
                             pvr_rect *out)
 {
+    if (c && buf && len == PVRI_PIECE_HDR && get32(buf) == (PVRI_PIECE_MAGIC | PVRI_PIECE_WINDOW)) {
+        pvr_rect r;
+        r.x0 = geti32(buf + 4); r.y0 = geti32(buf + 8); r.x1 = geti32(buf + 12); r.y1 = geti32(buf + 16);
+        if (pvr_rect_empty(r) || r.x0 < region.x0 || r.y0 < region.y0 || r.x1 > region.x1 || r.y1 > region.y1)
+            return pvr_err_set(c->err, PVR_EPROTO,
+                               "composite: in-place piece [%d,%d)x[%d,%d) from rank %d is empty or lies outside its "
+                               "region [%d,%d)x[%d,%d)",
+                               r.x0, r.x1, r.y0, r.y1, peer, region.x0, region.x1, region.y0, region.y1);
+        if (!pvri_comp_peer_pixels(c, peer))
+            return pvr_err_set(c->err, PVR_EPROTO,
+                               "composite: rank %d sent an in-place piece, but no shared image of this size of it is "
+                               "mapped here",
+                               peer);
+        if (c->done_to) c->done_to[peer] = 1;
+        *out = r;
+        return PVR_OK;
+    }
     return pvri_piece_validate(buf, len, region, peer, out, c ? c->err : NULL);
+}
+
+static int piece_in_place(const unsigned char *buf)
+{
+    return get32(buf) == (PVRI_PIECE_MAGIC | PVRI_PIECE_WINDOW);
 }
 
 static void piece_blend_px(float *d, const float *s, int n, int front)
@@ -291,6 +321,23 @@ uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, 
     }
     img->active = pvr_rect_union(img->active, r);
     return n;
+}
+
+uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, int front)
+{
+    const float *src;
+    pvr_image *img = c->img;
+    int y, w;
+    if (pvr_rect_empty(r) || !piece_in_place(buf)) return pvri_piece_blend(img, r, buf, front);
+    src = pvri_comp_peer_pixels(c, peer); /* checked non-NULL by pvri_piece_check */
+    w = r.x1 - r.x0;
+    for (y = r.y0; y < r.y1; y++) {
+        size_t o = 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
+        piece_blend_px(img->px + o, src + o, w, front);
+    }
+    img->active = pvr_rect_union(img->active, r);
+    c->st.bytes_in_place += (uint64_t)w * (uint64_t)(r.y1 - r.y0) * 4 * sizeof(float);
+    return (uint64_t)w * (uint64_t)(r.y1 - r.y0);
 }
 
 void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf)
@@ -353,12 +400,32 @@ pvr_status pvri_comp_fail(pvri_comp *c, pvr_status s, const char *what)
                        c->t && pvr_transport_errmsg(c->t)[0] ? pvr_transport_errmsg(c->t) : pvr_strerror(s));
 }
 
+/* A piece of r goes in place: our image is our window on a load/store
+ * transport. Also when it would pay off sparse: reading the dense
+ * rectangle in place (one read) beat packing runs and passing them through
+ * the shm rings (three copies) at every emptiness measured, 50% to 90%
+ * empty rows at p = 2 and 4 (pvr-bench composite --modes sparse,dense). */
+static int comp_offers_in_place(pvri_comp *c, pvr_rect r)
+{
+    const pvr_image *img = c->img;
+    return img->shared && img->shared == c->t && !pvr_rect_empty(r) && !(c->flags & PVR_COMPOSITE_COPY) &&
+           (pvr_transport_caps(c->t) & PVR_CAP_LOADSTORE) &&
+           pvr_transport_peer_window(c->t, c->rank) == (void *)img->px;
+}
+
 pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, int tag, unsigned char *sbuf,
                               unsigned char *rbuf, size_t rcap, size_t *rlen)
 {
     size_t slen = 0;
     pvr_status s;
-    if (dst >= 0) {
+    if (dst >= 0 && comp_offers_in_place(c, send_r)) {
+        piece_header(sbuf, PVRI_PIECE_WINDOW, send_r);
+        slen = PVRI_PIECE_HDR;
+        c->st.bytes_sent += slen;
+        c->st.pixels_sent += (uint64_t)(send_r.x1 - send_r.x0) * (uint64_t)(send_r.y1 - send_r.y0);
+        c->st.messages_sent++;
+        if (c->done_from) c->done_from[dst] = 1;
+    } else if (dst >= 0) {
         uint64_t px;
         int sparse;
         slen = pvri_piece_pack(c->img, send_r, !(c->flags & PVR_COMPOSITE_DENSE), sbuf, &px, &sparse);
@@ -375,6 +442,47 @@ pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, i
 
 /* --- the entry point ------------------------------------------------------- */
 
+/* In-place pieces: tell every rank whose image we read that we are done,
+ * then wait until every rank that may read ours says so (the DONEs are
+ * small messages, sent before any is awaited, so no cycle can block). */
+static pvr_status comp_release(pvri_comp *c)
+{
+    pvr_status s = PVR_OK;
+    int r;
+    for (r = 0; r < c->p && !s; r++)
+        if (c->done_to[r]) s = pvr_send(c->t, r, PVRI_TAG_DONE, NULL, 0);
+    for (r = 0; r < c->p && !s; r++) {
+        size_t len = 0;
+        if (c->done_from[r]) s = pvr_recv(c->t, r, PVRI_TAG_DONE, NULL, 0, &len);
+    }
+    return s ? pvri_comp_fail(c, s, "in-place release") : PVR_OK;
+}
+
+pvr_status pvr_image_create_shared(pvr_transport *t, int width, int height, pvr_image **out)
+{
+    pvr_image *img;
+    void *base = NULL;
+    size_t n;
+    pvr_status s;
+    if (!out) return PVR_EINVAL;
+    *out = NULL;
+    if (!t || width < 1 || height < 1 || width > 65536 || height > 65536) return PVR_EINVAL;
+    if (!(pvr_transport_caps(t) & PVR_CAP_LOADSTORE)) return PVR_ENOTSUP;
+    if (pvr_transport_window_len(t)) return PVR_ESTATE;
+    if (!pvri_mul_size((size_t)width * (size_t)height, 4 * sizeof(float), &n)) return PVR_EOVERFLOW;
+    if (!(img = calloc(1, sizeof *img))) return PVR_ENOMEM;
+    if ((s = pvr_transport_expose(t, n, &base)) != PVR_OK) {
+        free(img);
+        return s;
+    }
+    img->width = width;
+    img->height = height;
+    img->px = base; /* zero-filled by the backend */
+    img->shared = t;
+    *out = img;
+    return PVR_OK;
+}
+
 pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_image *img, pvr_rect *piece,
                          pvr_composite_stats *stats, pvr_err *err)
 {
@@ -388,8 +496,8 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
         return pvr_err_set(err, PVR_EINVAL, "composite: unknown strategy '%s' (have serial, direct-send, binary-swap)",
                            name ? name : "(null)");
     if (!job || !job->decomp || !job->cam || !img) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
-    if (job->flags & ~PVR_COMPOSITE_DENSE)
-        return pvr_err_set(err, PVR_EINVAL, "composite: unknown flags 0x%x in the job", job->flags & ~PVR_COMPOSITE_DENSE);
+    if (job->flags & ~PVR_COMPOSITE_FLAGS_ALL)
+        return pvr_err_set(err, PVR_EINVAL, "composite: unknown flags 0x%x in the job", job->flags & ~PVR_COMPOSITE_FLAGS_ALL);
     memset(&c, 0, sizeof c);
     c.job = job;
     c.t = job->t;
@@ -409,18 +517,23 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
     }
     c.order = malloc((size_t)c.p * sizeof *c.order);
     c.pos = malloc((size_t)c.p * sizeof *c.pos);
-    if (!c.order || !c.pos) {
+    c.done_to = calloc(2 * (size_t)c.p, 1);
+    if (!c.order || !c.pos || !c.done_to) {
         free(c.order);
         free(c.pos);
+        free(c.done_to);
         return pvr_err_set(err, PVR_ENOMEM, "composite: out of memory");
     }
+    c.done_from = c.done_to + c.p;
     pvr_decomp_order(job->decomp, job->cam, job->spacing, job->origin, c.order);
     for (i = 0; i < c.p; i++) c.pos[c.order[i]] = i;
     c.scratch = job->scratch ? job->scratch : &c.own_scratch;
     s = ops->composite(&c, piece);
+    if (!s) s = comp_release(&c);
     pvr_scratch_free(&c.own_scratch);
     free(c.order);
     free(c.pos);
+    free(c.done_to);
     if (stats) {
         stats->bytes_sent += c.st.bytes_sent;
         stats->bytes_recv += c.st.bytes_recv;
@@ -428,6 +541,7 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
         stats->pixels_composited += c.st.pixels_composited;
         stats->pixels_sent += c.st.pixels_sent;
         stats->sparse_pieces += c.st.sparse_pieces;
+        stats->bytes_in_place += c.st.bytes_in_place;
     }
     return s;
 }
@@ -438,6 +552,45 @@ pvr_status pvr_gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, pv
                             pvr_composite_stats *stats, pvr_err *err)
 {
     return pvr_gather_image_ex(t, img, piece, 0, out, stats, err);
+}
+
+/* Copies r's pixels from src (an image of out's size) into out. */
+static void gather_copy_rect(pvr_image *out, pvr_rect r, const float *src)
+{
+    const size_t row = (size_t)(r.x1 - r.x0) * 4 * sizeof(float);
+    int y;
+    if (pvr_rect_empty(r)) return;
+    for (y = r.y0; y < r.y1; y++) {
+        size_t o = 4 * ((size_t)y * (size_t)out->width + (size_t)r.x0);
+        memcpy(out->px + o, src + o, row);
+    }
+}
+
+/* Zeroes every pixel of out outside the n disjoint rectangles rs, row by
+ * row (xs: room for 2n ints): the gather writes each pixel once. */
+static void gather_clear_rest(pvr_image *out, const pvr_rect *rs, int n, int *xs)
+{
+    int y, i, k;
+    for (y = 0; y < out->height; y++) {
+        float *row = out->px + 4 * (size_t)y * (size_t)out->width;
+        int m = 0, x = 0;
+        for (i = 0; i < n; i++) {
+            if (pvr_rect_empty(rs[i]) || y < rs[i].y0 || y >= rs[i].y1) continue;
+            /* insertion by x0 (pieces are few) */
+            for (k = m; k > 0 && xs[2 * (k - 1)] > rs[i].x0; k--) {
+                xs[2 * k] = xs[2 * (k - 1)];
+                xs[2 * k + 1] = xs[2 * (k - 1) + 1];
+            }
+            xs[2 * k] = rs[i].x0;
+            xs[2 * k + 1] = rs[i].x1;
+            m++;
+        }
+        for (k = 0; k < m; k++) {
+            if (xs[2 * k] > x) memset(row + 4 * (size_t)x, 0, (size_t)(xs[2 * k] - x) * 4 * sizeof(float));
+            x = xs[2 * k + 1];
+        }
+        if (out->width > x) memset(row + 4 * (size_t)x, 0, (size_t)(out->width - x) * 4 * sizeof(float));
+    }
 }
 
 static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_scratch *scratch,
@@ -473,13 +626,13 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     pvri_comp c;
     unsigned char *sbuf, *all = NULL;
     size_t slen, *lens = NULL, off = 0;
-    pvr_rect full, r;
+    pvr_rect full;
     pvr_status s;
-    uint64_t px;
-    int p, rank, i, sparse;
+    uint64_t px = 0;
+    int p, rank, i, sparse = 0, in_place;
     if (!img) return pvr_err_set(err, PVR_EINVAL, "gather: no image");
-    if (flags & ~PVR_COMPOSITE_DENSE)
-        return pvr_err_set(err, PVR_EINVAL, "gather: unknown flags 0x%x", flags & ~PVR_COMPOSITE_DENSE);
+    if (flags & ~PVR_COMPOSITE_FLAGS_ALL)
+        return pvr_err_set(err, PVR_EINVAL, "gather: unknown flags 0x%x", flags & ~PVR_COMPOSITE_FLAGS_ALL);
     full.x0 = full.y0 = 0; full.x1 = img->width; full.y1 = img->height;
     p = t ? pvr_transport_size(t) : 1;
     rank = t ? pvr_transport_rank(t) : 0;
@@ -498,9 +651,24 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         return pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
     memset(&c, 0, sizeof c);
     c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags;
-    sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece));
-    if (!sbuf) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
-    slen = pvri_piece_pack(img, piece, !(flags & PVR_COMPOSITE_DENSE), sbuf, &px, &sparse);
+    in_place = (pvr_transport_caps(t) & PVR_CAP_LOADSTORE) != 0;
+    if (rank == 0) {
+        /* Rank 0's own piece never travels: an empty block, its rectangle
+         * known here. */
+        slen = 0;
+        sbuf = NULL;
+    } else {
+        sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece));
+        if (!sbuf) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
+        if (comp_offers_in_place(&c, piece)) {
+            piece_header(sbuf, PVRI_PIECE_WINDOW, piece);
+            slen = PVRI_PIECE_HDR;
+            px = (uint64_t)(piece.x1 - piece.x0) * (uint64_t)(piece.y1 - piece.y0);
+            sparse = 0;
+        } else {
+            slen = pvri_piece_pack(img, piece, !(flags & PVR_COMPOSITE_DENSE), sbuf, &px, &sparse);
+        }
+    }
     if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
     s = pvr_gatherv(t, 0, sbuf, slen, rank == 0 ? (void **)&all : NULL, lens);
     if (stats && rank != 0) {
@@ -516,19 +684,23 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     if (rank == 0) {
         /* Every piece is checked (inside the image, format and length, and
          * no two rectangles overlapping: strategies own disjoint pieces)
-         * before any pixel is copied. The gathered buffer holds rank 0's own
-         * piece too, so the output is cleared in one pass and every piece
-         * copied in: no per-pixel coverage bookkeeping. */
+         * before any pixel is copied. Then the pixels outside every piece
+         * are cleared and each piece copied in, rank 0's own straight from
+         * img (nothing when out is img) and in-place pieces straight from
+         * the peer's shared image: every final pixel is written once. */
         pvr_rect *rs = malloc((size_t)p * sizeof *rs), act = {0, 0, 0, 0};
-        int j;
-        if (!rs) { free(lens); free(all); return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory"); }
+        int *xs = malloc(2 * (size_t)p * sizeof *xs), j;
+        if (!rs || !xs) s = pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
         for (i = 0; i < p && !s; i++) {
-            if (lens[i] % 4 || off % 4) { /* pixels are read in place as floats */
+            if (i == 0) {
+                rs[0] = piece;
+            } else if (lens[i] % 4 || off % 4) { /* pixels are read in place as floats */
                 s = pvr_err_set(err, PVR_EPROTO, "gather: the %zu-byte piece of rank %d is not a whole number of words",
                                 lens[i], i);
                 break;
+            } else {
+                s = pvri_piece_check(&c, i, all + off, lens[i], full, &rs[i]);
             }
-            s = pvri_piece_check(&c, i, all + off, lens[i], full, &rs[i]);
             for (j = 0; j < i && !s; j++)
                 if (!pvr_rect_empty(rs[i]) && !pvr_rect_empty(rs[j]) && !pvr_rect_empty(pvr_rect_intersect(rs[i], rs[j])))
                     s = pvr_err_set(err, PVR_EPROTO, "gather: piece [%d,%d)x[%d,%d) of rank %d overlaps rank %d's",
@@ -536,18 +708,33 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
             off += lens[i];
         }
         if (!s) {
-            pvr_image_clear(out);
+            gather_clear_rest(out, rs, p, xs);
             off = 0;
             for (i = 0; i < p; i++) {
-                pvri_piece_copy(out, rs[i], all + off);
+                if (i == 0) {
+                    if (out != img) gather_copy_rect(out, rs[0], img->px);
+                } else if (lens[i] == PVRI_PIECE_HDR && piece_in_place(all + off)) {
+                    gather_copy_rect(out, rs[i], pvri_comp_peer_pixels(&c, i));
+                    if (stats) stats->bytes_in_place += pvri_piece_bytes(rs[i]) - PVRI_PIECE_HDR;
+                } else {
+                    pvri_piece_copy(out, rs[i], all + off);
+                }
                 act = pvr_rect_union(act, rs[i]);
                 off += lens[i];
             }
             out->active = act;
             if (stats) stats->bytes_recv += off;
         }
-        (void)r;
         free(rs);
+        free(xs);
+    }
+    if (in_place) {
+        /* Release: nobody reads a shared image after this; rank 0 tells
+         * whether it accepted every piece, so all ranks agree. */
+        unsigned char ok = s ? 1 : 0;
+        pvr_status bs = pvr_bcast(t, 0, &ok, 1);
+        if (bs && !s) s = pvri_comp_fail(&c, bs, "gather release");
+        if (!s && ok) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 rejected a piece (see its error)");
     }
     free(lens);
     free(all);

@@ -315,19 +315,21 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
 /* Per-rank stats to rank 0 (max of times, sums and max of counts). */
 static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
 {
-    double mine[8], *all = NULL;
+    double mine[9], *all = NULL;
     size_t *lens = NULL;
     pvr_status s;
     int r;
     mine[0] = st->update; mine[1] = st->render; mine[2] = st->composite; mine[3] = st->gather;
     mine[4] = (double)st->counters.rays; mine[5] = (double)st->counters.samples;
     mine[6] = (double)st->comp.bytes_sent; mine[7] = (double)st->counters.pixels_active;
+    mine[8] = (double)st->comp.bytes_in_place;
     st->ranks = c->p;
     if (c->p == 1) {
         st->max_update = st->update; st->max_render = st->render;
         st->max_composite = st->composite; st->max_gather = st->gather;
         st->total_rays = st->counters.rays; st->total_samples = st->counters.samples;
         st->max_bytes_sent = st->total_bytes_sent = st->comp.bytes_sent;
+        st->total_bytes_in_place = st->comp.bytes_in_place;
         st->ranks_idle = st->counters.pixels_active == 0;
         return PVR_OK;
     }
@@ -337,7 +339,7 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
         for (r = 0; r < c->p; r++)
             if (lens[r] != sizeof mine) s = PVR_EPROTO;
         for (r = 0; r < c->p && !s; r++) {
-            const double *x = all + 8 * r;
+            const double *x = all + 9 * r;
             if (x[0] > st->max_update) st->max_update = x[0];
             if (x[1] > st->max_render) st->max_render = x[1];
             if (x[2] > st->max_composite) st->max_composite = x[2];
@@ -347,6 +349,7 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
             st->total_bytes_sent += (uint64_t)x[6];
             if ((uint64_t)x[6] > st->max_bytes_sent) st->max_bytes_sent = (uint64_t)x[6];
             if (x[7] == 0) st->ranks_idle++;
+            st->total_bytes_in_place += (uint64_t)x[8];
         }
     }
     free(all);
@@ -377,9 +380,22 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
         return pvr_err_set(err, PVR_EINVAL, "frame: rank 0 needs an output image of the camera's size");
     }
     if (!c->img || c->img->width != cam.width || c->img->height != cam.height) {
+        int was_shared = c->img && c->img->shared;
         pvr_image_destroy(c->img);
         c->img = NULL;
-        if ((s = pvr_image_create(cam.width, cam.height, &c->img))) {
+        /* Every rank resizes in the same frame (the camera was broadcast),
+         * so the collective unexpose / expose line up. On a load/store
+         * transport the partial image lives in the window, for the
+         * compositors to read in place (composite.h); not on the flags,
+         * which may differ between ranks: PVR_COMPOSITE_COPY only stops
+         * this rank offering its pixels in place. */
+        s = was_shared ? pvr_transport_unexpose(c->t) : PVR_OK;
+        if (!s && c->t && c->p > 1 && (pvr_transport_caps(c->t) & PVR_CAP_LOADSTORE) &&
+            !pvr_transport_window_len(c->t))
+            s = pvr_image_create_shared(c->t, cam.width, cam.height, &c->img);
+        else if (!s)
+            s = pvr_image_create(cam.width, cam.height, &c->img);
+        if (s) {
             pvr_tf_destroy(tf);
             return pvr_err_set(err, s, "frame: cannot allocate a %dx%d image", cam.width, cam.height);
         }

@@ -56,7 +56,7 @@ pvr_status pvr_image_create(int width, int height, pvr_image **out)
 void pvr_image_destroy(pvr_image *img)
 {
     if (!img) return;
-    free(img->px);
+    if (!img->shared) free(img->px); /* a shared image's window stays until unexpose or close */
     free(img);
 }
 

@@ -36,6 +36,7 @@ struct pvr_image {
     int width, height;
     pvr_rect active;
     float *px;
+    pvr_transport *shared; /* pvr_image_create_shared: px is this transport's window */
 };
 
 /* Checked size arithmetic: returns 0 on overflow. */

@@ -81,7 +81,7 @@ pvr_status pvri_transport_fail(pvr_transport *t, pvr_status s, const char *fmt, 
 /* Checks a table once, before first use (nng's nni_sp_tran_register). */
 static const char *transport_missing_op(const pvr_transport_ops *o)
 {
-    if (o->version != PVR_TRANSPORT_OPS_V1) return "version";
+    if (o->version != PVR_TRANSPORT_OPS_V2) return "version";
     if (!o->open) return "open";
     if (!o->close) return "close";
     if (!o->send) return "send";
@@ -99,6 +99,7 @@ static const char *transport_missing_op(const pvr_transport_ops *o)
         if (!o->notify) return "notify";
         if (!o->wait) return "wait";
     }
+    if ((o->caps & PVR_CAP_LOADSTORE) && (!(o->caps & PVR_CAP_ONE_SIDED) || !o->peer_window)) return "peer_window";
     return NULL;
 }
 
@@ -195,6 +196,14 @@ int pvr_transport_rank(const pvr_transport *t) { return t->rank; }
 int pvr_transport_size(const pvr_transport *t) { return t->size; }
 unsigned pvr_transport_caps(const pvr_transport *t) { return t->ops->caps; }
 const char *pvr_transport_name(const pvr_transport *t) { return t->ops->name; }
+size_t pvr_transport_window_len(const pvr_transport *t) { return t ? t->window_len : 0; }
+
+void *pvr_transport_peer_window(pvr_transport *t, int rank)
+{
+    if (!t || t->failed || !(t->ops->caps & PVR_CAP_LOADSTORE) || !t->window_len) return NULL;
+    if (rank < 0 || rank >= t->size) return NULL;
+    return t->ops->peer_window(t, rank);
+}
 const char *pvr_transport_errmsg(const pvr_transport *t) { return t->errmsg; }
 int pvr_transport_timeout(const pvr_transport *t) { return t->timeout_ms; }
 

@@ -79,10 +79,12 @@ def composite(args):
             fig, (ax_t, ax_b) = plt.subplots(1, 2, figsize=(14, 5))
             keys = sorted({(r["strategy"], r["backend"], r.get("mode", "sparse")) for r in sel})
             for strat, backend, mode in keys:
-                pts = sorted((int(r["p"]), float(r["composite_ms"]), float(r["bytes_sent_max_rank"]))
+                # bytes moved: sent through the transport, or read in place (shm)
+                pts = sorted((int(r["p"]), float(r["composite_ms"]),
+                              float(r["bytes_sent_max_rank"]) + float(r.get("bytes_in_place_max_rank") or 0))
                              for r in sel if r["strategy"] == strat and r["backend"] == backend
                              and r.get("mode", "sparse") == mode)
-                ls = "-" if mode == "sparse" else "--"
+                ls = {"sparse": "-", "dense": "--"}.get(mode, "-.")
                 kw = dict(color=STRAT_COLOR.get(strat, "tab:gray"), marker=BACKEND_MARK.get(backend, "x"),
                           linestyle=ls, label="%s %s %s" % (strat, backend, mode))
                 ax_t.plot([q[0] for q in pts], [q[1] for q in pts], **kw)
@@ -102,7 +104,7 @@ def composite(args):
                 ax.grid(True, which="both", alpha=0.3)
             ax_t.set_yscale("log")
             ax_t.set_ylabel("composite + gather per frame [ms] (max over ranks, median)")
-            ax_b.set_ylabel("bytes sent by the busiest rank per frame [MB]")
+            ax_b.set_ylabel("bytes sent or read in place by the busiest rank per frame [MB]")
             ax_t.set_title("time, %s, %d%% empty" % (size, empty))
             ax_b.set_title("traffic, %s, %d%% empty" % (size, empty))
             ax_b.ticklabel_format(axis="y", style="plain", useOffset=False)

@@ -61,10 +61,15 @@
  * own copies, latency and load imbalance: a floor, not a forecast.
  *
  * Modes: "sparse" lets the compositor send run-length pieces (job flags 0),
- * "dense" sets PVR_COMPOSITE_DENSE (both in bc_mode_flags, the one place
- * that maps a mode to flags). --modes auto (the default) runs sparse
- * everywhere and dense as well on 0%-empty images, where the two are
- * compared (the sparse path should cost no more than the dense one there).
+ * "dense" sets PVR_COMPOSITE_DENSE, "copy" sets PVR_COMPOSITE_COPY (all in
+ * bc_mode_flags, the one place that maps a mode to flags). On shm each
+ * rank's input image is a shared one (pvr_image_create_shared), so "sparse"
+ * and "dense" let peers read dense pieces in place and "copy" sends them
+ * through the transport rings as every other backend does. --modes auto
+ * (the default) runs sparse everywhere and dense (and copy on shm) as well
+ * on 0%-empty images, where they are compared (the sparse path should cost
+ * no more than the dense one there). The bound is the same for every mode:
+ * it already assumes a receiver reads its input in place.
  */
 #define _DEFAULT_SOURCE
 #include <errno.h>
@@ -90,7 +95,8 @@
 #define BC_DEFAULT_EMPTY "0,50,75,90"
 #define BC_CSV_HEADER                                                                                      \
     "strategy,backend,p,width,height,empty_pct,mode,frames,composite_ms,composite_phase_ms,bytes_sent_max_rank," \
-    "bytes_sent_total,sparse_pieces,bound_ms,memcpy_GBps,nonempty_in,nonempty_out,max_abs_err,check"
+    "bytes_sent_total,sparse_pieces,bound_ms,memcpy_GBps,nonempty_in,nonempty_out,max_abs_err,check,"    \
+    "bytes_in_place_max_rank"
 #define BC_TOL 1e-5
 #define BC_MIN_FRAMES 5
 #define BC_MAX_LIST 64
@@ -114,15 +120,20 @@ typedef struct bc_lists {
     int nempty;
     int procs[BC_MAX_LIST];
     int nprocs;
-    int auto_modes;       /* sparse, plus dense at 0% empty */
-    int mode_on[2];       /* [0] sparse, [1] dense (when not auto) */
+    int auto_modes;       /* sparse, plus dense and copy at 0% empty */
+    int mode_on[3];       /* [0] sparse, [1] dense, [2] copy (when not auto) */
     char strat_buf[512];
 } bc_lists;
 
-static const char *const bc_mode_names[2] = {"sparse", "dense"};
+static const char *const bc_mode_names[3] = {"sparse", "dense", "copy"};
 
-/* The one place that maps a mode to pvr_composite_job flags. */
-static unsigned bc_mode_flags(int mode) { return mode == 1 ? PVR_COMPOSITE_DENSE : 0u; }
+/* The one place that maps a mode to pvr_composite_job flags. "copy" is
+ * "sparse" without reading pixels in place (shm): every piece through the
+ * transport, the path of the other backends. */
+static unsigned bc_mode_flags(int mode)
+{
+    return mode == 1 ? PVR_COMPOSITE_DENSE : mode == 2 ? PVR_COMPOSITE_COPY : 0u;
+}
 
 static void bc_usage(FILE *f)
 {
@@ -144,8 +155,9 @@ static void bc_usage(FILE *f)
             "  --procs LIST       process counts (default %s)\n"
             "  --sizes LIST       image sizes WxH (default %s)\n"
             "  --empty LIST       percent of empty pixels per row, 0..100 (default %s)\n"
-            "  --modes LIST       sparse,dense, or auto (default: sparse everywhere, dense\n"
-            "                     too on 0%%-empty images)\n"
+            "  --modes LIST       sparse,dense,copy, or auto (default: sparse everywhere,\n"
+            "                     dense, and on shm copy, too on 0%%-empty images); copy\n"
+            "                     sends shm pieces through the rings instead of in place\n"
             "  --frames N         timed frames per configuration (default 20)\n"
             "  --warmup N         untimed frames before them (default 3)\n"
             "  --budget S         stop a configuration early, after at least %d timed frames,\n"
@@ -253,12 +265,13 @@ static int bc_parse_lists(const bc_opts *o, bc_lists *L)
         for (tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
             if (strcmp(tok, "sparse") == 0) L->mode_on[0] = 1;
             else if (strcmp(tok, "dense") == 0) L->mode_on[1] = 1;
+            else if (strcmp(tok, "copy") == 0) L->mode_on[2] = 1;
             else {
-                fprintf(stderr, "pvr-bench composite: --modes: '%s' is not sparse, dense or auto\n", tok);
+                fprintf(stderr, "pvr-bench composite: --modes: '%s' is not sparse, dense, copy or auto\n", tok);
                 return -1;
             }
         }
-        if (!L->mode_on[0] && !L->mode_on[1]) {
+        if (!L->mode_on[0] && !L->mode_on[1] && !L->mode_on[2]) {
             fprintf(stderr, "pvr-bench composite: --modes: empty list\n");
             return -1;
         }
@@ -399,9 +412,9 @@ static int bc_gather_doubles(const bc_worker *w, const double *mine, size_t n, d
 }
 
 /* Per-rank record of one (strategy, mode): frames composite times, frames
- * frame times, then 3 counters (bytes sent composite + gather, of which
- * sparse pieces, composite bytes). */
-#define BC_NCOUNT 3
+ * frame times, then 4 counters (bytes sent composite + gather, of which
+ * sparse pieces, composite bytes, bytes read in place). */
+#define BC_NCOUNT 4
 
 /* Runs every mode of one strategy on one input; rank 0 prints the rows. */
 static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, const int *modes, int nmodes,
@@ -410,7 +423,7 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
                            int *fails)
 {
     const size_t nf = (size_t)o->frames, per = 2 * nf + BC_NCOUNT;
-    double *mine = calloc((size_t)nmodes * per, sizeof *mine), *all = NULL, maxerr[2] = {0, 0};
+    double *mine = calloc((size_t)nmodes * per, sizeof *mine), *all = NULL, maxerr[3] = {0, 0, 0};
     int width = pvr_image_width(img), height = pvr_image_height(img), f, k, rc = 1, nrun = o->frames;
     double tstart = 0;
     pvr_err e = {{0}};
@@ -450,6 +463,7 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
             rec[2 * nf] = (double)(cst.bytes_sent + gst.bytes_sent);
             rec[2 * nf + 1] = (double)(cst.sparse_pieces + gst.sparse_pieces);
             rec[2 * nf + 2] = (double)cst.bytes_sent;
+            rec[2 * nf + 3] = (double)(cst.bytes_in_place + gst.bytes_in_place);
             if (w->rank == 0) { /* every frame, warm-ups too, untimed */
                 double d = pvr_image_max_abs_diff(ref, out);
                 if (!(d <= maxerr[m])) maxerr[m] = d; /* NaN sticks */
@@ -469,7 +483,7 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
         double *mx = malloc(2 * nf * sizeof *mx);
         if (!mx) { bc_tfail(w, "timing arrays", PVR_ENOMEM, NULL); goto done; }
         for (k = 0; k < nmodes; k++) {
-            double bmax = 0, btot = 0, sp = 0;
+            double bmax = 0, btot = 0, sp = 0, ipmax = 0;
             int q, ok = maxerr[k] <= BC_TOL;
             for (f = 0; f < 2 * o->frames; f++) {
                 mx[f] = 0;
@@ -482,6 +496,7 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
             for (q = 0; q < w->p; q++) {
                 const double *c = all + ((size_t)q * (size_t)nmodes + (size_t)k) * per + 2 * nf;
                 if (c[0] > bmax) bmax = c[0];
+                if (c[3] > ipmax) ipmax = c[3];
                 btot += c[0];
                 sp += c[1];
             }
@@ -494,9 +509,9 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
             }
             /* row,strategy,backend,p,w,h,empty,mode,frames,frame_ms,composite_ms,bytes_max,bytes_total,sparse,
              * nin,nout,maxerr,check */
-            printf("row,%s,%s,%d,%d,%d,%d,%s,%d,%.4f,%.4f,%.0f,%.0f,%.0f,%llu,%llu,%.3g,%s\n", strat, w->name,
+            printf("row,%s,%s,%d,%d,%d,%d,%s,%d,%.4f,%.4f,%.0f,%.0f,%.0f,%llu,%llu,%.3g,%s,%.0f\n", strat, w->name,
                    w->p, width, height, empty, bc_mode_names[modes[k]], nrun, bench_median(mx + nf, (size_t)nrun),
-                   bench_median(mx, (size_t)nrun), bmax, btot, sp, nin, nout, maxerr[k], ok ? "pass" : "FAIL");
+                   bench_median(mx, (size_t)nrun), bmax, btot, sp, nin, nout, maxerr[k], ok ? "pass" : "FAIL", ipmax);
         }
         fflush(stdout);
         free(mx);
@@ -556,7 +571,12 @@ static int bc_worker_main(const bc_opts *o, const bc_lists *L)
         job.cam = &cam;
         job.scratch = &scratch; /* buffers kept across frames, as pvr_ctx does */
         for (i = 0; i < 3; i++) { job.spacing[i] = sp[i]; job.origin[i] = org[i]; }
-        if (pvr_image_create(width, height, &img) || pvr_image_create(width, height, &orig)) bad = 1;
+        /* the input image is a shared one where the transport can (shm), as
+         * pvr_ctx makes it: peers then read its pixels in place */
+        if ((pvr_transport_caps(w.t) & PVR_CAP_LOADSTORE) ? pvr_image_create_shared(w.t, width, height, &img)
+                                                           : pvr_image_create(width, height, &img))
+            bad = 1;
+        if (pvr_image_create(width, height, &orig)) bad = 1;
         if (w.rank == 0 && (pvr_image_create(width, height, &ref) || pvr_image_create(width, height, &out) ||
                             pvr_image_create(width, height, &tmp)))
             bad = 1;
@@ -568,11 +588,13 @@ static int bc_worker_main(const bc_opts *o, const bc_lists *L)
             goto out;
         }
         for (ei = 0; ei < L->nempty && !bad; ei++) {
-            int empty = L->empty[ei], modes[2], nmodes = 0;
+            int empty = L->empty[ei], modes[3], nmodes = 0;
             unsigned long long nin = (unsigned long long)bc_run_len(width, empty) * (unsigned long long)height,
                                nout = 0;
-            for (k = 0; k < 2; k++)
-                if (bc_mode_used(L, empty, k)) modes[nmodes++] = k;
+            for (k = 0; k < 3; k++) /* auto: "copy" only where it differs from "sparse" */
+                if (bc_mode_used(L, empty, k) &&
+                    !(k == 2 && L->auto_modes && !(pvr_transport_caps(w.t) & PVR_CAP_LOADSTORE)))
+                    modes[nmodes++] = k;
             bc_make_input(orig, w.rank, w.p, empty);
             if (w.rank == 0) { /* the reference: every rank's input, front to back, in one process */
                 bc_make_input(ref, order[w.p - 1], w.p, empty);
@@ -595,6 +617,10 @@ static int bc_worker_main(const bc_opts *o, const bc_lists *L)
         pvr_image_destroy(img); pvr_image_destroy(orig); pvr_image_destroy(ref);
         pvr_image_destroy(out); pvr_image_destroy(tmp);
         if (bad) goto out;
+        if (pvr_transport_window_len(w.t) && (s = pvr_transport_unexpose(w.t))) { /* collective, every size */
+            bc_tfail(&w, "unexpose", s, NULL);
+            goto out;
+        }
     }
     if ((s = pvr_barrier(w.t))) {
         bc_tfail(&w, "final barrier", s, NULL);
@@ -614,7 +640,7 @@ out:
 typedef struct bc_row {
     char strategy[24], backend[8], mode[8], check[8];
     int p, w, h, empty, frames;
-    double frame_ms, comp_ms, bytes_max, bytes_total, sparse, max_err;
+    double frame_ms, comp_ms, bytes_max, bytes_total, sparse, max_err, in_place_max;
     unsigned long long nin, nout;
     double bound_ms, memcpy_gbps;
 } bc_row;
@@ -632,9 +658,9 @@ static void bc_on_line(const char *line, void *ctx)
     bc_row r;
     memset(&r, 0, sizeof r);
     if (strncmp(line, "row,", 4) == 0 &&
-        sscanf(line + 4, "%23[^,],%7[^,],%d,%d,%d,%d,%7[^,],%d,%lf,%lf,%lf,%lf,%lf,%llu,%llu,%lf,%7s", r.strategy,
+        sscanf(line + 4, "%23[^,],%7[^,],%d,%d,%d,%d,%7[^,],%d,%lf,%lf,%lf,%lf,%lf,%llu,%llu,%lf,%7[^,],%lf", r.strategy,
                r.backend, &r.p, &r.w, &r.h, &r.empty, r.mode, &r.frames, &r.frame_ms, &r.comp_ms, &r.bytes_max,
-               &r.bytes_total, &r.sparse, &r.nin, &r.nout, &r.max_err, r.check) == 17) {
+               &r.bytes_total, &r.sparse, &r.nin, &r.nout, &r.max_err, r.check, &r.in_place_max) == 18) {
         if (c->n == c->cap) {
             size_t nc = c->cap ? 2 * c->cap : 64;
             bc_row *nr = realloc(c->rows, nc * sizeof *nr);
@@ -754,13 +780,14 @@ static const bc_row *bc_find(const bc_collect *c, const bc_row *r, const char *m
 static void bc_print_table(const bc_collect *col)
 {
     static const char *const head[] = {"strategy", "backend", "p",        "size",      "empty", "mode",
-                                       "frame_ms", "comp_ms", "bound_ms", "x bound",   "MB max rank", "check"};
+                                       "frame_ms", "comp_ms", "bound_ms", "x bound",   "MB max rank", "MB in place",
+                                       "check"};
     bench_table tb;
-    bench_table_init(&tb, 12, head);
+    bench_table_init(&tb, 13, head);
     for (size_t i = 0; i < col->n; i++) {
         const bc_row *r = &col->rows[i];
-        char p[16], sz[32], em[16], fm[32], cm[32], bm[32], xb[32], mb[32];
-        const char *cells[12];
+        char p[16], sz[32], em[16], fm[32], cm[32], bm[32], xb[32], mb[32], ip[32];
+        const char *cells[13];
         snprintf(p, sizeof p, "%d", r->p);
         snprintf(sz, sizeof sz, "%dx%d", r->w, r->h);
         snprintf(em, sizeof em, "%d%%", r->empty);
@@ -770,8 +797,9 @@ static void bc_print_table(const bc_collect *col)
         if (r->bound_ms > 0) snprintf(xb, sizeof xb, "%.1f", r->frame_ms / r->bound_ms);
         else snprintf(xb, sizeof xb, "-");
         snprintf(mb, sizeof mb, "%.2f", r->bytes_max / 1e6);
+        snprintf(ip, sizeof ip, "%.2f", r->in_place_max / 1e6);
         cells[0] = r->strategy; cells[1] = r->backend; cells[2] = p; cells[3] = sz; cells[4] = em; cells[5] = r->mode;
-        cells[6] = fm; cells[7] = cm; cells[8] = bm; cells[9] = xb; cells[10] = mb; cells[11] = r->check;
+        cells[6] = fm; cells[7] = cm; cells[8] = bm; cells[9] = xb; cells[10] = mb; cells[11] = ip; cells[12] = r->check;
         bench_table_row(&tb, cells);
     }
     bench_table_print(&tb, stdout);
@@ -964,9 +992,10 @@ static int bc_parent(const bc_opts *o, const bc_lists *L)
                           : 0;
         if (strcmp(r->check, "pass") != 0) check_fails++;
         if (csv)
-            fprintf(csv, "%s,%s,%d,%d,%d,%d,%s,%d,%.4f,%.4f,%.0f,%.0f,%.0f,%.4f,%.3f,%llu,%llu,%.3g,%s\n",
+            fprintf(csv, "%s,%s,%d,%d,%d,%d,%s,%d,%.4f,%.4f,%.0f,%.0f,%.0f,%.4f,%.3f,%llu,%llu,%.3g,%s,%.0f\n",
                     r->strategy, r->backend, r->p, r->w, r->h, r->empty, r->mode, r->frames, r->frame_ms, r->comp_ms, r->bytes_max,
-                    r->bytes_total, r->sparse, r->bound_ms, r->memcpy_gbps, r->nin, r->nout, r->max_err, r->check);
+                    r->bytes_total, r->sparse, r->bound_ms, r->memcpy_gbps, r->nin, r->nout, r->max_err, r->check,
+                    r->in_place_max);
     }
     if (col.n) {
         printf("composite + gather per frame (frame_ms; comp_ms = pvr_composite alone), max over ranks, median of %d "

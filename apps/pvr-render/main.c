@@ -31,6 +31,7 @@ typedef struct opts {
     int have_orbit;
     int no_ert;
     int dense;
+    int copy; /* --no-in-place */
     double budget;
     double eye[3], focus[3], up[3];
     float bg[3];
@@ -81,6 +82,8 @@ static void usage(FILE *f)
             "                         resolution (at most 96 pixels); prints what it chose\n"
             "      --no-empty-skip    sample empty space too (no macrocell skipping, full footprints)\n"
             "      --no-sparse        send partial images dense (no run-length encoding)\n"
+            "      --no-in-place      shm: send pieces through the transport instead of letting\n"
+            "                         peers read them in place from shared memory\n"
             "      --no-skip          the plain path: no empty-space skipping, no early ray\n"
             "                         termination, dense images (--no-empty-skip --ert 1 --no-sparse)\n"
             "      --json             print phase times and counters as one JSON object\n"
@@ -187,7 +190,7 @@ static double now_s(void)
 
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
-    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT
+    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -209,6 +212,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"no-skip", no_argument, 0, OPT_NOSKIP}, {"no-empty-skip", no_argument, 0, OPT_NOEMPTY},
         {"preint", no_argument, 0, OPT_PREINT}, {"error-budget", required_argument, 0, OPT_BUDGET},
         {"no-sparse", no_argument, 0, OPT_NOSPARSE}, {"light", required_argument, 0, OPT_LIGHT},
+        {"no-in-place", no_argument, 0, OPT_NOINPLACE},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -302,6 +306,7 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case OPT_NOSKIP: o->rp.skip_empty = 0; o->no_ert = 1; o->dense = 1; break;
         case OPT_NOSPARSE: o->dense = 1; break;
+        case OPT_NOINPLACE: o->copy = 1; break;
         case OPT_LIGHT:
             if (parse_vec3(optarg, o->rp.light) ||
                 !(o->rp.light[0] != 0 || o->rp.light[1] != 0 || o->rp.light[2] != 0))
@@ -469,7 +474,7 @@ int main(int argc, char **argv)
         goto out;
     }
     pvr_ctx_set_threads(ctx, o.rp.threads);
-    pvr_ctx_set_composite_flags(ctx, o.dense ? PVR_COMPOSITE_DENSE : 0);
+    pvr_ctx_set_composite_flags(ctx, (o.dense ? PVR_COMPOSITE_DENSE : 0u) | (o.copy ? PVR_COMPOSITE_COPY : 0u));
     if (rank == 0) {
         int lr = load_inputs(&o, &vol, &tf);
         if (lr) {
@@ -544,7 +549,7 @@ int main(int argc, char **argv)
         printf("{\"phases\": {\"update\": %.6f, \"render\": %.6f, \"composite\": %.6f, \"gather\": %.6f},"
                " \"counters\": {\"rays\": %llu, \"samples\": %llu, \"rays_terminated\": %llu,"
                " \"pixels_active\": %llu, \"voxels_shaded\": %llu, \"cells_skipped\": %llu, \"bytes_sent_max_rank\": %llu,"
-               " \"bytes_sent_total\": %llu, \"pixels_sent_rank0\": %llu, \"ranks_idle\": %d},"
+               " \"bytes_sent_total\": %llu, \"bytes_in_place_total\": %llu, \"pixels_sent_rank0\": %llu, \"ranks_idle\": %d},"
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
                " \"volume\": [%d, %d, %d],"
@@ -553,6 +558,7 @@ int main(int argc, char **argv)
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
                (unsigned long long)last.counters.pixels_active, (unsigned long long)last.counters.voxels_shaded,
                (unsigned long long)last.counters.cells_skipped, (unsigned long long)last.max_bytes_sent, (unsigned long long)last.total_bytes_sent,
+               (unsigned long long)last.total_bytes_in_place,
                (unsigned long long)last.comp.pixels_sent, last.ranks_idle, p,
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
                o.height, o.output, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
@@ -569,6 +575,9 @@ int main(int argc, char **argv)
                (unsigned long long)last.counters.rays_terminated, (unsigned long long)last.counters.cells_skipped,
                (unsigned long long)last.max_bytes_sent,
                (unsigned long long)last.total_bytes_sent);
+        if (last.total_bytes_in_place)
+            printf("  read in place from shared images: %llu bytes in all (not sent)\n",
+                   (unsigned long long)last.total_bytes_in_place);
         if (o.frames > 1) printf("  %d frames in %.3f s: %.2f frames/s\n", o.frames, t_all, o.frames / t_all);
     }
     rc = 0;

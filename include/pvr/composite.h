@@ -24,6 +24,19 @@
  * is the same, bit for bit, with or without sparse pieces.
  * PVR_COMPOSITE_DENSE in the job's flags turns the sparse form off.
  *
+ * Pixels read in place: on a transport with PVR_CAP_LOADSTORE (shm) an image
+ * made by pvr_image_create_shared lives in the rank's window, which every
+ * rank of the job has mapped. A rank whose image is shared sends a piece
+ * as its rectangle alone; the receiver blends the pixels straight out
+ * of the sender's image (one read instead of pack, copy through the
+ * transport, unpack) and acknowledges when done, so every strategy, and the
+ * gather, still returns only when no peer reads this rank's image any more.
+ * Sparse pieces are not used then: one read in place costs less than
+ * packing runs and copying them through shared memory at every emptiness
+ * measured. Each rank decides per piece; ranks with private images and
+ * shared ones mix freely.
+ * PVR_COMPOSITE_COPY in the job's flags turns reading in place off.
+ *
  * Thread safety: one call per transport at a time.
  */
 #ifndef PVR_COMPOSITE_H
@@ -50,10 +63,17 @@ typedef struct pvr_composite_stats {
                                           rectangle, only the non-empty pixels of
                                           a sparse piece */
     uint64_t sparse_pieces;            /* pieces sent sparse (of messages_sent) */
+    uint64_t bytes_in_place;           /* pixel bytes this rank read straight from
+                                          peers' shared images instead of receiving
+                                          them (load/store transports; not in
+                                          bytes_recv) */
 } pvr_composite_stats;
 
 /* pvr_composite_job.flags */
 #define PVR_COMPOSITE_DENSE 1u /* send every piece dense (no sparse encoding) */
+#define PVR_COMPOSITE_COPY 2u  /* never read pixels in place: pieces of shared
+                                  images travel through the transport too */
+#define PVR_COMPOSITE_FLAGS_ALL (PVR_COMPOSITE_DENSE | PVR_COMPOSITE_COPY)
 
 /*
  * Reusable scratch memory for compositing and gathering: image-sized
@@ -77,6 +97,19 @@ typedef struct pvr_composite_job {
     unsigned flags;              /* PVR_COMPOSITE_*; 0 = sparse pieces allowed */
     pvr_scratch *scratch;        /* NULL: buffers are allocated per call */
 } pvr_composite_job;
+
+/*
+ * Collective over t: an image of width x height whose pixels live in t's
+ * one-sided window, so that compositors read them in place (see above).
+ * Exposes a window of width * height * 16 bytes on every rank (zeroed).
+ * PVR_ENOTSUP when t lacks PVR_CAP_LOADSTORE (use pvr_image_create then),
+ * PVR_ESTATE when t already has a window exposed, PVR_EINVAL for bad sizes;
+ * a failed expose fails t. pvr_image_destroy on it frees the handle and
+ * leaves the window exposed (it is not collective): pvr_transport_unexpose
+ * (collective) or the transport's close releases the memory. Destroy the
+ * image before closing t.
+ */
+pvr_status pvr_image_create_shared(pvr_transport *t, int width, int height, pvr_image **out);
 
 /* NULL-terminated list of strategy names. */
 const char *const *pvr_compositor_names(void);

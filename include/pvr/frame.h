@@ -46,6 +46,7 @@ typedef struct pvr_frame_stats {
     uint64_t max_bytes_sent, total_bytes_sent;
     int ranks;
     int ranks_idle;      /* ranks whose brick covered no pixel */
+    uint64_t total_bytes_in_place; /* pixel bytes read from peers' shared images */
 } pvr_frame_stats;
 
 /* compositor: "serial", "direct-send", "binary-swap" (NULL: binary-swap). */
@@ -57,8 +58,12 @@ pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor);
 /* Render threads for this rank (0 = all cores); not broadcast. */
 void pvr_ctx_set_threads(pvr_ctx *c, int threads);
 /* PVR_COMPOSITE_* flags for compositing and the gather on this rank (0 =
- * sparse pieces allowed; PVR_COMPOSITE_DENSE sends every piece dense). Not
- * broadcast: ranks may differ, a receiver takes either form. */
+ * sparse pieces allowed, pixels read in place on load/store transports;
+ * PVR_COMPOSITE_DENSE sends every piece dense, PVR_COMPOSITE_COPY sends
+ * this rank's pieces through the transport). Not broadcast: ranks may
+ * differ, a receiver takes every form. On a PVR_CAP_LOADSTORE transport the
+ * context's partial image is a shared one (pvr_image_create_shared) and
+ * holds the transport's window, unless a window was already exposed. */
 void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags);
 
 /*

@@ -7,7 +7,9 @@
  * An empty rectangle (x0 >= x1 or y0 >= y1) means a fully transparent image.
  *
  * Ownership: create/destroy; destroy(NULL) is harmless. pvr_image_pixels
- * returns storage owned by the image.
+ * returns storage owned by the image. An image made by
+ * pvr_image_create_shared (composite.h) lives in a transport window that
+ * its destroy leaves exposed (see there).
  * Thread safety: distinct pixels may be written from distinct threads.
  */
 #ifndef PVR_IMAGE_H

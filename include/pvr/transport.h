@@ -19,6 +19,9 @@
  * With PVR_CAP_NOTIFY, notify(peer, tag)/wait(peer, tag) order puts between
  * two ranks: puts issued before notify are visible after the matching wait.
  * PVR_CAP_EMULATED says one-sided calls travel as messages (zmq).
+ * PVR_CAP_LOADSTORE says every peer's window is mapped in this process too
+ * (shm): pvr_transport_peer_window() gives a pointer to it, so a compositor
+ * can read a peer's pixels in place instead of receiving a copy.
  *
  * Errors: after a transport error the handle answers PVR_ESTATE to every
  * call but close. pvr_transport_errmsg() holds the last detailed message
@@ -43,7 +46,8 @@ enum {
     PVR_CAP_ONE_SIDED = 1u << 1,
     PVR_CAP_NOTIFY = 1u << 2,
     PVR_CAP_EMULATED = 1u << 3,   /* one-sided calls are emulated over messages */
-    PVR_CAP_MULTI_HOST = 1u << 4  /* ranks may live on different hosts */
+    PVR_CAP_MULTI_HOST = 1u << 4, /* ranks may live on different hosts */
+    PVR_CAP_LOADSTORE = 1u << 5   /* peers' windows are mapped here (shm) */
 };
 
 /* Tags at or above this are reserved for pvr's own collectives. */
@@ -107,6 +111,16 @@ pvr_status pvr_transport_unexpose(pvr_transport *t);
 pvr_status pvr_put(pvr_transport *t, int dst, size_t off, const void *buf, size_t len);
 pvr_status pvr_get(pvr_transport *t, int src, size_t off, void *buf, size_t len);
 pvr_status pvr_fence(pvr_transport *t);
+/*
+ * With PVR_CAP_LOADSTORE and a window exposed: the start of `rank`'s window
+ * (pvr_transport_window_len() bytes) as mapped in this process, for loads
+ * and stores; the caller orders them with messages, notify/wait or fence,
+ * as for put/get. NULL without the cap, without a window, or for a rank out
+ * of range. The pointer is valid until unexpose or close.
+ */
+void *pvr_transport_peer_window(pvr_transport *t, int rank);
+/* Bytes of the exposed window (the same on every rank), 0 when none. */
+size_t pvr_transport_window_len(const pvr_transport *t);
 pvr_status pvr_notify(pvr_transport *t, int dst, int tag);
 pvr_status pvr_wait(pvr_transport *t, int src, int tag);
 

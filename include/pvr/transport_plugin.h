@@ -21,10 +21,11 @@
 extern "C" {
 #endif
 
-#define PVR_TRANSPORT_OPS_V1 1
+/* V2 added peer_window. */
+#define PVR_TRANSPORT_OPS_V2 2
 
 typedef struct pvr_transport_ops {
-    int version;        /* PVR_TRANSPORT_OPS_V1 */
+    int version;        /* PVR_TRANSPORT_OPS_V2 */
     const char *name;   /* "mpi", "zmq", "shm" */
     unsigned caps;      /* PVR_CAP_* */
     size_t state_size;  /* bytes of backend state the core allocates */
@@ -48,6 +49,9 @@ typedef struct pvr_transport_ops {
     /* Required with PVR_CAP_NOTIFY. */
     pvr_status (*notify)(pvr_transport *t, int dst, int tag);
     pvr_status (*wait)(pvr_transport *t, int src, int tag);
+    /* Required with PVR_CAP_LOADSTORE: rank's window in this process (the
+     * core checks a window is exposed and rank is in range). */
+    void *(*peer_window)(pvr_transport *t, int rank);
 } pvr_transport_ops;
 
 /* The handle. Backends read and set these fields; callers see it opaque. */

@@ -109,7 +109,7 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
         if (!s) s = pvri_piece_check(c, nd.r0 + 1, rbuf, len, region, &r);
         if (s) goto out;
         /* the sender is the high child: in front unless the low side is */
-        c->st.pixels_composited += pvri_piece_blend(img, r, rbuf, !low_first);
+        c->st.pixels_composited += pvri_comp_blend(c, nd.r0 + 1, r, rbuf, !low_first);
     }
     /* 2. swap */
     for (st = 0; st < bt.D; st++) {
@@ -132,7 +132,7 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
         if (s) goto out;
         img->active = pvr_rect_intersect(img->active, keep);
         front = low_first ? !iam_low : iam_low; /* is the received half in front? */
-        c->st.pixels_composited += pvri_piece_blend(img, r, rbuf, front);
+        c->st.pixels_composited += pvri_comp_blend(c, partner, r, rbuf, front);
         region = keep;
     }
     *piece = pvr_rect_intersect(img->active, region);

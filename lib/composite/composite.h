@@ -12,6 +12,7 @@
 /* Tags used by compositing (below the collectives' reserved range). */
 #define PVRI_TAG_COMPOSITE 0x3f000000
 #define PVRI_TAG_FOLD (PVRI_TAG_COMPOSITE + 0x100)
+#define PVRI_TAG_DONE (PVRI_TAG_COMPOSITE + 0x101) /* "I have read your image" */
 
 typedef struct pvri_comp {
     const pvr_composite_job *job;
@@ -25,6 +26,10 @@ typedef struct pvri_comp {
     pvr_err *err;
     pvr_scratch *scratch;  /* the job's, or own_scratch */
     pvr_scratch own_scratch;
+    /* In-place pieces (PVRI_PIECE_WINDOW): done_to[r] = we read rank r's
+     * image and owe it a DONE; done_from[r] = r may be reading ours. NULL
+     * in the gather, which releases everyone with one broadcast. */
+    unsigned char *done_to, *done_from;
 } pvri_comp;
 
 typedef struct pvri_compositor_ops {
@@ -53,6 +58,13 @@ extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_op
  *   bits as its dense form. The runs are written in one pass and blended
  *   where they lie, never expanded.
  *
+ * kind PVRI_PIECE_WINDOW: the header alone. The pixels of the rectangle
+ *   are in the sender's shared image (pvr_image_create_shared) at their
+ *   place, to be read there by the receiver through the transport's
+ *   load/store window; the receiver owes the sender a PVRI_TAG_DONE message
+ *   once it has read them. Only pvri_piece_check with a load/store transport
+ *   accepts it; pvri_piece_validate (a piece on its own) does not.
+ *
  * A packer chooses per piece: sparse only when a row sample predicts it at
  * most 90% of the dense size (a dense piece costs only the sample), and it
  * falls back to dense as soon as the sparse form would reach the dense
@@ -62,6 +74,7 @@ extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_op
 #define PVRI_PIECE_MAGIC 0x50560000u /* "PV" in the high half */
 #define PVRI_PIECE_DENSE 0u
 #define PVRI_PIECE_SPARSE 1u
+#define PVRI_PIECE_WINDOW 2u
 
 /* Bytes of the dense form of r: the most any piece of r takes. */
 size_t pvri_piece_bytes(pvr_rect r);
@@ -86,9 +99,16 @@ size_t pvri_piece_pack(const pvr_image *img, pvr_rect r, int allow_sparse, unsig
  */
 pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect region, int peer, pvr_rect *r,
                                pvr_err *err);
-/* The same, reporting into c->err (c may be NULL). */
+/* The same, reporting into c->err (c may be NULL); with c on a load/store
+ * transport it also accepts PVRI_PIECE_WINDOW pieces (the peer's window
+ * must be mapped and hold an image of our size) and notes the DONE owed. */
 pvr_status pvri_piece_check(pvri_comp *c, int peer, const unsigned char *buf, size_t len, pvr_rect region,
                             pvr_rect *r);
+/* pvri_piece_blend for a checked piece from `peer`, in-place ones too;
+ * counts bytes read in place. */
+uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, int front);
+/* Pixels of rank peer's shared image as mapped here, or NULL. */
+const float *pvri_comp_peer_pixels(pvri_comp *c, int peer);
 
 /*
  * Blends a checked piece (rectangle r, buf 4-byte aligned) into img: front
@@ -104,7 +124,8 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf);
 
 /* Sends img's part inside send_r (may be empty) to dst (-1: none) and
  * receives a piece from src (-1: none) into rbuf; counts bytes, pixels and
- * messages. sbuf holds pvri_piece_bytes(send_r). */
+ * messages. sbuf holds pvri_piece_bytes(send_r). A dense piece of a shared
+ * image goes as a PVRI_PIECE_WINDOW header (dst then owes us a DONE). */
 pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, int tag, unsigned char *sbuf,
                               unsigned char *rbuf, size_t rcap, size_t *rlen);
 /* Packs img's part inside r into buf (pvri_piece_bytes(r)) with the job's

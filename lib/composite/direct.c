@@ -67,7 +67,7 @@ static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
     for (i = 0; i < p; i++) {
         int src = c->order[i];
         pvri_piece_check(c, src, rbuf[src], lens[src], mine, &r);
-        c->st.pixels_composited += pvri_piece_blend(img, r, rbuf[src], 0);
+        c->st.pixels_composited += pvri_comp_blend(c, src, r, rbuf[src], 0);
     }
     *piece = pvr_rect_intersect(img->active, mine);
 out:

@@ -40,7 +40,7 @@ static pvr_status serial_composite(pvri_comp *c, pvr_rect *piece)
         } else {
             s = pvri_comp_sendrecv(c, -1, r, src, PVRI_TAG_COMPOSITE, NULL, buf, cap, &len);
             if (!s) s = pvri_piece_check(c, src, buf, len, full, &r);
-            if (!s) c->st.pixels_composited += pvri_piece_blend(img, r, buf, 0);
+            if (!s) c->st.pixels_composited += pvri_comp_blend(c, src, r, buf, 0);
         }
     }
     *piece = img->active;

@@ -3,7 +3,8 @@
  * (shm, p = 2, 64x64, 0% and 50% empty, 2 frames): it launches its own
  * ranks, every configuration passes its check against the one-process
  * composite, and the CSV has the header and one row per (strategy, empty,
- * mode): 0% empty runs sparse and dense, 50% sparse only (--modes auto).
+ * mode): 0% empty runs sparse, dense and copy (shm), 50% sparse only
+ * (--modes auto).
  * With --perturb (one input pixel changed after the reference was made)
  * the same run must fail loudly. Bad options of `composite` and `paper`
  * are usage errors (exit 2, the message names the option). Each run
@@ -56,7 +57,7 @@ static void bs_run(const char *csv, const char *extra, pvrt_result *r)
     cr_assert(!r->timed_out, "pvr-bench composite timed out:\n%s", r->out);
 }
 
-/* Reads the CSV: the header line and the rows (each checked for 19 fields). */
+/* Reads the CSV: the header line and the rows (each checked for 20 fields). */
 static int bs_read_csv(const char *path, char *header, size_t hlen, char rows[][512], int maxrows)
 {
     FILE *f = fopen(path, "r");
@@ -70,7 +71,7 @@ static int bs_read_csv(const char *path, char *header, size_t hlen, char rows[][
         line[strcspn(line, "\n")] = '\0';
         if (!*line) continue;
         for (const char *c = line; *c; c++) commas += *c == ',';
-        cr_expect_eq(commas, 18, "row with %d fields: %s", commas + 1, line);
+        cr_expect_eq(commas, 19, "row with %d fields: %s", commas + 1, line);
         if (n < maxrows) snprintf(rows[n], 512, "%s", line);
         n++;
     }
@@ -84,8 +85,9 @@ static int bs_has_row(char rows[][512], int n, const char *prefix, const char *m
         char *m, *c;
         if (strncmp(rows[i], prefix, strlen(prefix)) != 0) continue;
         m = strstr(rows[i], mode);
-        c = strrchr(rows[i], ',');
-        if (m && c && strcmp(c + 1, check) == 0) return 1;
+        /* the check is the last field but one (then bytes_in_place_max_rank) */
+        c = strstr(rows[i], check);
+        if (m && c && c > rows[i] && c[-1] == ',' && c[strlen(check)] == ',') return 1;
     }
     return 0;
 }
@@ -124,18 +126,21 @@ Test(benchsmoke, tiny_sweep_passes_and_writes_csv, .timeout = 60)
               "header: %s", header);
     cr_expect(strstr(header, "bytes_sent_max_rank") && strstr(header, "bound_ms") && strstr(header, ",check"),
               "header: %s", header);
-    /* 3 strategies x (0%: sparse + dense, 50%: sparse) */
-    cr_expect_eq(n, 9, "%d rows in %s:\n%s", n, csv, r.out);
+    cr_expect(strstr(header, ",bytes_in_place_max_rank"), "header: %s", header);
+    /* 3 strategies x (0%: sparse + dense + copy, 50%: sparse) */
+    cr_expect_eq(n, 12, "%d rows in %s:\n%s", n, csv, r.out);
     for (i = 0; i < 3; i++) {
         char pre[128];
         snprintf(pre, sizeof pre, "%s,shm,2,64,64,0,", bs_strategies[i]);
         cr_expect(bs_has_row(rows, n, pre, ",sparse,", "pass"), "no passing %s sparse row", pre);
         cr_expect(bs_has_row(rows, n, pre, ",dense,", "pass"), "no passing %s dense row", pre);
+        cr_expect(bs_has_row(rows, n, pre, ",copy,", "pass"), "no passing %s copy row", pre);
         snprintf(pre, sizeof pre, "%s,shm,2,64,64,50,", bs_strategies[i]);
         cr_expect(bs_has_row(rows, n, pre, ",sparse,", "pass"), "no passing %s sparse row", pre);
     }
     /* the numbers are numbers: frames 2, times > 0, bytes: at least one
-     * 64x32 half image went each way for a 0%-empty binary-swap */
+     * 64x32 half image went each way for a 0%-empty binary-swap, through
+     * the transport in copy mode, read in place (shm) in the others */
     for (i = 0; i < n && i < 32; i++) {
         char s[24], b[8], m[8];
         int p, w, h, e, fr;
@@ -145,7 +150,12 @@ Test(benchsmoke, tiny_sweep_passes_and_writes_csv, .timeout = 60)
                      11, "row: %s", rows[i]);
         cr_expect_eq(fr, 2, "row: %s", rows[i]);
         cr_expect(ms > 0 && cms > 0 && cms <= ms * 1.0001 + 1e-3, "times in row: %s", rows[i]);
-        if (strcmp(s, "binary-swap") == 0 && e == 0) cr_expect_geq(bytes, 64.0 * 32 * 16, "row: %s", rows[i]);
+        if (strcmp(s, "binary-swap") == 0 && e == 0) {
+            const char *last = strrchr(rows[i], ',');
+            double in_place = last ? atof(last + 1) : -1;
+            cr_expect_geq(strcmp(m, "copy") == 0 ? bytes : in_place, 64.0 * 32 * 16, "row: %s", rows[i]);
+            if (strcmp(m, "copy") == 0) cr_expect_eq(in_place, 0, "copy mode read in place: %s", rows[i]);
+        }
     }
     unlink(csv);
     bs_expect_no_segments(r.out);
@@ -163,8 +173,8 @@ Test(benchsmoke, perturbed_input_fails_loudly, .timeout = 60)
     cr_expect_eq(r.exit_code, 1, "exit %d (expected 1):\n%s", r.exit_code, r.out);
     cr_expect(strstr(r.out, "FAILED") != NULL, "no FAILED line:\n%s", r.out);
     n = bs_read_csv(csv, header, sizeof header, rows, 32);
-    cr_expect_eq(n, 9);
-    for (i = 0; i < n && i < 32; i++) cr_expect(strstr(rows[i], ",FAIL") != NULL, "row passed: %s", rows[i]);
+    cr_expect_eq(n, 12);
+    for (i = 0; i < n && i < 32; i++) cr_expect(strstr(rows[i], ",FAIL,") != NULL, "row passed: %s", rows[i]);
     unlink(csv);
     bs_expect_no_segments(r.out);
     pvrt_result_free(&r);

@@ -33,6 +33,12 @@
  * strategy and mode, modes interleaved (barrier, then pvr_composite; max over ranks per frame)
  * and prints the median as "time: STRATEGY MODE p P median_ms M bytes B
  * pixels X" (B, X: totals over ranks per frame).
+ * --shared: the partial image is a shared one where the transport can
+ * (pvr_image_create_shared, shm): pieces are read in place; with --full the
+ * binary-swap count becomes headers sent and the kept halves read in place.
+ * --mixed (with --shared): ranks 1, 4, ... send through the transport
+ * (PVR_COMPOSITE_COPY), ranks 2, 5, ... keep a private image, the rest read
+ * in place: every strategy must take every mix.
  * Exit 0 when all checks hold, 1 when one fails, 2 on a setup error.
  */
 #include <stdio.h>
@@ -226,10 +232,12 @@ static int time_strategy(pvr_transport *t, const char *tok, const pvr_composite_
     return 0;
 }
 
-/* Exact binary-swap byte count for a full-image footprint and p = 2^k. */
-static int check_bswap_bytes(int rank, int p, int w, int h, const pvr_composite_stats *st)
+/* Exact binary-swap byte count for a full-image footprint and p = 2^k.
+ * shared: every piece went in place, as a header, and the partner's half of
+ * our kept region was read from its image instead. */
+static int check_bswap_bytes(int rank, int p, int w, int h, int shared, const pvr_composite_stats *st)
 {
-    unsigned long long n = (unsigned long long)w * (unsigned long long)h, stages = 0, want = 0, q;
+    unsigned long long n = (unsigned long long)w * (unsigned long long)h, stages = 0, want = 0, kept = 0, q;
     pvr_rect reg = {0, 0, w, h};
     int k, fails = 0;
     for (q = 1; q < (unsigned long long)p; q <<= 1) stages++;
@@ -244,11 +252,17 @@ static int check_bswap_bytes(int rank, int p, int w, int h, const pvr_composite_
             if (!bit) { keep.y1 = mid; give.y0 = mid; } else { keep.y0 = mid; give.y1 = mid; }
         }
         want += (unsigned long long)(give.x1 - give.x0) * (unsigned long long)(give.y1 - give.y0);
+        kept += (unsigned long long)(keep.x1 - keep.x0) * (unsigned long long)(keep.y1 - keep.y0);
         reg = keep;
     }
-    if (st->bytes_sent != want * 16 + stages * PVRI_PIECE_HDR) {
+    if (st->bytes_sent != (shared ? 0 : want * 16) + stages * PVRI_PIECE_HDR) {
         fprintf(stderr, "comp_check[%d]: binary-swap sent %llu bytes, expected %llu\n", rank,
-                (unsigned long long)st->bytes_sent, want * 16 + stages * PVRI_PIECE_HDR);
+                (unsigned long long)st->bytes_sent, (shared ? 0 : want * 16) + stages * PVRI_PIECE_HDR);
+        fails++;
+    }
+    if (st->bytes_in_place != (shared ? kept * 16 : 0)) {
+        fprintf(stderr, "comp_check[%d]: binary-swap read %llu bytes in place, expected %llu\n", rank,
+                (unsigned long long)st->bytes_in_place, shared ? kept * 16 : 0);
         fails++;
     }
     if (st->pixels_sent != want) {
@@ -267,14 +281,15 @@ int main(int argc, char **argv)
 {
     const char *tname = getenv("PVR_TRANSPORT"), *strategies = "serial,direct-send,binary-swap";
     int w = 67, h = 45, i, rank, p, fails = 0, dims[3] = {65, 65, 65}, dense = 0, compare = 0, frames = 0, warmup = 3,
-        verbose = 0;
+        verbose = 0, shared = 0, mixed = 0;
     double max_ratio = -1, min_ratio = -1;
     cc_opts o = {0, 0, -1, 1, NULL, "transparent"};
     cc_scene sc;
     pvr_transport *t;
     pvr_decomp *d;
     pvr_camera cam;
-    pvr_image *img, *orig, *ref = NULL, *out = NULL, *tmp = NULL, *out_dense = NULL;
+    pvr_image *img, *orig, *ref = NULL, *out = NULL, *tmp = NULL, *out_dense = NULL, *simg = NULL;
+    unsigned extra_flags = 0;
     pvr_err e = {{0}};
     double sp[3] = {1, 1, 1}, org[3] = {0, 0, 0}, lo[3] = {0, 0, 0}, hi[3] = {64, 64, 64};
     char list[256], *tok, *save;
@@ -287,6 +302,8 @@ int main(int argc, char **argv)
         if (!strcmp(a, "--dense")) { dense = 1; continue; }
         if (!strcmp(a, "--compare-dense")) { compare = 1; continue; }
         if (!strcmp(a, "--verbose")) { verbose = 1; continue; }
+        if (!strcmp(a, "--shared")) { shared = 1; continue; }
+        if (!strcmp(a, "--mixed")) { mixed = 1; continue; }
         if (!v) { fprintf(stderr, "comp_check: %s needs a value\n", a); return 2; }
         i++;
         if (!strcmp(a, "--transport")) tname = v;
@@ -331,7 +348,22 @@ int main(int argc, char **argv)
     }
     pvr_camera_orbit(&cam, lo, hi, 37 + o.seed, 23, 1, 30, 0, w, h);
     sc.cam = &cam;
-    pvr_image_create(w, h, &img);
+    /* --shared: the partial image lives in the transport window (shm), so
+     * peers read it in place; --mixed: rank % 3 == 1 still sends its pieces
+     * through the transport (PVR_COMPOSITE_COPY), rank % 3 == 2 keeps a
+     * private image (its window unused), rank % 3 == 0 goes in place. */
+    if (shared && (pvr_transport_caps(t) & PVR_CAP_LOADSTORE)) {
+        pvr_status ss = pvr_image_create_shared(t, w, h, &simg);
+        if (ss) {
+            fprintf(stderr, "comp_check[%d]: shared image: %s\n", rank, pvr_strerror(ss));
+            return 2;
+        }
+    } else {
+        shared = 0;
+    }
+    if (mixed && rank % 3 == 1) extra_flags = PVR_COMPOSITE_COPY;
+    if (simg && !(mixed && rank % 3 == 2)) img = simg;
+    else pvr_image_create(w, h, &img);
     pvr_image_create(w, h, &orig);
     order = malloc((size_t)p * sizeof *order);
     pvr_decomp_order(d, &cam, sp, org, order);
@@ -364,7 +396,7 @@ int main(int argc, char **argv)
             memset(&job, 0, sizeof job);
             memset(&gst, 0, sizeof gst);
             job.t = t; job.decomp = d; job.cam = &cam;
-            job.flags = mode == 0 || dense ? PVR_COMPOSITE_DENSE : 0;
+            job.flags = (mode == 0 || dense ? PVR_COMPOSITE_DENSE : 0) | extra_flags;
             for (i = 0; i < 3; i++) { job.spacing[i] = sp[i]; job.origin[i] = org[i]; }
             copy_image(img, orig);
             if (pvr_composite(tok, &job, img, &piece, &st[mode], &e) ||
@@ -373,7 +405,7 @@ int main(int argc, char **argv)
                 return 1;
             }
             if (!strcmp(tok, "binary-swap") && o.full && (p & (p - 1)) == 0)
-                fails += check_bswap_bytes(rank, p, w, h, &st[mode]);
+                if (!mixed) fails += check_bswap_bytes(rank, p, w, h, shared, &st[mode]);
             if (rank == 0) {
                 double diff = pvr_image_max_abs_diff(ref, dst);
                 printf("comp: %s %s p %d maxdiff %.3g bytes %llu pixels %llu sparse_pieces %llu gather_bytes %llu\n",
@@ -426,7 +458,9 @@ int main(int argc, char **argv)
                        (unsigned long long)st[1].bytes_sent, (unsigned long long)st[0].bytes_sent);
         }
     }
-    pvr_image_destroy(img); pvr_image_destroy(orig); pvr_image_destroy(ref); pvr_image_destroy(out);
+    if (img != simg) pvr_image_destroy(img);
+    pvr_image_destroy(simg);
+    pvr_image_destroy(orig); pvr_image_destroy(ref); pvr_image_destroy(out);
     pvr_image_destroy(out_dense); pvr_image_destroy(tmp);
     free(order);
     pvr_decomp_destroy(d);

@@ -321,6 +321,34 @@ static void case_onesided(conf *c)
             fprintf(stderr, "conform[%d/%d %s] onesided: notify/wait skipped: no PVR_CAP_NOTIFY\n",
                     c->rank, c->size, c->backend);
         }
+        /* load/store: our own window is the base expose gave; a store into
+         * the next rank's mapped window is seen by it after a fence, and
+         * what we see there is what put/get see. Without the cap: NULL. */
+        if (caps & PVR_CAP_LOADSTORE) {
+            unsigned char *mine = pvr_transport_peer_window(c->t, c->rank);
+            unsigned char *next = pvr_transport_peer_window(c->t, to);
+            size_t bad;
+            if (mine != win) conf_fail(c, cs, "peer_window(self) %p is not expose's base %p", (void *)mine, (void *)win);
+            if (pvr_transport_window_len(c->t) != W)
+                conf_fail(c, cs, "window_len %zu, exposed %zu", pvr_transport_window_len(c->t), W);
+            if (pvr_transport_peer_window(c->t, c->size) || pvr_transport_peer_window(c->t, -1))
+                conf_fail(c, cs, "peer_window of a rank out of range is not NULL");
+            if (!next) {
+                conf_fail(c, cs, "peer_window(%d) is NULL with PVR_CAP_LOADSTORE", to);
+                goto done;
+            }
+            fill(buf, 5000, (unsigned)(c->rank * 7 + 6000 + round));
+            memcpy(next + 300000, buf, 5000);
+            if (!conf_ok(c, cs, pvr_fence(c->t), "fence after stores")) goto done;
+            if ((bad = check(win + 300000, 5000, (unsigned)(from * 7 + 6000 + round))) != 5000)
+                conf_fail(c, cs, "store by %d into our window: first bad byte %zu", from, bad);
+            memset(buf, 0, 5000);
+            if (!conf_ok(c, cs, pvr_get(c->t, to, 300000, buf, 5000), "get after stores")) goto done;
+            if (memcmp(buf, next + 300000, 5000) != 0) conf_fail(c, cs, "get and a load from %d disagree", to);
+            if (!conf_ok(c, cs, pvr_fence(c->t), "fence 4")) goto done;
+        } else if (pvr_transport_peer_window(c->t, to)) {
+            conf_fail(c, cs, "peer_window is not NULL without PVR_CAP_LOADSTORE");
+        }
         if (!conf_ok(c, cs, pvr_transport_unexpose(c->t), "unexpose")) goto done;
     }
 done:

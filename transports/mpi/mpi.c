@@ -637,7 +637,7 @@ static pvr_status mpitx_wait(pvr_transport *t, int src, int tag)
 }
 
 const pvr_transport_ops pvri_mpi_ops = {
-    .version = PVR_TRANSPORT_OPS_V1,
+    .version = PVR_TRANSPORT_OPS_V2,
     .name = "mpi",
     .caps = PVR_CAP_TWO_SIDED | PVR_CAP_ONE_SIDED | PVR_CAP_NOTIFY | PVR_CAP_MULTI_HOST,
     .state_size = sizeof(struct mpitx),

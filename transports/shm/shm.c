@@ -46,7 +46,8 @@
  * all check the lengths agree (else PVR_EINVAL on every rank), rank 0 grows
  * the segment by P windows of len rounded up to a page (zero-filled), a
  * barrier, and every rank maps the window area. put/get are one memcpy into
- * / out of the peer's window. fence is a barrier with full memory fences.
+ * / out of the peer's window; peer_window hands out the mapping itself
+ * (PVR_CAP_LOADSTORE). fence is a barrier with full memory fences.
  * notify/wait travel as zero-length messages of their own kind through the
  * rings, so they are ordered after every earlier put (the ring hand-off has
  * release/acquire semantics).
@@ -966,6 +967,12 @@ static pvr_status shmtx_get(pvr_transport *t, int src, size_t off, void *buf, si
     return PVR_OK;
 }
 
+static void *shmtx_peer_window(pvr_transport *t, int rank)
+{
+    struct shmtx *s = shmtx_st(t);
+    return s->win ? s->win + (size_t)rank * s->win_stride : NULL;
+}
+
 static pvr_status shmtx_fence(pvr_transport *t)
 {
     pvr_status st;
@@ -990,9 +997,9 @@ static pvr_status shmtx_wait(pvr_transport *t, int src, int tag)
 }
 
 const pvr_transport_ops pvri_shm_ops = {
-    .version = PVR_TRANSPORT_OPS_V1,
+    .version = PVR_TRANSPORT_OPS_V2,
     .name = "shm",
-    .caps = PVR_CAP_TWO_SIDED | PVR_CAP_ONE_SIDED | PVR_CAP_NOTIFY,
+    .caps = PVR_CAP_TWO_SIDED | PVR_CAP_ONE_SIDED | PVR_CAP_NOTIFY | PVR_CAP_LOADSTORE,
     .state_size = sizeof(struct shmtx),
     .open = shmtx_open,
     .close = shmtx_close,
@@ -1007,4 +1014,5 @@ const pvr_transport_ops pvri_shm_ops = {
     .fence = shmtx_fence,
     .notify = shmtx_notify,
     .wait = shmtx_wait,
+    .peer_window = shmtx_peer_window,
 };

@@ -1585,7 +1585,7 @@ static pvr_status zmqtx_wait(pvr_transport *t, int src, int tag)
 }
 
 const pvr_transport_ops pvri_zmq_ops = {
-    .version = PVR_TRANSPORT_OPS_V1,
+    .version = PVR_TRANSPORT_OPS_V2,
     .name = "zmq",
     .caps = PVR_CAP_TWO_SIDED | PVR_CAP_ONE_SIDED | PVR_CAP_NOTIFY | PVR_CAP_EMULATED | PVR_CAP_MULTI_HOST,
     .state_size = sizeof(zmqtx),
