@@ -194,13 +194,13 @@ void pvr_transport_close(pvr_transport *t)
 
 int pvr_transport_rank(const pvr_transport *t) { return t->rank; }
 int pvr_transport_size(const pvr_transport *t) { return t->size; }
-unsigned pvr_transport_caps(const pvr_transport *t) { return t->ops->caps; }
+unsigned pvr_transport_caps(const pvr_transport *t) { return t->ops->caps & ~t->caps_off; }
 const char *pvr_transport_name(const pvr_transport *t) { return t->ops->name; }
 size_t pvr_transport_window_len(const pvr_transport *t) { return t ? t->window_len : 0; }
 
 void *pvr_transport_peer_window(pvr_transport *t, int rank)
 {
-    if (!t || t->failed || !(t->ops->caps & PVR_CAP_LOADSTORE) || !t->window_len) return NULL;
+    if (!t || t->failed || !(pvr_transport_caps(t) & PVR_CAP_LOADSTORE) || !t->window_len) return NULL;
     if (rank < 0 || rank >= t->size) return NULL;
     return t->ops->peer_window(t, rank);
 }
@@ -278,7 +278,7 @@ pvr_status pvr_sendrecv(pvr_transport *t, int dst, int stag, const void *sbuf, s
 
 static pvr_status need_caps(pvr_transport *t, unsigned caps, const char *what)
 {
-    if ((t->ops->caps & caps) != caps)
+    if ((pvr_transport_caps(t) & caps) != caps)
         return pvri_transport_fail(t, PVR_ENOTSUP, "%s is not supported by this backend", what);
     return PVR_OK;
 }

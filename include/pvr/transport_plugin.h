@@ -60,6 +60,9 @@ struct pvr_transport {
     int rank, size;
     int timeout_ms;
     int failed;                 /* sticky: set after an error */
+    unsigned caps_off;          /* of ops->caps, what this handle lacks (open
+                                   may set it: mpi across nodes has no
+                                   PVR_CAP_LOADSTORE) */
     size_t window_len;          /* exposed window, 0 when none */
     void *state;                /* ops->state_size bytes, zeroed */
     char job[128];              /* job id (cfg or PVR_JOB) */

@@ -4,9 +4,9 @@
  * render of the whole volume within 1e-5 (dist_check), and the compositors
  * agree with a one-process composite of synthetic images, with binary-swap
  * sending exactly N (1 - 1/p) pixels for a full-image footprint
- * (comp_check); on shm also with pixels read in place from shared images
- * (which dist_check's pvr_ctx uses there by default), alone and mixed with
- * ranks that copy. Each job runs under a time bound; no /dev/shm segment may
+ * (comp_check); on shm and mpi (one node: shared windows) also with pixels
+ * read in place from shared images (which dist_check's pvr_ctx uses there
+ * by default), alone and mixed with ranks that copy. Each job runs under a time bound; no /dev/shm segment may
  * remain afterwards.
  */
 #define _GNU_SOURCE
@@ -101,7 +101,7 @@ ParameterizedTest(struct job_param *jp, dist, every_strategy_backend_p, .timeout
         run_job(jp->backend, jp->p, "tests/progs/comp_check", cargs);
         run_job(jp->backend, jp->p, "tests/progs/comp_check", sargs);
     }
-    if (jp->p > 1 && strcmp(jp->backend, "shm") == 0) {
+    if (jp->p > 1 && strcmp(jp->backend, "zmq") != 0) { /* shm, and mpi on one node */
         /* pixels read in place from shared images: alone (with the exact
          * binary-swap count of bytes read in place), and mixed with ranks
          * that send through the rings or keep private images */

@@ -8,7 +8,8 @@
  *   open / close        MPI ownership (init only when nobody did, finalize
  *                       only what we initialized), communicator dups
  *   two-sided           send, recv, sendrecv: one progress engine
- *   one-sided           expose/unexpose (MPI_Win_allocate + lock_all),
+ *   one-sided           expose/unexpose (MPI_Win_allocate, or
+ *                       MPI_Win_allocate_shared on one node, + lock_all),
  *                       put/get (+ flush), fence, notify/wait
  *   barrier             MPI_Ibarrier + test loop
  *
@@ -38,6 +39,13 @@
  * the data is at the target). fence = flush_all + win_sync + timed barrier
  * + win_sync. notify sends a zero-byte message after a flush; wait receives
  * it and syncs the window so local loads see the puts.
+ * On one node (MPI_Comm_split_type with MPI_COMM_TYPE_SHARED keeps every
+ * rank) the window is MPI_Win_allocate_shared memory and the handle has
+ * PVR_CAP_LOADSTORE: peer_window is MPI_Win_shared_query's base, so the
+ * compositors read peers' images in place as on shm. Loads and stores are
+ * then ordered by messages: send, recv and sendrecv call MPI_Win_sync (a
+ * memory barrier in the unified model) before sending and after receiving
+ * while such a window is exposed. Across nodes the cap is off.
  *
  * Ownership: open calls MPI_Init_thread(FUNNELED) only when MPI is not
  * initialized, and only that handle calls MPI_Finalize, at its close. A
@@ -75,6 +83,9 @@ struct mpitx {
     MPI_Win win;
     int have_win, win_locked;
     size_t win_len;
+    int one_node;           /* every rank shares memory with us */
+    int win_shared;         /* win came from MPI_Win_allocate_shared */
+    void **peer_base;       /* win_shared: every rank's window, mapped here */
 };
 
 /* ---- helpers --------------------------------------------------------- */
@@ -262,6 +273,21 @@ static pvr_status mpitx_open(pvr_transport *t, const pvr_transport_config *cfg)
     if ((rc = MPI_Comm_size(st->comm, &t->size)) != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_size");
     rc = MPI_Comm_get_attr(st->comm, MPI_TAG_UB, &ub, &flag);
     st->tag_ub = (rc == MPI_SUCCESS && flag && ub) ? *ub : 32767;
+    {
+        /* One node? Then windows can be shared memory (PVR_CAP_LOADSTORE).
+         * Collective, like the dups above. PVR_MPI_NO_SHARED=1 turns it
+         * off (every rank must agree). */
+        MPI_Comm node = MPI_COMM_NULL;
+        const char *no = getenv("PVR_MPI_NO_SHARED");
+        int nsize = 0;
+        if (MPI_Comm_split_type(st->comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node) == MPI_SUCCESS &&
+            node != MPI_COMM_NULL) {
+            if (MPI_Comm_size(node, &nsize) != MPI_SUCCESS) nsize = 0;
+            MPI_Comm_free(&node);
+        }
+        st->one_node = nsize == t->size && !(no && strcmp(no, "1") == 0);
+        if (!st->one_node) t->caps_off |= PVR_CAP_LOADSTORE;
+    }
     return PVR_OK;
 }
 
@@ -284,6 +310,9 @@ static void mpitx_free_window(pvr_transport *t, struct mpitx *st, int check_peer
     MPI_Win_free(&st->win);
     st->have_win = 0;
     st->win_len = 0;
+    st->win_shared = 0;
+    free(st->peer_base);
+    st->peer_base = NULL;
 }
 
 static void mpitx_close(pvr_transport *t)
@@ -448,20 +477,34 @@ out:
     return s;
 }
 
+/* With a shared window exposed, messages order loads and stores: our
+ * stores are out before we send, and a peer's are visible after we receive. */
+static void mpitx_shared_sync(struct mpitx *st)
+{
+    if (st->win_shared) MPI_Win_sync(st->win);
+}
+
 static pvr_status mpitx_send(pvr_transport *t, int dst, int tag, const void *buf, size_t len)
 {
+    mpitx_shared_sync(pvri_tstate(t));
     return mpitx_xfer(t, dst, tag, buf, len, -1, 0, NULL, 0, NULL);
 }
 
 static pvr_status mpitx_recv(pvr_transport *t, int src, int tag, void *buf, size_t cap, size_t *len)
 {
-    return mpitx_xfer(t, -1, 0, NULL, 0, src, tag, buf, cap, len);
+    pvr_status s = mpitx_xfer(t, -1, 0, NULL, 0, src, tag, buf, cap, len);
+    mpitx_shared_sync(pvri_tstate(t));
+    return s;
 }
 
 static pvr_status mpitx_sendrecv(pvr_transport *t, int dst, int stag, const void *sbuf, size_t slen,
                                  int src, int rtag, void *rbuf, size_t rcap, size_t *rlen)
 {
-    return mpitx_xfer(t, dst, stag, sbuf, slen, src, rtag, rbuf, rcap, rlen);
+    pvr_status s;
+    mpitx_shared_sync(pvri_tstate(t));
+    s = mpitx_xfer(t, dst, stag, sbuf, slen, src, rtag, rbuf, rcap, rlen);
+    mpitx_shared_sync(pvri_tstate(t));
+    return s;
 }
 
 /* ---- barrier ---------------------------------------------------------- */
@@ -512,9 +555,38 @@ static pvr_status mpitx_expose(pvr_transport *t, size_t len, void **base)
                                    "expose: window length differs across ranks (%llu .. %llu bytes)",
                                    ~all[1], all[0]);
 
-    rc = MPI_Win_allocate((MPI_Aint)alloc, 1, MPI_INFO_NULL, st->comm, &mem, &st->win);
-    if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Win_allocate");
-    st->have_win = 1;
+    if (st->one_node) {
+        MPI_Info info = MPI_INFO_NULL;
+        int r;
+        if (!(st->peer_base = calloc((size_t)t->size, sizeof *st->peer_base)))
+            return pvri_transport_fail(t, PVR_ENOMEM, "expose: out of memory");
+        /* each rank's window on its own pages (first touch by its owner) */
+        if (MPI_Info_create(&info) == MPI_SUCCESS) MPI_Info_set(info, "alloc_shared_noncontig", "true");
+        rc = MPI_Win_allocate_shared((MPI_Aint)alloc, 1, info, st->comm, &mem, &st->win);
+        if (info != MPI_INFO_NULL) MPI_Info_free(&info);
+        if (rc != MPI_SUCCESS) {
+            free(st->peer_base);
+            st->peer_base = NULL;
+            return mpitx_err(t, rc, "MPI_Win_allocate_shared");
+        }
+        st->have_win = 1;
+        st->win_shared = 1;
+        for (r = 0; r < t->size; r++) {
+            MPI_Aint sz = 0;
+            int du = 0;
+            void *b = NULL;
+            rc = MPI_Win_shared_query(st->win, r, &sz, &du, &b);
+            if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Win_shared_query");
+            if ((size_t)sz < alloc)
+                return pvri_transport_fail(t, PVR_ETRANSPORT, "expose: rank %d's shared window has %lld bytes, not %zu",
+                                           r, (long long)sz, alloc);
+            st->peer_base[r] = b;
+        }
+    } else {
+        rc = MPI_Win_allocate((MPI_Aint)alloc, 1, MPI_INFO_NULL, st->comm, &mem, &st->win);
+        if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Win_allocate");
+        st->have_win = 1;
+    }
     st->win_len = alloc; /* the core treats a 0-byte window as 1 byte */
     MPI_Win_set_errhandler(st->win, MPI_ERRORS_RETURN);
     rc = MPI_Win_lock_all(MPI_MODE_NOCHECK, st->win);
@@ -546,8 +618,17 @@ static pvr_status mpitx_unexpose(pvr_transport *t)
     rc = MPI_Win_free(&st->win);
     st->have_win = 0;
     st->win_len = 0;
+    st->win_shared = 0;
+    free(st->peer_base);
+    st->peer_base = NULL;
     if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Win_free");
     return PVR_OK;
+}
+
+static void *mpitx_peer_window(pvr_transport *t, int rank)
+{
+    struct mpitx *st = pvri_tstate(t);
+    return st->win_shared && st->peer_base ? st->peer_base[rank] : NULL;
 }
 
 static pvr_status mpitx_rma(pvr_transport *t, int is_put, int peer, size_t off, void *buf, size_t len)
@@ -639,7 +720,7 @@ static pvr_status mpitx_wait(pvr_transport *t, int src, int tag)
 const pvr_transport_ops pvri_mpi_ops = {
     .version = PVR_TRANSPORT_OPS_V2,
     .name = "mpi",
-    .caps = PVR_CAP_TWO_SIDED | PVR_CAP_ONE_SIDED | PVR_CAP_NOTIFY | PVR_CAP_MULTI_HOST,
+    .caps = PVR_CAP_TWO_SIDED | PVR_CAP_ONE_SIDED | PVR_CAP_NOTIFY | PVR_CAP_MULTI_HOST | PVR_CAP_LOADSTORE,
     .state_size = sizeof(struct mpitx),
     .open = mpitx_open,
     .close = mpitx_close,
@@ -654,4 +735,5 @@ const pvr_transport_ops pvri_mpi_ops = {
     .fence = mpitx_fence,
     .notify = mpitx_notify,
     .wait = mpitx_wait,
+    .peer_window = mpitx_peer_window,
 };
