@@ -41,7 +41,7 @@
 #define BP_MAX 16
 #define BP_CSV_HEADER                                                                                      \
     "volume,width,height,tf,shading,p,backend,compositor,frames,update_s,render_s,composite_s,gather_s," \
-    "total_s,bytes_sent_max_rank,bytes_sent_total,samples,status"
+    "total_s,bytes_sent_max_rank,bytes_sent_total,samples,status,bytes_in_place_total"
 #define BP_CAVEAT                                                                                           \
     "With many ranks on 2 cores the ranks take turns on the cores: a column measures the work and traffic " \
     "of the busiest rank (and waiting), not speed-up."
@@ -71,7 +71,7 @@ typedef struct bp_opts {
 typedef struct bp_res {
     int ok;
     double ph[4]; /* update, render, composite, gather */
-    double bytes_max, bytes_total, samples;
+    double bytes_max, bytes_total, samples, in_place;
 } bp_res;
 
 static const char *const bp_phase[4] = {"update", "render", "composite", "gather"};
@@ -199,6 +199,7 @@ static int bp_parse_json(const char *text, bp_res *r, char *why, size_t whylen)
     r->bytes_max = bp_num(ct, "bytes_sent_max_rank", &bad);
     r->bytes_total = bp_num(ct, "bytes_sent_total", &bad);
     r->samples = bp_num(ct, "samples", &bad);
+    r->in_place = bp_num(ct, "bytes_in_place_total", &bad);
     cJSON_Delete(root);
     if (bad) {
         snprintf(why, whylen, "pvr-render's JSON lacks a phase or counter");
@@ -279,12 +280,14 @@ static int bp_run(const bp_opts *o, const char *runner, const char *render, cons
 
 static void bp_fmt(char *buf, size_t len, double v) { snprintf(buf, len, "%.4f", v); }
 
-/* One table: rows = phases + total (+ MB sent), columns = p. */
+/* One table: rows = phases + total (+ MB sent, MB read in place), columns = p. */
 static void bp_print_table(const bp_opts *o, const bp_res *res, FILE *md)
 {
-    static const char *const rows[] = {"update", "render", "composite", "gather", "total", "MB sent (max rank)"};
+    static const char *const rows[] = {"update", "render",         "composite",
+                                       "gather", "total",          "MB sent (max rank)",
+                                       "MB read in place (all ranks)"};
     char cell[BP_MAX + 1][32];
-    for (int r = 0; r < 6; r++) {
+    for (int r = 0; r < 7; r++) {
         printf("  %-20s", rows[r]);
         if (md) fprintf(md, "| %s |", rows[r]);
         for (int i = 0; i < o->nprocs; i++) {
@@ -292,7 +295,8 @@ static void bp_print_table(const bp_opts *o, const bp_res *res, FILE *md)
             if (!x->ok) snprintf(cell[i], sizeof cell[i], "-");
             else if (r < 4) bp_fmt(cell[i], sizeof cell[i], x->ph[r]);
             else if (r == 4) bp_fmt(cell[i], sizeof cell[i], x->ph[0] + x->ph[1] + x->ph[2] + x->ph[3]);
-            else snprintf(cell[i], sizeof cell[i], "%.2f", x->bytes_max / 1e6);
+            else if (r == 5) snprintf(cell[i], sizeof cell[i], "%.2f", x->bytes_max / 1e6);
+            else snprintf(cell[i], sizeof cell[i], "%.2f", x->in_place / 1e6);
             printf(" %10s", cell[i]);
             if (md) fprintf(md, " %s |", cell[i]);
         }
@@ -487,11 +491,11 @@ int bench_paper_main(int argc, char **argv)
                     }
                     unlink(outpng);
                     if (csv)
-                        fprintf(csv, "%s,%d,%d,%s,%s,%d,%s,%s,%d,%.6f,%.6f,%.6f,%.6f,%.6f,%.0f,%.0f,%.0f,%s\n",
+                        fprintf(csv, "%s,%d,%d,%s,%s,%d,%s,%s,%d,%.6f,%.6f,%.6f,%.6f,%.6f,%.0f,%.0f,%.0f,%s,%.0f\n",
                                 o.volume, o.w[si], o.h[si], o.tf[ti], o.shade[hi], o.procs[pi], o.backend,
                                 o.compositor, o.frames, r->ph[0], r->ph[1], r->ph[2], r->ph[3],
                                 r->ph[0] + r->ph[1] + r->ph[2] + r->ph[3], r->bytes_max, r->bytes_total, r->samples,
-                                r->ok ? "ok" : "FAILED");
+                                r->ok ? "ok" : "FAILED", r->in_place);
                 }
 
     load1 = bp_loadavg();

@@ -78,6 +78,8 @@
 #define SHMTX_VERSION 1u
 #define SHMTX_MAX_RANKS 128
 #define SHMTX_SLICE_MS 50
+#define SHMTX_CHECK_MS 2  /* no progress this long: check the peers are alive */
+#define SHMTX_SPIN_US 50  /* default spin before sleeping (ranks <= cores) */
 #define SHMTX_RING_MAX (1u << 20)
 #define SHMTX_RING_MIN (1u << 12)
 #define SHMTX_RING_BUDGET (64u << 20)
@@ -185,6 +187,7 @@ struct shmtx {
     size_t win_stride;
     shmtx_in *in;   /* [P] */
     shmtx_qmsg *qhead, *qtail;
+    double spin_us; /* spin this long on the doorbell before sleeping */
 };
 
 /* --- small helpers -------------------------------------------------------- */
@@ -240,13 +243,31 @@ static void shmtx_ring_bell(struct shmtx *s, int r)
     }
 }
 
-/* Sleeps on our doorbell until it moves past `seen` or ms pass. */
+static void shmtx_cpu_relax(void)
+{
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#endif
+}
+
+/* Sleeps on our doorbell until it moves past `seen` or ms pass. A short
+ * spin first (spin_us, only when every rank has a core of its own): most
+ * waits inside a frame end within microseconds, and a futex wake-up and
+ * reschedule cost more than that. */
 static void shmtx_wait_bell(struct shmtx *s, int me, uint64_t seen, double ms)
 {
     shmtx_bell *b = &s->bells[me];
     struct timespec ts;
     long ns;
     if (ms <= 0) return;
+    if (s->spin_us > 0) {
+        double t0 = pvri_now_ms();
+        for (unsigned i = 1;; i++) {
+            if (__atomic_load_n(&b->seq, __ATOMIC_ACQUIRE) != seen) return;
+            if ((i & 63) == 0 && (pvri_now_ms() - t0) * 1e3 >= s->spin_us) break;
+            shmtx_cpu_relax();
+        }
+    }
     clock_gettime(CLOCK_MONOTONIC, &ts);
     ns = ts.tv_nsec + (long)(ms * 1e6);
     ts.tv_sec += ns / 1000000000L;
@@ -320,7 +341,11 @@ static pvr_status shmtx_block(pvr_transport *t, shmtx_waiter *w, const int *peer
     struct shmtx *s = shmtx_st(t);
     double now = pvri_now_ms(), left;
     int i;
-    for (i = 0; i < (npeers < 0 ? t->size : npeers); i++) {
+    /* The liveness check costs a kill() and a /proc read per peer: not on
+     * the short waits of a frame, only once SHMTX_CHECK_MS went by without
+     * progress (a dead peer is still reported within milliseconds). */
+    for (i = 0; i < (npeers < 0 ? t->size : npeers) && (now - w->last_progress >= SHMTX_CHECK_MS || w->gone_once);
+         i++) {
         int r = npeers < 0 ? i : peers[i];
         if (r < 0 || r == t->rank) continue;
         if (shmtx_peer_gone(s, r)) {
@@ -459,6 +484,18 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
                                    rank, p);
     t->rank = rank;
     t->size = p;
+    {
+        /* spin before sleeping only when every rank can have a core;
+         * PVR_SHM_SPIN_US overrides (0 = never spin) */
+        const char *e = getenv("PVR_SHM_SPIN_US");
+        long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
+        s->spin_us = ncpu > 0 && p <= ncpu ? SHMTX_SPIN_US : 0;
+        if (e && *e) {
+            char *end = NULL;
+            double v = strtod(e, &end);
+            if (end && *end == 0 && v >= 0 && v <= 1e6) s->spin_us = v;
+        }
+    }
     if (!t->job[0]) {
         if (p > 1)
             return pvri_transport_fail(t, PVR_EINVAL, "no job id for a %d-rank job (set PVR_JOB)", p);
