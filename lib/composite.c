@@ -244,8 +244,10 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
 
 const float *pvri_comp_peer_pixels(pvri_comp *c, int peer)
 {
-    size_t need = (size_t)c->img->width * (size_t)c->img->height * 4 * sizeof(float);
-    if (!c->t || !(pvr_transport_caps(c->t) & PVR_CAP_LOADSTORE) || pvr_transport_window_len(c->t) < need) return NULL;
+    size_t need;
+    if (!c || !c->img || !c->t || !(pvr_transport_caps(c->t) & PVR_CAP_LOADSTORE)) return NULL;
+    need = (size_t)c->img->width * (size_t)c->img->height * 4 * sizeof(float);
+    if (pvr_transport_window_len(c->t) < need) return NULL;
     if (peer == c->rank) return NULL; /* our own pieces never come in place */
     return (const float *)pvr_transport_peer_window(c->t, peer);
 }

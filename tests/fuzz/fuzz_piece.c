@@ -2,7 +2,8 @@
  * fuzz_piece.c - libFuzzer harness for the image-piece wire format that
  * the compositors decode on every received piece (lib/composite.c,
  * declared in lib/composite/composite.h): dense and sparse (run-length)
- * pieces.
+ * pieces, and in-place headers (PVRI_PIECE_WINDOW), which without a
+ * load/store transport must be refused with a message, never followed.
  *
  * Input: 1 flag byte, 4 bytes choosing a region inside a 40x24 image
  * (x0, y0, x1, y1, each reduced modulo the image size + 1), then the rest.
@@ -99,6 +100,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     c.rank = 0;
     c.p = 2;
     if (pvr_image_create(FZ_W, FZ_H, &img)) abort();
+    c.img = img; /* as in every strategy; c.t NULL: no window to read from */
     if (pvri_piece_check(&c, 1, buf, len, region, &r) == PVR_OK) {
         if (!pvr_rect_empty(r)) {
             if (r.x0 < region.x0 || r.y0 < region.y0 || r.x1 > region.x1 || r.y1 > region.y1) abort();
