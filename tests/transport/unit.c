@@ -10,14 +10,17 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <sys/mman.h>
+#include <sys/socket.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 
-#include "pvr/transport.h"
+#include "pvr/pvr.h"
 #include "support/launch.h"
 
 static void unit_skip_no_shm(void)
@@ -420,4 +423,92 @@ Test(transport_unit, shm_dead_peer_is_peerlost, .timeout = 30)
     cr_expect(ms < 3000, "took %.0f ms to notice", ms);
     pvr_transport_close(t);
     waitpid(pid, &st, 0);
+}
+
+/* pvr_image_create_shared's contract (composite.h) at p = 1: the image's
+ * pixels are the window (peer_window(self)), zeroed; a second one while the
+ * window is exposed is PVR_ESTATE; destroy leaves the window until
+ * unexpose; a backend without PVR_CAP_LOADSTORE says PVR_ENOTSUP; and a
+ * composite + gather of a shared image gives its pixels back. */
+Test(transport_unit, shared_image_contract)
+{
+    char job[64];
+    pvr_transport *t;
+    pvr_image *img = NULL, *img2 = NULL, *out = NULL;
+    pvr_decomp *d = NULL;
+    pvr_camera cam;
+    pvr_composite_job cj;
+    pvr_composite_stats st;
+    pvr_rect piece, all = {0, 0, 8, 4};
+    pvr_err err;
+    int dims[3] = {8, 8, 8}, i;
+    double lo[3] = {0, 0, 0}, hi[3] = {8, 8, 8};
+    float *px;
+    unit_skip_no_shm();
+    t = unit_open1(job, sizeof job);
+    cr_expect(pvr_transport_caps(t) & PVR_CAP_LOADSTORE, "shm has PVR_CAP_LOADSTORE");
+    cr_expect_null(pvr_transport_peer_window(t, 0), "no window yet");
+    cr_expect_eq(pvr_image_create_shared(t, 0, 4, &img), PVR_EINVAL);
+    cr_expect_eq(pvr_image_create_shared(NULL, 8, 4, &img), PVR_EINVAL);
+    cr_assert_eq(pvr_image_create_shared(t, 8, 4, &img), PVR_OK);
+    px = pvr_image_pixels(img);
+    cr_expect_eq((void *)px, pvr_transport_peer_window(t, 0), "the pixels are the window");
+    cr_expect_eq(pvr_transport_window_len(t), (size_t)8 * 4 * 16);
+    for (i = 0; i < 8 * 4 * 4; i++) cr_expect_eq(px[i], 0.0f, "pixel channel %d not zeroed", i);
+    cr_expect_eq(pvr_image_create_shared(t, 8, 4, &img2), PVR_ESTATE, "a second shared image");
+    cr_expect_null(img2);
+    /* composite (p = 1) and gather hand the pixels back unchanged */
+    for (i = 0; i < 8 * 4 * 4; i++) px[i] = (float)(i % 7) / 8.0f;
+    pvr_image_set_active(img, all);
+    cr_assert_eq(pvr_decomp_create(dims, 1, &d, &err), PVR_OK);
+    cr_assert_eq(pvr_camera_orbit(&cam, lo, hi, 30, 20, 1, 30, 0, 8, 4), PVR_OK);
+    memset(&cj, 0, sizeof cj);
+    memset(&st, 0, sizeof st);
+    cj.t = t; cj.decomp = d; cj.cam = &cam;
+    for (i = 0; i < 3; i++) cj.spacing[i] = 1;
+    cr_assert_eq(pvr_image_create(8, 4, &out), PVR_OK);
+    cr_assert_eq(pvr_composite("binary-swap", &cj, img, &piece, &st, &err), PVR_OK, "%s", err.msg);
+    cr_assert_eq(pvr_gather_image_job(&cj, img, piece, out, &st, &err), PVR_OK, "%s", err.msg);
+    cr_expect_eq(pvr_image_max_abs_diff(out, img), 0.0, "gather changed the pixels");
+    pvr_image_destroy(img);
+    cr_expect_eq(pvr_transport_window_len(t), (size_t)8 * 4 * 16, "destroy keeps the window exposed");
+    cr_expect_eq(pvr_transport_unexpose(t), PVR_OK);
+    cr_assert_eq(pvr_image_create_shared(t, 4, 4, &img), PVR_OK, "after unexpose a new one");
+    pvr_image_destroy(img);
+    pvr_image_destroy(out);
+    pvr_decomp_destroy(d);
+    pvr_transport_close(t);
+    cr_expect_eq(unit_segments(job), 0);
+    if (pvr_transport_available("zmq")) {
+        pvr_transport_config cfg;
+        pvr_transport_config_default(&cfg);
+        cfg.rank = 0;
+        cfg.size = 1;
+        cfg.job = job;
+        cfg.token = "0123456789abcdef0123456789abcdef";
+        {   /* a free loopback port, as pvr-run finds them */
+            static char ep[64];
+            struct sockaddr_in sa;
+            socklen_t sl = sizeof sa;
+            int fd = socket(AF_INET, SOCK_STREAM, 0), port = 0;
+            memset(&sa, 0, sizeof sa);
+            sa.sin_family = AF_INET;
+            sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+            if (fd >= 0 && bind(fd, (struct sockaddr *)&sa, sizeof sa) == 0 &&
+                getsockname(fd, (struct sockaddr *)&sa, &sl) == 0)
+                port = ntohs(sa.sin_port);
+            if (fd >= 0) close(fd);
+            snprintf(ep, sizeof ep, "127.0.0.1:%d", port);
+            cfg.endpoints = ep;
+        }
+        cfg.timeout_ms = 2000;
+        if (pvr_transport_open("zmq", &cfg, &t, &err) == PVR_OK) {
+            cr_expect_not(pvr_transport_caps(t) & PVR_CAP_LOADSTORE, "zmq has no PVR_CAP_LOADSTORE");
+            cr_expect_eq(pvr_image_create_shared(t, 8, 4, &img), PVR_ENOTSUP);
+            cr_expect_null(pvr_transport_peer_window(t, 0));
+            pvr_transport_close(t);
+        } else {
+            cr_log_warn("zmq p=1 did not open (%s); its part is skipped", err.msg);
+        }
+    }
 }
