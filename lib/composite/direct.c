@@ -5,9 +5,11 @@
  *
  * The exchange runs as p - 1 shifted rounds (round k: send to r + k, receive
  * from r - k), which never deadlocks and keeps one message in flight per
- * rank. Received pieces are kept until all have come, then blended front to
- * back; the strip's own partial is one of them. Pieces travel sparse when
- * that is smaller (composite.h) and are blended run by run.
+ * rank. Received pieces are kept until all have come and checked; then the
+ * strip's own partial stays where it is and the others are blended around
+ * it, as serial does: those behind it nearest first under, then those in
+ * front nearest first over ("over" is associative). Pieces travel sparse
+ * when that is smaller (composite.h) and are blended run by run.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -46,8 +48,6 @@ static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
         goto out;
     }
     for (k = 0; k < p; k++) rbuf[k] = base + (size_t)k * cap;
-    /* my own part of my strip (never larger than the strip) */
-    lens[me] = pvri_comp_pack(c, pvr_rect_intersect(img->active, mine), rbuf[me]);
     for (k = 1; k < p && !s; k++) {
         int dst = (me + k) % p, src = (me - k + p) % p;
         s = pvri_comp_sendrecv(c, dst, pvr_rect_intersect(img->active, direct_strip(img, dst, p)), src,
@@ -55,19 +55,20 @@ static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
     }
     if (s) goto out;
     for (k = 0; k < p && !s; k++) /* check everything before touching pixels */
-        s = pvri_piece_check(c, k, rbuf[k], lens[k], mine, &r);
+        if (k != me) s = pvri_piece_check(c, k, rbuf[k], lens[k], mine, &r);
     if (s) goto out;
-    /* clear my strip, then blend the pieces behind one another in order */
-    {
-        int y;
-        for (y = mine.y0; y < mine.y1; y++)
-            memset(img->px + 4 * (size_t)y * (size_t)img->width, 0, (size_t)img->width * 4 * sizeof(float));
-    }
-    img->active.x0 = img->active.y0 = img->active.x1 = img->active.y1 = 0;
-    for (i = 0; i < p; i++) {
+    /* my own part of my strip stays; the rest of the image is not mine any
+     * more (peers may still read it in place, so it is left untouched) */
+    img->active = pvr_rect_intersect(img->active, mine);
+    for (i = c->pos[me] + 1; i < p; i++) { /* behind me, nearest first: under */
         int src = c->order[i];
         pvri_piece_check(c, src, rbuf[src], lens[src], mine, &r);
         c->st.pixels_composited += pvri_comp_blend(c, src, r, rbuf[src], 0);
+    }
+    for (i = c->pos[me] - 1; i >= 0; i--) { /* in front of me, nearest first: over */
+        int src = c->order[i];
+        pvri_piece_check(c, src, rbuf[src], lens[src], mine, &r);
+        c->st.pixels_composited += pvri_comp_blend(c, src, r, rbuf[src], 1);
     }
     *piece = pvr_rect_intersect(img->active, mine);
 out:
