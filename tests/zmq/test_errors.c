@@ -285,3 +285,64 @@ Test(zmq_errors, endpoint_forms)
         cr_expect(strstr(err.msg, "does not resolve") != NULL, "%s", err.msg);
     }
 }
+
+/* --- a peer may not make us queue without bound -------------------------- */
+/* With PVR_ZMQ_QUEUE_MB=1, rank 1 sends 512 KiB messages on a tag rank 0
+ * never asks for while rank 0 waits on another tag: the third would pass
+ * the limit, so rank 0's recv fails with PVR_EPROTO naming rank 1 and the
+ * variable, instead of holding whatever a rank with the token sends. A
+ * single frame over the limit is never delivered, even to a receive that
+ * asks for it with room enough: libzmq drops it unread (ZMQ_MAXMSGSIZE, so
+ * its announced size is never allocated), and the queue check would refuse
+ * it if it came through. */
+static int flood_rank(pvr_transport *t, void *arg)
+{
+    static unsigned char buf[2u << 20];
+    int one_big = *(int *)arg;
+    if (pvr_transport_rank(t) == 1) {
+        if (one_big) { /* then stay: rank 0 must not just time out on us */
+            if (pvr_send(t, 0, 5, buf, sizeof buf)) return 1;
+            sleep(6);
+            return 0;
+        }
+        for (int i = 0; i < 4; i++)
+            if (pvr_send(t, 0, 5, buf, 512u << 10)) return 1;
+        return 0;
+    } else {
+        size_t len = 0;
+        /* the big frame's own tag, into a buffer that would hold it */
+        pvr_status s = pvr_recv(t, 1, one_big ? 5 : 6, buf, sizeof buf, &len);
+        if (s == PVR_OK) return fprintf(stderr, "recv succeeded (%zu bytes)\n", len), 3;
+        if (one_big) return 0; /* libzmq dropped it (and reset the connection): never delivered */
+        if (s != PVR_EPROTO) return fprintf(stderr, "status %s: %s\n", pvr_status_name(s), pvr_transport_errmsg(t)), 4;
+        if (!strstr(pvr_transport_errmsg(t), "PVR_ZMQ_QUEUE_MB") || !strstr(pvr_transport_errmsg(t), "rank 1"))
+            return fprintf(stderr, "message: %s\n", pvr_transport_errmsg(t)), 5;
+        return 0;
+    }
+}
+
+Test(zmq_errors, queue_limit_per_peer, .timeout = 60)
+{
+    int rc[2], big;
+    setenv("PVR_ZMQ_QUEUE_MB", "1", 1);
+    big = 0;
+    zt_run(2, flood_rank, &big, 4000, NULL, 30000, rc);
+    cr_expect_eq(rc[0], 0, "flood: rank 0 exited %d", rc[0]);
+    big = 1;
+    zt_run(2, flood_rank, &big, 3000, NULL, 30000, rc);
+    cr_expect_eq(rc[1], 0, "one big frame: rank 1 exited %d", rc[1]);
+    cr_expect_eq(rc[0], 0, "one big frame: rank 0 exited %d", rc[0]);
+    unsetenv("PVR_ZMQ_QUEUE_MB");
+}
+
+Test(zmq_errors, queue_limit_setting_is_checked)
+{
+    pvr_transport *t = (pvr_transport *)1;
+    pvr_err err;
+    char eps[64];
+    zt_endpoints(1, eps, sizeof eps);
+    setenv("PVR_ZMQ_QUEUE_MB", "lots", 1);
+    cr_expect_eq(zt_open(0, 1, eps, "qlim", NULL, 500, &t, &err), PVR_EINVAL);
+    cr_expect(strstr(err.msg, "PVR_ZMQ_QUEUE_MB") != NULL, "message: %s", err.msg);
+    unsetenv("PVR_ZMQ_QUEUE_MB");
+}

@@ -57,7 +57,10 @@
  * Queues. High-water marks are 0 (unbounded): a send never blocks, so a
  * sendrecv cannot deadlock and the progress engine can answer a get from
  * inside any call. Memory is bounded by what the application sends and
- * has not yet received. The payload is copied once into a zmq message on
+ * has not yet received, and per source by PVR_ZMQ_QUEUE_MB (default 1024
+ * MiB; past it the receive fails with PVR_EPROTO naming the source; no
+ * frame larger than that is read at all: ZMQ_MAXMSGSIZE on the ROUTER).
+ * The payload is copied once into a zmq message on
  * send and once out of it on recv; unmatched messages wait in the queue
  * without a copy.
  *
@@ -412,6 +415,7 @@ typedef struct zmqtx_node {
 
 typedef struct zmqtx_queue {
     zmqtx_node *head, *tail;
+    size_t bytes; /* payloads + node overhead queued, bounded by queue_max for peers */
 } zmqtx_queue;
 
 typedef struct zmqtx_conn {
@@ -454,6 +458,7 @@ typedef struct zmqtx {
     int get_state; /* 0 none, 1 waiting, 2 done, 3 refused */
 
     int in_progress; /* progress engine running: sends must not recurse */
+    size_t queue_max; /* per source: PVR_ZMQ_QUEUE_MB, default 1024 MiB */
     uint64_t dropped;
     char last_drop[PVR_ERR_MAX];
 
@@ -512,8 +517,11 @@ int pvri_zmq_curve_derive(const uint8_t token[16], pvri_zmq_curve_keys *k)
     return 0;
 }
 
+static size_t zmqtx_node_cost(zmqtx_node *n) { return zmq_msg_size(&n->msg) + sizeof *n; }
+
 static void zmqtx_queue_push(zmqtx_queue *q, zmqtx_node *n)
 {
+    q->bytes += zmqtx_node_cost(n);
     n->next = NULL;
     if (q->tail) q->tail->next = n; else q->head = n;
     q->tail = n;
@@ -528,6 +536,7 @@ static zmqtx_node *zmqtx_queue_take(zmqtx_queue *q, int kind, int tag)
         if (prev) prev->next = n->next; else q->head = n->next;
         if (q->tail == n) q->tail = prev;
         n->next = NULL;
+        q->bytes -= zmqtx_node_cost(n);
         return n;
     }
     return NULL;
@@ -667,7 +676,15 @@ static pvr_status zmqtx_dispatch(pvr_transport *t, const pvri_zmq_hdr *h, zmq_ms
         return PVR_OK;
     case PVRI_ZMQ_K_DATA:
     case PVRI_ZMQ_K_NOTIFY: {
-        zmqtx_node *n = malloc(sizeof *n);
+        zmqtx_node *n;
+        /* A peer may not make us hold more than queue_max bytes it sent
+         * that nobody has received yet (a flood from a rank with the token). */
+        if (z->queue[src].bytes > z->queue_max || len + sizeof *n > z->queue_max - z->queue[src].bytes)
+            return pvri_transport_fail(t, PVR_EPROTO,
+                                       "rank %d has %zu bytes queued that nobody received yet; %zu more would pass "
+                                       "the %zu MiB limit (PVR_ZMQ_QUEUE_MB)",
+                                       src, z->queue[src].bytes, len, z->queue_max >> 20);
+        n = malloc(sizeof *n);
         if (!n) return pvri_transport_fail(t, PVR_ENOMEM, "recv: out of memory queueing a message");
         n->kind = h->kind;
         n->tag = (int)h->tag;
@@ -1216,6 +1233,17 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     if (pvri_zmq_parse_token(cfg->token, z->token) != 0)
         return pvri_transport_fail(t, PVR_EINVAL, "job token must be 32 hexadecimal characters (PVR_TOKEN)");
     if ((s = zmqtx_curve_config(t, cfg))) return s;
+    {
+        const char *v = getenv("PVR_ZMQ_QUEUE_MB");
+        long mb = 1024;
+        if (v && *v) {
+            char *end = NULL;
+            mb = strtol(v, &end, 10);
+            if (!end || *end || mb < 1 || mb > (1L << 20))
+                return pvri_transport_fail(t, PVR_EINVAL, "PVR_ZMQ_QUEUE_MB must be 1..1048576 (MiB), not '%.40s'", v);
+        }
+        z->queue_max = (size_t)mb << 20;
+    }
     z->job = pvri_zmq_job_hash(cfg->job);
     z->nranks = n;
     t->rank = me;
@@ -1258,6 +1286,13 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         if (zmq_bind(z->zap, ZMQTX_ZAP_URL) != 0) return zmqtx_zfail(t, "bind ZAP handler");
     }
     if (!(z->router = zmq_socket(z->ctx, ZMQ_ROUTER))) return zmqtx_zfail(t, "socket");
+    {
+        /* No single frame larger than the queue limit is even taken in:
+         * libzmq allocates a frame's announced size before reading it. */
+        int64_t mx = (int64_t)z->queue_max;
+        if (zmq_setsockopt(z->router, ZMQ_MAXMSGSIZE, &mx, sizeof mx) != 0)
+            return zmqtx_zfail(t, "ZMQ_MAXMSGSIZE");
+    }
     if (zmq_socket_monitor(z->router, ZMQTX_ROUTER_MON, ZMQTX_HS_FAILED) != 0)
         return zmqtx_zfail(t, "zmq_socket_monitor");
     if (!(z->rmon = zmq_socket(z->ctx, ZMQ_PAIR))) return zmqtx_zfail(t, "socket");
