@@ -58,6 +58,13 @@ size_t pvri_piece_bytes(pvr_rect r)
     return PVRI_PIECE_HDR + (size_t)(r.x1 - r.x0) * (size_t)(r.y1 - r.y0) * 4 * sizeof(float);
 }
 
+static pvr_rect piece_rect(const unsigned char *buf)
+{
+    pvr_rect r;
+    r.x0 = geti32(buf + 4); r.y0 = geti32(buf + 8); r.x1 = geti32(buf + 12); r.y1 = geti32(buf + 16);
+    return r;
+}
+
 static void piece_header(unsigned char *buf, uint32_t kind, pvr_rect r)
 {
     put32(buf, PVRI_PIECE_MAGIC | kind);
@@ -176,7 +183,7 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
     if ((fmt & 0xffff0000u) != PVRI_PIECE_MAGIC || (kind != PVRI_PIECE_DENSE && kind != PVRI_PIECE_SPARSE))
         return pvr_err_set(err, PVR_EPROTO, "composite: piece from rank %d has an unknown format word 0x%08lx", peer,
                            (unsigned long)fmt);
-    r.x0 = geti32(buf + 4); r.y0 = geti32(buf + 8); r.x1 = geti32(buf + 12); r.y1 = geti32(buf + 16);
+    r = piece_rect(buf);
     if (!pvr_rect_empty(r) && (r.x0 < region.x0 || r.y0 < region.y0 || r.x1 > region.x1 || r.y1 > region.y1))
         return pvr_err_set(err, PVR_EPROTO,
                            "composite: piece [%d,%d)x[%d,%d) from rank %d lies outside its region [%d,%d)x[%d,%d)",
@@ -256,8 +263,7 @@ pvr_status pvri_piece_check(pvri_comp *c, int peer, const unsigned char *buf, si
                             pvr_rect *out)
 {
     if (c && buf && len == PVRI_PIECE_HDR && get32(buf) == (PVRI_PIECE_MAGIC | PVRI_PIECE_WINDOW)) {
-        pvr_rect r;
-        r.x0 = geti32(buf + 4); r.y0 = geti32(buf + 8); r.x1 = geti32(buf + 12); r.y1 = geti32(buf + 16);
+        pvr_rect r = piece_rect(buf);
         if (pvr_rect_empty(r) || r.x0 < region.x0 || r.y0 < region.y0 || r.x1 > region.x1 || r.y1 > region.y1)
             return pvr_err_set(c->err, PVR_EPROTO,
                                "composite: in-place piece [%d,%d)x[%d,%d) from rank %d is empty or lies outside its "
@@ -296,6 +302,29 @@ static void piece_blend_px(float *d, const float *s, int n, int front)
     }
 }
 
+/* Rectangle r of img from src: src holds r's first pixel, its rows
+ * src_row floats apart (a dense piece: 4 (x1 - x0); a peer's image of the
+ * same size read in place: 4 width). Blended ("front": src over img) or
+ * copied. */
+static void rect_blend(pvr_image *img, pvr_rect r, const float *src, size_t src_row, int front)
+{
+    for (int y = r.y0; y < r.y1; y++, src += src_row)
+        piece_blend_px(img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0), src, r.x1 - r.x0, front);
+}
+
+static void rect_copy(pvr_image *img, pvr_rect r, const float *src, size_t src_row)
+{
+    for (int y = r.y0; y < r.y1; y++, src += src_row)
+        memcpy(img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0), src,
+               (size_t)(r.x1 - r.x0) * 4 * sizeof(float));
+}
+
+/* Where rectangle r starts in an image of img's size. */
+static const float *rect_start(const pvr_image *img, pvr_rect r, const float *px)
+{
+    return px + 4 * ((size_t)r.y0 * (size_t)img->width + (size_t)r.x0);
+}
+
 uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, int front)
 {
     const unsigned char *p = buf + PVRI_PIECE_HDR;
@@ -303,11 +332,8 @@ uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, 
     int y;
     if (pvr_rect_empty(r)) return 0;
     if ((get32(buf) & 0xffffu) == PVRI_PIECE_DENSE) {
-        const int w = r.x1 - r.x0;
-        const float *s = (const float *)(const void *)p;
-        for (y = r.y0; y < r.y1; y++, s += 4 * (size_t)w)
-            piece_blend_px(img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0), s, w, front);
-        n = (uint64_t)w * (uint64_t)(r.y1 - r.y0);
+        rect_blend(img, r, (const float *)(const void *)p, 4 * (size_t)(r.x1 - r.x0), front);
+        n = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
     } else {
         for (y = r.y0; y < r.y1; y++) {
             float *d = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
@@ -327,19 +353,15 @@ uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, 
 
 uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, int front)
 {
-    const float *src;
     pvr_image *img = c->img;
-    int y, w;
+    uint64_t n;
     if (pvr_rect_empty(r) || !piece_in_place(buf)) return pvri_piece_blend(img, r, buf, front);
-    src = pvri_comp_peer_pixels(c, peer); /* checked non-NULL by pvri_piece_check */
-    w = r.x1 - r.x0;
-    for (y = r.y0; y < r.y1; y++) {
-        size_t o = 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
-        piece_blend_px(img->px + o, src + o, w, front);
-    }
+    /* the peer's pixels: checked mapped by pvri_piece_check */
+    rect_blend(img, r, rect_start(img, r, pvri_comp_peer_pixels(c, peer)), 4 * (size_t)img->width, front);
     img->active = pvr_rect_union(img->active, r);
-    c->st.bytes_in_place += (uint64_t)w * (uint64_t)(r.y1 - r.y0) * 4 * sizeof(float);
-    return (uint64_t)w * (uint64_t)(r.y1 - r.y0);
+    n = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
+    c->st.bytes_in_place += n * 4 * sizeof(float);
+    return n;
 }
 
 void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf)
@@ -348,29 +370,23 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf)
     const size_t row = (size_t)(r.x1 - r.x0) * 4 * sizeof(float);
     int y;
     if (pvr_rect_empty(r)) return;
-    for (y = r.y0; y < r.y1; y++) {
-        float *d = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
-        if ((get32(buf) & 0xffffu) == PVRI_PIECE_DENSE) {
-            memcpy(d, p, row);
-            p += row;
-        } else {
-            uint32_t nr = get32(p), i, x = 0;
-            p += 4;
-            for (i = 0; i < nr; i++) {
-                uint32_t s = get32(p), l = get32(p + 4);
-                memset(d + 4 * (size_t)x, 0, (size_t)(s - x) * 4 * sizeof(float));
-                memcpy(d + 4 * (size_t)s, p + 8, (size_t)l * 4 * sizeof(float));
-                p += 8 + (size_t)l * 4 * sizeof(float);
-                x = s + l;
-            }
-            memset(d + 4 * (size_t)x, 0, row - (size_t)x * 4 * sizeof(float));
-        }
+    if ((get32(buf) & 0xffffu) == PVRI_PIECE_DENSE) {
+        rect_copy(img, r, (const float *)(const void *)p, 4 * (size_t)(r.x1 - r.x0));
+        return;
     }
-}
-
-size_t pvri_comp_pack(pvri_comp *c, pvr_rect r, unsigned char *buf)
-{
-    return pvri_piece_pack(c->img, r, !(c->flags & PVR_COMPOSITE_DENSE), buf, NULL, NULL);
+    for (y = r.y0; y < r.y1; y++) { /* sparse: zeros between the runs */
+        float *d = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
+        uint32_t nr = get32(p), i, x = 0;
+        p += 4;
+        for (i = 0; i < nr; i++) {
+            uint32_t s = get32(p), l = get32(p + 4);
+            memset(d + 4 * (size_t)x, 0, (size_t)(s - x) * 4 * sizeof(float));
+            memcpy(d + 4 * (size_t)s, p + 8, (size_t)l * 4 * sizeof(float));
+            p += 8 + (size_t)l * 4 * sizeof(float);
+            x = s + l;
+        }
+        memset(d + 4 * (size_t)x, 0, row - (size_t)x * 4 * sizeof(float));
+    }
 }
 
 void *pvri_scratch_get(pvr_scratch *s, int slot, size_t n)
@@ -415,22 +431,31 @@ static int comp_offers_in_place(pvri_comp *c, pvr_rect r)
            pvr_transport_peer_window(c->t, c->rank) == (void *)img->px;
 }
 
+/* The piece of r to send: its rectangle alone when it goes in place, else
+ * packed (sparse when allowed and smaller). Returns the bytes in buf;
+ * *in_place, *px and *sparse say which and what it carries. */
+static size_t comp_piece_out(pvri_comp *c, pvr_rect r, unsigned char *buf, int *in_place, uint64_t *px, int *sparse)
+{
+    *in_place = comp_offers_in_place(c, r);
+    if (*in_place) {
+        piece_header(buf, PVRI_PIECE_WINDOW, r);
+        *px = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
+        *sparse = 0;
+        return PVRI_PIECE_HDR;
+    }
+    return pvri_piece_pack(c->img, r, !(c->flags & PVR_COMPOSITE_DENSE), buf, px, sparse);
+}
+
 pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, int tag, unsigned char *sbuf,
                               unsigned char *rbuf, size_t rcap, size_t *rlen)
 {
     size_t slen = 0;
     pvr_status s;
-    if (dst >= 0 && comp_offers_in_place(c, send_r)) {
-        piece_header(sbuf, PVRI_PIECE_WINDOW, send_r);
-        slen = PVRI_PIECE_HDR;
-        c->st.bytes_sent += slen;
-        c->st.pixels_sent += (uint64_t)(send_r.x1 - send_r.x0) * (uint64_t)(send_r.y1 - send_r.y0);
-        c->st.messages_sent++;
-        if (c->done_from) c->done_from[dst] = 1;
-    } else if (dst >= 0) {
+    if (dst >= 0) {
         uint64_t px;
-        int sparse;
-        slen = pvri_piece_pack(c->img, send_r, !(c->flags & PVR_COMPOSITE_DENSE), sbuf, &px, &sparse);
+        int sparse, in_place;
+        slen = comp_piece_out(c, send_r, sbuf, &in_place, &px, &sparse);
+        if (in_place && c->done_from) c->done_from[dst] = 1;
         c->st.bytes_sent += slen;
         c->st.pixels_sent += px;
         c->st.sparse_pieces += (uint64_t)sparse;
@@ -556,18 +581,6 @@ pvr_status pvr_gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, pv
     return pvr_gather_image_ex(t, img, piece, 0, out, stats, err);
 }
 
-/* Copies r's pixels from src (an image of out's size) into out. */
-static void gather_copy_rect(pvr_image *out, pvr_rect r, const float *src)
-{
-    const size_t row = (size_t)(r.x1 - r.x0) * 4 * sizeof(float);
-    int y;
-    if (pvr_rect_empty(r)) return;
-    for (y = r.y0; y < r.y1; y++) {
-        size_t o = 4 * ((size_t)y * (size_t)out->width + (size_t)r.x0);
-        memcpy(out->px + o, src + o, row);
-    }
-}
-
 /* Zeroes every pixel of out outside the n disjoint rectangles rs, row by
  * row (xs: room for 2n ints): the gather writes each pixel once. */
 static void gather_clear_rest(pvr_image *out, const pvr_rect *rs, int n, int *xs)
@@ -631,7 +644,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     pvr_rect full;
     pvr_status s;
     uint64_t px = 0;
-    int p, rank, i, sparse = 0, in_place;
+    int p, rank, i, sparse = 0, in_place, in_place_piece;
     if (!img) return pvr_err_set(err, PVR_EINVAL, "gather: no image");
     if (flags & ~PVR_COMPOSITE_FLAGS_ALL)
         return pvr_err_set(err, PVR_EINVAL, "gather: unknown flags 0x%x", flags & ~PVR_COMPOSITE_FLAGS_ALL);
@@ -662,14 +675,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     } else {
         sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece));
         if (!sbuf) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
-        if (comp_offers_in_place(&c, piece)) {
-            piece_header(sbuf, PVRI_PIECE_WINDOW, piece);
-            slen = PVRI_PIECE_HDR;
-            px = (uint64_t)(piece.x1 - piece.x0) * (uint64_t)(piece.y1 - piece.y0);
-            sparse = 0;
-        } else {
-            slen = pvri_piece_pack(img, piece, !(flags & PVR_COMPOSITE_DENSE), sbuf, &px, &sparse);
-        }
+        slen = comp_piece_out(&c, piece, sbuf, &in_place_piece, &px, &sparse);
     }
     if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
     s = pvr_gatherv(t, 0, sbuf, slen, rank == 0 ? (void **)&all : NULL, lens);
@@ -714,9 +720,10 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
             off = 0;
             for (i = 0; i < p; i++) {
                 if (i == 0) {
-                    if (out != img) gather_copy_rect(out, rs[0], img->px);
+                    if (out != img) rect_copy(out, rs[0], rect_start(out, rs[0], img->px), 4 * (size_t)out->width);
                 } else if (lens[i] == PVRI_PIECE_HDR && piece_in_place(all + off)) {
-                    gather_copy_rect(out, rs[i], pvri_comp_peer_pixels(&c, i));
+                    rect_copy(out, rs[i], rect_start(out, rs[i], pvri_comp_peer_pixels(&c, i)),
+                              4 * (size_t)out->width);
                     if (stats) stats->bytes_in_place += pvri_piece_bytes(rs[i]) - PVRI_PIECE_HDR;
                 } else {
                     pvri_piece_copy(out, rs[i], all + off);

@@ -128,9 +128,6 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf);
  * image goes as a PVRI_PIECE_WINDOW header (dst then owes us a DONE). */
 pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, int tag, unsigned char *sbuf,
                               unsigned char *rbuf, size_t rcap, size_t *rlen);
-/* Packs img's part inside r into buf (pvri_piece_bytes(r)) with the job's
- * flags, without counting it as sent; returns the length. */
-size_t pvri_comp_pack(pvri_comp *c, pvr_rect r, unsigned char *buf);
 pvr_status pvri_comp_fail(pvri_comp *c, pvr_status s, const char *what);
 
 /* A buffer of at least n bytes in scratch slot `slot` (0 .. PVR_SCRATCH_SLOTS
