@@ -6,37 +6,20 @@
  * (MB = 1e6 bytes; bandwidth = 2 * 16 MiB per round trip / time).
  */
 #define _DEFAULT_SOURCE
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 #include "pvr/transport.h"
+#include "support/launch.h"
 
 static double now_ms(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
-}
-
-static int free_port(void)
-{
-    struct sockaddr_in a;
-    socklen_t len = sizeof a;
-    int port = 0, fd = socket(AF_INET, SOCK_STREAM, 0);
-    memset(&a, 0, sizeof a);
-    a.sin_family = AF_INET;
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    if (fd >= 0 && bind(fd, (struct sockaddr *)&a, sizeof a) == 0 &&
-        getsockname(fd, (struct sockaddr *)&a, &len) == 0)
-        port = ntohs(a.sin_port);
-    if (fd >= 0) close(fd);
-    return port;
 }
 
 static int run(int rank, const char *eps, int n_small, int n_large)
@@ -99,7 +82,7 @@ int main(int argc, char **argv)
     int n_small = argc > 1 ? atoi(argv[1]) : 2000, n_large = argc > 2 ? atoi(argv[2]) : 20, st, rc;
     pid_t pid;
     if (n_small < 1 || n_large < 1) return 2;
-    snprintf(eps, sizeof eps, "127.0.0.1:%d,127.0.0.1:%d", free_port(), free_port());
+    snprintf(eps, sizeof eps, "127.0.0.1:%d,127.0.0.1:%d", pvrt_free_port(), pvrt_free_port());
     fflush(NULL);
     pid = fork();
     if (pid == 0) _exit(run(1, eps, n_small, n_large));

@@ -48,6 +48,10 @@ const char *pvrt_build_path(char *buf, size_t len, const char *rel);
 /* 1 when mpirun is in PATH. */
 int pvrt_have_mpirun(void);
 
+/* A TCP port on 127.0.0.1 that was free a moment ago (bound to port 0 and
+ * released); 0 on failure. */
+int pvrt_free_port(void);
+
 /* Environment needed to run OpenMPI as root, oversubscribed (static list). */
 char *const *pvrt_mpi_env(void);
 

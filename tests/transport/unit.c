@@ -10,10 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <sys/mman.h>
-#include <sys/socket.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -486,21 +483,9 @@ Test(transport_unit, shared_image_contract)
         cfg.size = 1;
         cfg.job = job;
         cfg.token = "0123456789abcdef0123456789abcdef";
-        {   /* a free loopback port, as pvr-run finds them */
-            static char ep[64];
-            struct sockaddr_in sa;
-            socklen_t sl = sizeof sa;
-            int fd = socket(AF_INET, SOCK_STREAM, 0), port = 0;
-            memset(&sa, 0, sizeof sa);
-            sa.sin_family = AF_INET;
-            sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-            if (fd >= 0 && bind(fd, (struct sockaddr *)&sa, sizeof sa) == 0 &&
-                getsockname(fd, (struct sockaddr *)&sa, &sl) == 0)
-                port = ntohs(sa.sin_port);
-            if (fd >= 0) close(fd);
-            snprintf(ep, sizeof ep, "127.0.0.1:%d", port);
-            cfg.endpoints = ep;
-        }
+        char ep[64];
+        snprintf(ep, sizeof ep, "127.0.0.1:%d", pvrt_free_port());
+        cfg.endpoints = ep;
         cfg.timeout_ms = 2000;
         if (pvr_transport_open("zmq", &cfg, &t, &err) == PVR_OK) {
             cr_expect_not(pvr_transport_caps(t) & PVR_CAP_LOADSTORE, "zmq has no PVR_CAP_LOADSTORE");

@@ -13,6 +13,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 #include "zmq_util.h"
+#include "support/launch.h"
 
 /* A rank 1 that opens, then stays silent until the pipe closes. */
 struct silent_args {
@@ -204,7 +205,7 @@ Test(zmq_errors, bind_clash_is_reported)
     a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     cr_assert(fd >= 0 && bind(fd, (struct sockaddr *)&a, sizeof a) == 0 && listen(fd, 1) == 0);
     cr_assert_eq(getsockname(fd, (struct sockaddr *)&a, &alen), 0);
-    snprintf(eps, sizeof eps, "127.0.0.1:%d,127.0.0.1:%d", ntohs(a.sin_port), zt_free_port());
+    snprintf(eps, sizeof eps, "127.0.0.1:%d,127.0.0.1:%d", ntohs(a.sin_port), pvrt_free_port());
     cr_expect_eq(zt_open(0, 2, eps, "clash", NULL, 500, &t, &err), PVR_ETRANSPORT);
     cr_expect(strstr(err.msg, "cannot bind") != NULL, "%s", err.msg);
     close(fd);
@@ -240,7 +241,7 @@ Test(zmq_errors, endpoints_from_hosts_file)
     close(fd);
     snprintf(text, sizeof text,
              "# pvr test hosts\n\n   127.0.0.1:%d   # rank 0\n\t\n# rank 1 below\n127.0.0.1:%d\n\n",
-             zt_free_port(), zt_free_port());
+             pvrt_free_port(), pvrt_free_port());
     write_file(path, text);
     unsetenv("PVR_ENDPOINTS");
     setenv("PVR_HOSTS_FILE", path, 1);
@@ -266,14 +267,14 @@ Test(zmq_errors, endpoint_forms)
 {
     char eps[256];
     int rc[2];
-    snprintf(eps, sizeof eps, "localhost:%d, localhost:%d", zt_free_port(), zt_free_port());
+    snprintf(eps, sizeof eps, "localhost:%d, localhost:%d", pvrt_free_port(), pvrt_free_port());
     zt_run_on(2, eps, hosts_rank, NULL, 5000, NULL, 20000, rc);
     cr_expect(rc[0] == 0 && rc[1] == 0, "%s: ranks exited %d %d", eps, rc[0], rc[1]);
-    snprintf(eps, sizeof eps, "*:%d,0.0.0.0:%d", zt_free_port(), zt_free_port());
+    snprintf(eps, sizeof eps, "*:%d,0.0.0.0:%d", pvrt_free_port(), pvrt_free_port());
     zt_run_on(2, eps, hosts_rank, NULL, 5000, NULL, 20000, rc);
     cr_expect(rc[0] == 0 && rc[1] == 0, "%s: ranks exited %d %d", eps, rc[0], rc[1]);
     if (system("ip -6 addr show dev lo 2>/dev/null | grep -q '::1'") == 0) {
-        snprintf(eps, sizeof eps, "[::1]:%d,[::1]:%d", zt_free_port(), zt_free_port());
+        snprintf(eps, sizeof eps, "[::1]:%d,[::1]:%d", pvrt_free_port(), pvrt_free_port());
         zt_run_on(2, eps, hosts_rank, NULL, 5000, NULL, 20000, rc);
         cr_expect(rc[0] == 0 && rc[1] == 0, "%s: ranks exited %d %d", eps, rc[0], rc[1]);
     }

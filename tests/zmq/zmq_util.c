@@ -1,16 +1,14 @@
 /* zmq_util.c - see zmq_util.h. */
-#include <arpa/inet.h>
 #include <errno.h>
-#include <netinet/in.h>
 #include <signal.h>
 #include <stdio.h>
 #include <string.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <stdint.h>
 #include <unistd.h>
 #include "zmq_util.h"
+#include "support/launch.h"
 
 double zt_now_ms(void)
 {
@@ -19,27 +17,12 @@ double zt_now_ms(void)
     return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
 }
 
-int zt_free_port(void)
-{
-    struct sockaddr_in a;
-    socklen_t len = sizeof a;
-    int port = 0, fd = socket(AF_INET, SOCK_STREAM, 0);
-    if (fd < 0) return 0;
-    memset(&a, 0, sizeof a);
-    a.sin_family = AF_INET;
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    if (bind(fd, (struct sockaddr *)&a, sizeof a) == 0 && getsockname(fd, (struct sockaddr *)&a, &len) == 0)
-        port = ntohs(a.sin_port);
-    close(fd);
-    return port;
-}
-
 void zt_endpoints(int n, char *buf, size_t cap)
 {
     size_t o = 0;
     buf[0] = 0;
     for (int i = 0; i < n && o < cap; i++)
-        o += (size_t)snprintf(buf + o, cap - o, "%s127.0.0.1:%d", i ? "," : "", zt_free_port());
+        o += (size_t)snprintf(buf + o, cap - o, "%s127.0.0.1:%d", i ? "," : "", pvrt_free_port());
 }
 
 void zt_job(char *buf, size_t cap, const char *what)

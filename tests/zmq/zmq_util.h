@@ -11,8 +11,6 @@
 
 #define ZT_TOKEN "00112233445566778899aabbccddeeff"
 
-/* A port on 127.0.0.1 that was free a moment ago; 0 on failure. */
-int zt_free_port(void);
 /* "127.0.0.1:p0,127.0.0.1:p1,..." for n fresh ports into buf. */
 void zt_endpoints(int n, char *buf, size_t cap);
 /* A job id unique to this process and call. */
