@@ -96,12 +96,8 @@ static int bs_has_row(char rows[][512], int n, const char *prefix, const char *m
  * remains; other jobs may run beside a test run, so only this one counts. */
 static void bs_expect_no_segments(const char *out)
 {
-    char prefix[160] = "pvr-";
-    const char *j = out ? strstr(out, "] job ") : NULL;
-    size_t k = 4;
-    cr_assert(j, "no job id in the output:\n%s", out);
-    for (j += 6; *j && *j != '\n' && k < sizeof prefix - 1; j++) prefix[k++] = *j;
-    prefix[k] = 0;
+    char prefix[160];
+    cr_assert(pvrt_job_shm_prefix(out, "] job ", prefix, sizeof prefix), "no job id in the output:\n%s", out);
     cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
 }
 

@@ -34,43 +34,15 @@ static void skip_unavailable(const char *backend)
 /* Runs PROG on p ranks of backend with extra args (NULL-terminated). */
 static void run_job(const char *backend, int p, const char *prog, const char *const *extra)
 {
-    char path[512], runner[512], np[16], *argv[64];
+    char prefix[160];
     pvrt_result r;
-    int n = 0, i;
-    snprintf(np, sizeof np, "%d", p);
-    pvrt_build_path(path, sizeof path, prog);
-    if (strcmp(backend, "mpi") == 0) {
-        argv[n++] = "mpirun";
-        argv[n++] = "--oversubscribe";
-        argv[n++] = "-np";
-        argv[n++] = np;
-    } else {
-        pvrt_build_path(runner, sizeof runner, "bin/pvr-run");
-        argv[n++] = runner;
-        argv[n++] = "-n";
-        argv[n++] = np;
-        argv[n++] = "-t";
-        argv[n++] = (char *)backend;
-        argv[n++] = "--";
-    }
-    argv[n++] = path;
-    argv[n++] = "--transport";
-    argv[n++] = (char *)backend;
-    for (i = 0; extra && extra[i] && n < 62; i++) argv[n++] = (char *)extra[i];
-    argv[n] = NULL;
-    cr_assert_eq(pvrt_run(argv, strcmp(backend, "mpi") == 0 ? pvrt_mpi_env() : NULL, JOB_BOUND_MS, &r), 0);
+    cr_assert_eq(pvrt_run_job(backend, p, prog, extra, JOB_BOUND_MS, &r), 0);
     cr_expect(!r.timed_out, "%s p=%d %s timed out:\n%s", backend, p, prog, r.out);
     cr_expect_eq(r.exit_code, 0, "%s p=%d %s exited %d:\n%s", backend, p, prog, r.exit_code, r.out);
-    {
-        /* this job's segments only (other jobs may run beside a test run) */
-        char prefix[160] = "pvr-", *j = r.out ? strstr(r.out, "job ") : NULL;
-        size_t k = 4;
-        if (j)
-            for (j += 4; *j && *j != '\n' && k < sizeof prefix - 1; j++) prefix[k++] = *j;
-        prefix[k] = 0;
-        /* mpi jobs have no job id and make no pvr- segments */
-        if (j) cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
-    }
+    /* this job's segments only (other jobs may run beside a test run);
+     * mpi jobs have no job id and make no pvr- segments */
+    if (pvrt_job_shm_prefix(r.out, "job ", prefix, sizeof prefix))
+        cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
     pvrt_result_free(&r);
 }
 

@@ -35,32 +35,14 @@ static void sp_skip_unavailable(const char *backend)
  * expects exit 0 and, when p > 1, "identical yes" for every strategy. */
 static void sp_run(const char *backend, int p, const char *const *extra)
 {
-    char path[512], runner[512], np[16], *argv[64];
+    const char *args[64];
+    char prefix[160];
     pvrt_result r;
     int n = 0, i;
-    snprintf(np, sizeof np, "%d", p);
-    pvrt_build_path(path, sizeof path, "tests/progs/comp_check");
-    if (strcmp(backend, "mpi") == 0) {
-        argv[n++] = "mpirun";
-        argv[n++] = "--oversubscribe";
-        argv[n++] = "-np";
-        argv[n++] = np;
-    } else {
-        pvrt_build_path(runner, sizeof runner, "bin/pvr-run");
-        argv[n++] = runner;
-        argv[n++] = "-n";
-        argv[n++] = np;
-        argv[n++] = "-t";
-        argv[n++] = (char *)backend;
-        argv[n++] = "--";
-    }
-    argv[n++] = path;
-    argv[n++] = "--transport";
-    argv[n++] = (char *)backend;
-    argv[n++] = "--compare-dense";
-    for (i = 0; extra && extra[i] && n < 62; i++) argv[n++] = (char *)extra[i];
-    argv[n] = NULL;
-    cr_assert_eq(pvrt_run(argv, strcmp(backend, "mpi") == 0 ? pvrt_mpi_env() : NULL, JOB_BOUND_MS, &r), 0);
+    args[n++] = "--compare-dense";
+    for (i = 0; extra && extra[i] && n < 62; i++) args[n++] = extra[i];
+    args[n] = NULL;
+    cr_assert_eq(pvrt_run_job(backend, p, "tests/progs/comp_check", args, JOB_BOUND_MS, &r), 0);
     cr_expect(!r.timed_out, "%s p=%d timed out:\n%s", backend, p, r.out);
     cr_expect_eq(r.exit_code, 0, "%s p=%d exited %d:\n%s", backend, p, r.exit_code, r.out);
     if (r.exit_code == 0 && r.out) {
@@ -71,18 +53,13 @@ static void sp_run(const char *backend, int p, const char *const *extra)
             cr_expect(strstr(r.out, want) != NULL, "%s p=%d: no '%s' in:\n%s", backend, p, want, r.out);
         }
     }
-    {
-        /* this job's segments only (other jobs may run beside a test run) */
-        char prefix[160] = "pvr-", *j = r.out ? strstr(r.out, "job ") : NULL;
-        size_t k = 4;
-        if (j)
-            for (j += 4; *j && *j != '\n' && k < sizeof prefix - 1; j++) prefix[k++] = *j;
-        prefix[k] = 0;
-        /* only shm jobs make segments and print their job id; counting
-         * every "pvr-" entry would see other jobs' live segments */
-        if (j) cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
-        else cr_expect(strcmp(backend, "shm") != 0, "shm p=%d: no job id in the output:\n%s", p, r.out);
-    }
+    /* this job's segments only (other jobs may run beside a test run); only
+     * shm jobs make segments and print their job id, and counting every
+     * "pvr-" entry would see other jobs' live segments */
+    if (pvrt_job_shm_prefix(r.out, "job ", prefix, sizeof prefix))
+        cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
+    else
+        cr_expect(strcmp(backend, "shm") != 0, "shm p=%d: no job id in the output:\n%s", p, r.out);
     pvrt_result_free(&r);
 }
 

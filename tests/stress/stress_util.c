@@ -166,37 +166,16 @@ double stress_max_channel(const pvr_image *img, int ch)
 
 char *stress_run_shm(int p, const char *prog, const char *const *extra, int bound_ms)
 {
-    char path[512], runner[512], np[16], *argv[64], *out;
+    char prefix[160], *out;
     pvrt_result r;
-    int n = 0, i;
-    snprintf(np, sizeof np, "%d", p);
-    pvrt_build_path(path, sizeof path, prog);
-    pvrt_build_path(runner, sizeof runner, "bin/pvr-run");
-    argv[n++] = runner;
-    argv[n++] = "-n";
-    argv[n++] = np;
-    argv[n++] = "-t";
-    argv[n++] = "shm";
-    argv[n++] = "--";
-    argv[n++] = path;
-    argv[n++] = "--transport";
-    argv[n++] = "shm";
-    for (i = 0; extra && extra[i] && n < 62; i++) argv[n++] = (char *)extra[i];
-    argv[n] = NULL;
-    cr_assert_eq(pvrt_run(argv, pvrt_mpi_env(), bound_ms, &r), 0, "cannot start %s", runner);
+    cr_assert_eq(pvrt_run_job("shm", p, prog, extra, bound_ms, &r), 0, "cannot start pvr-run");
     cr_expect(!r.timed_out, "p=%d %s timed out after %d ms:\n%s", p, prog, bound_ms, r.out);
     cr_expect_eq(r.exit_code, 0, "p=%d %s exited %d:\n%s", p, prog, r.exit_code, r.out);
-    {
-        /* this job's segments only (other jobs may run beside a test run) */
-        char prefix[160] = "pvr-", *j = r.out ? strstr(r.out, "job ") : NULL;
-        size_t k = 4;
-        if (j)
-            for (j += 4; *j && *j != '\n' && k < sizeof prefix - 1; j++) prefix[k++] = *j;
-        prefix[k] = 0;
-        cr_expect(k > 4, "p=%d %s printed no job id", p, prog);
-        if (k > 4)
-            cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
-    }
+    /* this job's segments only (other jobs may run beside a test run) */
+    if (pvrt_job_shm_prefix(r.out, "job ", prefix, sizeof prefix))
+        cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "a /dev/shm segment (%s*) was left behind", prefix);
+    else
+        cr_expect(0, "p=%d %s printed no job id", p, prog);
     out = r.out;
     r.out = NULL;
     pvrt_result_free(&r);

@@ -198,3 +198,46 @@ int pvrt_free_port(void)
     close(fd);
     return port;
 }
+
+int pvrt_run_job(const char *backend, int p, const char *prog, const char *const *args, int bound_ms,
+                 pvrt_result *r)
+{
+    char path[512], runner[512], np[16], *argv[64];
+    int n = 0, mpi = strcmp(backend, "mpi") == 0;
+    snprintf(np, sizeof np, "%d", p);
+    pvrt_build_path(path, sizeof path, prog);
+    if (mpi) {
+        argv[n++] = "mpirun";
+        argv[n++] = "--oversubscribe";
+        argv[n++] = "-np";
+        argv[n++] = np;
+    } else {
+        pvrt_build_path(runner, sizeof runner, "bin/pvr-run");
+        argv[n++] = runner;
+        argv[n++] = "-n";
+        argv[n++] = np;
+        argv[n++] = "-t";
+        argv[n++] = (char *)backend;
+        argv[n++] = "--";
+    }
+    argv[n++] = path;
+    argv[n++] = "--transport";
+    argv[n++] = (char *)backend;
+    for (int i = 0; args && args[i] && n < 62; i++) argv[n++] = (char *)args[i];
+    argv[n] = NULL;
+    return pvrt_run(argv, mpi ? pvrt_mpi_env() : NULL, bound_ms, r);
+}
+
+int pvrt_job_shm_prefix(const char *out, const char *marker, char *prefix, size_t cap)
+{
+    const char *j = out ? strstr(out, marker) : NULL;
+    size_t k = 0;
+    if (cap) prefix[0] = 0;
+    if (!j || cap < 6) return 0;
+    memcpy(prefix, "pvr-", 4);
+    k = 4;
+    for (j += strlen(marker); *j && *j != '\n' && *j != ' ' && k + 1 < cap; j++) prefix[k++] = *j;
+    prefix[k] = 0;
+    if (k == 4) prefix[0] = 0;
+    return k > 4;
+}

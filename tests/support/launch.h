@@ -48,6 +48,22 @@ const char *pvrt_build_path(char *buf, size_t len, const char *rel);
 /* 1 when mpirun is in PATH. */
 int pvrt_have_mpirun(void);
 
+/*
+ * Runs the build's program `prog` (a path under PVR_BUILD_DIR) as a job of p
+ * ranks on backend: under `mpirun --oversubscribe -np P` (with
+ * pvrt_mpi_env) for mpi, else under `pvr-run -n P -t BACKEND --`; each
+ * rank gets `--transport BACKEND` and then args (NULL-terminated, may be
+ * NULL). Bounded like pvrt_run, whose return value it returns.
+ */
+int pvrt_run_job(const char *backend, int p, const char *prog, const char *const *args, int bound_ms,
+                 pvrt_result *r);
+
+/* The /dev/shm name prefix "pvr-<job>" of the job whose id out shows after
+ * `marker` ("job " where a rank prints it alone, "] job " after a tag like
+ * "conform[0/3 shm]"), up to the end of the word. 1 when found, else 0 and
+ * prefix "" (mpi jobs have no id and make no segments). */
+int pvrt_job_shm_prefix(const char *out, const char *marker, char *prefix, size_t cap);
+
 /* A TCP port on 127.0.0.1 that was free a moment ago (bound to port 0 and
  * released); 0 on failure. */
 int pvrt_free_port(void);

@@ -42,30 +42,14 @@ static void conf_skip_unavailable(const char *backend)
         cr_skip_test("backend mpi is built in but mpirun is not in PATH");
 }
 
-/* The job id a pvr-run job printed ("conform[...] job ID"), or "". */
-static void conf_job_of(const char *out, char *job, size_t n)
-{
-    const char *p = out ? strstr(out, "] job ") : NULL;
-    size_t i = 0;
-    job[0] = 0;
-    if (!p) return;
-    p += 6;
-    while (p[i] && p[i] != '\n' && p[i] != ' ' && i + 1 < n) {
-        job[i] = p[i];
-        i++;
-    }
-    job[i] = 0;
-}
-
 static void conf_assert_no_segments(const char *out)
 {
-    char job[128], prefix[160], first[256];
+    char prefix[160], first[256];
     int n;
-    conf_job_of(out, job, sizeof job);
-    if (!job[0]) return; /* mpi: no job id, no segments */
-    snprintf(prefix, sizeof prefix, "pvr-%s", job);
+    /* the job id pvr-run's ranks printed ("conform[...] job ID") */
+    if (!pvrt_job_shm_prefix(out, "] job ", prefix, sizeof prefix)) return; /* mpi: no job id, no segments */
     n = pvrt_shm_count(prefix, first, sizeof first);
-    cr_assert_eq(n, 0, "%d /dev/shm segment(s) of job %s left behind, e.g. %s", n, job, first);
+    cr_assert_eq(n, 0, "%d /dev/shm segment(s) of job %s left behind, e.g. %s", n, prefix + 4, first);
 }
 
 /* Builds the command for backend b with p ranks; extra conform args after. */
