@@ -924,23 +924,10 @@ static int bc_parent(const bc_opts *o, const bc_lists *L)
                          "skipped: not built in");
                 continue;
             }
-            if (strcmp(be, "mpi") == 0) {
-                argv[a++] = "mpirun";
-                argv[a++] = "--oversubscribe";
-                argv[a++] = "-np";
-                argv[a++] = np;
-            } else {
-                if (access(runner, X_OK) != 0) {
-                    snprintf(status[njob] + strlen(status[njob]), sizeof status[njob] - strlen(status[njob]),
-                             "skipped: %.100s not found", runner);
-                    continue;
-                }
-                argv[a++] = runner;
-                argv[a++] = "-n";
-                argv[a++] = np;
-                argv[a++] = "-t";
-                argv[a++] = (char *)be;
-                argv[a++] = "--";
+            if ((a = bench_launcher_argv(argv, be, np, runner)) < 0) {
+                snprintf(status[njob] + strlen(status[njob]), sizeof status[njob] - strlen(status[njob]),
+                         "skipped: %.100s not found", runner);
+                continue;
             }
             argv[a++] = self;
             argv[a++] = "composite";

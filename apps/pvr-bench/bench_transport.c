@@ -377,22 +377,9 @@ static int bt_parent(const bt_opts *o)
             snprintf(status[b], sizeof status[b], "not built in");
             continue;
         }
-        if (strcmp(be, "mpi") == 0) {
-            argv[a++] = "mpirun";
-            argv[a++] = "--oversubscribe";
-            argv[a++] = "-np";
-            argv[a++] = "2";
-        } else {
-            if (access(runner, X_OK) != 0) {
-                snprintf(status[b], sizeof status[b], "skipped: %.100s not found", runner);
-                continue;
-            }
-            argv[a++] = runner;
-            argv[a++] = "-n";
-            argv[a++] = "2";
-            argv[a++] = "-t";
-            argv[a++] = (char *)be;
-            argv[a++] = "--";
+        if ((a = bench_launcher_argv(argv, be, "2", runner)) < 0) {
+            snprintf(status[b], sizeof status[b], "skipped: %.100s not found", runner);
+            continue;
         }
         argv[a++] = self;
         argv[a++] = "transport";

@@ -308,3 +308,23 @@ int bench_run_child(char *const argv[], double timeout_s, void (*on_line)(const 
     if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
     return -1;
 }
+
+int bench_launcher_argv(char **argv, const char *backend, const char *np, const char *runner)
+{
+    int a = 0;
+    if (strcmp(backend, "mpi") == 0) {
+        argv[a++] = "mpirun";
+        argv[a++] = "--oversubscribe";
+        argv[a++] = "-np";
+        argv[a++] = (char *)np;
+        return a;
+    }
+    if (access(runner, X_OK) != 0) return -1;
+    argv[a++] = (char *)runner;
+    argv[a++] = "-n";
+    argv[a++] = (char *)np;
+    argv[a++] = "-t";
+    argv[a++] = (char *)backend;
+    argv[a++] = "--";
+    return a;
+}

@@ -67,6 +67,12 @@ int bench_run_child(char *const argv[], double timeout_s, void (*on_line)(const 
                     void *ctx);
 /* Directory of /proc/self/exe into buf (no trailing slash). 0 ok, -1 fail. */
 int bench_self_dir(char *buf, size_t len);
+/* Writes the launcher words that start np ranks of a job on backend into
+ * argv: "mpirun --oversubscribe -np NP" for mpi, else "RUNNER -n NP -t
+ * BACKEND --" (runner: the path of pvr-run). Returns how many it wrote, or
+ * -1 when runner is needed and not executable. argv, np and runner must
+ * outlive the call that runs it. */
+int bench_launcher_argv(char **argv, const char *backend, const char *np, const char *runner);
 /* Full path of /proc/self/exe into buf. 0 ok, -1 fail. */
 int bench_self_exe(char *buf, size_t len);
 
