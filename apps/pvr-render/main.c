@@ -8,6 +8,8 @@
  */
 #include <errno.h>
 #include <getopt.h>
+#include <limits.h>
+#include <pthread.h>
 #include <signal.h>
 #include <math.h>
 #include <stdio.h>
@@ -17,6 +19,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
+#include <cjson/cJSON.h>
 #include "pvr/pvr.h"
 
 typedef struct opts {
@@ -35,6 +39,10 @@ typedef struct opts {
     double budget;
     double eye[3], focus[3], up[3];
     float bg[3];
+    /* -o as a frame pattern (only with --frames > 1): the one %d field */
+    int pat;               /* 1: the name holds a field */
+    size_t pat_at, pat_len; /* where the field starts, its length */
+    int pat_width, pat_zero;
 } opts;
 
 static const char *prog = "pvr-render";
@@ -188,6 +196,38 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/*
+ * The output name as a frame pattern: literal text around at most one field
+ * '%d', '%Nd' or '%0Nd' (N <= 9). Any other '%' is refused: the name is
+ * never handed to printf as a format (a '%s' or '%n' from the command line
+ * would read or write memory).
+ */
+static int parse_pattern(opts *o)
+{
+    const char *s = o->output, *pc;
+    o->pat = 0;
+    for (pc = strchr(s, '%'); pc; pc = strchr(pc + 1, '%')) {
+        const char *q = pc + 1;
+        int zero = 0, width = 0, digits = 0;
+        if (*q == '0') {
+            zero = 1;
+            q++;
+        }
+        while (*q >= '0' && *q <= '9') {
+            width = width * 10 + (*q++ - '0');
+            if (++digits > 1) break;
+        }
+        if (*q != 'd' || digits > 1 || o->pat) return -1;
+        o->pat = 1;
+        o->pat_at = (size_t)(pc - s);
+        o->pat_len = (size_t)(q + 1 - pc);
+        o->pat_width = width;
+        o->pat_zero = zero;
+        pc = q;
+    }
+    return 0;
+}
+
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
     OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE
@@ -216,6 +256,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {0, 0, 0, 0}};
     int c;
     double v3[3];
+    char num_a[32], num_b[32];
     memset(o, 0, sizeof *o);
     o->output = "pvr.png";
     o->tf = "opaque";
@@ -338,8 +379,18 @@ static int parse_args(int argc, char **argv, opts *o)
     o->volume = argv[optind];
     if (!has_ext(o->output, ".png") && !has_ext(o->output, ".exr"))
         return fail("--output '%s': the file must end in .png or .exr%s", o->output, "");
+    if (strlen(o->output) >= PATH_MAX - 16)
+        return fail("--output: the name is too long (%s characters; the system allows %s)",
+                    (snprintf(num_a, sizeof num_a, "%zu", strlen(o->output)), num_a),
+                    (snprintf(num_b, sizeof num_b, "%d", PATH_MAX - 17), num_b));
+    if (o->frames > 1 && parse_pattern(o))
+        return fail("--output '%s': a name for several frames may hold one frame-number field (%%d, %%4d or "
+                    "%%04d) and no other '%%'%s",
+                    o->output, "");
     if (o->have_eye != o->have_focus)
         return fail("--eye and --focus go together%s%s", "", "");
+    if (o->have_up && !o->have_eye)
+        return fail("--up needs --eye and --focus (the orbit camera keeps the volume's -z axis up)%s%s", "", "");
     if (!o->have_orbit) o->orbit = o->frames > 1 ? 360.0 / o->frames : 0;
     if (o->no_ert) o->rp.ert = 1;
     {
@@ -349,29 +400,95 @@ static int parse_args(int argc, char **argv, opts *o)
     return 0;
 }
 
-/* Writes atomically with SIGINT/SIGTERM/SIGHUP held off, so a launcher
- * ending the job mid-write (pvr-run does when a rank fails) lands after
- * the rename: never a temporary file left behind. */
+/*
+ * Signals. Every thread of this process (OpenMP workers, MPI's and zmq's
+ * I/O threads, OIIO's) inherits a mask that blocks the terminating signals
+ * (main blocks them before any thread exists), and one thread takes them
+ * with sigwait. It lets a signal kill the process at once, except while an
+ * image is being written: then it waits for the write (and its rename) to
+ * finish. So no signal, on any thread, can leave a temporary or partial
+ * image behind. SIGXFSZ (ulimit -f) is ignored, so an oversized write fails
+ * with EFBIG and a message instead of killing the process mid-file.
+ */
+static pthread_mutex_t write_lock = PTHREAD_MUTEX_INITIALIZER;
+static sigset_t term_set;
+
+static void *signal_thread(void *arg)
+{
+    int sig = 0;
+    (void)arg;
+    for (;;) {
+        if (sigwait(&term_set, &sig) != 0) continue;
+        pthread_mutex_lock(&write_lock); /* a write under way lands first */
+        signal(sig, SIG_DFL);
+        {
+            sigset_t one;
+            sigemptyset(&one);
+            sigaddset(&one, sig);
+            pthread_sigmask(SIG_UNBLOCK, &one, NULL);
+        }
+        raise(sig); /* default action: the process ends by this signal */
+        _exit(128 + sig);
+    }
+    return NULL;
+}
+
+static int signals_setup(void)
+{
+    static const int sigs[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF,
+                               SIGXCPU};
+    pthread_t th;
+    pthread_attr_t at;
+    size_t i;
+    sigemptyset(&term_set);
+    for (i = 0; i < sizeof sigs / sizeof sigs[0]; i++) {
+        struct sigaction old;
+        /* A signal the caller set to be ignored stays ignored. */
+        if (sigaction(sigs[i], NULL, &old) == 0 && old.sa_handler == SIG_IGN) continue;
+        sigaddset(&term_set, sigs[i]);
+    }
+    signal(SIGXFSZ, SIG_IGN);
+    if (pthread_sigmask(SIG_BLOCK, &term_set, NULL) != 0) return -1;
+    pthread_attr_init(&at);
+    pthread_attr_setdetachstate(&at, PTHREAD_CREATE_DETACHED);
+    if (pthread_create(&th, &at, signal_thread, NULL) != 0) {
+        pthread_attr_destroy(&at);
+        pthread_sigmask(SIG_UNBLOCK, &term_set, NULL);
+        return -1;
+    }
+    pthread_attr_destroy(&at);
+    return 0;
+}
+
 static pvr_status write_image(const pvr_image *img, const char *name, const float bg[3], pvr_err *err)
 {
-    sigset_t block, old;
     pvr_status s;
-    sigemptyset(&block);
-    sigaddset(&block, SIGINT);
-    sigaddset(&block, SIGTERM);
-    sigaddset(&block, SIGHUP);
-    sigprocmask(SIG_BLOCK, &block, &old);
+    pthread_mutex_lock(&write_lock);
     s = pvr_image_write(img, name, bg, err);
-    sigprocmask(SIG_SETMASK, &old, NULL);
+    pthread_mutex_unlock(&write_lock);
     return s;
 }
 
-/* The output name of frame f: a printf pattern gets the frame number. */
-static void frame_name(const opts *o, int f, char *buf, size_t n)
+/* The output name of frame f (malloc'd): with --frames > 1 a pattern's
+ * field gets the frame number, built by hand (never printf on user text). */
+static char *frame_name(const opts *o, int f)
 {
-    const char *pc = strchr(o->output, '%');
-    if (pc && o->frames > 1 && strchr(pc, 'd')) snprintf(buf, n, o->output, f);
-    else snprintf(buf, n, "%s", o->output);
+    size_t n = strlen(o->output);
+    char num[32], *out;
+    int k;
+    if (!o->pat || o->frames <= 1) {
+        out = malloc(n + 1);
+        if (out) memcpy(out, o->output, n + 1);
+        return out;
+    }
+    k = snprintf(num, sizeof num, o->pat_zero ? "%0*d" : "%*d", o->pat_width, f);
+    if (k < 0) return NULL;
+    out = malloc(n - o->pat_len + (size_t)k + 1);
+    if (!out) return NULL;
+    memcpy(out, o->output, o->pat_at);
+    memcpy(out + o->pat_at, num, (size_t)k);
+    memcpy(out + o->pat_at + (size_t)k, o->output + o->pat_at + o->pat_len, n - o->pat_at - o->pat_len + 1);
+    return out;
 }
 
 static int cmp_double(const void *a, const void *b)
@@ -425,11 +542,21 @@ static int make_camera(const opts *o, const pvr_ctx *ctx, int f, pvr_camera *cam
             return 1;
         }
     } else {
-        double wlo[3], whi[3];
+        double wlo[3], whi[3], diag = 0;
+        int a;
         pvr_ctx_volume_box(ctx, wlo, whi);
+        for (a = 0; a < 3; a++) diag += (whi[a] - wlo[a]) * (whi[a] - wlo[a]);
+        if (!isfinite(diag) || !(diag > 0)) {
+            fprintf(stderr,
+                    "%s: cannot place the orbit camera: the volume's box (%g,%g,%g)-(%g,%g,%g) is %s"
+                    " (check the spacing and origin)\n",
+                    prog, wlo[0], wlo[1], wlo[2], whi[0], whi[1], whi[2], diag > 0 ? "too large" : "empty");
+            return 1;
+        }
         if (pvr_camera_orbit(cam, wlo, whi, o->az + f * o->orbit, o->el, o->zoom, o->fov, o->ortho, o->width,
                              o->height)) {
-            fprintf(stderr, "%s: bad orbit camera\n", prog);
+            fprintf(stderr, "%s: cannot place the orbit camera (azimuth %g, elevation %g, zoom %g)\n", prog,
+                    o->az + f * o->orbit, o->el, o->zoom);
             return 1;
         }
     }
@@ -460,6 +587,23 @@ int main(int argc, char **argv)
     mallopt(M_TRIM_THRESHOLD, 512 << 20);
 #endif
     if ((rc = parse_args(argc, argv, &o))) return rc;
+    if (signals_setup()) {
+        fprintf(stderr, "%s: cannot set up signal handling: %s\n", prog, strerror(errno));
+        return 1;
+    }
+    if (!o.transport) {
+        /* Started by mpirun as one of several ranks: the others wait in
+         * MPI_Init for this one, so it must join them. */
+        const char *ws = getenv("OMPI_COMM_WORLD_SIZE");
+        if (ws && strtol(ws, NULL, 10) > 1) {
+            if (!pvr_transport_available("mpi")) {
+                fprintf(stderr, "%s: started by mpirun as one of %s ranks, but built without the mpi transport\n",
+                        prog, ws);
+                return 2;
+            }
+            o.transport = "mpi";
+        }
+    }
     rc = 1;
     if (o.transport) {
         if ((s = pvr_transport_open(o.transport, NULL, &t, &err))) {
@@ -527,16 +671,21 @@ int main(int argc, char **argv)
         ph[0][f] = st.max_update; ph[1][f] = st.max_render; ph[2][f] = st.max_composite; ph[3][f] = st.max_gather;
         last = st;
         if (rank == 0) {
-            char name[1024];
+            char *name = frame_name(&o, f);
             double t0 = now_s();
-            frame_name(&o, f, name, sizeof name);
-            if ((o.frames == 1 || strcmp(name, o.output) != 0 || f == o.frames - 1) &&
-                (s = write_image(img, name, o.bg, &err))) {
+            if (!name) {
+                fprintf(stderr, "%s: out of memory\n", prog);
+                if (f < o.frames - 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+                goto out;
+            }
+            if ((o.frames == 1 || o.pat || f == o.frames - 1) && (s = write_image(img, name, o.bg, &err))) {
                 fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
+                free(name);
                 /* the other ranks finish their frames; we stop after this one */
                 if (f < o.frames - 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
                 goto out;
             }
+            free(name);
             t_write += now_s() - t0;
             if (!o.json && !o.quiet && o.frames > 1)
                 printf("  frame %3d  update %.4f  render %.4f  composite %.4f  gather %.4f\n", f, ph[0][f], ph[1][f],
@@ -546,12 +695,20 @@ int main(int argc, char **argv)
     t_all = now_s() - t_all;
     for (k = 0; k < 4; k++) med[k] = median(ph[k], o.frames);
     if (rank == 0 && o.json) {
+        /* The file name is the user's text: cJSON escapes it. */
+        cJSON *js = cJSON_CreateString(o.output);
+        char *jfile = js ? cJSON_PrintUnformatted(js) : NULL;
+        cJSON_Delete(js);
+        if (!jfile) {
+            fprintf(stderr, "%s: out of memory\n", prog);
+            goto out;
+        }
         printf("{\"phases\": {\"update\": %.6f, \"render\": %.6f, \"composite\": %.6f, \"gather\": %.6f},"
                " \"counters\": {\"rays\": %llu, \"samples\": %llu, \"rays_terminated\": %llu,"
                " \"pixels_active\": %llu, \"voxels_shaded\": %llu, \"cells_skipped\": %llu, \"bytes_sent_max_rank\": %llu,"
                " \"bytes_sent_total\": %llu, \"bytes_in_place_total\": %llu, \"pixels_sent_rank0\": %llu, \"ranks_idle\": %d},"
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
-               " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": \"%s\"},"
+               " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": %s},"
                " \"volume\": [%d, %d, %d],"
                " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"error_budget\": %g, \"sparse\": %d}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
@@ -561,8 +718,9 @@ int main(int argc, char **argv)
                (unsigned long long)last.total_bytes_in_place,
                (unsigned long long)last.comp.pixels_sent, last.ranks_idle, p,
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
-               o.height, o.output, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
+               o.height, jfile, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
                o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.budget, !o.dense);
+        cJSON_free(jfile);
     } else if (rank == 0 && !o.quiet) {
         printf("%s: %dx%dx%d on %d rank%s (%s, %s) -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], p,
                p > 1 ? "s" : "", o.transport ? o.transport : "one process", o.compositor, o.width, o.height,

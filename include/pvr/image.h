@@ -53,8 +53,11 @@ pvr_rect pvr_rect_union(pvr_rect a, pvr_rect b);
 
 /* Writes by the file's extension: .png as 8-bit RGB, the image composited
  * over the background colour bg (NULL = black); .exr as float RGBA,
- * premultiplied, as rendered. Atomic: written to a temporary file in the same
- * folder, then renamed; a failed write leaves no file. */
+ * premultiplied, as rendered. Atomic: encoded in memory, written to an
+ * unnamed temporary file in the same folder (a named one where the file
+ * system lacks O_TMPFILE), every write checked, fsync'd, read back, then
+ * renamed over the target, which keeps its permissions. A failed write
+ * (ENOSPC, EFBIG, ...) leaves the old file as it was and no other file. */
 pvr_status pvr_image_write(const pvr_image *img, const char *path, const float bg[3], pvr_err *err);
 /* Reads a PNG/EXR back (tests, tools) as premultiplied RGBA float. */
 pvr_status pvr_image_read(const char *path, pvr_image **out, pvr_err *err);

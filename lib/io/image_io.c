@@ -6,15 +6,29 @@
  *   .png  8-bit RGB: premultiplied colour composited over the background,
  *         C + (1 - a) * bg, clamped to [0,1], rounded to the nearest 1/255.
  *   .exr  32-bit float RGBA, premultiplied, exactly as rendered.
- * A write is atomic: the data goes to a fresh temporary file beside the
- * target, ".<name>.tmp-XXXXXX<.ext>" (created with O_EXCL so no existing
- * file is ever reused), which is flushed to disk and rename()d over the
- * target. On any failure the temporary file is removed, so the target is
- * either the old file or the complete new one, never a partial one.
+ * A write is atomic and checked end to end:
+ *   1. the file is encoded in memory (OIIO's IOVecOutput), so no library
+ *      writer can swallow a failed flush (OIIO's PNG writer does);
+ *   2. the bytes go into an unnamed O_TMPFILE in the target's folder (a
+ *      process killed now leaves nothing; where the file system cannot do
+ *      O_TMPFILE, a short named ".pvr-XXXXXXXX.tmp" created with O_EXCL),
+ *      which first takes the permissions (and, as root, the owner) of the
+ *      file it replaces;
+ *   3. every write(2) is checked (ENOSPC, EDQUOT, EFBIG are named), the
+ *      file is fsync'd and read back against the buffer;
+ *   4. only then is it linked under a temporary name and rename()d over
+ *      the target, and the folder fsync'd.
+ * On any failure the temporary file is removed, so the target is either
+ * the old file or the complete new one, never a partial one. Paths of
+ * PATH_MAX or more and names over NAME_MAX are refused, never truncated.
+ * SIGXFSZ: with `ulimit -f` a write past the limit raises it, which kills
+ * the process unless it is ignored; pvr-render ignores it (EFBIG then).
  */
+#define _GNU_SOURCE /* O_TMPFILE, linkat, AT_SYMLINK_FOLLOW */
 #include <ctype.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -45,57 +59,175 @@ static uint64_t imgio_mix(uint64_t x)
     return x ^ (x >> 31);
 }
 
-/*
- * Creates the temporary file: dir + "/." + base + ".tmp-XXXXXX" + ext.
- * Returns the open fd (>= 0) and the name in tmp, or -1 with errno set.
- */
-static int imgio_mktemp(const char *path, const char *ext, char *tmp, size_t cap)
+/* A fresh temporary name in folder dir (dirlen bytes of it, "" = cwd):
+ * dir + ".pvr-XXXXXXXX.tmp". Short whatever the target's name is, so any
+ * legal target name (up to NAME_MAX) can be written. */
+static int imgio_tmpname(const char *dir, size_t dirlen, uint64_t r, char *tmp, size_t cap)
 {
     static const char digits[] = "abcdefghijklmnopqrstuvwxyz0123456789";
-    const char *slash = strrchr(path, '/');
-    size_t dirlen = slash ? (size_t)(slash - path) + 1 : 0;
-    const char *base = path + dirlen;
-    size_t baselen = (size_t)(ext - base); /* base name without ".ext" */
-    struct timespec ts;
-    uint64_t seed;
-    int attempt;
+    char rnd[9];
+    int i, n;
+    for (i = 0; i < 8; i++, r /= 36) rnd[i] = digits[r % 36];
+    rnd[8] = '\0';
+    n = snprintf(tmp, cap, "%.*s.pvr-%s.tmp", (int)dirlen, dir, rnd);
+    if (n < 0 || (size_t)n >= cap) {
+        errno = ENAMETOOLONG;
+        return -1;
+    }
+    return 0;
+}
 
+static uint64_t imgio_seed(const void *p)
+{
+    struct timespec ts;
     clock_gettime(CLOCK_REALTIME, &ts);
-    seed = (uint64_t)ts.tv_nsec ^ ((uint64_t)ts.tv_sec << 30) ^ ((uint64_t)getpid() << 16) ^
-           (uint64_t)(uintptr_t)tmp;
+    return (uint64_t)ts.tv_nsec ^ ((uint64_t)ts.tv_sec << 30) ^ ((uint64_t)getpid() << 16) ^ (uint64_t)(uintptr_t)p;
+}
+
+/*
+ * Opens the file the new image goes into, in folder dir (dirlen bytes):
+ * preferably an unnamed O_TMPFILE, which nothing can leave behind (a
+ * killed process takes it with it); where the file system cannot do that,
+ * a named temporary created with O_EXCL (*named = 1, its name in tmp).
+ */
+static int imgio_open_tmp(const char *dir, size_t dirlen, char *tmp, size_t cap, int *named)
+{
+    uint64_t seed = imgio_seed(tmp);
+    int attempt, fd;
+    *named = 0;
+#ifdef O_TMPFILE
+    if (dirlen + 1 >= cap) {
+        errno = ENAMETOOLONG;
+        return -1;
+    }
+    if (dirlen) {
+        memcpy(tmp, dir, dirlen);
+        tmp[dirlen] = '\0';
+    } else {
+        strcpy(tmp, ".");
+    }
+    fd = open(tmp, O_WRONLY | O_TMPFILE | O_CLOEXEC, 0666); /* mode as for fopen, under the umask */
+    if (fd >= 0) return fd;
+    if (errno != EOPNOTSUPP && errno != EISDIR && errno != EINVAL && errno != ENOENT) return -1;
+#endif
     for (attempt = 0; attempt < 100; attempt++) {
-        char rnd[7];
-        uint64_t r = imgio_mix(seed + (uint64_t)attempt);
-        int i, fd, n;
-        for (i = 0; i < 6; i++, r /= 36) rnd[i] = digits[r % 36];
-        rnd[6] = '\0';
-        n = snprintf(tmp, cap, "%.*s.%.*s.tmp-%s%s", (int)dirlen, path, (int)baselen, base, rnd, ext);
-        if (n < 0 || (size_t)n >= cap) {
-            errno = ENAMETOOLONG;
-            return -1;
+        if (imgio_tmpname(dir, dirlen, imgio_mix(seed + (uint64_t)attempt), tmp, cap)) return -1;
+        fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+        if (fd >= 0) {
+            *named = 1;
+            return fd;
         }
-        fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL, 0666); /* mode as for fopen, under the umask */
-        if (fd >= 0 || errno != EEXIST) return fd;
+        if (errno != EEXIST) return -1;
     }
     errno = EEXIST;
     return -1;
 }
 
+/* Gives an unnamed file a temporary name in dir (for the rename). */
+static int imgio_name_tmpfile(int fd, const char *dir, size_t dirlen, char *tmp, size_t cap)
+{
+    char proc[64];
+    uint64_t seed = imgio_seed(&fd);
+    int attempt;
+    snprintf(proc, sizeof proc, "/proc/self/fd/%d", fd);
+    for (attempt = 0; attempt < 100; attempt++) {
+        if (imgio_tmpname(dir, dirlen, imgio_mix(seed + (uint64_t)attempt), tmp, cap)) return -1;
+        if (linkat(AT_FDCWD, proc, AT_FDCWD, tmp, AT_SYMLINK_FOLLOW) == 0) return 0;
+        if (errno != EEXIST) return -1;
+    }
+    errno = EEXIST;
+    return -1;
+}
+
+/* What a failed write(2)/fsync(2) means for the user. */
+static const char *imgio_why(int e)
+{
+    switch (e) {
+    case ENOSPC: return "no space left on the device (ENOSPC)";
+    case EDQUOT: return "disk quota exceeded (EDQUOT)";
+    case EFBIG: return "file size limit exceeded (EFBIG; see ulimit -f)";
+    default: return strerror(e);
+    }
+}
+
+/* Writes all n bytes at offset 0, retrying short writes and EINTR. */
+static int imgio_write_all(int fd, const unsigned char *b, size_t n)
+{
+    size_t done = 0;
+    while (done < n) {
+        size_t chunk = n - done > ((size_t)1 << 30) ? ((size_t)1 << 30) : n - done;
+        ssize_t w = write(fd, b + done, chunk);
+        if (w < 0) {
+            if (errno == EINTR) continue;
+            return -1;
+        }
+        if (w == 0) {
+            errno = ENOSPC;
+            return -1;
+        }
+        done += (size_t)w;
+    }
+    return 0;
+}
+
+/* Reads the file back and compares it with what was meant to be there. */
+static int imgio_verify(int fd, const unsigned char *b, size_t n)
+{
+    unsigned char chk[65536];
+    size_t off = 0;
+    int rfd;
+    struct stat sb;
+    char proc[64];
+    if (fstat(fd, &sb) != 0) return -1;
+    if ((unsigned long long)sb.st_size != (unsigned long long)n) {
+        errno = EIO;
+        return -1;
+    }
+    /* fd is write-only: read through a second descriptor of the same file. */
+    snprintf(proc, sizeof proc, "/proc/self/fd/%d", fd);
+    rfd = open(proc, O_RDONLY | O_CLOEXEC);
+    if (rfd < 0) return 0; /* no /proc: the size check is what we have */
+    while (off < n) {
+        size_t want = n - off < sizeof chk ? n - off : sizeof chk;
+        ssize_t r = pread(rfd, chk, want, (off_t)off);
+        if (r < 0 && errno == EINTR) continue;
+        if (r <= 0 || memcmp(chk, b + off, (size_t)r) != 0) {
+            close(rfd);
+            errno = EIO;
+            return -1;
+        }
+        off += (size_t)r;
+    }
+    close(rfd);
+    return 0;
+}
+
 pvr_status pvr_image_write(const pvr_image *img, const char *path, const float bg[3], pvr_err *err)
 {
-    const char *slash, *dot, *fmt;
-    char tmp[4096], emsg[PVR_ERR_MAX];
+    const char *slash, *dot, *fmt, *base;
+    char tmp[PATH_MAX], emsg[PVR_ERR_MAX];
     const float *px;
     void *buf = NULL;
-    int w, h, is_png, fd = -1, rc;
+    unsigned char *bytes = NULL;
+    size_t nbytes = 0, dirlen, plen;
+    int w, h, is_png, fd = -1, rc, named = 0, have_target = 0;
     size_t npx, i;
-    struct stat st_fd, st_path;
+    struct stat st_target;
     pvr_status st;
 
     if (!img || !path || !*path) return pvr_err_set(err, PVR_EINVAL, "image write: NULL image or empty path");
+    plen = strlen(path);
+    if (plen >= PATH_MAX)
+        return pvr_err_set(err, PVR_EINVAL, "image write: the path is %zu characters long; at most %d are allowed",
+                           plen, PATH_MAX - 1);
     slash = strrchr(path, '/');
-    dot = strrchr(slash ? slash + 1 : path, '.');
-    if (!dot || dot == (slash ? slash + 1 : path))
+    base = slash ? slash + 1 : path;
+    if (strlen(base) > NAME_MAX)
+        return pvr_err_set(err, PVR_EINVAL, "image write: the file name is %zu characters long; at most %d are allowed",
+                           strlen(base), NAME_MAX);
+    dirlen = (size_t)(base - path);
+    dot = strrchr(base, '.');
+    if (!dot || dot == base)
         return pvr_err_set(err, PVR_EINVAL, "%s: no file extension; use .png or .exr", path);
     if (imgio_ext_is(dot + 1, "png")) {
         is_png = 1;
@@ -123,7 +255,6 @@ pvr_status pvr_image_write(const pvr_image *img, const char *path, const float b
         size_t dl = (size_t)(slash - path);
         struct stat sd;
         if (dl == 0) dl = 1; /* "/x.png" */
-        if (dl >= sizeof tmp) return pvr_err_set(err, PVR_EINVAL, "%s: path too long", path);
         memcpy(tmp, path, dl);
         tmp[dl] = '\0';
         if (stat(tmp, &sd) != 0) {
@@ -133,6 +264,14 @@ pvr_status pvr_image_write(const pvr_image *img, const char *path, const float b
         }
         if (!S_ISDIR(sd.st_mode))
             return pvr_err_set(err, PVR_ENOENT, "%s: cannot write: '%s' is not a folder", path, tmp);
+    }
+    /* An existing target: it must be a file we replace, and the new one
+     * keeps its permissions (a 0600 image stays 0600). */
+    if (stat(path, &st_target) == 0) {
+        if (S_ISDIR(st_target.st_mode)) return pvr_err_set(err, PVR_EIO, "%s: cannot write: is a folder", path);
+        if (!S_ISREG(st_target.st_mode))
+            return pvr_err_set(err, PVR_EIO, "%s: cannot write: exists and is not a regular file", path);
+        have_target = 1;
     }
 
     /* Convert. */
@@ -157,34 +296,72 @@ pvr_status pvr_image_write(const pvr_image *img, const char *path, const float b
         buf = o;
     }
 
-    fd = imgio_mktemp(path, dot, tmp, sizeof tmp);
-    if (fd < 0) {
-        int e = errno;
-        free(buf);
-        return pvr_err_set(err, e == ENOENT ? PVR_ENOENT : PVR_EIO, "%s: cannot create a temporary file: %s", path,
-                           strerror(e));
-    }
-    rc = pvri_oiio_write(tmp, fmt, w, h, is_png ? 3 : 4, is_png ? PVRI_OIIO_U8 : PVRI_OIIO_F32, is_png ? buf : px,
-                         emsg, sizeof emsg);
+    /* Encode in memory: every byte then goes through a write(2) we check. */
+    rc = pvri_oiio_encode(fmt, w, h, is_png ? 3 : 4, is_png ? PVRI_OIIO_U8 : PVRI_OIIO_F32, is_png ? buf : px,
+                          &bytes, &nbytes, emsg, sizeof emsg);
     free(buf);
     buf = NULL;
-    if (rc != 0) {
-        st = pvr_err_set(err, PVR_EIO, "%s: cannot write image: %s", path, emsg);
-        goto fail;
+    if (rc != 0) return pvr_err_set(err, PVR_EIO, "%s: cannot encode the image: %s", path, emsg);
+
+    fd = imgio_open_tmp(path, dirlen, tmp, sizeof tmp, &named);
+    if (fd < 0) {
+        int e = errno;
+        free(bytes);
+        return pvr_err_set(err, e == ENOENT ? PVR_ENOENT : PVR_EIO, "%s: cannot create a temporary file: %s", path,
+                           imgio_why(e));
     }
-    /* The name must still be our file (nobody swapped it meanwhile). */
-    if (fstat(fd, &st_fd) != 0 || stat(tmp, &st_path) != 0 || st_fd.st_dev != st_path.st_dev ||
-        st_fd.st_ino != st_path.st_ino || st_path.st_size == 0) {
-        st = pvr_err_set(err, PVR_EIO, "%s: temporary file '%s' changed during the write", path, tmp);
+    if (have_target) {
+        /* Before any byte is written: the content is never more readable
+         * than the old file was. Ownership follows where we may change it. */
+        if (fchmod(fd, st_target.st_mode & 07777) != 0) {
+            st = pvr_err_set(err, PVR_EIO, "%s: cannot keep the file's permissions: %s", path, strerror(errno));
+            goto fail;
+        }
+        if (geteuid() == 0) (void)!fchown(fd, st_target.st_uid, st_target.st_gid);
+    }
+    if (imgio_write_all(fd, bytes, nbytes) != 0) {
+        st = pvr_err_set(err, PVR_EIO, "%s: cannot write: %s", path, imgio_why(errno));
         goto fail;
     }
     if (fsync(fd) != 0) {
-        st = pvr_err_set(err, PVR_EIO, "%s: cannot flush '%s': %s", path, tmp, strerror(errno));
+        st = pvr_err_set(err, PVR_EIO, "%s: cannot flush to disk: %s", path, imgio_why(errno));
         goto fail;
+    }
+    if (imgio_verify(fd, bytes, nbytes) != 0) {
+        st = pvr_err_set(err, PVR_EIO, "%s: the written file does not read back as written (%zu bytes)", path, nbytes);
+        goto fail;
+    }
+    if (!named) {
+        if (imgio_name_tmpfile(fd, path, dirlen, tmp, sizeof tmp) != 0) {
+            /* No /proc (or no linkat on this file system): start over
+             * with a named temporary. */
+            int e = errno;
+            close(fd);
+            fd = -1;
+            for (;;) {
+                uint64_t r = imgio_mix(imgio_seed(&e));
+                if (imgio_tmpname(path, dirlen, r, tmp, sizeof tmp)) break;
+                fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+                if (fd >= 0 || errno != EEXIST) break;
+            }
+            if (fd < 0) {
+                st = pvr_err_set(err, PVR_EIO, "%s: cannot name the new file (%s), nor create one: %s", path,
+                                 strerror(e), imgio_why(errno));
+                free(bytes);
+                return st;
+            }
+            named = 1;
+            if ((have_target && fchmod(fd, st_target.st_mode & 07777) != 0) ||
+                imgio_write_all(fd, bytes, nbytes) != 0 || fsync(fd) != 0 || imgio_verify(fd, bytes, nbytes) != 0) {
+                st = pvr_err_set(err, PVR_EIO, "%s: cannot write: %s", path, imgio_why(errno));
+                goto fail;
+            }
+        }
+        named = 1; /* it has a name now: remove it on failure */
     }
     if (close(fd) != 0) {
         fd = -1;
-        st = pvr_err_set(err, PVR_EIO, "%s: cannot close '%s': %s", path, tmp, strerror(errno));
+        st = pvr_err_set(err, PVR_EIO, "%s: cannot close the new file: %s", path, imgio_why(errno));
         goto fail;
     }
     fd = -1;
@@ -192,10 +369,28 @@ pvr_status pvr_image_write(const pvr_image *img, const char *path, const float b
         st = pvr_err_set(err, PVR_EIO, "%s: cannot replace the file: %s", path, strerror(errno));
         goto fail;
     }
+    free(bytes);
+    /* Make the rename itself durable (best effort: some file systems
+     * refuse fsync on a folder). */
+    {
+        int dfd;
+        if (dirlen) {
+            memcpy(tmp, path, dirlen);
+            tmp[dirlen] = '\0';
+        } else {
+            strcpy(tmp, ".");
+        }
+        dfd = open(tmp, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+        if (dfd >= 0) {
+            (void)fsync(dfd);
+            close(dfd);
+        }
+    }
     return PVR_OK;
 fail:
     if (fd >= 0) close(fd);
-    unlink(tmp);
+    if (named) unlink(tmp);
+    free(bytes);
     return st;
 }
 

@@ -4,6 +4,7 @@
 // is left pending for OIIO to print.
 #include "oiio_shim.h"
 
+#include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
 
 #include <cstdio>
@@ -72,6 +73,76 @@ extern "C" int pvri_oiio_write(const char *path, const char *format, int w, int 
     } catch (...) {
         shim_err(errbuf, errlen, "unknown C++ exception in the image writer");
     }
+    (void)OIIO::geterror();
+    return -1;
+}
+
+extern "C" int pvri_oiio_encode(const char *format, int w, int h, int channels, pvri_oiio_pixel ptype,
+                                const void *pixels, unsigned char **bytes, size_t *len, char *errbuf,
+                                size_t errlen)
+{
+    unsigned char *res = nullptr;
+    try {
+        if (!format || !pixels || !bytes || !len || w < 1 || h < 1 || (channels != 3 && channels != 4) ||
+            (ptype != PVRI_OIIO_U8 && ptype != PVRI_OIIO_F32)) {
+            shim_err(errbuf, errlen, "bad arguments to the image encoder");
+            return -1;
+        }
+        *bytes = nullptr;
+        *len = 0;
+        std::unique_ptr<OIIO::ImageOutput> out = OIIO::ImageOutput::create(format);
+        if (!out) {
+            shim_err(errbuf, errlen, std::string("no writer for this format: ") + global_error());
+            return -1;
+        }
+        if (!out->supports("ioproxy")) {
+            shim_err(errbuf, errlen, std::string("the ") + format + " writer cannot encode to memory");
+            return -1;
+        }
+        std::vector<unsigned char> buf;
+        OIIO::Filesystem::IOVecOutput vec(buf);
+        OIIO::TypeDesc td = ptype == PVRI_OIIO_U8 ? OIIO::TypeDesc::UINT8 : OIIO::TypeDesc::FLOAT;
+        OIIO::ImageSpec spec(w, h, channels, td);
+        if (channels == 4) {
+            spec.alpha_channel = 3;
+            if (ptype == PVRI_OIIO_U8) spec.attribute("oiio:UnassociatedAlpha", 1);
+        }
+        // The proxy goes in through the config spec (OIIO 2.4's documented
+        // way); the name is only a label then.
+        OIIO::Filesystem::IOProxy *proxy = &vec;
+        spec.attribute("oiio:ioproxy", OIIO::TypeDesc::PTR, &proxy);
+        if (!out->open(std::string("memory.") + format, spec)) {
+            std::string e = out->geterror();
+            shim_err(errbuf, errlen, e.empty() ? global_error() : e);
+            return -1;
+        }
+        bool ok = out->write_image(td, pixels);
+        std::string e1 = ok ? std::string() : out->geterror();
+        bool closed = out->close();
+        std::string e2 = closed ? std::string() : out->geterror();
+        if (!ok || !closed) {
+            shim_err(errbuf, errlen, !e1.empty() ? e1 : !e2.empty() ? e2 : std::string("encoding failed"));
+            return -1;
+        }
+        if (buf.empty()) {
+            shim_err(errbuf, errlen, "the encoder produced no bytes");
+            return -1;
+        }
+        res = static_cast<unsigned char *>(std::malloc(buf.size()));
+        if (!res) {
+            shim_err(errbuf, errlen, "out of memory");
+            return -1;
+        }
+        std::memcpy(res, buf.data(), buf.size());
+        *bytes = res;
+        *len = buf.size();
+        return 0;
+    } catch (const std::exception &ex) {
+        shim_err(errbuf, errlen, std::string("OpenImageIO exception: ") + ex.what());
+    } catch (...) {
+        shim_err(errbuf, errlen, "unknown C++ exception in the image encoder");
+    }
+    std::free(res);
     (void)OIIO::geterror();
     return -1;
 }

@@ -31,6 +31,17 @@ int pvri_oiio_write(const char *path, const char *format, int w, int h, int chan
                     pvri_oiio_pixel ptype, const void *pixels, char *errbuf, size_t errlen);
 
 /*
+ * As pvri_oiio_write, but encodes into memory (OIIO's IOVecOutput proxy;
+ * format is required): on success *bytes is a malloc'd buffer of *len
+ * bytes holding the whole file, which the caller writes (and checks)
+ * itself and frees with free(). Encoding in memory means the caller sees
+ * every write(2) error (ENOSPC, EFBIG) instead of a writer that swallows
+ * a failed flush (OIIO's PNG writer does).
+ */
+int pvri_oiio_encode(const char *format, int w, int h, int channels, pvri_oiio_pixel ptype,
+                     const void *pixels, unsigned char **bytes, size_t *len, char *errbuf, size_t errlen);
+
+/*
  * Reads the first subimage of path as float RGBA (premultiplied, as OIIO
  * delivers it): grey is replicated, a missing alpha is 1. On success
  * *pixels is a malloc'd w*h*4 floats the caller frees with free().

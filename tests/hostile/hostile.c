@@ -83,7 +83,7 @@ void hst_sh(const char *script, int bound_ms, pvrt_result *r)
     char *argv[4];
     full = malloc(n);
     cr_assert(full);
-    snprintf(full, n, "RENDER='%s'; RUN='%s'; D='%s'; cd \"$D\" || exit 99; %s", HST_RENDER, HST_RUN, hst_dir,
+    snprintf(full, n, "RENDER='%s'; RUN='%s'; D='%s'; export RENDER RUN D; cd \"$D\" || exit 99; %s", HST_RENDER, HST_RUN, hst_dir,
              script);
     argv[0] = (char *)"sh";
     argv[1] = (char *)"-c";
