@@ -21,6 +21,8 @@ pvr_status pvr_volume_builtin_head(pvr_volume **out, pvr_err *err)
     pvr_status s;
     size_t i, n = 64u * 64u * 93u;
     int16_t *d;
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "builtin:head: no output pointer");
+    *out = NULL;
     if (pvri_head_data_len != n * 2)
         return pvr_err_set(err, PVR_EFORMAT, "builtin:head: embedded data has %lu bytes, want %zu",
                            pvri_head_data_len, n * 2);

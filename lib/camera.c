@@ -101,9 +101,11 @@ pvr_status pvr_camera_orbit(pvr_camera *c, const double lo[3], const double hi[3
 
 void pvr_camera_ray(const pvr_camera *c, double px, double py, double org[3], double dir[3])
 {
-    double sx = (2.0 * px / c->width - 1.0) * c->half_w;
-    double sy = (1.0 - 2.0 * py / c->height) * c->half_h;
+    double sx, sy;
     int a;
+    if (!c || !org || !dir) return;
+    sx = (2.0 * px / c->width - 1.0) * c->half_w;
+    sy = (1.0 - 2.0 * py / c->height) * c->half_h;
     if (c->ortho) {
         for (a = 0; a < 3; a++) {
             org[a] = c->eye[a] + sx * c->right[a] + sy * c->upv[a];
@@ -124,6 +126,7 @@ int pvr_camera_project(const pvr_camera *c, const double p[3], double *px, doubl
 {
     double v[3], z, sx, sy;
     int a;
+    if (!c || !p || !px || !py) return 0;
     for (a = 0; a < 3; a++) v[a] = p[a] - c->eye[a];
     z = dot3(v, c->fwd);
     sx = dot3(v, c->right);

@@ -102,12 +102,31 @@ void pvr_decomp_destroy(pvr_decomp *d)
     free(d);
 }
 
-int pvr_decomp_size(const pvr_decomp *d) { return d->p; }
-int pvr_decomp_nodes(const pvr_decomp *d) { return d->nnodes; }
-void pvr_decomp_node_get(const pvr_decomp *d, int i, pvr_decomp_node *out) { *out = d->node[i]; }
+/* NULL trees and indices out of range are harmless: counts are 0, boxes
+ * and nodes come back zeroed (a node with no ranks and no children), and
+ * nothing is read past the arrays. */
+int pvr_decomp_size(const pvr_decomp *d) { return d ? d->p : 0; }
+int pvr_decomp_nodes(const pvr_decomp *d) { return d ? d->nnodes : 0; }
+
+void pvr_decomp_node_get(const pvr_decomp *d, int i, pvr_decomp_node *out)
+{
+    if (!out) return;
+    if (!d || i < 0 || i >= d->nnodes) {
+        memset(out, 0, sizeof *out);
+        out->lo_child = out->hi_child = out->axis = -1;
+        return;
+    }
+    *out = d->node[i];
+}
 
 void pvr_decomp_brick(const pvr_decomp *d, int r, int lo[3], int hi[3])
 {
+    if (!lo || !hi) return;
+    if (!d || r < 0 || r >= d->p) {
+        memset(lo, 0, 3 * sizeof(int));
+        memset(hi, 0, 3 * sizeof(int));
+        return;
+    }
     memcpy(lo, d->box[r], 3 * sizeof(int));
     memcpy(hi, d->box[r] + 3, 3 * sizeof(int));
 }
@@ -115,11 +134,13 @@ void pvr_decomp_brick(const pvr_decomp *d, int r, int lo[3], int hi[3])
 int pvr_decomp_low_first(const pvr_decomp *d, int i, const pvr_camera *cam, const double spacing[3],
                          const double origin[3])
 {
-    const pvr_decomp_node *nd = &d->node[i];
+    const pvr_decomp_node *nd;
     double w;
+    if (!d || !cam || i < 0 || i >= d->nnodes) return 0;
+    nd = &d->node[i];
     if (nd->axis < 0) return 1;
     if (cam->ortho) return cam->fwd[nd->axis] >= 0; /* looking toward +axis: low side first */
-    w = origin[nd->axis] + nd->plane * spacing[nd->axis];
+    w = (origin ? origin[nd->axis] : 0.0) + nd->plane * (spacing ? spacing[nd->axis] : 1.0);
     return cam->eye[nd->axis] <= w;
 }
 
@@ -144,5 +165,10 @@ void pvr_decomp_order(const pvr_decomp *d, const pvr_camera *cam, const double s
                       int *order)
 {
     int k = 0;
+    if (!d || !order) return;
+    if (!cam) { /* no view: rank order */
+        for (k = 0; k < d->p; k++) order[k] = k;
+        return;
+    }
     decomp_order_rec(d, 0, cam, spacing, origin, order, &k);
 }

@@ -80,9 +80,14 @@ void pvr_ctx_destroy(pvr_ctx *c)
     free(c);
 }
 
-int pvr_ctx_rank(const pvr_ctx *c) { return c->rank; }
-int pvr_ctx_size(const pvr_ctx *c) { return c->p; }
-void pvr_ctx_set_threads(pvr_ctx *c, int threads) { c->threads = threads < 0 ? 0 : threads; }
+/* NULL contexts are harmless: rank and size 0, setters do nothing, boxes
+ * come back zeroed (as they do before pvr_ctx_distribute). */
+int pvr_ctx_rank(const pvr_ctx *c) { return c ? c->rank : 0; }
+int pvr_ctx_size(const pvr_ctx *c) { return c ? c->p : 0; }
+void pvr_ctx_set_threads(pvr_ctx *c, int threads)
+{
+    if (c) c->threads = threads < 0 ? 0 : threads;
+}
 void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags) { if (c) c->comp_flags = flags; }
 
 pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor)
@@ -96,7 +101,12 @@ pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor)
 void pvr_ctx_volume_box(const pvr_ctx *c, double lo[3], double hi[3])
 {
     int a;
+    if (!lo || !hi) return;
     for (a = 0; a < 3; a++) {
+        if (!c || c->gdims[a] < 1) { /* nothing distributed yet */
+            lo[a] = hi[a] = 0;
+            continue;
+        }
         lo[a] = c->origin[a];
         hi[a] = c->origin[a] + (c->gdims[a] - 1) * c->spacing[a];
     }
@@ -104,7 +114,8 @@ void pvr_ctx_volume_box(const pvr_ctx *c, double lo[3], double hi[3])
 
 void pvr_ctx_brick_box(const pvr_ctx *c, int lo[3], int hi[3])
 {
-    if (c->brick) pvr_brick_owned(c->brick, lo, hi);
+    if (!lo || !hi) return;
+    if (c && c->brick) pvr_brick_owned(c->brick, lo, hi);
     else memset(lo, 0, 3 * sizeof(int)), memset(hi, 0, 3 * sizeof(int));
 }
 

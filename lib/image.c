@@ -60,20 +60,30 @@ void pvr_image_destroy(pvr_image *img)
     free(img);
 }
 
-int pvr_image_width(const pvr_image *img) { return img->width; }
-int pvr_image_height(const pvr_image *img) { return img->height; }
-float *pvr_image_pixels(pvr_image *img) { return img->px; }
-const float *pvr_image_cpixels(const pvr_image *img) { return img->px; }
-pvr_rect pvr_image_active(const pvr_image *img) { return img->active; }
+/* NULL images are harmless: 0 / NULL / empty, and setters do nothing. */
+int pvr_image_width(const pvr_image *img) { return img ? img->width : 0; }
+int pvr_image_height(const pvr_image *img) { return img ? img->height : 0; }
+float *pvr_image_pixels(pvr_image *img) { return img ? img->px : NULL; }
+const float *pvr_image_cpixels(const pvr_image *img) { return img ? img->px : NULL; }
+pvr_rect pvr_image_active(const pvr_image *img)
+{
+    pvr_rect none = {0, 0, 0, 0};
+    return img ? img->active : none;
+}
 
 void pvr_image_set_active(pvr_image *img, pvr_rect r)
 {
-    pvr_rect full = {0, 0, img->width, img->height};
+    pvr_rect full;
+    if (!img) return;
+    full.x0 = full.y0 = 0;
+    full.x1 = img->width;
+    full.y1 = img->height;
     img->active = pvr_rect_intersect(r, full);
 }
 
 void pvr_image_clear(pvr_image *img)
 {
+    if (!img) return;
     memset(img->px, 0, (size_t)img->width * (size_t)img->height * 4 * sizeof(float));
     img->active.x0 = img->active.y0 = img->active.x1 = img->active.y1 = 0;
 }

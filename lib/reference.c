@@ -18,6 +18,7 @@ static double ref_now(void)
 
 void pvr_reference_params_default(pvr_reference_params *p)
 {
+    if (!p) return;
     p->rate = 16;
     p->supersample = 2;
     p->field = NULL;

@@ -79,6 +79,7 @@ static void *brick_malloc(size_t bytes)
 void pvr_brick_stored_box(const int lo[3], const int hi[3], const int gdims[3], int slo[3], int shi[3])
 {
     int a;
+    if (!lo || !hi || !gdims || !slo || !shi) return;
     for (a = 0; a < 3; a++) {
         slo[a] = lo[a] > 1 ? lo[a] - 2 : 0;
         shi[a] = hi[a] < gdims[a] - 2 ? hi[a] + 2 : gdims[a] - 1;
@@ -205,8 +206,15 @@ void pvr_brick_destroy(pvr_brick *b)
     free(b);
 }
 
+/* NULL bricks: boxes come back zeroed, the footprint empty. */
 void pvr_brick_owned(const pvr_brick *b, int lo[3], int hi[3])
 {
+    if (!lo || !hi) return;
+    if (!b) {
+        memset(lo, 0, 3 * sizeof(int));
+        memset(hi, 0, 3 * sizeof(int));
+        return;
+    }
     memcpy(lo, b->lo, sizeof b->lo);
     memcpy(hi, b->hi, sizeof b->hi);
 }
@@ -214,7 +222,12 @@ void pvr_brick_owned(const pvr_brick *b, int lo[3], int hi[3])
 void pvr_brick_world_box(const pvr_brick *b, double lo[3], double hi[3])
 {
     int a;
+    if (!lo || !hi) return;
     for (a = 0; a < 3; a++) {
+        if (!b) {
+            lo[a] = hi[a] = 0;
+            continue;
+        }
         lo[a] = b->origin[a] + b->lo[a] * b->spacing[a];
         hi[a] = b->origin[a] + b->hi[a] * b->spacing[a];
     }
@@ -223,7 +236,12 @@ void pvr_brick_world_box(const pvr_brick *b, double lo[3], double hi[3])
 void pvr_brick_volume_box(const pvr_brick *b, double lo[3], double hi[3])
 {
     int a;
+    if (!lo || !hi) return;
     for (a = 0; a < 3; a++) {
+        if (!b) {
+            lo[a] = hi[a] = 0;
+            continue;
+        }
         lo[a] = b->origin[a];
         hi[a] = b->origin[a] + (b->gdims[a] - 1) * b->spacing[a];
     }
@@ -520,6 +538,7 @@ pvr_status pvr_shading_parse(const char *name, pvr_shading *out)
 
 void pvr_render_params_default(pvr_render_params *rp)
 {
+    if (!rp) return;
     memset(rp, 0, sizeof *rp);
     rp->rate = 1.0;
     rp->supersample = 1;
@@ -569,9 +588,11 @@ pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err)
 
 void pvr_light_dir(const pvr_render_params *rp, const pvr_camera *cam, double L[3])
 {
-    double n = sqrt(rp->light[0] * rp->light[0] + rp->light[1] * rp->light[1] + rp->light[2] * rp->light[2]);
+    double n;
     int a;
-    for (a = 0; a < 3; a++) L[a] = n > 0 ? rp->light[a] / n : -cam->fwd[a];
+    if (!L) return;
+    n = rp ? sqrt(rp->light[0] * rp->light[0] + rp->light[1] * rp->light[1] + rp->light[2] * rp->light[2]) : 0;
+    for (a = 0; a < 3; a++) L[a] = n > 0 ? rp->light[a] / n : cam ? -cam->fwd[a] : a == 2 ? 1.0 : 0.0;
 }
 
 double pvr_opacity_correct(double a, double r)
@@ -677,6 +698,10 @@ static pvr_rect footprint_of(const pvr_brick *b, const int vlo[3], const int vhi
 
 pvr_rect pvr_brick_footprint(const pvr_brick *b, const pvr_camera *cam)
 {
+    if (!b || !cam) {
+        pvr_rect none = {0, 0, 0, 0};
+        return none;
+    }
     return footprint_of(b, b->lo, b->hi, cam);
 }
 

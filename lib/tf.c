@@ -28,9 +28,9 @@ void pvr_tf_destroy(pvr_tf *tf)
     free(tf);
 }
 
-int pvr_tf_relative(const pvr_tf *tf) { return tf->relative; }
-int pvr_tf_rgb_count(const pvr_tf *tf) { return tf->nrgb; }
-int pvr_tf_alpha_count(const pvr_tf *tf) { return tf->nalpha; }
+int pvr_tf_relative(const pvr_tf *tf) { return tf ? tf->relative : 0; }
+int pvr_tf_rgb_count(const pvr_tf *tf) { return tf ? tf->nrgb : 0; }
+int pvr_tf_alpha_count(const pvr_tf *tf) { return tf ? tf->nalpha : 0; }
 
 pvr_status pvr_tf_copy(const pvr_tf *tf, pvr_tf **out)
 {
@@ -124,7 +124,13 @@ static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, doub
 
 void pvr_tf_eval(const pvr_tf *tf, double x, const double range[2], double rgba[4])
 {
-    double u = tf_pos(tf, x, range);
+    double u;
+    if (!rgba) return;
+    if (!tf) { /* no TF: nothing is visible */
+        rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0.0;
+        return;
+    }
+    u = tf_pos(tf, x, range);
     if (tf->nrgb) tf_eval_pts(tf->rgb, tf->nrgb, 3, u, rgba);
     else rgba[0] = rgba[1] = rgba[2] = 1.0;
     if (tf->nalpha) tf_eval_pts(tf->alpha, tf->nalpha, 1, u, rgba + 3);
@@ -135,7 +141,7 @@ double pvr_tf_max_alpha(const pvr_tf *tf, double x0, double x1, const double ran
 {
     double u0, u1, m, a;
     int i;
-    if (!tf->nalpha) return 0.0;
+    if (!tf || !tf->nalpha) return 0.0;
     if (x1 < x0) { double t = x0; x0 = x1; x1 = t; }
     u0 = tf_pos(tf, x0, range);
     u1 = tf_pos(tf, x1, range);

@@ -7,6 +7,7 @@
  * in range, reserved tags, NULL buffers, caps) before the op runs, and make
  * any failure sticky so a broken transport cannot be used by accident.
  */
+#include <errno.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -105,20 +106,35 @@ static const char *transport_missing_op(const pvr_transport_ops *o)
 
 void pvr_transport_config_default(pvr_transport_config *cfg)
 {
+    if (!cfg) return;
     memset(cfg, 0, sizeof *cfg);
     cfg->rank = -1;
 }
 
-static int env_int(const char *name, int *out)
+/* More ranks than any backend or the k-d tree takes (decomp: 2^20). */
+#define PVRI_MAX_RANKS 1000000L
+
+/* 1 and *out when the variable holds an integer in [lo, hi]; 0 when it is
+ * unset or empty; -1 when it is not an integer, -2 when it is out of range. */
+static int env_int(const char *name, long lo, long hi, int *out)
 {
     const char *s = getenv(name);
     char *end;
     long v;
     if (!s || !*s) return 0;
+    errno = 0;
     v = strtol(s, &end, 10);
-    if (*end || v < -1 || v > 1000000) return -1;
+    if (end == s || *end) return -1;
+    if (errno == ERANGE || v < lo || v > hi) return -2;
     *out = (int)v;
     return 1;
+}
+
+static pvr_status env_int_err(pvr_err *err, const char *name, int r, long lo, long hi)
+{
+    if (r == -2)
+        return pvr_err_set(err, PVR_EINVAL, "%s is out of range: '%s' (want %ld..%ld)", name, getenv(name), lo, hi);
+    return pvr_err_set(err, PVR_EINVAL, "%s is not an integer: '%s'", name, getenv(name));
 }
 
 pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_in,
@@ -133,6 +149,7 @@ pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_
 
     if (!out) return pvr_err_set(err, PVR_EINVAL, "transport: no output handle");
     *out = NULL;
+    if (!name) return pvr_err_set(err, PVR_EINVAL, "transport: no backend name");
     ops = transport_find(name);
     if (!ops)
         return pvr_err_set(err, PVR_ENOTSUP, "transport '%s' is not built in (have:%s%s%s)",
@@ -145,13 +162,13 @@ pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_
         return pvr_err_set(err, PVR_EINVAL, "transport '%s': ops table lacks '%s'", ops->name, missing);
 
     if (cfg_in) cfg = *cfg_in; else pvr_transport_config_default(&cfg);
-    if (cfg.rank < 0 && (r = env_int("PVR_RANK", &cfg.rank)) < 0)
-        return pvr_err_set(err, PVR_EINVAL, "PVR_RANK is not an integer: '%s'", getenv("PVR_RANK"));
-    if (cfg.size <= 0 && (r = env_int("PVR_SIZE", &cfg.size)) < 0)
-        return pvr_err_set(err, PVR_EINVAL, "PVR_SIZE is not an integer: '%s'", getenv("PVR_SIZE"));
+    if (cfg.rank < 0 && (r = env_int("PVR_RANK", -1, PVRI_MAX_RANKS - 1, &cfg.rank)) < 0)
+        return env_int_err(err, "PVR_RANK", r, -1, PVRI_MAX_RANKS - 1);
+    if (cfg.size <= 0 && (r = env_int("PVR_SIZE", 1, PVRI_MAX_RANKS, &cfg.size)) < 0)
+        return env_int_err(err, "PVR_SIZE", r, 1, PVRI_MAX_RANKS);
     if (cfg.timeout_ms <= 0) {
-        if ((r = env_int("PVR_TIMEOUT_MS", &cfg.timeout_ms)) < 0 || (r == 1 && cfg.timeout_ms <= 0))
-            return pvr_err_set(err, PVR_EINVAL, "PVR_TIMEOUT_MS must be a positive integer: '%s'",
+        if ((r = env_int("PVR_TIMEOUT_MS", 1, 2147483647L, &cfg.timeout_ms)) < 0)
+            return pvr_err_set(err, PVR_EINVAL, "PVR_TIMEOUT_MS must be a positive integer of milliseconds: '%s'",
                                getenv("PVR_TIMEOUT_MS"));
         if (r == 0) cfg.timeout_ms = PVR_DEFAULT_TIMEOUT_MS;
     }
@@ -192,10 +209,11 @@ void pvr_transport_close(pvr_transport *t)
     free(t);
 }
 
-int pvr_transport_rank(const pvr_transport *t) { return t->rank; }
-int pvr_transport_size(const pvr_transport *t) { return t->size; }
-unsigned pvr_transport_caps(const pvr_transport *t) { return t->ops->caps & ~t->caps_off; }
-const char *pvr_transport_name(const pvr_transport *t) { return t->ops->name; }
+/* NULL handles are harmless: rank -1, size 0, no caps, "none". */
+int pvr_transport_rank(const pvr_transport *t) { return t ? t->rank : -1; }
+int pvr_transport_size(const pvr_transport *t) { return t ? t->size : 0; }
+unsigned pvr_transport_caps(const pvr_transport *t) { return t ? t->ops->caps & ~t->caps_off : 0u; }
+const char *pvr_transport_name(const pvr_transport *t) { return t ? t->ops->name : "none"; }
 size_t pvr_transport_window_len(const pvr_transport *t) { return t ? t->window_len : 0; }
 
 void *pvr_transport_peer_window(pvr_transport *t, int rank)
@@ -204,8 +222,8 @@ void *pvr_transport_peer_window(pvr_transport *t, int rank)
     if (rank < 0 || rank >= t->size) return NULL;
     return t->ops->peer_window(t, rank);
 }
-const char *pvr_transport_errmsg(const pvr_transport *t) { return t->errmsg; }
-int pvr_transport_timeout(const pvr_transport *t) { return t->timeout_ms; }
+const char *pvr_transport_errmsg(const pvr_transport *t) { return t ? t->errmsg : "no transport"; }
+int pvr_transport_timeout(const pvr_transport *t) { return t ? t->timeout_ms : 0; }
 
 pvr_status pvr_transport_set_timeout(pvr_transport *t, int timeout_ms)
 {

@@ -35,7 +35,7 @@ const char *pvr_voxel_type_name(pvr_voxel_type t)
     case PVR_UINT16: return "uint16";
     case PVR_FLOAT32: return "float32";
     }
-    return NULL;
+    return "unknown"; /* never NULL: callers print it */
 }
 
 pvr_status pvr_voxel_type_parse(const char *name, pvr_voxel_type *out)
@@ -110,13 +110,35 @@ void pvr_volume_destroy(pvr_volume *v)
     free(v);
 }
 
-pvr_voxel_type pvr_volume_type(const pvr_volume *v) { return v->type; }
-void pvr_volume_dims(const pvr_volume *v, int dims[3]) { memcpy(dims, v->dims, sizeof v->dims); }
-void pvr_volume_spacing(const pvr_volume *v, double s[3]) { memcpy(s, v->spacing, sizeof v->spacing); }
-void pvr_volume_origin(const pvr_volume *v, double o[3]) { memcpy(o, v->origin, sizeof v->origin); }
-void *pvr_volume_data(pvr_volume *v) { v->range_valid = 0; return v->data; }
-const void *pvr_volume_cdata(const pvr_volume *v) { return v->data; }
-size_t pvr_volume_bytes(const pvr_volume *v) { return v->bytes; }
+/* NULL handles and NULL outputs are harmless: accessors answer 0 / NULL
+ * and fill their outputs with zeros. */
+pvr_voxel_type pvr_volume_type(const pvr_volume *v) { return v ? v->type : PVR_UINT8; }
+void pvr_volume_dims(const pvr_volume *v, int dims[3])
+{
+    if (!dims) return;
+    if (v) memcpy(dims, v->dims, sizeof v->dims);
+    else dims[0] = dims[1] = dims[2] = 0;
+}
+void pvr_volume_spacing(const pvr_volume *v, double s[3])
+{
+    if (!s) return;
+    if (v) memcpy(s, v->spacing, sizeof v->spacing);
+    else s[0] = s[1] = s[2] = 0;
+}
+void pvr_volume_origin(const pvr_volume *v, double o[3])
+{
+    if (!o) return;
+    if (v) memcpy(o, v->origin, sizeof v->origin);
+    else o[0] = o[1] = o[2] = 0;
+}
+void *pvr_volume_data(pvr_volume *v)
+{
+    if (!v) return NULL;
+    v->range_valid = 0;
+    return v->data;
+}
+const void *pvr_volume_cdata(const pvr_volume *v) { return v ? v->data : NULL; }
+size_t pvr_volume_bytes(const pvr_volume *v) { return v ? v->bytes : 0; }
 
 static double volume_at(const pvr_volume *v, size_t i)
 {
@@ -131,10 +153,17 @@ static double volume_at(const pvr_volume *v, size_t i)
 
 double pvr_volume_get(const pvr_volume *v, int i, int j, int k)
 {
+    /* Outside the grid (or no volume): 0, never a read past the data. */
+    if (!v || (unsigned)i >= (unsigned)v->dims[0] || (unsigned)j >= (unsigned)v->dims[1] ||
+        (unsigned)k >= (unsigned)v->dims[2])
+        return 0.0;
     return volume_at(v, (size_t)i + (size_t)v->dims[0] * ((size_t)j + (size_t)v->dims[1] * (size_t)k));
 }
 
-void pvr_volume_touch(pvr_volume *v) { v->range_valid = 0; }
+void pvr_volume_touch(pvr_volume *v)
+{
+    if (v) v->range_valid = 0;
+}
 
 pvr_status pvr_volume_set_range(pvr_volume *v, const double r[2])
 {
@@ -149,6 +178,11 @@ pvr_status pvr_volume_set_range(pvr_volume *v, const double r[2])
 void pvr_volume_range(const pvr_volume *v_, double range[2])
 {
     pvr_volume *v = (pvr_volume *)v_; /* the cache is logically const */
+    if (!range) return;
+    if (!v) {
+        range[0] = range[1] = 0;
+        return;
+    }
     if (!v->range_valid && !v->range_user) {
         size_t n = v->bytes / pvr_voxel_size(v->type), i;
         double lo = INFINITY, hi = -INFINITY;

@@ -33,7 +33,7 @@ typedef struct pvr_volume pvr_volume;
 
 /* Bytes per voxel of a type, 0 for an unknown type. */
 size_t pvr_voxel_size(pvr_voxel_type t);
-/* "uint8", "int16", "uint16", "float32"; NULL for an unknown type. */
+/* "uint8", "int16", "uint16", "float32"; "unknown" for anything else (never NULL). */
 const char *pvr_voxel_type_name(pvr_voxel_type t);
 /* Parses the names above and common aliases (uchar, short, ushort, float,
  * u8, i16, u16, f32). Returns PVR_EINVAL for anything else. */
