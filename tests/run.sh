@@ -1,7 +1,10 @@
 #!/bin/sh
 # Runs every Criterion suite in BUILD/tests, each under a time bound, then
-# prints one closing line "N passed, N failed". Exit status non-zero when any
-# test failed, crashed, or a suite timed out.
+# prints one closing line "N passed, N failed, N skipped". Skipped tests (no
+# mpirun, no root for a mount namespace, ...) are listed with their reason
+# and counted: Criterion leaves them out of its own totals, so a machine
+# that cannot run a case would otherwise look like it passed. Exit status
+# non-zero when any test failed, crashed, or a suite timed out.
 #   PVR_SUITES="core io"  runs only those suites.
 BUILD=${1:-build}
 cd "$(dirname "$0")/.." || exit 2
@@ -13,7 +16,7 @@ if [ -n "$PVR_SANITIZE" ]; then
     export ASAN_OPTIONS=detect_leaks=0:abort_on_error=0
     export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 fi
-passed=0; failed=0; bad_suites=""
+passed=0; failed=0; skipped=0; bad_suites=""
 for bin in "$BUILD"/tests/test-*; do
     [ -x "$bin" ] || continue
     name=${bin##*/test-}
@@ -27,9 +30,9 @@ for bin in "$BUILD"/tests/test-*; do
     [ -f "tests/$name/TIMEOUT" ] && limit=$(cat "tests/$name/TIMEOUT")
     log="$BUILD/tests/$name.log"
     echo "== suite $name (jobs $jobs, limit ${limit}s)"
-    timeout -k 10 "$limit" "$bin" --jobs "$jobs" --short-filename >"$log" 2>&1
+    timeout -k 10 "$limit" "$bin" --jobs "$jobs" --short-filename --verbose >"$log" 2>&1
     rc=$?
-    grep -E "^\[(FAIL|----|SKIP)\]|Synthesis|Warning|Crash|Timeout" "$log" | head -60
+    grep -E "^\[(FAIL|----|SKIP)\]|Synthesis|Warning|Crash|Timeout" "$log" | grep -v "^\[----\] Criterion v" | head -60
     syn=$(grep "Synthesis:" "$log" | tail -1 | sed 's/\x1b\[[0-9;]*m//g')
     t=$(echo "$syn" | sed -n 's/.*Tested: \([0-9]*\).*/\1/p')
     p=$(echo "$syn" | sed -n 's/.*Passing: \([0-9]*\).*/\1/p')
@@ -41,6 +44,8 @@ for bin in "$BUILD"/tests/test-*; do
         failed=$((failed + 1)); bad_suites="$bad_suites $name"; continue
     fi
     passed=$((passed + p)); failed=$((failed + f))
+    sk=$(grep -c "^\[SKIP\]" "$log")
+    skipped=$((skipped + sk))
     [ "$f" -ne 0 ] && bad_suites="$bad_suites $name"
     if [ "${c:-0}" -ne 0 ]; then
         failed=$((failed + c)); bad_suites="$bad_suites $name"
@@ -68,5 +73,5 @@ if [ -n "$leaks" ]; then
     failed=$((failed + 1)); bad_suites="$bad_suites shm-cleanup"
 fi
 [ -n "$bad_suites" ] && echo "failing suites:$bad_suites"
-echo "$passed passed, $failed failed"
+echo "$passed passed, $failed failed, $skipped skipped"
 [ "$failed" -eq 0 ]
