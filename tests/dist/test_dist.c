@@ -183,3 +183,56 @@ Test(dist, skipping_never_changes_the_image, .timeout = 300)
         run_job("shm", ps[i], "tests/progs/dist_check", t2);
     }
 }
+
+/*
+ * The README's p-invariance claim with the defaults a user gets: early ray
+ * termination stays on (a back brick cannot know the front's opacity), so
+ * the image may move by up to 1 - ert per channel, never more; with
+ * --ert 1 it is the 1e-5 claim above. pvr-render itself, head 64x64,
+ * default everything, p = 2, 3, 5, 8 on shm against one process.
+ */
+Test(dist, cli_default_ert_bound, .timeout = 400)
+{
+    static const int ps[] = {2, 3, 5, 8};
+    char dir[] = "/tmp/pvr-pinv-XXXXXX", ref[128], out[128], render[512], run[512];
+    pvr_render_params def;
+    pvr_image *a = NULL, *b = NULL;
+    size_t i;
+    pvr_render_params_default(&def);
+    cr_assert(def.ert < 1, "the default has early termination on");
+    cr_assert(mkdtemp(dir));
+    snprintf(ref, sizeof ref, "%s/p1.exr", dir);
+    pvrt_build_path(render, sizeof render, "bin/pvr-render");
+    pvrt_build_path(run, sizeof run, "bin/pvr-run");
+    {
+        char *argv[] = {render, (char *)"builtin:head", (char *)"-s", (char *)"64x64", (char *)"-q", (char *)"-o", ref, NULL};
+        pvrt_result r;
+        cr_assert_eq(pvrt_run(argv, NULL, JOB_BOUND_MS, &r), 0);
+        cr_assert_eq(r.exit_code, 0, "%s", r.out);
+        pvrt_result_free(&r);
+    }
+    cr_assert_eq(pvr_image_read(ref, &a, NULL), PVR_OK);
+    for (i = 0; i < sizeof ps / sizeof ps[0]; i++) {
+        char np[8];
+        char *argv[] = {run, (char *)"-n", np, (char *)"-t", (char *)"shm", (char *)"--", render,
+                        (char *)"builtin:head", (char *)"-s", (char *)"64x64", (char *)"-q", (char *)"-o", out, NULL};
+        pvrt_result r;
+        double d;
+        snprintf(np, sizeof np, "%d", ps[i]);
+        snprintf(out, sizeof out, "%s/p%d.exr", dir, ps[i]);
+        cr_assert_eq(pvrt_run(argv, NULL, JOB_BOUND_MS, &r), 0);
+        cr_assert_eq(r.exit_code, 0, "p=%d: %s", ps[i], r.out);
+        pvrt_result_free(&r);
+        cr_assert_eq(pvr_image_read(out, &b, NULL), PVR_OK);
+        d = pvr_image_max_abs_diff(a, b);
+        cr_expect(d <= 1.0 - def.ert + 1e-6, "p=%d moved the image by %g > 1 - ert = %g", ps[i], d, 1.0 - def.ert);
+        pvr_image_destroy(b);
+        b = NULL;
+    }
+    pvr_image_destroy(a);
+    {
+        char cmd[160];
+        snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+        if (system(cmd) != 0) cr_log_warn("cannot remove %s", dir);
+    }
+}
