@@ -335,6 +335,66 @@ Test(render, early_termination_within_threshold)
     pvr_volume_destroy(v);
 }
 
+/*
+ * The exact point of termination: a constant 32^3 volume, a TF of opacity
+ * 1/2 per sample (rate 1: no correction) and pure blue colour, seen
+ * orthographically along y with every ray crossing the whole depth. The
+ * accumulated opacity after n samples is 1 - 2^-n, so with ert 0.9 every
+ * ray stops after exactly 4 samples (0.875 < 0.9 <= 0.9375), whatever the
+ * colour (a test on a colour channel would never stop: red stays 0), in
+ * every shading mode, with and without pre-integration.
+ */
+Test(render, early_termination_exact_sample_count)
+{
+    double sp[3] = {1, 1, 1}, eye[3] = {15.5, 100, 15.5}, foc[3] = {15.5, 15.5, 15.5}, up[3] = {0, 0, -1};
+    pvr_volume *v = make_volume(PVR_FLOAT32, 32, 32, 32, sp, f_const);
+    pvr_brick *b;
+    pvr_tf *tf;
+    pvr_image *img;
+    pvr_camera cam;
+    int sh, pre;
+    pvr_err e;
+    const double range[2] = {0, 10};
+    int lo[3] = {0, 0, 0}, hi[3] = {31, 31, 31};
+    cr_assert_eq(pvr_brick_create(v, lo, hi, range, &b, &e), PVR_OK, "%s", e.msg);
+    pvr_tf_create(0, &tf);
+    pvr_tf_add_rgb(tf, 0, 0, 0, 1);
+    pvr_tf_add_rgb(tf, 10, 0, 0, 1);
+    pvr_tf_add_alpha(tf, 0, 0.5);
+    pvr_tf_add_alpha(tf, 10, 0.5);
+    /* the view is 2 * 84.5 * tan(6.5 deg) = 19.3 voxels wide: inside the face */
+    cr_assert_eq(pvr_camera_lookat(&cam, eye, foc, up, 13, 1, 16, 16), PVR_OK);
+    pvr_image_create(16, 16, &img);
+    for (sh = 0; sh < 3; sh++)
+        for (pre = 0; pre < 2; pre++) {
+            pvr_render_params rp;
+            pvr_counters c;
+            const float *px;
+            pvr_render_params_default(&rp);
+            rp.shading = sh == 0 ? PVR_SHADE_NONE : sh == 1 ? PVR_SHADE_GOURAUD : PVR_SHADE_PHONG;
+            rp.preintegrate = pre;
+            rp.rate = 1;
+            rp.ert = 0.9;
+            memset(&c, 0, sizeof c);
+            cr_assert_eq(pvr_render_brick(b, tf, &cam, &rp, img, &c, &e), PVR_OK, "%s", e.msg);
+            cr_expect_eq(c.rays, 256u, "%s preint %d: rays %llu", pvr_shading_name(rp.shading), pre,
+                         (unsigned long long)c.rays);
+            cr_expect_eq(c.rays_terminated, c.rays, "%s preint %d: %llu of %llu rays stopped",
+                         pvr_shading_name(rp.shading), pre, (unsigned long long)c.rays_terminated,
+                         (unsigned long long)c.rays);
+            cr_expect_eq(c.samples, 4 * c.rays, "%s preint %d: %llu samples for %llu rays, want 4 each",
+                         pvr_shading_name(rp.shading), pre, (unsigned long long)c.samples,
+                         (unsigned long long)c.rays);
+            px = pvr_image_cpixels(img);
+            cr_expect(fabsf(px[3] - 0.9375f) < 1e-5f && px[0] == 0 && px[2] > 0, "%s preint %d: pixel (%g %g %g %g)",
+                      pvr_shading_name(rp.shading), pre, px[0], px[1], px[2], px[3]);
+        }
+    pvr_image_destroy(img);
+    pvr_tf_destroy(tf);
+    pvr_brick_destroy(b);
+    pvr_volume_destroy(v);
+}
+
 /* k x k supersampling averages k^2 rays: a constant scene is unchanged and
  * the ray count is k^2 per footprint pixel. */
 Test(render, supersampling_counts_and_preserves_constant)

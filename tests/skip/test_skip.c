@@ -246,3 +246,105 @@ Test(skip, view_change_keeps_classification_and_image)
     pvr_brick_destroy(b2);
     pvr_volume_destroy(v);
 }
+
+/*
+ * Cells whose values end right at the transfer function's zero/non-zero
+ * edge, where the classification's slack decides. Rising TF: zero up to
+ * table entry K + 1 and opaque from entry K + 2 on (its edge lies between
+ * them). Blocks of 16^3 voxels hold a checkerboard of two values:
+ *   Z: (K + 1.2) / 4095 and (K + 1.5) / 4095: the cell's maximum maps below
+ *      entry K + 2, but a lookup interpolates between entries K + 1 and
+ *      K + 2, so its samples take up to half of K + 2's opacity: the cell
+ *      is not empty (a classification that counts only the entries the
+ *      values fall in, not the next one, calls it empty);
+ *   O: (K + 0.6) / 4095 and the largest float below (K + 1) / 4095: every
+ *      lookup stays within entries K and K + 1, both zero, so the cell may
+ *      be skipped, and must then give the same image;
+ *   and a low value elsewhere, which is empty.
+ * Falling TF, the mirror image at the low end of a cell's range: opaque up
+ * to entry K, zero from K + 1 on; Z holds (K + 0.3) / 4095 and
+ * (K + 0.8) / 4095, whose lookups start at entry K (a classification that
+ * starts at the entry above the cell's minimum calls it empty); O holds
+ * (K + 1) / 4095 and (K + 1.7) / 4095, empty; the rest a high value.
+ * Skipping on and off must agree bitwise in every view.
+ */
+Test(skip, cells_at_the_tf_edge)
+{
+    enum { N = 48, K = 2000 };
+    int dims[3] = {N, N, N}, i, j, k, iv, ie, fall;
+    const double views[][3] = {{0, 0, 1}, {37, 23, 1.4}, {121, -31, 2.2}, {250, 67, 1.1}};
+    const double range[2] = {0.0, 1.0};
+    double lo[3], hi[3];
+    float *d;
+    int lo3[3] = {0, 0, 0}, hi3[3] = {N - 1, N - 1, N - 1};
+    pvr_volume *v;
+    pvr_err e;
+    cr_assert_eq(pvr_volume_create(PVR_FLOAT32, dims, NULL, NULL, &v, &e), PVR_OK);
+    for (fall = 0; fall < 2; fall++) {
+        /* values of the empty blocks, then Z's and O's pairs */
+        float val[5];
+        pvr_brick *b;
+        pvr_tf *tf;
+        if (!fall) {
+            float bo = (float)((K + 1.0) / 4095.0);
+            while (bo * 4095.0f >= (float)(K + 1)) bo = nextafterf(bo, 0.0f);
+            cr_assert(bo * 4095.0f > (float)K);
+            val[0] = 0.1f;
+            val[1] = (float)((K + 1.2) / 4095.0);
+            val[2] = (float)((K + 1.5) / 4095.0);
+            val[3] = (float)((K + 0.6) / 4095.0);
+            val[4] = bo;
+        } else {
+            val[0] = 0.9f;
+            val[1] = (float)((K + 0.3) / 4095.0);
+            val[2] = (float)((K + 0.8) / 4095.0);
+            val[3] = (float)((K + 1.0) / 4095.0);
+            val[4] = (float)((K + 1.7) / 4095.0);
+        }
+        d = pvr_volume_data(v);
+        for (k = 0; k < N; k++)
+            for (j = 0; j < N; j++)
+                for (i = 0; i < N; i++) {
+                    int type = (i / 16 + j / 16 + k / 16) % 3, odd = (i + j + k) & 1;
+                    d[i + N * (j + N * k)] = type == 0 ? val[0] : val[2 * type - 1 + odd];
+                }
+        pvr_volume_touch(v);
+        cr_assert_eq(pvr_brick_create(v, lo3, hi3, range, &b, &e), PVR_OK, "%s", e.msg);
+        pvr_tf_create(0, &tf);
+        if (!fall) {
+            pvr_tf_add_alpha(tf, 0.0, 0.0);
+            pvr_tf_add_alpha(tf, (K + 1.5) / 4095.0, 0.0);
+            pvr_tf_add_alpha(tf, (K + 1.75) / 4095.0, 1.0);
+            pvr_tf_add_alpha(tf, 1.0, 1.0);
+        } else {
+            pvr_tf_add_alpha(tf, 0.0, 1.0);
+            pvr_tf_add_alpha(tf, (K + 0.25) / 4095.0, 1.0);
+            pvr_tf_add_alpha(tf, (K + 0.5) / 4095.0, 0.0);
+            pvr_tf_add_alpha(tf, 1.0, 0.0);
+        }
+        pvr_brick_volume_box(b, lo, hi);
+        for (iv = 0; iv < 4; iv++)
+            for (ie = 0; ie < 2; ie++) {
+                pvr_camera cam;
+                pvr_render_params rp;
+                pvr_counters on, off;
+                pvr_image *img;
+                double dd;
+                pvr_camera_orbit(&cam, lo, hi, views[iv][0], views[iv][1], views[iv][2], 30, 0, 96, 96);
+                pvr_render_params_default(&rp);
+                rp.rate = 1.7;
+                rp.supersample = 2;
+                rp.shading = ie ? PVR_SHADE_NONE : PVR_SHADE_PHONG;
+                rp.ert = ie ? 1.0 : rp.ert;
+                dd = on_off(b, tf, &cam, rp, &on, &off, &img);
+                cr_expect(dd == 0, "%s TF, view %d %s: skipping changed the image by %g", fall ? "falling" : "rising",
+                          iv, pvr_shading_name(rp.shading), dd);
+                cr_expect(on.cells_skipped > 0, "view %d: the empty blocks should be skipped", iv);
+                cr_expect(!pvr_rect_empty(pvr_image_active(img)), "view %d: the Z blocks should be visible", iv);
+                pvr_image_destroy(img);
+            }
+        pvr_tf_destroy(tf);
+        pvr_brick_destroy(b);
+    }
+    pvr_volume_destroy(v);
+}
