@@ -41,6 +41,7 @@
  * in place: every strategy must take every mix.
  * Exit 0 when all checks hold, 1 when one fails, 2 on a setup error.
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -277,6 +278,76 @@ static int check_bswap_bytes(int rank, int p, int w, int h, int shared, const pv
     return fails;
 }
 
+/*
+ * The visibility order checked against geometry, not taken on trust: rays
+ * through a grid of pixels are intersected with every rank's owned box
+ * (slab test, in world units); wherever a ray passes through two boxes,
+ * the one it enters first must come first in `order`. Returns the number of
+ * violations (the first is printed), so a wrong order from pvr_decomp_order
+ * fails the check instead of building a reference that agrees with it.
+ */
+static int cc_check_order(const pvr_decomp *d, const pvr_camera *cam, const double sp[3], const double org[3],
+                          const int *order, int p, int w, int h)
+{
+    int *pos = malloc((size_t)p * sizeof *pos), *hit = malloc((size_t)p * sizeof *hit), bad = 0, gx, gy, r, a;
+    double *tin = malloc((size_t)p * sizeof *tin);
+    if (!pos || !hit || !tin) {
+        free(pos);
+        free(hit);
+        free(tin);
+        return 1;
+    }
+    for (r = 0; r < p; r++) pos[r] = -1;
+    for (r = 0; r < p; r++)
+        if (order[r] >= 0 && order[r] < p) pos[order[r]] = r;
+    for (r = 0; r < p; r++)
+        if (pos[r] < 0) {
+            fprintf(stderr, "comp_check: rank %d is missing from the visibility order\n", r);
+            bad++;
+        }
+    for (gy = 0; gy < 24 && !bad; gy++)
+        for (gx = 0; gx < 24 && !bad; gx++) {
+            double o[3], dir[3];
+            int nh = 0, i, j;
+            pvr_camera_ray(cam, (gx + 0.5) * w / 24.0, (gy + 0.5) * h / 24.0, o, dir);
+            for (r = 0; r < p; r++) {
+                int blo[3], bhi[3];
+                double t0 = -1e300, t1 = 1e300;
+                pvr_decomp_brick(d, r, blo, bhi);
+                for (a = 0; a < 3; a++) {
+                    double l = org[a] + blo[a] * sp[a], u = org[a] + bhi[a] * sp[a], ta, tb;
+                    if (dir[a] == 0) {
+                        if (o[a] < l || o[a] > u) t1 = -1e300;
+                        continue;
+                    }
+                    ta = (l - o[a]) / dir[a];
+                    tb = (u - o[a]) / dir[a];
+                    if (ta > tb) { double x = ta; ta = tb; tb = x; }
+                    if (ta > t0) t0 = ta;
+                    if (tb < t1) t1 = tb;
+                }
+                if (t0 < 0) t0 = 0; /* an eye inside a box enters it at once */
+                if (t1 - t0 > 1e-6 * (1 + fabs(t1))) { /* through it, not along a face or corner */
+                    tin[nh] = t0;
+                    hit[nh++] = r;
+                }
+            }
+            for (i = 0; i < nh && !bad; i++)
+                for (j = 0; j < nh && !bad; j++)
+                    if (tin[i] < tin[j] - 1e-9 * (1 + fabs(tin[j])) && pos[hit[i]] > pos[hit[j]]) {
+                        fprintf(stderr,
+                                "comp_check: visibility order puts rank %d (entered at t=%g) behind rank %d (t=%g) "
+                                "on the ray through pixel (%.1f, %.1f)\n",
+                                hit[i], tin[i], hit[j], tin[j], (gx + 0.5) * w / 24.0, (gy + 0.5) * h / 24.0);
+                        bad++;
+                    }
+        }
+    free(pos);
+    free(hit);
+    free(tin);
+    return bad;
+}
+
 int main(int argc, char **argv)
 {
     const char *tname = getenv("PVR_TRANSPORT"), *strategies = "serial,direct-send,binary-swap";
@@ -367,6 +438,7 @@ int main(int argc, char **argv)
     pvr_image_create(w, h, &orig);
     order = malloc((size_t)p * sizeof *order);
     pvr_decomp_order(d, &cam, sp, org, order);
+    if (rank == 0 && cc_check_order(d, &cam, sp, org, order, p, w, h)) fails++;
     if (make_image(orig, rank, p, &o, &sc)) return 2;
     if (rank == 0) { /* the reference, front to back in one process */
         pvr_image_create(w, h, &ref);

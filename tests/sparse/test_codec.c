@@ -340,3 +340,57 @@ Test(codec, unknown_flags_rejected)
     pvr_decomp_destroy(d);
     pvr_image_destroy(img);
 }
+
+/*
+ * A piece's rectangle against its region at the exact boundaries: lying on
+ * every edge of the region is accepted; one column or one row past any edge
+ * is refused, for dense, sparse and in-place (header-only) pieces.
+ */
+Test(codec, rectangle_region_exact_boundaries)
+{
+    pvr_image *img = tc_image(20, 12);
+    pvr_rect r = {2, 3, 14, 7}, got;
+    const pvr_rect bad[] = {{3, 3, 14, 7}, {2, 4, 14, 7}, {2, 3, 13, 7}, {2, 3, 14, 6}};
+    size_t len, i;
+    int sparse, kind;
+    tc_fill(img, 30);
+    for (kind = 0; kind < 3; kind++) {
+        unsigned char *b;
+        if (kind < 2) {
+            b = tc_pack(img, r, kind, &len, &sparse);
+            cr_assert_eq(sparse, kind, "the piece should be %s", kind ? "sparse" : "dense");
+        } else {
+            /* an in-place piece: the header alone, kind WINDOW */
+            b = tc_pack(img, r, 0, &len, &sparse);
+            tc_put32(b, PVRI_PIECE_MAGIC | PVRI_PIECE_WINDOW);
+            len = PVRI_PIECE_HDR;
+        }
+        {
+            pvri_comp c;
+            pvr_err e = {{0}};
+            memset(&c, 0, sizeof c);
+            c.err = &e;
+            c.p = 2;
+            c.img = img;
+            if (kind < 2) {
+                cr_expect_eq(pvri_piece_check(&c, 1, b, len, r, &got), PVR_OK, "kind %d on its own region: %s", kind,
+                             e.msg);
+                cr_expect(got.x0 == r.x0 && got.y0 == r.y0 && got.x1 == r.x1 && got.y1 == r.y1);
+            } else {
+                /* inside its region it gets as far as asking for the peer's
+                 * window (none here) */
+                cr_expect_eq(pvri_piece_check(&c, 1, b, len, r, &got), PVR_EPROTO);
+                cr_expect(strstr(e.msg, "no shared image") != NULL, "in place on its own region: %s", e.msg);
+            }
+            for (i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+                memset(&e, 0, sizeof e);
+                cr_expect_eq(pvri_piece_check(&c, 1, b, len, bad[i], &got), PVR_EPROTO,
+                             "kind %d: region [%d,%d)x[%d,%d) one short of the piece accepted", kind, bad[i].x0,
+                             bad[i].x1, bad[i].y0, bad[i].y1);
+                cr_expect(strstr(e.msg, "outside its") != NULL, "kind %d: %s", kind, e.msg);
+            }
+        }
+        free(b);
+    }
+    pvr_image_destroy(img);
+}

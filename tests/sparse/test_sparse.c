@@ -90,15 +90,49 @@ ParameterizedTest(struct sp_param *sp, sparse, same_image_fewer_bytes, .timeout 
     sp_run(sp->backend, sp->p, headop);
 }
 
-/* The frame loop's switch: pvr_ctx_set_composite_flags reaches the
- * compositor and the gather (one process: nothing is sent either way, the
- * call must simply be accepted and the frame unchanged). */
-Test(sparse, ctx_flag_accepted)
+/* The frame loop's switch, as a user reaches it: pvr-render --no-sparse
+ * (pvr_ctx_set_composite_flags(PVR_COMPOSITE_DENSE)) on 4 shm ranks,
+ * copying pieces through the transport (--no-in-place), must send more
+ * bytes than the sparse default on the head (whose partial images have
+ * empty pixels), and give bitwise the same image. */
+static unsigned long long sp_bytes_sent(const char *json)
 {
-    pvr_ctx *c;
-    pvr_err e = {{0}};
-    cr_assert_eq(pvr_ctx_create(NULL, "binary-swap", &c, &e), PVR_OK, "%s", e.msg);
-    pvr_ctx_set_composite_flags(c, PVR_COMPOSITE_DENSE);
-    pvr_ctx_set_composite_flags(NULL, 0);
-    pvr_ctx_destroy(c);
+    const char *k = json ? strstr(json, "\"bytes_sent_total\": ") : NULL;
+    return k ? strtoull(k + strlen("\"bytes_sent_total\": "), NULL, 10) : 0;
+}
+
+Test(sparse, ctx_flag_reaches_the_compositor, .timeout = 300)
+{
+    char dir[] = "/tmp/pvr-sparseflag-XXXXXX", a[96], b[96];
+    const char *const sparse_args[] = {"builtin:head", "-s", "128x128", "--no-in-place", "--json", "-o", a, NULL};
+    const char *const dense_args[] = {"builtin:head", "-s", "128x128", "--no-in-place", "--json", "--no-sparse",
+                                      "-o", b, NULL};
+    pvrt_result rs, rd;
+    pvr_image *ia = NULL, *ib = NULL;
+    unsigned long long bs, bd;
+    sp_skip_unavailable("shm");
+    cr_assert(mkdtemp(dir));
+    snprintf(a, sizeof a, "%s/sparse.exr", dir);
+    snprintf(b, sizeof b, "%s/dense.exr", dir);
+    cr_assert_eq(pvrt_run_job("shm", 4, "bin/pvr-render", sparse_args, JOB_BOUND_MS, &rs), 0);
+    cr_assert_eq(pvrt_run_job("shm", 4, "bin/pvr-render", dense_args, JOB_BOUND_MS, &rd), 0);
+    cr_assert_eq(rs.exit_code, 0, "%s", rs.out);
+    cr_assert_eq(rd.exit_code, 0, "%s", rd.out);
+    bs = sp_bytes_sent(rs.out);
+    bd = sp_bytes_sent(rd.out);
+    cr_expect(bs > 0 && bd > 0, "no byte counts in:\n%s\n%s", rs.out, rd.out);
+    cr_expect(bd > bs, "--no-sparse sent %llu bytes, the sparse default %llu: the flag did not reach the compositor",
+              bd, bs);
+    cr_assert_eq(pvr_image_read(a, &ia, NULL), PVR_OK);
+    cr_assert_eq(pvr_image_read(b, &ib, NULL), PVR_OK);
+    cr_expect_eq(pvr_image_max_abs_diff(ia, ib), 0.0, "dense and sparse pieces gave different images");
+    pvr_image_destroy(ia);
+    pvr_image_destroy(ib);
+    pvrt_result_free(&rs);
+    pvrt_result_free(&rd);
+    {
+        char cmd[160];
+        snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+        if (system(cmd) != 0) cr_log_warn("cannot remove %s", dir);
+    }
 }
