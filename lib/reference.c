@@ -207,6 +207,10 @@ pvr_status pvr_render_reference(const pvr_volume *v, const pvr_tf *tf, const pvr
     c.field = rf->field;
     pvr_volume_range(v, c.range);
     c.inv = 1.0 / (c.range[1] - c.range[0]);
+    {
+        pvr_status s = pvri_check_ray_samples(v->dims, v->spacing, rf->rate, err);
+        if (s) return s;
+    }
     minsp = v->spacing[0];
     for (a = 1; a < 3; a++)
         if (v->spacing[a] < minsp) minsp = v->spacing[a];

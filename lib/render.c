@@ -516,6 +516,26 @@ static pvr_status brick_build_shade2(pvr_brick *b, const float L[3], double ka, 
 
 /* --- parameters ------------------------------------------------------------ */
 
+pvr_status pvri_check_ray_samples(const int gdims[3], const double sp[3], double rate, pvr_err *err)
+{
+    double diag = 0, minsp = sp[0], n;
+    int a;
+    for (a = 0; a < 3; a++) {
+        double e = (gdims[a] - 1) * sp[a];
+        diag += e * e;
+        if (sp[a] < minsp) minsp = sp[a];
+    }
+    diag = sqrt(diag);
+    n = diag / (minsp / rate);
+    if (!(n <= PVRI_MAX_RAY_SAMPLES))
+        return pvr_err_set(err, PVR_EINVAL,
+                           "render: a ray through the volume could take %.3g samples (box diagonal %g / step %g, the "
+                           "smallest spacing %g over rate %g); at most %d are allowed: the spacing (%g, %g, %g) is "
+                           "too uneven or the rate too high",
+                           n, diag, minsp / rate, minsp, rate, PVRI_MAX_RAY_SAMPLES, sp[0], sp[1], sp[2]);
+    return PVR_OK;
+}
+
 const char *pvr_shading_name(pvr_shading s)
 {
     switch (s) {
@@ -1193,6 +1213,7 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
     if (img->width != cam->width || img->height != cam->height)
         return pvr_err_set(err, PVR_EINVAL, "render: image is %dx%d but the camera is %dx%d", img->width,
                            img->height, cam->width, cam->height);
+    if ((s = pvri_check_ray_samples(b->gdims, b->spacing, rp->rate, err))) return s;
     pvr_image_clear(img);
     memset(&c, 0, sizeof c);
     c.b = b;
