@@ -81,7 +81,7 @@ LIBSO := $(BUILD)/lib/libpvr.so.$(VERSION)
 
 TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspath .)"'
 
-.PHONY: all deps demo test bench sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
+.PHONY: all deps demo test test-loaded mutate bench sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
 all: lib apps tests
 lib: $(LIBA) $(LIBSO)
 apps: $(APP_BINS)
@@ -159,6 +159,16 @@ demo: deps
 test: deps
 	@$(MAKE) --no-print-directory -j$(JOBS) all
 	@sh tests/run.sh $(BUILD)
+
+# The suite with a CPU hog on every core (a shared, loaded CI machine).
+test-loaded: deps
+	@$(MAKE) --no-print-directory -j$(JOBS) all
+	@sh scripts/test-loaded.sh $(BUILD)
+
+# Mutation testing of the core files (scripts/mutate.sh; hours, not in CI):
+# MUTATE_SAMPLE mutants per file, MUTATE_FILES to choose the files.
+mutate: deps
+	@sh scripts/mutate.sh $(MUTATE_FILES)
 
 bench: deps
 	@$(MAKE) --no-print-directory all

@@ -134,6 +134,10 @@ Test(api_null, decomp)
     pvr_decomp_destroy(NULL);
     cr_expect_eq(pvr_decomp_create(NULL, 2, &d, NULL), PVR_EINVAL);
     cr_expect_eq(pvr_decomp_create(g, 2, NULL, NULL), PVR_EINVAL);
+    cr_expect_eq(pvr_decomp_create(g, 0, &d, NULL), PVR_EINVAL);
+    cr_expect_null(d);
+    cr_expect_eq(pvr_decomp_create(g, -1, &d, NULL), PVR_EINVAL);
+    cr_expect_eq(pvr_decomp_create(g, (1 << 20) + 1, &d, NULL), PVR_EINVAL);
     cr_expect_eq(pvr_decomp_size(NULL), 0);
     cr_expect_eq(pvr_decomp_nodes(NULL), 0);
     pvr_decomp_brick(NULL, 0, lo, hi);
