@@ -2,9 +2,11 @@
  * raw.c - headerless raw volumes: pvr_raw_spec_parse (the CLI's
  * "XxYxZ:TYPE[:SPACING][:le|:be]") and pvr_volume_read_raw.
  *
- * The reader checks the claimed geometry (io.h) and, for regular files, the
- * file size before it allocates; the file must hold exactly the bytes the
- * geometry asks for. Big-endian data is swapped to the host order.
+ * The reader takes only regular files (pvri_io_open_regular: a FIFO or a
+ * device is refused unread), checks the claimed geometry (io.h), the file
+ * size and the memory available before it allocates; the file must hold
+ * exactly the bytes the geometry asks for. Big-endian data is swapped to
+ * the host order.
  */
 #include <errno.h>
 #include <limits.h>
@@ -189,21 +191,11 @@ pvr_status pvr_volume_read_raw(const char *path, const int dims[3], pvr_voxel_ty
     }
     if ((st = pvri_io_check_geometry(path, d, type, PVR_EINVAL, &bytes, err))) return st;
 
-    f = fopen(path, "rb");
-    if (!f) {
-        int e = errno;
-        return pvr_err_set(err, e == ENOENT ? PVR_ENOENT : PVR_EIO, "%s: cannot open: %s", path, strerror(e));
-    }
-    if (fstat(fileno(f), &sb) != 0) {
-        st = pvr_err_set(err, PVR_EIO, "%s: cannot stat: %s", path, strerror(errno));
-        goto fail;
-    }
-    if (S_ISDIR(sb.st_mode)) {
-        st = pvr_err_set(err, PVR_EIO, "%s: is a directory", path);
-        goto fail;
-    }
-    /* For regular files, compare sizes before allocating anything. */
-    if (S_ISREG(sb.st_mode)) {
+    /* A FIFO or a device (/dev/zero) would block or never end: only a
+     * regular file, checked on the open descriptor. */
+    if ((st = pvri_io_open_regular(path, path, &f, &sb, err))) return st;
+    /* Compare sizes before allocating anything. */
+    {
         unsigned long long fs = (unsigned long long)sb.st_size;
         if (fs < (unsigned long long)bytes) {
             st = pvr_err_set(err, PVR_ETRUNCATED, "%s: file has %llu bytes; %dx%dx%d %s needs %zu", path, fs,
@@ -216,6 +208,7 @@ pvr_status pvr_volume_read_raw(const char *path, const int dims[3], pvr_voxel_ty
             goto fail;
         }
     }
+    if ((st = pvri_io_check_memory(path, bytes, 0, err))) goto fail;
     if ((st = pvr_volume_create(type, dims, spacing, NULL, &v, err))) goto fail;
     got = fread(pvr_volume_data(v), 1, bytes, f);
     if (got < bytes) {
