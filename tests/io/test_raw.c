@@ -6,6 +6,7 @@
 #include <criterion/criterion.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include "tio.h"
 
 TestSuite(raw, .init = tio_setup, .fini = tio_teardown, .timeout = 60);
@@ -220,4 +221,26 @@ Test(raw, spec_bad)
         cr_expect(d[0] == -7 && t == (pvr_voxel_type)99, "'%s': outputs changed on failure", b[i].s);
     }
     cr_expect_eq(pvr_raw_spec_parse(NULL, (int[3]){0}, &(pvr_voxel_type){0}, NULL, NULL, NULL), PVR_EINVAL);
+}
+
+/* A FIFO or a character device as the raw file: refused at once, naming
+ * what it is, never read from (before, a FIFO blocked the reader forever
+ * and /dev/zero was read). The suite's timeout bounds a regression. */
+Test(raw, fifo_and_devices_refused_unread)
+{
+    char p[TIO_PATH_MAX];
+    const int d[3] = {2, 2, 2};
+    pvr_volume *v = (pvr_volume *)1;
+    pvr_err err = {""};
+    tio_path(p, "pipe.raw");
+    cr_assert_eq(mkfifo(p, 0600), 0);
+    cr_expect_eq(pvr_volume_read_raw(p, d, PVR_UINT8, PVR_LITTLE_ENDIAN, NULL, &v, &err), PVR_EIO);
+    cr_expect_null(v);
+    cr_expect(strstr(err.msg, "FIFO") && strstr(err.msg, "pipe.raw"), "%s", err.msg);
+    v = (pvr_volume *)1;
+    cr_expect_eq(pvr_volume_read_raw("/dev/zero", d, PVR_UINT8, PVR_LITTLE_ENDIAN, NULL, &v, &err), PVR_EIO);
+    cr_expect_null(v);
+    cr_expect(strstr(err.msg, "character device") && strstr(err.msg, "/dev/zero"), "%s", err.msg);
+    cr_expect_eq(pvr_volume_read_raw(tio_dir(), d, PVR_UINT8, PVR_LITTLE_ENDIAN, NULL, &v, &err), PVR_EIO);
+    cr_expect(strstr(err.msg, "directory") != NULL, "%s", err.msg);
 }
