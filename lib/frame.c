@@ -18,7 +18,7 @@
 #include "pvr/frame.h"
 
 #define FRAME_TAG_BRICK 0x3e000000
-#define FRAME_MAX_TF_POINTS 65536
+#define FRAME_MAX_TF_POINTS PVR_TF_MAX_POINTS /* pvr/tf.h: a TF that parses always fits */
 
 struct pvr_ctx {
     pvr_transport *t;

@@ -50,24 +50,82 @@ pvr_status pvr_tf_copy(const pvr_tf *tf, pvr_tf **out)
     return PVR_OK;
 }
 
-/* Inserts keeping x sorted; equal x keeps insertion order (a step). */
+/* Room for `more` points in a curve of *n (at most PVR_TF_MAX_POINTS). */
+static pvr_status tf_reserve(pvri_tf_point **pts, int *n, int *cap, int more)
+{
+    int nc;
+    pvri_tf_point *np;
+    if (more > PVR_TF_MAX_POINTS - *n) return PVR_ERANGE;
+    if (*n + more <= *cap) return PVR_OK;
+    nc = *cap ? *cap : 8;
+    while (nc < *n + more) nc = nc > PVR_TF_MAX_POINTS / 2 ? PVR_TF_MAX_POINTS : 2 * nc;
+    np = realloc(*pts, (size_t)nc * sizeof *np);
+    if (!np) return PVR_ENOMEM;
+    *pts = np;
+    *cap = nc;
+    return PVR_OK;
+}
+
+/* Inserts keeping x sorted; equal x keeps insertion order (a step). O(1)
+ * when x is not below the last point, O(n) (one memmove) otherwise. */
 static pvr_status tf_insert(pvri_tf_point **pts, int *n, int *cap, pvri_tf_point p)
 {
-    int i;
-    if (*n == *cap) {
-        int nc = *cap ? 2 * *cap : 8;
-        pvri_tf_point *np = realloc(*pts, (size_t)nc * sizeof *np);
-        if (!np) return PVR_ENOMEM;
-        *pts = np;
-        *cap = nc;
+    int lo = 0, hi;
+    pvr_status s;
+    if ((s = tf_reserve(pts, n, cap, 1))) return s;
+    hi = *n;
+    while (lo < hi) { /* after the last point with x <= p.x */
+        int mid = lo + (hi - lo) / 2;
+        if ((*pts)[mid].x <= p.x) lo = mid + 1; else hi = mid;
     }
-    i = *n;
-    while (i > 0 && (*pts)[i - 1].x > p.x) {
-        (*pts)[i] = (*pts)[i - 1];
-        i--;
-    }
-    (*pts)[i] = p;
+    if (lo < *n) memmove(*pts + lo + 1, *pts + lo, (size_t)(*n - lo) * sizeof **pts);
+    (*pts)[lo] = p;
     (*n)++;
+    return PVR_OK;
+}
+
+/* Bulk insertion: the new points sorted by (x, their order), then merged
+ * after existing points of equal x: the result of adding them one by one,
+ * in O(n + m log m). */
+typedef struct tf_keyed {
+    pvri_tf_point p;
+    int seq;
+} tf_keyed;
+
+static int tf_keyed_cmp(const void *a_, const void *b_)
+{
+    const tf_keyed *a = a_, *b = b_;
+    if (a->p.x < b->p.x) return -1;
+    if (a->p.x > b->p.x) return 1;
+    return (a->seq > b->seq) - (a->seq < b->seq); /* stable */
+}
+
+static pvr_status tf_insert_many(pvri_tf_point **pts, int *n, int *cap, const pvri_tf_point *add, int m)
+{
+    tf_keyed *k;
+    pvri_tf_point *merged;
+    pvr_status s;
+    int i, a, b, o;
+    if (m == 0) return PVR_OK;
+    if ((s = tf_reserve(pts, n, cap, m))) return s;
+    k = malloc((size_t)m * sizeof *k);
+    merged = malloc((size_t)(*n + m) * sizeof *merged);
+    if (!k || !merged) {
+        free(k);
+        free(merged);
+        return PVR_ENOMEM;
+    }
+    for (i = 0; i < m; i++) {
+        k[i].p = add[i];
+        k[i].seq = i;
+    }
+    qsort(k, (size_t)m, sizeof *k, tf_keyed_cmp);
+    for (a = 0, b = 0, o = 0; a < *n || b < m;)
+        merged[o++] = (b >= m || (a < *n && (*pts)[a].x <= k[b].p.x)) ? (*pts)[a++] : k[b++].p;
+    memcpy(*pts, merged, (size_t)o * sizeof *merged);
+    *n = o;
+    free(k);
+    free(merged);
     return PVR_OK;
 }
 
@@ -94,17 +152,72 @@ pvr_status pvr_tf_add_alpha(pvr_tf *tf, double x, double a)
     return tf_insert(&tf->alpha, &tf->nalpha, &tf->capalpha, p);
 }
 
-static double tf_pos(const pvr_tf *tf, double x, const double range[2])
+/* pvr_tf_add_rgb_points / pvr_tf_add_alpha_points: ncomp values a point
+ * after x. Everything is checked before anything is added. */
+static pvr_status tf_add_points(pvri_tf_point **pts, int *cnt, int *cap, const double *v, int n, int ncomp, int *bad)
 {
-    /* Relative TFs are evaluated at the fraction of the range. */
-    if (tf->relative) return (x - range[0]) / (range[1] - range[0]);
-    return x;
+    pvri_tf_point *p;
+    pvr_status s;
+    int i, c, stride = ncomp + 1;
+    if (bad) *bad = -1;
+    if (n < 0 || (n > 0 && !v)) return PVR_EINVAL;
+    if (n > PVR_TF_MAX_POINTS - *cnt) return PVR_ERANGE;
+    for (i = 0; i < n; i++) {
+        int ok = isfinite(v[stride * i]);
+        for (c = 1; c <= ncomp; c++) ok = ok && unit(v[stride * i + c]);
+        if (!ok) {
+            if (bad) *bad = i;
+            return PVR_EINVAL;
+        }
+    }
+    if (n == 0) return PVR_OK;
+    p = calloc((size_t)n, sizeof *p);
+    if (!p) return PVR_ENOMEM;
+    for (i = 0; i < n; i++) {
+        p[i].x = v[stride * i];
+        for (c = 0; c < ncomp; c++) p[i].v[c] = v[stride * i + 1 + c];
+    }
+    s = tf_insert_many(pts, cnt, cap, p, n);
+    free(p);
+    return s;
 }
 
+pvr_status pvr_tf_add_rgb_points(pvr_tf *tf, const double *xrgb, int n, int *bad)
+{
+    if (bad) *bad = -1;
+    if (!tf) return PVR_EINVAL;
+    return tf_add_points(&tf->rgb, &tf->nrgb, &tf->caprgb, xrgb, n, 3, bad);
+}
+
+pvr_status pvr_tf_add_alpha_points(pvr_tf *tf, const double *xa, int n, int *bad)
+{
+    if (bad) *bad = -1;
+    if (!tf) return PVR_EINVAL;
+    return tf_add_points(&tf->alpha, &tf->nalpha, &tf->capalpha, xa, n, 1, bad);
+}
+
+/* The position at which a TF is evaluated for data value x. Relative TFs
+ * use the fraction of the range; a range with hi <= lo (a constant volume)
+ * is widened as pvr_volume_range widens it, so the TF is read at 0 there
+ * instead of at 0/0. Halving keeps hi - lo finite for any finite range.
+ * NaN when x (or the range) is not a number: the caller makes it
+ * transparent. */
+static double tf_pos(const pvr_tf *tf, double x, const double range[2])
+{
+    double lo, hi;
+    if (!tf->relative) return x;
+    lo = range[0];
+    hi = range[1];
+    if (!(hi > lo)) hi = lo + (fabs(lo) * 1e-6 > 1 ? fabs(lo) * 1e-6 : 1);
+    return (x * 0.5 - lo * 0.5) / (hi * 0.5 - lo * 0.5);
+}
+
+/* Points of equal x make a step: below x the curve runs to the first of
+ * them, from x on it starts at the last (points between are unused). */
 static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, double *out)
 {
     int lo = 0, hi = n - 1, c;
-    if (x <= p[0].x) {
+    if (x < p[0].x) {
         for (c = 0; c < ncomp; c++) out[c] = p[0].v[c];
         return;
     }
@@ -112,7 +225,7 @@ static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, doub
         for (c = 0; c < ncomp; c++) out[c] = p[n - 1].v[c];
         return;
     }
-    while (hi - lo > 1) { /* p[lo].x < x < p[hi].x */
+    while (hi - lo > 1) { /* p[lo].x <= x < p[hi].x */
         int mid = (lo + hi) / 2;
         if (p[mid].x <= x) lo = mid; else hi = mid;
     }
@@ -125,6 +238,10 @@ static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, doub
 void pvr_tf_eval(const pvr_tf *tf, double x, const double range[2], double rgba[4])
 {
     double u = tf_pos(tf, x, range);
+    if (isnan(u)) { /* a NaN voxel is transparent (volume.h) */
+        rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0.0;
+        return;
+    }
     if (tf->nrgb) tf_eval_pts(tf->rgb, tf->nrgb, 3, u, rgba);
     else rgba[0] = rgba[1] = rgba[2] = 1.0;
     if (tf->nalpha) tf_eval_pts(tf->alpha, tf->nalpha, 1, u, rgba + 3);
@@ -139,6 +256,7 @@ double pvr_tf_max_alpha(const pvr_tf *tf, double x0, double x1, const double ran
     if (x1 < x0) { double t = x0; x0 = x1; x1 = t; }
     u0 = tf_pos(tf, x0, range);
     u1 = tf_pos(tf, x1, range);
+    if (isnan(u0) || isnan(u1)) return 0.0; /* as pvr_tf_eval: transparent */
     tf_eval_pts(tf->alpha, tf->nalpha, 1, u0, &m);
     tf_eval_pts(tf->alpha, tf->nalpha, 1, u1, &a);
     if (a > m) m = a;

@@ -13,6 +13,10 @@
  * zero-width range, gives a constant opacity of 1).
  *
  * The TF is created with data-unit positions (pvr_tf_create(0, ...)).
+ * Points may come in any order: each curve is added in one bulk call
+ * (sorted in O(n log n), equal x in file order). A curve longer than
+ * PVR_TF_MAX_POINTS (what a frame can carry to the other ranks) is refused
+ * before anything is built.
  */
 #include <errno.h>
 #include <math.h>
@@ -21,6 +25,7 @@
 #include <string.h>
 #include <cJSON.h>
 #include "pvr/tf.h"
+#include "io.h"
 
 /* Limit on the file read by pvr_tf_read_paraview (presets are kilobytes). */
 #define TFJ_MAX_FILE ((size_t)64 << 20)
@@ -35,6 +40,9 @@ static pvr_status tfj_points(const cJSON *arr, const char *name, int *count, pvr
     if (n < 4) return pvr_err_set(err, PVR_EFORMAT, "tf json: \"%s\" has %d values; need at least one point (4 values)", name, n);
     if (n % 4)
         return pvr_err_set(err, PVR_EFORMAT, "tf json: \"%s\" has %d values; not a multiple of 4", name, n);
+    if (n / 4 > PVR_TF_MAX_POINTS)
+        return pvr_err_set(err, PVR_ERANGE, "tf json: \"%s\" has %d points; at most %d (PVR_TF_MAX_POINTS) are allowed",
+                           name, n / 4, PVR_TF_MAX_POINTS);
     cJSON_ArrayForEach(e, arr) {
         if (!cJSON_IsNumber(e))
             return pvr_err_set(err, PVR_EFORMAT, "tf json: \"%s\"[%d] is not a number", name, i);
@@ -50,47 +58,53 @@ static pvr_status tfj_build(const cJSON *obj, pvr_tf **out, pvr_err *err)
 {
     const cJSON *rgb = cJSON_GetObjectItemCaseSensitive(obj, "RGBPoints");
     const cJSON *op = cJSON_GetObjectItemCaseSensitive(obj, "Points");
-    double v[4], xmin = INFINITY, xmax = -INFINITY;
+    double xmin = INFINITY, xmax = -INFINITY, *v = NULL, *a = NULL;
     const cJSON *e;
     pvr_tf *tf = NULL;
     pvr_status st;
-    int nrgb, nop = 0, i, c;
+    int nrgb, nop = 0, i, c, bad;
 
     if ((st = tfj_points(rgb, "RGBPoints", &nrgb, err))) return st;
     if (op && !cJSON_IsNull(op) && (st = tfj_points(op, "Points", &nop, err))) return st;
     if ((st = pvr_tf_create(0 /* data units */, &tf)))
         return pvr_err_set(err, st, "tf json: cannot create a transfer function");
-
-    e = rgb->child;
+    v = malloc((size_t)nrgb * 4 * sizeof *v);
+    a = malloc((size_t)(nop > 2 ? nop : 2) * 2 * sizeof *a);
+    if (!v || !a) {
+        st = pvr_err_set(err, PVR_ENOMEM, "tf json: out of memory");
+        goto fail;
+    }
+    /* RGBPoints is already x,r,g,b quadruples. */
+    for (i = 0, e = rgb->child; i < 4 * nrgb; i++, e = e->next) v[i] = e->valuedouble;
     for (i = 0; i < nrgb; i++) {
-        for (c = 0; c < 4; c++, e = e->next) v[c] = e->valuedouble;
         for (c = 1; c < 4; c++)
-            if (!(v[c] >= 0.0 && v[c] <= 1.0)) {
+            if (!(v[4 * i + c] >= 0.0 && v[4 * i + c] <= 1.0)) {
                 st = pvr_err_set(err, PVR_EFORMAT, "tf json: RGBPoints point %d (x = %g): %c = %g is outside [0,1]",
-                                 i, v[0], "rgb"[c - 1], v[c]);
+                                 i, v[4 * i], "rgb"[c - 1], v[4 * i + c]);
                 goto fail;
             }
-        if ((st = pvr_tf_add_rgb(tf, v[0], v[1], v[2], v[3]))) {
-            pvr_err_set(err, st, "tf json: RGBPoints point %d rejected", i);
-            goto fail;
-        }
-        if (v[0] < xmin) xmin = v[0];
-        if (v[0] > xmax) xmax = v[0];
+        if (v[4 * i] < xmin) xmin = v[4 * i];
+        if (v[4 * i] > xmax) xmax = v[4 * i];
+    }
+    if ((st = pvr_tf_add_rgb_points(tf, v, nrgb, &bad))) {
+        pvr_err_set(err, st, "tf json: RGBPoints point %d rejected", bad);
+        goto fail;
     }
     if (op && nop > 0) {
-        e = op->child;
-        for (i = 0; i < nop; i++) {
-            for (c = 0; c < 4; c++, e = e->next) v[c] = e->valuedouble;
-            /* v[2] midpoint, v[3] sharpness: ignored (piecewise linear). */
-            if (!(v[1] >= 0.0 && v[1] <= 1.0)) {
+        /* x, alpha, midpoint, sharpness: the last two ignored (linear). */
+        for (i = 0, e = op->child; i < nop; i++) {
+            a[2 * i] = e->valuedouble;
+            a[2 * i + 1] = e->next->valuedouble;
+            for (c = 0; c < 4; c++) e = e->next;
+            if (!(a[2 * i + 1] >= 0.0 && a[2 * i + 1] <= 1.0)) {
                 st = pvr_err_set(err, PVR_EFORMAT, "tf json: Points point %d (x = %g): opacity %g is outside [0,1]", i,
-                                 v[0], v[1]);
+                                 a[2 * i], a[2 * i + 1]);
                 goto fail;
             }
-            if ((st = pvr_tf_add_alpha(tf, v[0], v[1]))) {
-                pvr_err_set(err, st, "tf json: Points point %d rejected", i);
-                goto fail;
-            }
+        }
+        if ((st = pvr_tf_add_alpha_points(tf, a, nop, &bad))) {
+            pvr_err_set(err, st, "tf json: Points point %d rejected", bad);
+            goto fail;
         }
     } else if (xmax > xmin) {
         if ((st = pvr_tf_add_alpha(tf, xmin, 0.0)) || (st = pvr_tf_add_alpha(tf, xmax, 1.0))) {
@@ -101,9 +115,13 @@ static pvr_status tfj_build(const cJSON *obj, pvr_tf **out, pvr_err *err)
         pvr_err_set(err, st, "tf json: cannot add the default opacity");
         goto fail;
     }
+    free(v);
+    free(a);
     *out = tf;
     return PVR_OK;
 fail:
+    free(v);
+    free(a);
     pvr_tf_destroy(tf);
     return st;
 }
@@ -163,15 +181,18 @@ pvr_status pvr_tf_read_paraview(const char *path, pvr_tf **out, pvr_err *err)
     FILE *f;
     char *buf = NULL;
     size_t len = 0, cap = 0;
+    struct stat sb;
     pvr_status st;
 
     if (!out) return pvr_err_set(err, PVR_EINVAL, "tf json: no output pointer");
     *out = NULL;
     if (!path) return pvr_err_set(err, PVR_EINVAL, "tf json: NULL path");
-    f = fopen(path, "rb");
-    if (!f) {
-        int e = errno;
-        return pvr_err_set(err, e == ENOENT ? PVR_ENOENT : PVR_EIO, "%s: cannot open: %s", path, strerror(e));
+    /* A FIFO or a device would block or never end: regular files only. */
+    if ((st = pvri_io_open_regular(path, path, &f, &sb, err))) return st;
+    if ((unsigned long long)sb.st_size > (unsigned long long)TFJ_MAX_FILE) {
+        st = pvr_err_set(err, PVR_EFORMAT, "%s: %llu bytes, larger than %zu; not a transfer function", path,
+                         (unsigned long long)sb.st_size, TFJ_MAX_FILE);
+        goto done;
     }
     for (;;) {
         size_t n;

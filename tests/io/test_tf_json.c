@@ -5,7 +5,10 @@
  * every error.
  */
 #include <criterion/criterion.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include "tio.h"
 
 TestSuite(tfjson, .init = tio_setup, .fini = tio_teardown, .timeout = 60);
@@ -199,4 +202,105 @@ Test(tfjson, error_offset_is_where_json_breaks)
     pvr_err err = {""};
     cr_assert_eq(pvr_tf_parse_paraview(js, strlen(js), &tf, &err), PVR_EFORMAT);
     cr_expect(strstr(err.msg, "offset 15"), "%s", err.msg);
+}
+
+/* n points "x,r,g,b" / "x,a,0.5,0" with x = n .. 1 (descending). */
+static char *descending_json(int n, size_t *len)
+{
+    size_t cap = (size_t)n * 64 + 64, o = 0;
+    char *b = malloc(cap);
+    int i;
+    cr_assert(b);
+    o += (size_t)sprintf(b + o, "{\"RGBPoints\": [");
+    for (i = 0; i < n; i++)
+        o += (size_t)sprintf(b + o, "%s%d,%g,0,1", i ? "," : "", n - i, (double)(i % 2));
+    o += (size_t)sprintf(b + o, "], \"Points\": [");
+    for (i = 0; i < n; i++) o += (size_t)sprintf(b + o, "%s%d,%g,0.5,0", i ? "," : "", n - i, (double)(i % 3) / 2.0);
+    o += (size_t)sprintf(b + o, "]}");
+    *len = o;
+    return b;
+}
+
+/* The frame protocol carries at most PVR_TF_MAX_POINTS a curve; before, a
+ * longer TF parsed (after an O(n^2) insertion of minutes for 10^6 points)
+ * and every frame then failed with "update: bad header from rank 0". Now
+ * the parser says so at once. */
+Test(tfjson, more_points_than_a_frame_carries_fail_at_parse_time)
+{
+    size_t len;
+    char *js = descending_json(PVR_TF_MAX_POINTS + 1, &len);
+    pvr_tf *tf = (pvr_tf *)1;
+    pvr_err err = {""};
+    cr_expect_eq(pvr_tf_parse_paraview(js, len, &tf, &err), PVR_ERANGE);
+    cr_expect_null(tf);
+    cr_expect(strstr(err.msg, "65537 points") && strstr(err.msg, "65536") && strstr(err.msg, "RGBPoints"), "%s",
+              err.msg);
+    free(js);
+}
+
+/* Exactly the limit, in descending order: accepted and sorted right. */
+Test(tfjson, the_limit_in_descending_order_parses_sorted)
+{
+    const int n = PVR_TF_MAX_POINTS;
+    size_t len;
+    char *js = descending_json(n, &len);
+    pvr_tf *tf = NULL;
+    pvr_err err = {""};
+    double c[4];
+    int x;
+    cr_assert_eq(pvr_tf_parse_paraview(js, len, &tf, &err), PVR_OK, "%s", err.msg);
+    cr_expect_eq(pvr_tf_rgb_count(tf), n);
+    cr_expect_eq(pvr_tf_alpha_count(tf), n);
+    /* point i has x = n - i: red = i % 2, alpha = (i % 3) / 2 */
+    for (x = 1; x <= n; x += 997) {
+        int i = n - x;
+        eval(tf, (double)x, c);
+        cr_expect_eq(c[0], (double)(i % 2), "x %d red %g", x, c[0]);
+        cr_expect_eq(c[3], (double)(i % 3) / 2.0, "x %d alpha %g", x, c[3]);
+    }
+    eval(tf, 1.5, c); /* between x = 1 (i = n-1) and x = 2 (i = n-2) */
+    cr_expect_float_eq(c[0], 0.5 * ((n - 1) % 2) + 0.5 * ((n - 2) % 2), 1e-12);
+    pvr_tf_destroy(tf);
+    free(js);
+}
+
+/* Equal x keep file order: a step from the first to the last. */
+Test(tfjson, equal_positions_keep_file_order)
+{
+    pvr_tf *tf = parse_ok("{\"RGBPoints\": [0,0,0,0, 1,1,0,0, 1,0,1,0, 2,0,0,1]}");
+    double c[4];
+    eval(tf, 0.5, c);
+    cr_expect_float_eq(c[0], 0.5, 1e-12, "below 1: towards the first point at 1 (red)");
+    eval(tf, 1.0, c);
+    cr_expect(c[0] == 0.0 && c[1] == 1.0, "at 1: the last point at 1 (green): %g %g", c[0], c[1]);
+    pvr_tf_destroy(tf);
+}
+
+/* A FIFO or a device as the TF file: refused unread (a FIFO blocked). */
+Test(tfjson, fifo_and_devices_refused_unread)
+{
+    char p[TIO_PATH_MAX];
+    pvr_tf *tf = (pvr_tf *)1;
+    pvr_err err = {""};
+    tio_path(p, "tf.fifo");
+    cr_assert_eq(mkfifo(p, 0600), 0);
+    cr_expect_eq(pvr_tf_read_paraview(p, &tf, &err), PVR_EIO);
+    cr_expect_null(tf);
+    cr_expect(strstr(err.msg, "FIFO") && strstr(err.msg, "tf.fifo"), "%s", err.msg);
+    cr_expect_eq(pvr_tf_read_paraview("/dev/zero", &tf, &err), PVR_EIO);
+    cr_expect(strstr(err.msg, "character device"), "%s", err.msg);
+    cr_expect_eq(pvr_tf_open("/dev/urandom", &tf, &err), PVR_EIO);
+    cr_expect(strstr(err.msg, "/dev/urandom"), "%s", err.msg);
+}
+
+/* A file over the 64 MiB limit is refused by its size, unread. */
+Test(tfjson, oversized_file_refused_by_size)
+{
+    char p[TIO_PATH_MAX];
+    pvr_tf *tf = NULL;
+    pvr_err err = {""};
+    tio_write_file(tio_path(p, "big.json"), "[", 1, "wb");
+    tio_truncate(p, (long)(65 << 20)); /* sparse */
+    cr_expect_eq(pvr_tf_read_paraview(p, &tf, &err), PVR_EFORMAT);
+    cr_expect(strstr(err.msg, "68157440 bytes") != NULL, "%s", err.msg);
 }
