@@ -6,6 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include "pvri.h"
+#include "io/io.h"
 
 const char *pvr_version(void) { return PVR_VERSION; }
 
@@ -186,7 +187,14 @@ static pvr_status parse_n(const char *s, const char *what, int *n, pvr_err *err)
     return PVR_OK;
 }
 
-pvr_status pvr_volume_open(const char *spec, pvr_volume **out, pvr_err *err)
+/* The memory check for a built-in of n^3 float32 voxels. */
+static pvr_status builtin_fits(const char *spec, int n, const pvr_read_opts *opts, pvr_err *err)
+{
+    size_t bytes = (size_t)n * (size_t)n * (size_t)n * sizeof(float);
+    return pvri_io_check_memory(spec, bytes, opts ? opts->max_bytes : 0, err);
+}
+
+pvr_status pvr_volume_open_opts(const char *spec, const pvr_read_opts *opts, pvr_volume **out, pvr_err *err)
 {
     int n;
     pvr_status s;
@@ -195,11 +203,11 @@ pvr_status pvr_volume_open(const char *spec, pvr_volume **out, pvr_err *err)
     if (!spec || !*spec) return pvr_err_set(err, PVR_EINVAL, "volume: empty name");
     if (strcmp(spec, "builtin:head") == 0) return pvr_volume_builtin_head(out, err);
     if (strncmp(spec, "builtin:ml:", 11) == 0) {
-        if ((s = parse_n(spec + 11, "builtin:ml", &n, err))) return s;
+        if ((s = parse_n(spec + 11, "builtin:ml", &n, err)) || (s = builtin_fits(spec, n, opts, err))) return s;
         return pvr_volume_marschner_lobb(n, out, err);
     }
     if (strncmp(spec, "builtin:shells:", 15) == 0) {
-        if ((s = parse_n(spec + 15, "builtin:shells", &n, err))) return s;
+        if ((s = parse_n(spec + 15, "builtin:shells", &n, err)) || (s = builtin_fits(spec, n, opts, err))) return s;
         return pvr_volume_shells(n, out, err);
     }
     if (strncmp(spec, "builtin:", 8) == 0)
@@ -208,7 +216,12 @@ pvr_status pvr_volume_open(const char *spec, pvr_volume **out, pvr_err *err)
                            spec);
     if (ends_with(spec, ".nrrd") || ends_with(spec, ".nhdr") || ends_with(spec, ".NRRD") ||
         ends_with(spec, ".NHDR"))
-        return pvr_volume_read_nrrd(spec, out, err);
+        return pvr_volume_read_nrrd_opts(spec, opts, out, err);
     return pvr_err_set(err, PVR_EFORMAT,
                        "%s: not a .nrrd/.nhdr file (use --raw XxYxZ:TYPE for raw data)", spec);
+}
+
+pvr_status pvr_volume_open(const char *spec, pvr_volume **out, pvr_err *err)
+{
+    return pvr_volume_open_opts(spec, NULL, out, err);
 }

@@ -76,15 +76,64 @@ pvr_status pvr_volume_set_range(pvr_volume *v, const double range[2]);
 
 /* --- readers (lib/io) --------------------------------------------------- */
 
-/* NRRD (attached .nrrd or detached .nhdr header; raw or gzip encoding),
- * read through Teem's nrrd library. 3-D scalar data of the four types. */
+/*
+ * Options for the readers and pvr_volume_open_opts. Zero-initialise (or
+ * pass NULL) for the defaults; set what you need.
+ *
+ * data_root: NULL (the default, for compatibility) lets a detached NRRD
+ *   header name its data files anywhere: "data file: /etc/shadow" or
+ *   "../../x" are read like any other file the process may open. Give a
+ *   folder to confine them: every data file must then be named relative
+ *   to the header, and must resolve (symbolic links and ".." followed, by
+ *   realpath) to a file inside data_root; absolute names and escapes fail
+ *   with PVR_EINVAL naming the file and where it leads. Use it whenever the
+ *   headers come from someone else (a render service, a shared dataset).
+ *   The header itself is not confined: the caller chose it.
+ * max_bytes: 0 = no limit of the caller's; else a volume needing more
+ *   bytes fails with PVR_EOVERFLOW before anything is allocated. Whatever
+ *   it says, a volume needing more than the memory available now (Linux:
+ *   MemAvailable, or the cgroup's remaining limit) fails with PVR_ENOMEM.
+ */
+typedef struct pvr_read_opts {
+    const char *data_root;
+    size_t max_bytes;
+} pvr_read_opts;
+
+/*
+ * NRRD (attached .nrrd or detached .nhdr header, one data file or several:
+ * "data file: LIST" or "name%03d.raw MIN MAX STEP"; raw, gzip, hex or ascii
+ * encoding; "line skip" and "byte skip" honoured). Teem's nrrd library
+ * parses the header; the data is read by pvr itself (bzip2 and zrl are
+ * refused by name: convert with `unu save -e gzip`). 3-D scalar data of
+ * the four types.
+ *
+ * Every file read, header or data, must be a regular file: a FIFO, a
+ * device (/dev/zero), a directory or a socket fails with PVR_EIO naming the
+ * file and what it is, and is never read from (it is opened non-blocking,
+ * or not at all). The data must match the header exactly: raw data one
+ * byte short is PVR_ETRUNCATED, one byte long PVR_EFORMAT; gzip data must
+ * decompress, CRC intact, to exactly the bytes the header describes
+ * (bytes after the gzip stream are ignored, as gzip does). Before any
+ * allocation the geometry is checked against the reader limit (2^34
+ * voxels) and the memory (see pvr_read_opts), and each data source
+ * against the size it must have (a gzip stream is inflated once to prove
+ * it), so a small file claiming a huge volume fails fast, without memory.
+ * Nothing is printed; the message names the file and the problem.
+ * Not thread-safe (Teem's error state is global): serialise NRRD reads.
+ */
 pvr_status pvr_volume_read_nrrd(const char *path, pvr_volume **out, pvr_err *err);
+/* The same with options (opts may be NULL). */
+pvr_status pvr_volume_read_nrrd_opts(const char *path, const pvr_read_opts *opts, pvr_volume **out,
+                                     pvr_err *err);
 
 typedef enum pvr_endian { PVR_LITTLE_ENDIAN = 0, PVR_BIG_ENDIAN = 1 } pvr_endian;
 
 /* Headerless raw file: dims, type, endianness, spacing (NULL = 1,1,1) from
- * the caller. The file must hold exactly the bytes the geometry asks for
- * (PVR_ETRUNCATED when shorter, PVR_EFORMAT when longer). */
+ * the caller. The file must be a regular file (else PVR_EIO naming what it
+ * is: FIFO, device, ...; never read from) holding exactly the bytes the
+ * geometry asks for (PVR_ETRUNCATED when shorter, PVR_EFORMAT when longer);
+ * a volume larger than the memory available fails with PVR_ENOMEM before
+ * any allocation. */
 pvr_status pvr_volume_read_raw(const char *path, const int dims[3], pvr_voxel_type type,
                                pvr_endian endian, const double spacing[3],
                                pvr_volume **out, pvr_err *err);
@@ -113,8 +162,12 @@ pvr_status pvr_volume_shells(int n, pvr_volume **out, pvr_err *err);
 double pvr_shells(double x, double y, double z);
 
 /* Opens "builtin:head", "builtin:ml:N", "builtin:shells:N", or a path
- * ending in .nrrd/.nhdr. (Raw files need pvr_volume_read_raw.) */
+ * ending in .nrrd/.nhdr. (Raw files need pvr_volume_read_raw.) A built-in
+ * that would need more memory than is available fails with PVR_ENOMEM. */
 pvr_status pvr_volume_open(const char *spec, pvr_volume **out, pvr_err *err);
+/* The same with options (opts may be NULL): data_root and max_bytes apply
+ * to NRRD files, max_bytes to the built-ins too. */
+pvr_status pvr_volume_open_opts(const char *spec, const pvr_read_opts *opts, pvr_volume **out, pvr_err *err);
 
 #ifdef __cplusplus
 }

@@ -10,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #include "tio.h"
 
@@ -471,4 +472,544 @@ Test(nrrd, many_failures_leave_no_biff_state)
         expect_fail(bad, PVR_EFORMAT, "sizes");
         expect_ok(good, PVR_UINT8, D);
     }
+}
+
+/* --- hostile and careless input (issue 15) -------------------------------- */
+
+static const char *nrrd_tname(pvr_voxel_type t) { return nrrd_type_name(t, 0); }
+
+/* The analytic voxels as ASCII text: separators cycle through blanks,
+ * newlines and commas (all accepted between values). */
+static char *ascii_text(pvr_voxel_type t, const int d[3], size_t *len)
+{
+    size_t cap = (size_t)d[0] * d[1] * d[2] * 24 + 16, o = 0;
+    char *b = malloc(cap);
+    static const char *const seps[] = {" ", "\n", ", ", "\t", " ,\r\n"};
+    int i, j, k, n = 0;
+    cr_assert(b);
+    for (k = 0; k < d[2]; k++)
+        for (j = 0; j < d[1]; j++)
+            for (i = 0; i < d[0]; i++)
+                o += (size_t)snprintf(b + o, cap - o, "%.9g%s", tio_value(t, i, j, k), seps[n++ % 5]);
+    *len = o;
+    return b;
+}
+
+Test(nrrd, ascii_each_type_read_exactly)
+{
+    char p[TIO_PATH_MAX], h[256];
+    int t;
+    for (t = PVR_UINT8; t <= PVR_FLOAT32; t++) {
+        size_t len;
+        char *txt = ascii_text((pvr_voxel_type)t, D, &len);
+        snprintf(h, sizeof h, "NRRD0004\ntype: %s\ndimension: 3\nsizes: %d %d %d\nencoding: ascii\n\n",
+                 nrrd_tname((pvr_voxel_type)t), D[0], D[1], D[2]);
+        write_header_only("asc.nrrd", h, p);
+        tio_write_file(p, txt, len, "ab");
+        expect_ok(p, (pvr_voxel_type)t, D);
+        free(txt);
+    }
+}
+
+/* The reported crash: Teem's fscanf("%s") into a 1 KiB stack buffer; an
+ * 1100-character token smashed the stack. Now a bounded token. */
+Test(nrrd, ascii_long_token_refused_not_overflowed)
+{
+    char p[TIO_PATH_MAX], tok[1101];
+    memset(tok, '1', 1100);
+    tok[1100] = '\0';
+    write_header_only("long.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: ascii\n\n", p);
+    tio_write_file(p, tok, 1100, "ab");
+    tio_write_file(p, " 2\n", 3, "ab");
+    expect_fail(p, PVR_EFORMAT, "longer than");
+    /* detached, and the data file /dev/zero: was a SIGSEGV in fscanf */
+    write_header_only("zero.nhdr",
+                      "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nencoding: ascii\ndata file: /dev/zero\n", p);
+    expect_fail(p, PVR_EIO, "character device");
+}
+
+Test(nrrd, ascii_bad_values_named)
+{
+    static const struct {
+        const char *type, *data, *needle;
+        pvr_status st;
+    } cases[] = {
+        {"uint8", "1 2 3 4 5 6 7 300", "('300') is not a uint8 number", PVR_EFORMAT},
+        {"uint8", "1 2 3 4 5 6 7 -1", "'-1'", PVR_EFORMAT},
+        {"short", "1 2 3 4 5 6 7 32768", "int16", PVR_EFORMAT},
+        {"short", "1 2 3 4 5 6 7 1.5", "'1.5'", PVR_EFORMAT},
+        {"ushort", "1 2 3 4 5 6 7 12abc", "'12abc'", PVR_EFORMAT},
+        {"float", "1 2 3 4 5 6 7 1e39", "float32", PVR_EFORMAT},
+        {"float", "1 2 3 4 5 6 7 x", "value 8 of 8", PVR_EFORMAT},
+        {"uint8", "1 2 3 4 5 6 7", "7 of 8 values", PVR_ETRUNCATED},
+        {"uint8", "1 2 3 4 5 6 7 8 9", "more than the 8 values", PVR_EFORMAT},
+        {"uint8", "1,2,3,4,5,6,7,8,9", "more than the 8 values", PVR_EFORMAT}, /* Teem read "1,2" as 1 */
+    };
+    char p[TIO_PATH_MAX], h[256];
+    size_t i;
+    for (i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        snprintf(h, sizeof h, "NRRD0004\ntype: %s\ndimension: 3\nsizes: 2 2 2\nendian: little\nencoding: ascii\n\n%s\n",
+                 cases[i].type, cases[i].data);
+        write_header_only("bad.nrrd", h, p);
+        expect_fail(p, cases[i].st, cases[i].needle);
+    }
+    /* comma-separated values are values (Teem silently dropped them) */
+    {
+        pvr_volume *v;
+        write_header_only("comma.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n"
+                                        "1,2,3,4\n5,6,7,8\n",
+                          p);
+        cr_assert_eq(pvr_volume_read_nrrd(p, &v, NULL), PVR_OK);
+        cr_expect_eq(pvr_volume_get(v, 1, 0, 0), 2.0);
+        cr_expect_eq(pvr_volume_get(v, 1, 1, 1), 8.0);
+        pvr_volume_destroy(v);
+    }
+}
+
+/* The analytic voxels' bytes as hex, 16 digits a line. */
+static char *hex_text(pvr_voxel_type t, const int d[3], int big, size_t *len)
+{
+    size_t n, o = 0, i;
+    unsigned char *b = tio_voxels(t, d, big, &n);
+    char *s = malloc(3 * n + 8);
+    cr_assert(s);
+    for (i = 0; i < n; i++) {
+        o += (size_t)sprintf(s + o, "%02x", b[i]);
+        if (i % 8 == 7) s[o++] = '\n';
+    }
+    s[o++] = '\n';
+    free(b);
+    *len = o;
+    return s;
+}
+
+Test(nrrd, hex_each_type_both_orders)
+{
+    char p[TIO_PATH_MAX], h[256];
+    int t, big;
+    for (big = 0; big < 2; big++)
+        for (t = PVR_UINT8; t <= PVR_FLOAT32; t++) {
+            size_t len;
+            char *txt = hex_text((pvr_voxel_type)t, D, big, &len);
+            snprintf(h, sizeof h, "NRRD0004\ntype: %s\ndimension: 3\nsizes: %d %d %d\nendian: %s\nencoding: hex\n\n",
+                     nrrd_tname((pvr_voxel_type)t), D[0], D[1], D[2], big ? "big" : "little");
+            write_header_only("hex.nrrd", h, p);
+            tio_write_file(p, txt, len, "ab");
+            expect_ok(p, (pvr_voxel_type)t, D);
+            free(txt);
+        }
+    write_header_only("hx.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: hex\n\n00 01 02 0g 04 05 06 07\n", p);
+    expect_fail(p, PVR_EFORMAT, "not a hex digit");
+    write_header_only("hy.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: hex\n\n0001020304050607\n",
+                      p);
+    tio_write_file(p, "08\n", 3, "ab");
+    expect_fail(p, PVR_EFORMAT, "more than");
+    write_header_only("hz.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: hex\n\n00010203 0405   \n",
+                      p);
+    expect_fail(p, PVR_ETRUNCATED, NULL);
+}
+
+/* Every file the reader touches must be a regular file: a FIFO as the
+ * header or as a data file blocked forever; a device was read. */
+Test(nrrd, fifo_devices_and_folders_refused_unread)
+{
+    char p[TIO_PATH_MAX];
+    cr_assert_eq(mkfifo(tio_path(p, "pipe.raw"), 0600), 0);
+    write_header_only("f.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: pipe.raw\n",
+                      p);
+    expect_fail(p, PVR_EIO, "'pipe.raw': is a FIFO");
+    write_header_only("g.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: gzip\ndata file: pipe.raw\n",
+                      p);
+    expect_fail(p, PVR_EIO, "FIFO");
+    write_header_only("z.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: /dev/zero\n",
+                      p);
+    expect_fail(p, PVR_EIO, "character device");
+    write_header_only("u.nhdr",
+                      "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: gzip\ndata file: /dev/urandom\n", p);
+    expect_fail(p, PVR_EIO, "character device");
+    write_header_only("d.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: .\n", p);
+    expect_fail(p, PVR_EIO, "directory");
+    write_header_only("s.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\ndata file: -\n", p);
+    expect_fail(p, PVR_EINVAL, "standard input");
+    /* the header itself */
+    cr_assert_eq(mkfifo(tio_path(p, "pipe.nrrd"), 0600), 0);
+    expect_fail(p, PVR_EIO, "FIFO");
+    {
+        pvr_volume *v;
+        pvr_err err;
+        cr_expect_eq(pvr_volume_open("/dev/null.nrrd", &v, &err), PVR_ENOENT);
+    }
+}
+
+static void write_raw_slab(const char *name, const unsigned char *b, size_t n)
+{
+    char p[TIO_PATH_MAX];
+    tio_write_file(tio_path(p, name), b, n, "wb");
+}
+
+/* One volume in three z slices, by LIST and by template, and the piece
+ * count rules. */
+Test(nrrd, several_data_files_list_and_template)
+{
+    char p[TIO_PATH_MAX];
+    size_t len, slice;
+    unsigned char *b = tio_voxels(PVR_INT16, D, 1, &len);
+    slice = len / (size_t)D[2];
+    write_raw_slab("s0.raw", b, slice);
+    write_raw_slab("s1.raw", b + slice, slice);
+    write_raw_slab("s2.raw", b + 2 * slice, slice);
+    write_raw_slab("s007.raw", b, slice);
+    write_raw_slab("s008.raw", b + slice, slice);
+    write_raw_slab("s009.raw", b + 2 * slice, slice);
+    write_raw_slab("all.raw", b, len);
+    write_header_only("l.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: LIST\ns0.raw\ns1.raw\ns2.raw\n",
+                      p);
+    expect_ok(p, PVR_INT16, D);
+    write_header_only("t.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: s%d.raw 0 2 1\n",
+                      p);
+    expect_ok(p, PVR_INT16, D);
+    write_header_only("t3.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: s%03d.raw 9 7 -1 2\n",
+                      p);
+    {
+        /* 9, 8, 7: the slices in reverse order, as asked */
+        pvr_volume *v;
+        pvr_err err;
+        cr_assert_eq(pvr_volume_read_nrrd(p, &v, &err), PVR_OK, "%s", err.msg);
+        cr_expect_eq(pvr_volume_get(v, 1, 2, 0), tio_value(PVR_INT16, 1, 2, 2));
+        cr_expect_eq(pvr_volume_get(v, 1, 2, 2), tio_value(PVR_INT16, 1, 2, 0));
+        pvr_volume_destroy(v);
+    }
+    write_header_only("t4.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: s%03d.raw 7 9 1\n",
+                      p);
+    expect_ok(p, PVR_INT16, D);
+    write_header_only("l3.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: LIST 3\nall.raw\n",
+                      p);
+    expect_ok(p, PVR_INT16, D);
+    write_header_only("lc.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: LIST\ns0.raw\ns1.raw\n",
+                      p);
+    expect_fail(p, PVR_EFORMAT, "ask for 3 data files");
+    write_header_only("le.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\ndata file: LIST\n",
+                      p);
+    expect_fail(p, PVR_EFORMAT, "no file names");
+    /* a template is never a format string: Teem passed it to sprintf */
+    write_header_only("tf.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: %s%n%d.raw 0 2 1\n",
+                      p);
+    expect_fail(p, PVR_EFORMAT, "one %d");
+    write_header_only("tn.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: s%d.raw 0 2 0\n",
+                      p);
+    expect_fail(p, PVR_EFORMAT, "step");
+    write_header_only("tm.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: s%d.raw 0 2000000 1\n",
+                      p);
+    expect_fail(p, PVR_EFORMAT, "at most");
+    write_header_only("dd.nhdr",
+                      "NRRD0004\ntype: short\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "data file: all.raw\ndata file: all.raw\n",
+                      p);
+    expect_fail(p, PVR_EFORMAT, "second \"data file\"");
+    free(b);
+}
+
+/* data_root: names relative to the header that resolve (realpath) inside
+ * the root are read; absolute names, ".." escapes and symbolic links out
+ * are refused, naming the file and where it leads. Without a root the old
+ * behaviour stays (any file). */
+Test(nrrd, data_root_confines_detached_data)
+{
+    char root[TIO_PATH_MAX], sub[TIO_PATH_MAX], p[TIO_PATH_MAX], q[TIO_PATH_MAX], h[2 * TIO_PATH_MAX];
+    size_t len;
+    unsigned char *b = tio_voxels(PVR_UINT8, D, 0, &len);
+    pvr_read_opts o;
+    pvr_volume *v;
+    pvr_err err;
+    memset(&o, 0, sizeof o);
+    tio_path(root, "root");
+    cr_assert_eq(mkdir(root, 0700), 0);
+    snprintf(sub, sizeof sub, "%.900s/sub", root);
+    cr_assert_eq(mkdir(sub, 0700), 0);
+    snprintf(p, sizeof p, "%.900s/in.raw", sub);
+    tio_write_file(p, b, len, "wb");
+    snprintf(p, sizeof p, "%.900s/up.raw", root);
+    tio_write_file(p, b, len, "wb");
+    tio_write_file(tio_path(p, "outside.raw"), b, len, "wb");
+    snprintf(q, sizeof q, "%.900s/out-link.raw", sub);
+    cr_assert_eq(symlink(p, q), 0);
+    snprintf(q, sizeof q, "%.900s/in-link.raw", sub);
+    cr_assert_eq(symlink("in.raw", q), 0);
+    o.data_root = root;
+
+#define HDR(name, df)                                                                                             \
+    do {                                                                                                          \
+        snprintf(h, sizeof h, "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 5 4 3\nencoding: raw\ndata file: %s\n", \
+                 df);                                                                                             \
+        snprintf(p, sizeof p, "%.900s/%.60s", sub, name);                                                                \
+        tio_write_file(p, h, strlen(h), "wb");                                                                    \
+    } while (0)
+#define READ_OK()                                                                                   \
+    do {                                                                                            \
+        v = NULL;                                                                                   \
+        cr_expect_eq(pvr_volume_read_nrrd_opts(p, &o, &v, &err), PVR_OK, "%s: %s", p, err.msg);     \
+        cr_expect(tio_check_volume(v, PVR_UINT8, D));                                               \
+        pvr_volume_destroy(v);                                                                      \
+    } while (0)
+#define READ_FAIL(st, needle)                                                                                \
+    do {                                                                                                     \
+        v = (pvr_volume *)1;                                                                                 \
+        err.msg[0] = 0;                                                                                      \
+        cr_expect_eq(pvr_volume_read_nrrd_opts(p, &o, &v, &err), st, "%s: %s", p, err.msg);                 \
+        cr_expect_null(v);                                                                                   \
+        cr_expect(strstr(err.msg, needle) != NULL, "message '%s' lacks '%s'", err.msg, needle);              \
+    } while (0)
+
+    HDR("a.nhdr", "in.raw");
+    READ_OK();
+    HDR("b.nhdr", "../up.raw"); /* up, but still inside the root */
+    READ_OK();
+    HDR("c.nhdr", "in-link.raw");
+    READ_OK();
+    HDR("d.nhdr", "../../outside.raw");
+    READ_FAIL(PVR_EINVAL, "outside the data root");
+    HDR("e.nhdr", "out-link.raw");
+    READ_FAIL(PVR_EINVAL, "outside the data root");
+    snprintf(q, sizeof q, "%.900s/in.raw", sub);
+    HDR("f.nhdr", q); /* absolute, even inside the root */
+    READ_FAIL(PVR_EINVAL, "absolute name");
+    HDR("g.nhdr", "/etc/passwd");
+    READ_FAIL(PVR_EINVAL, "absolute name");
+    HDR("h.nhdr", "../../../../../../../../etc/passwd");
+    READ_FAIL(PVR_EINVAL, "/etc/passwd, outside");
+    HDR("i.nhdr", "nothere.raw");
+    READ_FAIL(PVR_ENOENT, "nothere.raw");
+    /* a LIST with one name out */
+    snprintf(h, sizeof h,
+             "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 5 4 3\nencoding: raw\ndata file: LIST 3\n../../outside.raw\n");
+    snprintf(p, sizeof p, "%.900s/j.nhdr", sub);
+    tio_write_file(p, h, strlen(h), "wb");
+    READ_FAIL(PVR_EINVAL, "outside the data root");
+    /* the root itself must exist */
+    o.data_root = "/nonexistent-pvr-root";
+    HDR("a.nhdr", "in.raw");
+    READ_FAIL(PVR_ENOENT, "data root");
+    o.data_root = "";
+    READ_FAIL(PVR_EINVAL, "data root");
+    /* no root: compatibility, an escape reads */
+    o.data_root = NULL;
+    HDR("d.nhdr", "../../outside.raw");
+    READ_OK();
+    /* through pvr_volume_open_opts as well */
+    o.data_root = root;
+    v = (pvr_volume *)1;
+    cr_expect_eq(pvr_volume_open_opts(p, &o, &v, &err), PVR_EINVAL);
+    cr_expect_null(v);
+#undef HDR
+#undef READ_OK
+#undef READ_FAIL
+    free(b);
+}
+
+/* Raw data must fill the file exactly; before, Teem printed a warning to
+ * stderr and read the leading bytes. Line skip and byte skip (also -1:
+ * the data at the end) are honoured. */
+Test(nrrd, raw_exact_size_and_skips)
+{
+    char p[TIO_PATH_MAX];
+    size_t len;
+    unsigned char *b = tio_voxels(PVR_UINT16, D, 0, &len);
+    nrrd_write("x.nrrd", PVR_UINT16, D, 0, "raw", 0, 0, "", p);
+    tio_write_file(p, "\n", 1, "ab");
+    expect_fail(p, PVR_EFORMAT, "1 bytes follow the 120 bytes");
+    nrrd_write("x.nhdr", PVR_UINT16, D, 0, "raw", 1, 0, "", p);
+    {
+        char dp[TIO_PATH_MAX];
+        snprintf(dp, sizeof dp, "%.1000s.data", p);
+        tio_write_file(dp, "xx", 2, "ab");
+    }
+    expect_fail(p, PVR_EFORMAT, "follow");
+    /* line skip 2, byte skip 3 */
+    write_header_only("ls.nrrd",
+                      "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 5 4 3\nendian: little\nencoding: raw\n"
+                      "line skip: 2\nbyte skip: 3\n\n",
+                      p);
+    tio_write_file(p, "junk line\r\nmore\nabc", 19, "ab");
+    tio_write_file(p, b, len, "ab");
+    expect_ok(p, PVR_UINT16, D);
+    /* byte skip -1: whatever precedes, the data are the last bytes */
+    write_header_only("bs.nrrd",
+                      "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 5 4 3\nendian: little\nencoding: raw\n"
+                      "byte skip: -1\n\n",
+                      p);
+    tio_write_file(p, "some other header", 17, "ab");
+    tio_write_file(p, b, len, "ab");
+    expect_ok(p, PVR_UINT16, D);
+    tio_truncate(p, tio_file_size(p) - (long)len + 1 - 17 - 1);
+    expect_fail(p, PVR_ETRUNCATED, "byte skip -1");
+    write_header_only("bsg.nrrd",
+                      "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 5 4 3\nendian: little\nencoding: gzip\n"
+                      "byte skip: -1\n\n",
+                      p);
+    tio_append_gz(p, b, len);
+    expect_fail(p, PVR_EFORMAT, "only valid with raw");
+    /* gzip with byte skip: skipped inside the stream */
+    write_header_only("gs.nrrd",
+                      "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 5 4 3\nendian: little\nencoding: gzip\n"
+                      "byte skip: 4\n\n",
+                      p);
+    {
+        unsigned char *c = malloc(len + 4);
+        cr_assert(c);
+        memcpy(c, "skip", 4);
+        memcpy(c + 4, b, len);
+        tio_append_gz(p, c, len + 4);
+        free(c);
+    }
+    expect_ok(p, PVR_UINT16, D);
+    /* a gzip stream longer than the header says */
+    write_header_only("gl.nrrd", "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 5 4 3\nendian: little\nencoding: gzip\n\n",
+                      p);
+    {
+        unsigned char *c = calloc(1, len + 1);
+        cr_assert(c);
+        memcpy(c, b, len);
+        tio_append_gz(p, c, len + 1);
+        free(c);
+    }
+    expect_fail(p, PVR_EFORMAT, "gzip data holds 121 bytes; the header describes 120");
+    free(b);
+}
+
+Test(nrrd, unsupported_encodings_named_with_a_way_out)
+{
+    char p[TIO_PATH_MAX];
+    write_header_only("bz.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: bzip2\n\nBZh", p);
+    expect_fail(p, PVR_EFORMAT, "encoding 'bzip2' is not supported");
+    expect_fail(p, PVR_EFORMAT, "unu save");
+}
+
+Test(nrrd, malformed_header_lines)
+{
+    char p[TIO_PATH_MAX];
+    static const char nul[] = "NRRD0004\ntype: uint8\ndimension: 3\0\nsizes: 2 2 2\nencoding: raw\n\n12345678";
+    write_header_only("one.nrrd", "NRRD0004\ntype: uint8\nx\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n12345678", p);
+    expect_fail(p, PVR_EFORMAT, "line 3");
+    tio_write_file(tio_path(p, "nul.nrrd"), nul, sizeof nul - 1, "wb");
+    expect_fail(p, PVR_EFORMAT, "NUL");
+    write_header_only("nod.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n", p);
+    expect_fail(p, PVR_EFORMAT, "no \"data file\"");
+    write_header_only("noenc.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\n\n12345678", p);
+    expect_fail(p, PVR_EFORMAT, "encoding");
+    write_header_only("notype.nrrd", "NRRD0004\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n\n12345678", p);
+    expect_fail(p, PVR_EFORMAT, "type");
+    /* a header of 5 MiB of comments: bounded */
+    {
+        FILE *f = fopen(tio_path(p, "huge.nrrd"), "wb");
+        int i;
+        cr_assert(f);
+        fputs("NRRD0004\n", f);
+        for (i = 0; i < (5 << 20) / 64; i++) fputs("# 6789012345678901234567890123456789012345678901234567890123456\n", f);
+        fclose(f);
+        expect_fail(p, PVR_EFORMAT, "longer than");
+    }
+    /* CR LF line ends and comments between fields are fine */
+    write_header_only("crlf.nrrd",
+                      "NRRD0004\r\n# made on Windows\r\ntype: uint8\r\ndimension: 3\r\nsizes: 2 2 2\r\nencoding: raw\r\n\r\n"
+                      "12345678",
+                      p);
+    {
+        pvr_volume *v;
+        pvr_err err;
+        cr_expect_eq(pvr_volume_read_nrrd(p, &v, &err), PVR_OK, "%s", err.msg);
+        if (v) cr_expect_eq(pvr_volume_get(v, 1, 1, 1), (double)'8');
+        pvr_volume_destroy(v);
+    }
+}
+
+/* The claimed size against the caller's limit and the memory available,
+ * before any allocation or decompression. */
+Test(nrrd, claimed_size_checked_against_limit_and_memory)
+{
+    char p[TIO_PATH_MAX];
+    pvr_read_opts o;
+    pvr_volume *v = (pvr_volume *)1;
+    pvr_err err = {""};
+    unsigned long long avail_kb = 0;
+    unsigned char z[64] = {0};
+    memset(&o, 0, sizeof o);
+    nrrd_write("m.nrrd", PVR_FLOAT32, D, 0, "gzip", 0, 0, "", p);
+    o.max_bytes = 5 * 4 * 3 * 4 - 1;
+    cr_expect_eq(pvr_volume_read_nrrd_opts(p, &o, &v, &err), PVR_EOVERFLOW);
+    cr_expect_null(v);
+    cr_expect(strstr(err.msg, "max_bytes") && strstr(err.msg, "240 bytes"), "%s", err.msg);
+    o.max_bytes = 240;
+    cr_assert_eq(pvr_volume_read_nrrd_opts(p, &o, &v, &err), PVR_OK, "%s", err.msg);
+    pvr_volume_destroy(v);
+    cr_expect_eq(pvr_volume_open_opts("builtin:ml:8", &o, &v, &err), PVR_EOVERFLOW);
+    cr_expect(strstr(err.msg, "builtin:ml:8") != NULL, "%s", err.msg);
+
+    /* 2048 x 2048 x 4096 float32 = 64 GiB in a few bytes of gzip: more
+     * than this machine has (else skipped), refused by the memory check
+     * before the stream is even looked at. Independent truth: meminfo. */
+    {
+        FILE *f = fopen("/proc/meminfo", "r");
+        char line[256];
+        while (f && fgets(line, sizeof line, f))
+            if (sscanf(line, "MemAvailable: %llu kB", &avail_kb) == 1) break;
+        if (f) fclose(f);
+    }
+    if (!avail_kb || avail_kb >= (64ull << 20)) cr_skip_test("MemAvailable unknown or >= 64 GiB");
+    write_header_only("huge.nrrd",
+                      "NRRD0004\ntype: float\ndimension: 3\nsizes: 2048 2048 4096\nendian: little\nencoding: gzip\n\n",
+                      p);
+    tio_append_gz(p, z, sizeof z);
+    expect_fail(p, PVR_ENOMEM, "available");
+}
+
+/* Teem printed to stderr on its own ("WARNING: finished reading raw data,
+ * but file not at EOF", "PANIC memory corruption detected"); now Teem only
+ * parses a header string and everything is in the message. */
+Test(nrrd, silent_on_hostile_input)
+{
+    char p[TIO_PATH_MAX];
+    pvr_volume *v;
+    pvr_err err;
+    long n;
+    size_t len;
+    unsigned char *b = tio_voxels(PVR_UINT8, D, 0, &len);
+    write_raw_slab("s0.raw", b, len / 3 + 4);
+    write_raw_slab("s1.raw", b, len / 3);
+    write_raw_slab("s2.raw", b, len / 3);
+    tio_stderr_begin();
+    write_header_only("l.nhdr",
+                      "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 5 4 3\nencoding: raw\ndata file: LIST\ns0.raw\ns1.raw\n"
+                      "s2.raw\n",
+                      p);
+    cr_expect_eq(pvr_volume_read_nrrd(p, &v, &err), PVR_EFORMAT);
+    nrrd_write("x.nrrd", PVR_UINT8, D, 0, "raw", 0, 0, "", p);
+    tio_write_file(p, "1234", 4, "ab");
+    cr_expect_eq(pvr_volume_read_nrrd(p, &v, &err), PVR_EFORMAT);
+    write_header_only("a.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n1 2 x 4 5 6 7 8", p);
+    cr_expect_eq(pvr_volume_read_nrrd(p, &v, &err), PVR_EFORMAT);
+    write_header_only("k.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: raw\nbogus: 1\n\n12345678",
+                      p);
+    cr_expect_eq(pvr_volume_read_nrrd(p, &v, &err), PVR_EFORMAT);
+    n = tio_stderr_end();
+    cr_expect_eq(n, 0, "the reader printed %ld bytes to stderr", n);
+    free(b);
 }
