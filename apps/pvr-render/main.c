@@ -20,7 +20,7 @@
 #include "pvr/pvr.h"
 
 typedef struct opts {
-    const char *volume, *output, *tf, *raw;
+    const char *volume, *output, *tf, *raw, *data_root;
     int width, height;
     pvr_render_params rp;
     double az, el, zoom, fov;
@@ -62,6 +62,7 @@ static void usage(FILE *f)
             "                         look-at camera in world units (origin + index * spacing)\n"
             "      --fov DEG          vertical field of view (default 30)\n"
             "      --ortho            orthographic instead of perspective\n"
+            "      --data-root DIR    a detached NRRD header may name data files only inside DIR\n"
             "      --raw XxYxZ:TYPE[:SPACING][:be]\n"
             "                         read VOLUME as headerless raw voxels (TYPE uint8, int16,\n"
             "                         uint16, float32; SPACING S or SX,SY,SZ)\n"
@@ -190,7 +191,8 @@ static double now_s(void)
 
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
-    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE
+    OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE,
+    OPT_DATAROOT
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -212,7 +214,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"no-skip", no_argument, 0, OPT_NOSKIP}, {"no-empty-skip", no_argument, 0, OPT_NOEMPTY},
         {"preint", no_argument, 0, OPT_PREINT}, {"error-budget", required_argument, 0, OPT_BUDGET},
         {"no-sparse", no_argument, 0, OPT_NOSPARSE}, {"light", required_argument, 0, OPT_LIGHT},
-        {"no-in-place", no_argument, 0, OPT_NOINPLACE},
+        {"no-in-place", no_argument, 0, OPT_NOINPLACE}, {"data-root", required_argument, 0, OPT_DATAROOT},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -280,6 +282,7 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case OPT_ORTHO: o->ortho = 1; break;
         case OPT_RAW: o->raw = optarg; break;
+        case OPT_DATAROOT: o->data_root = optarg; break;
         case 'j':
             if (parse_int(optarg, 1, 1024, &o->rp.threads)) return fail("--threads '%s': expected 1..1024%s", optarg, "");
             break;
@@ -402,7 +405,8 @@ static int load_inputs(const opts *o, pvr_volume **vol, pvr_tf **tf)
         }
         s = pvr_volume_read_raw(o->volume, rd, ty, en, sp, vol, &err);
     } else {
-        s = pvr_volume_open(o->volume, vol, &err);
+        pvr_read_opts ro = {o->data_root, 0};
+        s = pvr_volume_open_opts(o->volume, &ro, vol, &err);
     }
     if (s) {
         fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
