@@ -77,19 +77,55 @@ static void expect_fail(const char *args, const char *needle)
 
 TestSuite(cli, .init = setup, .fini = teardown, .timeout = 120);
 
+/* Per-channel sums and maxima of an image region [x0,x1) x [y0,y1). */
+typedef struct chan_stats {
+    double sum[3], max[3];
+} chan_stats;
+
+static chan_stats region_stats(const pvr_image *img, int x0, int y0, int x1, int y1)
+{
+    chan_stats st;
+    const float *px = pvr_image_cpixels(img);
+    int w = pvr_image_width(img), x, y, c;
+    memset(&st, 0, sizeof st);
+    for (y = y0; y < y1; y++)
+        for (x = x0; x < x1; x++)
+            for (c = 0; c < 3; c++) {
+                double v = px[4 * ((size_t)y * (size_t)w + (size_t)x) + (size_t)c];
+                st.sum[c] += v;
+                if (v > st.max[c]) st.max[c] = v;
+            }
+    return st;
+}
+
+/* The PNG holds the head, not just any image of the right size: lit
+ * pixels in the middle, background (black) in every corner. */
 Test(cli, renders_builtin_head_to_png)
 {
     char out[8192];
     pvr_image *img;
     pvr_err e;
     char p[512];
+    chan_stats mid, corner;
+    int c, k;
     int rc = run("builtin:head --size 64x48 -o out.png --json", out, sizeof out);
     cr_assert_eq(rc, 0, "%s", out);
     cr_expect(strstr(out, "\"phases\"") && strstr(out, "\"render\"") && strstr(out, "\"samples\""), "%s", out);
     snprintf(p, sizeof p, "%s/out.png", tmpdir);
     cr_assert_eq(pvr_image_read(p, &img, &e), PVR_OK, "%s", e.msg);
-    cr_expect_eq(pvr_image_width(img), 64);
-    cr_expect_eq(pvr_image_height(img), 48);
+    cr_assert_eq(pvr_image_width(img), 64);
+    cr_assert_eq(pvr_image_height(img), 48);
+    mid = region_stats(img, 24, 16, 40, 32);
+    cr_expect_gt(mid.max[0] + mid.max[1] + mid.max[2], 0.3, "the middle is dark: max %g %g %g", mid.max[0],
+                 mid.max[1], mid.max[2]);
+    cr_expect_gt(mid.sum[0], 0.1 * 16 * 16, "too few lit pixels in the middle (red sum %g)", mid.sum[0]);
+    for (k = 0; k < 4; k++) {
+        int x0 = k & 1 ? 60 : 0, y0 = k & 2 ? 44 : 0;
+        corner = region_stats(img, x0, y0, x0 + 4, y0 + 4);
+        for (c = 0; c < 3; c++)
+            cr_expect_eq(corner.max[c], 0.0, "corner %d channel %d is %g, not the black background", k, c,
+                         corner.max[c]);
+    }
     pvr_image_destroy(img);
 }
 
@@ -163,13 +199,30 @@ Test(cli, unwritable_output_leaves_nothing)
     cr_expect(strstr(out, "/nonexistent-dir") != NULL, "%s", out);
 }
 
+/* The TF file is used, not parsed and then ignored: a pure green TF (no
+ * shading, so no white highlights) gives a green image; the default preset
+ * would be skin coloured (red dominant). */
 Test(cli, paraview_tf_file_renders)
 {
-    const char *tf = "[{\"Name\": \"skin\", \"ColorSpace\": \"RGB\", \"RGBPoints\": [0, 0, 0, 0, 500, 1, 0.8, 0.6, 3926, 1, 1, 1],"
+    const char *tf = "[{\"Name\": \"green\", \"ColorSpace\": \"RGB\", \"RGBPoints\": [0, 0, 1, 0, 3926, 0, 1, 0],"
                      " \"Points\": [0, 0, 0.5, 0, 400, 0, 0.5, 0, 600, 1, 0.5, 0, 3926, 1, 0.5, 0]}]";
-    char out[8192];
-    write_file("skin.json", tf, strlen(tf));
-    cr_expect_eq(run("builtin:head --size 32x32 --tf skin.json -o out.exr -q", out, sizeof out), 0, "%s", out);
+    char out[8192], p[512];
+    pvr_image *img;
+    pvr_err e;
+    chan_stats all;
+    write_file("green.json", tf, strlen(tf));
+    cr_assert_eq(run("builtin:head --size 32x32 --tf green.json --shading none -o out.png -q", out, sizeof out), 0,
+                 "%s", out);
+    snprintf(p, sizeof p, "%s/out.png", tmpdir);
+    cr_assert_eq(pvr_image_read(p, &img, &e), PVR_OK, "%s", e.msg);
+    all = region_stats(img, 0, 0, 32, 32);
+    cr_expect_gt(all.max[1], 0.5, "no green: max %g", all.max[1]);
+    cr_expect_gt(all.sum[1], 20.0, "too little green: sum %g", all.sum[1]);
+    cr_expect_leq(all.max[0], 1.0 / 255, "red %g in a green TF's image", all.max[0]);
+    cr_expect_leq(all.max[2], 1.0 / 255, "blue %g in a green TF's image", all.max[2]);
+    pvr_image_destroy(img);
+    /* and EXR output from the same TF */
+    cr_expect_eq(run("builtin:head --size 32x32 --tf green.json -o out.exr -q", out, sizeof out), 0, "%s", out);
     cr_expect(exists("out.exr"));
 }
 
