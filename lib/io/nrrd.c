@@ -1077,9 +1077,9 @@ pvr_status pvr_volume_read_nrrd_opts(const char *path, const pvr_read_opts *opts
 
     /* 3: where the data is, whether it may be read, and whether it fits. */
     if (r.df == DF_TEMPLATE && (st = nrrdio_tpl_names(&r, err))) goto done;
-    if (r.nsrc && (st = nrrdio_resolve(&r, data_root, err))) goto done;
     if ((st = nrrdio_pieces(&r, dims, bytes, &piece, err))) goto done;
     if ((st = pvri_io_check_memory(path, bytes, opts ? opts->max_bytes : 0, err))) goto done;
+    if (r.nsrc && (st = nrrdio_resolve(&r, data_root, err))) goto done;
     for (i = 0; i < (r.nsrc ? r.nsrc : 1); i++)
         if ((st = nrrdio_piece(&r, nio, type, i, NULL, piece, err))) goto done;
 
