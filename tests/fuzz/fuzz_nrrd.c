@@ -1,11 +1,13 @@
 /*
- * fuzz_nrrd.c - libFuzzer harness for pvr_volume_read_nrrd (lib/io/nrrd.c,
- * through Teem): the input is a whole .nrrd file (header + attached data,
- * raw or gzip). It is written to a per-process temporary file and read.
- *
- * Out of scope: detached data ("data file:" / "datafile:" fields), which
- * let a header name any path on the machine (/dev/zero, /dev/stdin); such
- * inputs are skipped so the fuzzer cannot wander into the file system.
+ * fuzz_nrrd.c - libFuzzer harness for pvr_volume_read_nrrd_opts
+ * (lib/io/nrrd.c: Teem parses the header, pvr reads the data): the input is
+ * a whole .nrrd file (header + attached data: raw, gzip, hex, ascii), or a
+ * detached header. It is written as in.nrrd into a per-process folder that
+ * also holds d.raw and d.gz (small data files a detached header may name),
+ * and read with that folder as the data root: a "data file:" naming
+ * anything outside it (/dev/zero, /etc/..., ../x) must be refused, so the
+ * fuzzer cannot wander into the file system; it can still reach every
+ * detached path (LIST, templates, line/byte skip) inside it.
  */
 #define _GNU_SOURCE
 #include <math.h>
@@ -13,37 +15,53 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
+#include <zlib.h>
 #include "pvr/pvr.h"
 
-static int fz_has(const uint8_t *d, size_t n, const char *w)
+static char fz_dir[64], fz_in[96];
+
+static void fz_file(const char *name, const void *data, size_t n, int gz)
 {
-    size_t m = strlen(w), i, j;
-    for (i = 0; i + m <= n; i++) {
-        for (j = 0; j < m; j++) {
-            int c = d[i + j];
-            if (c >= 'A' && c <= 'Z') c += 'a' - 'A';
-            if (c != w[j]) break;
-        }
-        if (j == m) return 1;
+    char p[128];
+    snprintf(p, sizeof p, "%s/%s", fz_dir, name);
+    if (gz) {
+        gzFile g = gzopen(p, "wb");
+        if (!g || gzwrite(g, data, (unsigned)n) != (int)n || gzclose(g) != Z_OK) abort();
+    } else {
+        FILE *f = fopen(p, "wb");
+        if (!f || fwrite(data, 1, n, f) != n || fclose(f) != 0) abort();
     }
-    return 0;
+}
+
+static void fz_init(void)
+{
+    unsigned char d[96];
+    size_t i;
+    snprintf(fz_dir, sizeof fz_dir, "/tmp/pvr-fuzz-nrrd-%ld", (long)getpid());
+    (void)mkdir(fz_dir, 0700);
+    snprintf(fz_in, sizeof fz_in, "%s/in.nrrd", fz_dir);
+    for (i = 0; i < sizeof d; i++) d[i] = (unsigned char)(i * 37 + 11);
+    fz_file("d.raw", d, 64, 0); /* 4x4x4 uint8, 2x2x2 float, ... */
+    fz_file("d.gz", d, 64, 1);
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-    static char path[64];
     pvr_volume *v = NULL;
+    pvr_read_opts o;
     pvr_err err;
     FILE *f;
-    if (fz_has(data, size, "data file") || fz_has(data, size, "datafile")) return -1;
-    if (!path[0]) snprintf(path, sizeof path, "/tmp/pvr-fuzz-nrrd-%ld.nrrd", (long)getpid());
-    f = fopen(path, "wb");
+    if (!fz_dir[0]) fz_init();
+    f = fopen(fz_in, "wb");
     if (!f) abort();
     if (size && fwrite(data, 1, size, f) != size) abort();
     fclose(f);
     memset(&err, 0, sizeof err);
-    if (pvr_volume_read_nrrd(path, &v, &err) == PVR_OK) {
+    memset(&o, 0, sizeof o);
+    o.data_root = fz_dir;
+    if (pvr_volume_read_nrrd_opts(fz_in, &o, &v, &err) == PVR_OK) {
         int d[3];
         double r[2];
         pvr_volume_dims(v, d);
@@ -59,6 +77,5 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         if (!memchr(err.msg, 0, sizeof err.msg)) abort();
     }
     pvr_volume_destroy(v);
-    unlink(path);
     return 0;
 }
