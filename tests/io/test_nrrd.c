@@ -789,6 +789,13 @@ Test(nrrd, data_root_confines_detached_data)
     READ_FAIL(PVR_EINVAL, "outside the data root");
     HDR("e.nhdr", "out-link.raw");
     READ_FAIL(PVR_EINVAL, "outside the data root");
+    /* a sibling whose name starts with the root's: still outside */
+    tio_path(q, "rootx");
+    cr_assert_eq(mkdir(q, 0700), 0);
+    snprintf(q + strlen(q), sizeof q - strlen(q), "/evil.raw");
+    tio_write_file(q, b, len, "wb");
+    HDR("s.nhdr", "../../rootx/evil.raw");
+    READ_FAIL(PVR_EINVAL, "outside the data root");
     snprintf(q, sizeof q, "%.900s/in.raw", sub);
     HDR("f.nhdr", q); /* absolute, even inside the root */
     READ_FAIL(PVR_EINVAL, "absolute name");
