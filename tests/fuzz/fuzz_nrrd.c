@@ -35,6 +35,19 @@ static void fz_file(const char *name, const void *data, size_t n, int gz)
     }
 }
 
+/* The folder goes when the fuzzer exits (it is left after a crash). */
+static void fz_cleanup(void)
+{
+    static const char *const names[] = {"in.nrrd", "d.raw", "d.gz"};
+    char p[128];
+    size_t i;
+    for (i = 0; i < sizeof names / sizeof names[0]; i++) {
+        snprintf(p, sizeof p, "%s/%s", fz_dir, names[i]);
+        unlink(p);
+    }
+    rmdir(fz_dir);
+}
+
 static void fz_init(void)
 {
     unsigned char d[96];
@@ -45,6 +58,7 @@ static void fz_init(void)
     for (i = 0; i < sizeof d; i++) d[i] = (unsigned char)(i * 37 + 11);
     fz_file("d.raw", d, 64, 0); /* 4x4x4 uint8, 2x2x2 float, ... */
     fz_file("d.gz", d, 64, 1);
+    atexit(fz_cleanup);
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
