@@ -288,6 +288,74 @@ static int case_proto(void)
     return 0;
 }
 
+/* The capacity boundary exactly (a mutant accepting cap + 1 bytes, a
+ * silent one-byte overrun, survived the suite): a message of cap bytes is
+ * received whole with the byte after the buffer untouched; cap + 1 bytes
+ * is PVR_EPROTO with the real length and nothing written past cap. For
+ * recv and sendrecv, small (eager) and 1 MiB (rendezvous) messages; every
+ * refusal fails its handle, so each has its own. */
+static int case_boundary(void)
+{
+    enum { NH = 4 };
+    static const size_t caps[2] = {10, (size_t)1 << 20};
+    pvr_err err;
+    pvr_status s;
+    pvr_transport *t[NH];
+    unsigned char *msg, *buf;
+    size_t len, maxcap = caps[1];
+    MPI_Init(NULL, NULL);
+    for (int h = 0; h < NH; h++) {
+        t[h] = w_open(NULL, &s, &err);
+        W_CHECK(s == PVR_OK, "open %d: %s", h, err.msg);
+    }
+    w_rank = pvr_transport_rank(t[0]);
+    msg = malloc(maxcap + 1);
+    buf = malloc(maxcap + 64);
+    W_CHECK(msg && buf, "malloc");
+    for (size_t i = 0; i <= maxcap; i++) msg[i] = (unsigned char)(i * 7 + 3);
+    for (int h = 0; h < NH; h++) {
+        size_t cap = caps[h % 2];
+        int use_sendrecv = h >= 2;
+        if (w_rank == 1) {
+            /* exactly cap on tag 1, then cap + 1 on tag 2 */
+            W_CHECK(pvr_send(t[h], 0, 1, msg, cap) == PVR_OK, "send cap: %s", pvr_transport_errmsg(t[h]));
+            W_CHECK(pvr_send(t[h], 0, 2, msg, cap + 1) == PVR_OK, "send cap+1: %s", pvr_transport_errmsg(t[h]));
+            continue;
+        }
+        memset(buf, 0xAA, cap + 64);
+        len = 0;
+        s = use_sendrecv ? pvr_sendrecv(t[h], -1, 0, NULL, 0, 1, 1, buf, cap, &len)
+                         : pvr_recv(t[h], 1, 1, buf, cap, &len);
+        W_CHECK(s == PVR_OK, "handle %d: %zu bytes into %zu: %s (%s)", h, cap, cap, pvr_status_name(s),
+                pvr_transport_errmsg(t[h]));
+        W_CHECK(len == cap, "handle %d: length %zu, want %zu", h, len, cap);
+        W_CHECK(memcmp(buf, msg, cap) == 0, "handle %d: content of the exact-fit message", h);
+        for (size_t i = cap; i < cap + 64; i++) W_CHECK(buf[i] == 0xAA, "handle %d: byte %zu past cap written", h, i);
+        memset(buf, 0xAA, cap + 64);
+        len = 0;
+        if (use_sendrecv) {
+            /* both halves at once; the byte goes to a tag rank 1 never
+             * reads, so only the receive half can fail */
+            unsigned char one = 1;
+            s = pvr_sendrecv(t[h], 1, 3, &one, 1, 1, 2, buf, cap, &len);
+        } else {
+            s = pvr_recv(t[h], 1, 2, buf, cap, &len);
+        }
+        W_CHECK(s == PVR_EPROTO, "handle %d: %zu bytes into %zu gave %s, want PVR_EPROTO", h, cap + 1, cap,
+                pvr_status_name(s));
+        W_CHECK(len == cap + 1, "handle %d: reported length %zu, want %zu", h, len, cap + 1);
+        for (size_t i = cap; i < cap + 64; i++)
+            W_CHECK(buf[i] == 0xAA, "handle %d: byte %zu past the %zu-byte cap written (overrun)", h, i, cap);
+        W_CHECK(pvr_recv(t[h], 1, 1, buf, cap, &len) == PVR_ESTATE, "handle %d: not sticky after EPROTO", h);
+    }
+    MPI_Barrier(MPI_COMM_WORLD);
+    free(msg);
+    free(buf);
+    for (int h = NH - 1; h >= 0; h--) pvr_transport_close(t[h]);
+    MPI_Finalize();
+    return 0;
+}
+
 /* Tags across the whole pvr range (reserved ones included), zero-length
  * messages, and a notify never mistaken for a message of the same tag. */
 static int case_tags(void)
@@ -437,6 +505,7 @@ static const struct {
     {"timeout", case_timeout},
     {"barrier_timeout", case_barrier_timeout},
     {"proto", case_proto},
+    {"boundary", case_boundary},
     {"tags", case_tags},
     {"rma", case_rma},
     {"big", case_big},
@@ -484,6 +553,7 @@ Test(mpi, open_after_finalize_is_an_error) { run_case("finalized", 1, 60000); }
 Test(mpi, silent_peer_times_out_on_recv_and_send) { run_case("timeout", 2, 60000); }
 Test(mpi, barrier_and_wait_time_out) { run_case("barrier_timeout", 2, 60000); }
 Test(mpi, too_long_message_is_eproto_without_overrun) { run_case("proto", 2, 60000); }
+Test(mpi, cap_bytes_fit_and_cap_plus_one_is_eproto) { run_case("boundary", 2, 60000); }
 Test(mpi, full_tag_range_and_notify_apart_from_messages) { run_case("tags", 2, 60000); }
 Test(mpi, one_sided_at_three_ranks) { run_case("rma", 3, 60000); }
 Test(mpi, one_sided_single_rank) { run_case("rma", 1, 60000); }

@@ -20,8 +20,12 @@
  *                shared on one host) that nobody left before all came
  *   collectives  pvr_bcast from several roots and sizes, pvr_gatherv of
  *                rank-dependent sizes (some 0) to two roots
- *   eproto       rank 1 sends 100 bytes, rank 0 receives into 10:
- *                PVR_EPROTO, nothing past the cap written, then ESTATE
+ *   eproto       the capacity boundary exactly: rank 1 sends 10 bytes and
+ *                then 11; rank 0 receives both into a 10-byte cap. 10 fit
+ *                (content intact, the guard bytes after the cap untouched),
+ *                11 are PVR_EPROTO with the real length 11 and nothing
+ *                written past the cap (a receive that took cap + 1 bytes,
+ *                a silent one-byte overrun, once survived), then ESTATE
  *   kill         (only on request) ring exchanges; rank P-1 SIGKILLs
  *                itself at round 3; survivors must see a non-OK status
  *                and exit 3; SIGTERM (pvr-run ending the job) is ignored
@@ -472,8 +476,9 @@ out:
 static void case_eproto(conf *c)
 {
     const char *cs = "eproto";
-    unsigned char msg[100], rb[32];
-    size_t len = 0;
+    enum { CAP = 10 };
+    unsigned char msg[CAP + 1], rb[32];
+    size_t len = 0, bad;
     pvr_status s;
     if (c->size < 2) {
         fprintf(stderr, "conform[%d/%d %s] eproto: skipped: needs 2 ranks\n", c->rank, c->size,
@@ -482,19 +487,37 @@ static void case_eproto(conf *c)
     }
     if (c->rank == 1) {
         fill(msg, sizeof msg, 9);
-        if (!conf_ok(c, cs, pvr_send(c->t, 0, 60, msg, sizeof msg), "send")) return;
+        if (!conf_ok(c, cs, pvr_send(c->t, 0, 60, msg, CAP), "send cap bytes")) return;
+        if (!conf_ok(c, cs, pvr_send(c->t, 0, 62, msg, CAP + 1), "send cap + 1 bytes")) return;
     }
     if (!conf_ok(c, cs, pvr_barrier(c->t), "barrier")) return;
     /* rank 0's handle is about to fail on purpose: no closing barrier */
     c->broken = 1;
     if (c->rank != 0) return;
     memset(rb, 0xa5, sizeof rb);
-    s = pvr_recv(c->t, 1, 60, rb, 10, &len);
-    if (s != PVR_EPROTO)
-        conf_fail(c, cs, "100 bytes into a 10-byte buffer gave %s, want PVR_EPROTO", pvr_status_name(s));
-    for (size_t i = 10; i < sizeof rb; i++)
+    s = pvr_recv(c->t, 1, 60, rb, CAP, &len);
+    if (s != PVR_OK) {
+        conf_fail(c, cs, "%d bytes into a %d-byte buffer gave %s (%s), want PVR_OK", CAP, CAP, pvr_status_name(s),
+                  pvr_transport_errmsg(c->t));
+        return;
+    }
+    if (len != CAP || (bad = check(rb, CAP, 9)) != CAP)
+        conf_fail(c, cs, "exact fit: length %zu (want %d), first bad byte %zu", len, CAP, len != CAP ? 0 : bad);
+    for (size_t i = CAP; i < sizeof rb; i++)
         if (rb[i] != 0xa5) {
-            conf_fail(c, cs, "byte %zu past the 10-byte cap was written", i);
+            conf_fail(c, cs, "exact fit: guard byte %zu past the %d-byte cap was written", i, CAP);
+            break;
+        }
+    memset(rb, 0xa5, sizeof rb);
+    len = 0;
+    s = pvr_recv(c->t, 1, 62, rb, CAP, &len);
+    if (s != PVR_EPROTO)
+        conf_fail(c, cs, "%d bytes into a %d-byte buffer gave %s, want PVR_EPROTO", CAP + 1, CAP,
+                  pvr_status_name(s));
+    if (len != CAP + 1) conf_fail(c, cs, "too long: reported length %zu, want the real %d", len, CAP + 1);
+    for (size_t i = CAP; i < sizeof rb; i++)
+        if (rb[i] != 0xa5) {
+            conf_fail(c, cs, "too long: byte %zu past the %d-byte cap was written (overrun)", i, CAP);
             break;
         }
     if (!pvr_transport_errmsg(c->t)[0]) conf_fail(c, cs, "no error message after PVR_EPROTO");

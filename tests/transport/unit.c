@@ -162,6 +162,45 @@ Test(transport_unit, errors_are_sticky)
     pvr_transport_close(t);
 }
 
+/* The capacity boundary exactly, on the shm receive path that matches a
+ * buffered message (messages to self are queued): cap bytes fit with the
+ * byte after the buffer untouched; cap + 1 is PVR_EPROTO with the real
+ * length and nothing written past cap. recv and sendrecv, each on its own
+ * handle (the refusal is sticky). */
+Test(transport_unit, shm_cap_bytes_fit_and_cap_plus_one_is_eproto)
+{
+    char job[64];
+    pvr_transport *t;
+    unsigned char msg[11], buf[48];
+    size_t len, i;
+    unit_skip_no_shm();
+    for (i = 0; i < sizeof msg; i++) msg[i] = (unsigned char)(i * 13 + 1);
+    for (int use_sendrecv = 0; use_sendrecv < 2; use_sendrecv++) {
+        t = unit_open1(job, sizeof job);
+        memset(buf, 0xAA, sizeof buf);
+        len = 0;
+        cr_assert_eq(pvr_send(t, 0, 1, msg, 10), PVR_OK);
+        cr_assert_eq(pvr_recv(t, 0, 1, buf, 10, &len), PVR_OK, "10 bytes into 10: %s", pvr_transport_errmsg(t));
+        cr_expect_eq(len, 10);
+        cr_expect_arr_eq(buf, msg, 10);
+        for (i = 10; i < sizeof buf; i++) cr_expect_eq(buf[i], 0xAA, "exact fit: byte %zu past cap written", i);
+        memset(buf, 0xAA, sizeof buf);
+        len = 0;
+        if (use_sendrecv) {
+            cr_expect_eq(pvr_sendrecv(t, 0, 2, msg, 11, 0, 2, buf, 10, &len), PVR_EPROTO, "sendrecv 11 into 10");
+        } else {
+            cr_assert_eq(pvr_send(t, 0, 2, msg, 11), PVR_OK);
+            cr_expect_eq(pvr_recv(t, 0, 2, buf, 10, &len), PVR_EPROTO, "recv 11 into 10");
+        }
+        cr_expect_eq(len, 11, "reported length %zu, want the real 11", len);
+        for (i = 10; i < sizeof buf; i++)
+            cr_expect_eq(buf[i], 0xAA, "%s: byte %zu past the 10-byte cap written (overrun)",
+                         use_sendrecv ? "sendrecv" : "recv", i);
+        cr_expect_eq(pvr_send(t, 0, 1, msg, 1), PVR_ESTATE, "sticky after EPROTO");
+        pvr_transport_close(t);
+    }
+}
+
 Test(transport_unit, recv_from_self_never_sent_fails)
 {
     char job[64];

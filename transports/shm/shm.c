@@ -55,8 +55,9 @@
  * Decisions where the headers leave room: a job id is required when
  * size > 1 (PVR_JOB); with size 1 and none given a private one is made up.
  * Rank -1 with size 1 means rank 0. At most SHMTX_MAX_RANKS ranks.
- * A too-long message for recv is PVR_EPROTO and is not consumed further
- * (the handle is failed anyway).
+ * A too-long message for recv is PVR_EPROTO with its real length in *len,
+ * nothing of it written, and is not consumed further (the handle is failed
+ * anyway).
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -662,10 +663,12 @@ static pvr_status shmtx_queue_match(pvr_transport *t, shmtx_post *p)
     shmtx_qmsg *q, *prev = NULL;
     for (q = s->qhead; q; prev = q, q = q->next) {
         if (q->src != p->src || q->kind != p->kind || q->tag != p->tag) continue;
-        if (q->len > p->cap)
+        if (q->len > p->cap) {
+            *p->len = q->len; /* the real length, as recv promises */
             return pvri_transport_fail(t, PVR_EPROTO,
                                        "recv from rank %d tag %d: message of %zu bytes exceeds the "
                                        "%zu-byte buffer", p->src, p->tag, q->len, p->cap);
+        }
         if (q->len) memcpy(p->buf, q->data, q->len);
         *p->len = q->len;
         if (prev) prev->next = q->next; else s->qhead = q->next;
@@ -725,11 +728,13 @@ static pvr_status shmtx_progress_in(pvr_transport *t, int src, shmtx_post *p, in
             in->h = h;
             if (p && p->active && !p->done && p->src == src && p->kind == (int)h.kind &&
                 p->tag == h.tag) {
-                if (h.len > p->cap)
+                if (h.len > p->cap) {
+                    *p->len = (size_t)h.len;
                     return pvri_transport_fail(t, PVR_EPROTO,
                                                "recv from rank %d tag %d: message of %llu bytes "
                                                "exceeds the %zu-byte buffer", src, p->tag,
                                                (unsigned long long)h.len, p->cap);
+                }
                 in->to_user = 1;
                 in->dst = p->buf;
             } else {
