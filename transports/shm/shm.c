@@ -10,7 +10,14 @@
  *                  ordered pair (src -> dst), P*P of them
  *   windows        (page-aligned, after the rings) the one-sided windows of
  *                  all ranks while a window is exposed; the segment is grown
- *                  with ftruncate on expose and shrunk again on unexpose
+ *                  on expose and shrunk again (ftruncate) on unexpose
+ *
+ * Memory: every byte of the segment is reserved with posix_fallocate when
+ * it is created or grown (rank 0 at open and at expose), never left sparse:
+ * with a sparse file a full /dev/shm shows up as SIGBUS at the first store
+ * into a page tmpfs cannot supply. A failed reservation is an error on
+ * every rank (PVR_ENOMEM) naming /dev/shm, the bytes needed and what is
+ * free. Shared images (pvr_image_create_shared) are expose windows too.
  *
  * Lifetime: rank 0 creates and initialises the segment and writes the magic
  * word last; the others wait (with the timeout) for it to appear with the
@@ -70,6 +77,7 @@
 #include <string.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -116,7 +124,7 @@ typedef struct shmtx_hdr {
     uint32_t bar_count; /* atomic */
     uint32_t bar_gen;   /* atomic */
     uint32_t expose_status; /* written by rank 0 between the expose barriers */
-    uint32_t pad0;
+    uint32_t expose_errno;  /* why rank 0 could not grow the segment */
     uint64_t expose_stride;
     /* then: shmtx_rank ranks[P]; shmtx_bell bells[P] */
 } shmtx_hdr;
@@ -459,6 +467,38 @@ static void shmtx_layout(int p, size_t *ring_size, size_t *rings_off, size_t *wi
                               shmtx_page());
 }
 
+/*
+ * Gives the segment [off, off + len) real pages (posix_fallocate, which
+ * returns the error instead of setting errno), growing it to off + len. A
+ * sparse ftruncate would let the first store past what /dev/shm can hold
+ * kill the rank with SIGBUS; this fails here instead, naming /dev/shm, the
+ * size needed and what is free. Returns 0 or the error number.
+ */
+static int shmtx_reserve(int fd, size_t off, size_t len)
+{
+    int rc;
+    if (len == 0) return 0;
+    do rc = posix_fallocate(fd, (off_t)off, (off_t)len);
+    while (rc == EINTR);
+    return rc;
+}
+
+static pvr_status shmtx_no_room(pvr_transport *t, const char *op, int fd, int rc, const char *what, size_t need)
+{
+    struct statvfs vs;
+    char freebuf[64] = "";
+    if (fd >= 0 && fstatvfs(fd, &vs) == 0)
+        snprintf(freebuf, sizeof freebuf, ", %.1f MiB free",
+                 (double)vs.f_bavail * (double)vs.f_frsize / 1048576.0);
+    if (rc == ENOSPC || rc == ENOMEM || rc == EFBIG)
+        return pvri_transport_fail(t, PVR_ENOMEM,
+                                   "%s/dev/shm has no room for %s: it needs %zu bytes (%.1f MiB)%s (%s); "
+                                   "make /dev/shm larger or the job smaller",
+                                   op, what, need, (double)need / 1048576.0, freebuf, strerror(rc));
+    return pvri_transport_fail(t, PVR_ETRANSPORT, "%s/dev/shm: cannot reserve %zu bytes (%.1f MiB) for %s%s: %s",
+                               op, need, (double)need / 1048576.0, what, freebuf, strerror(rc));
+}
+
 static void shmtx_set_ptrs(struct shmtx *s, int p)
 {
     s->hdr = (shmtx_hdr *)s->base;
@@ -514,14 +554,18 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     s->map_len = window_off;
 
     if (rank == 0) {
+        int rc;
         s->fd = shm_open(s->name, O_RDWR | O_CREAT | O_EXCL, 0600);
         if (s->fd < 0)
             return pvri_transport_fail(t, errno == EEXIST ? PVR_ESTATE : PVR_ETRANSPORT,
                                        "shm_open(%s): %s", s->name, strerror(errno));
         s->created = 1;
-        if (ftruncate(s->fd, (off_t)s->map_len) != 0)
-            return pvri_transport_fail(t, PVR_ETRANSPORT, "ftruncate(%s, %zu): %s", s->name,
-                                       s->map_len, strerror(errno));
+        /* real pages, not a sparse file: no SIGBUS later when /dev/shm is short */
+        if ((rc = shmtx_reserve(s->fd, 0, s->map_len)) != 0) {
+            char what[200];
+            snprintf(what, sizeof what, "the job's segment %s (%d ranks)", s->name, p);
+            return shmtx_no_room(t, "", s->fd, rc, what, s->map_len);
+        }
         s->base = mmap(NULL, s->map_len, PROT_READ | PROT_WRITE, MAP_SHARED, s->fd, 0);
         if (s->base == MAP_FAILED) {
             s->base = NULL;
@@ -957,16 +1001,27 @@ static pvr_status shmtx_expose(pvr_transport *t, size_t len, void **base)
                                        r, (unsigned long long)l, len);
     }
     if (t->rank == 0) {
-        /* Truncating to the base first zero-fills the new windows. */
-        int ok = ftruncate(s->fd, (off_t)h->window_off) == 0 &&
-                 ftruncate(s->fd, (off_t)(h->window_off + total)) == 0;
+        /* Truncating to the base first drops old windows; reserving the new
+         * ones gives zero-filled pages that exist (no SIGBUS on a full
+         * /dev/shm, the error comes here). */
+        int rc = ftruncate(s->fd, (off_t)h->window_off) == 0 ? 0 : errno;
+        if (!rc && (rc = shmtx_reserve(s->fd, (size_t)h->window_off, total)) != 0) {
+            /* nothing half-grown stays (fallocate frees what it took when
+             * it fails; this is belt and braces); rc says why */
+            int ignored = ftruncate(s->fd, (off_t)h->window_off);
+            (void)ignored;
+        }
         h->expose_stride = stride;
-        __atomic_store_n(&h->expose_status, ok ? 1u : 2u, __ATOMIC_SEQ_CST);
+        h->expose_errno = (uint32_t)rc;
+        __atomic_store_n(&h->expose_status, rc ? 2u : 1u, __ATOMIC_SEQ_CST);
     }
     if ((st = shmtx_barrier_impl(t, "expose")) != PVR_OK) return st;
-    if (__atomic_load_n(&h->expose_status, __ATOMIC_SEQ_CST) != 1u)
-        return pvri_transport_fail(t, PVR_ENOMEM,
-                                   "expose: rank 0 could not grow the segment by %zu bytes", total);
+    if (__atomic_load_n(&h->expose_status, __ATOMIC_SEQ_CST) != 1u) {
+        char what[160];
+        snprintf(what, sizeof what, "%d windows of %zu bytes (every rank's window or shared image)", t->size,
+                 stride);
+        return shmtx_no_room(t, "expose: ", s->fd, (int)h->expose_errno, what, total);
+    }
     s->win = mmap(NULL, total, PROT_READ | PROT_WRITE, MAP_SHARED, s->fd, (off_t)h->window_off);
     if (s->win == MAP_FAILED) {
         s->win = NULL;
