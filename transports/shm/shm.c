@@ -4,8 +4,9 @@
  *
  * Layout of the segment "/pvr-<job>" (mode 0600, created O_EXCL by rank 0):
  *   shmtx_hdr      magic/version (written last), rank count, ring size,
- *                  owner uid, every rank's pid and closed flag, the barrier
- *                  counters, the expose handshake, one doorbell per rank
+ *                  owner uid, a hash of the job token, every rank's pid and
+ *                  closed flag, the barrier counters, the expose handshake,
+ *                  one doorbell per rank
  *   rings          one single-producer single-consumer byte ring per
  *                  ordered pair (src -> dst), P*P of them
  *   windows        (page-aligned, after the rings) the one-sided windows of
@@ -19,13 +20,27 @@
  * every rank (PVR_ENOMEM) naming /dev/shm, the bytes needed and what is
  * free. Shared images (pvr_image_create_shared) are expose windows too.
  *
- * Lifetime: rank 0 creates and initialises the segment and writes the magic
- * word last; the others wait (with the timeout) for it to appear with the
- * right size, owner and magic. After a startup barrier (every rank has it
- * mapped) rank 0 unlinks the name at once: the mappings and the kept file
- * descriptors stay valid, and nothing is left in /dev/shm even if every
- * rank is then killed with SIGKILL. pvr-run removes "/pvr-<job>*" as a
- * backstop for a crash during startup.
+ * Lifetime: rank 0 creates the segment (O_EXCL: a name already there means
+ * the job id is in use, PVR_ESTATE), reserves and initialises it, registers
+ * its pid and writes the magic word last; the others wait (with the
+ * timeout) for it to appear with the right size, owner and magic, check the
+ * token hash, and claim their rank slot (compare-and-swap of the pid). After
+ * a startup barrier (every rank has it mapped) every rank unlinks the name
+ * (the first one wins): the mappings and the kept file descriptors stay
+ * valid, and nothing is left in /dev/shm even if every rank is then killed
+ * with SIGKILL. If startup fails, the first registered rank to close
+ * unlinks the name (the job cannot start any more), so a rank killed during
+ * startup leaves nothing as long as one rank of the job survives it; the
+ * unlink checks the name still is our segment (same inode), never another
+ * job's. pvr-run's watchdog removes "/pvr-<job>*" when the whole job dies.
+ *
+ * Jobs sharing an id: rank 0 of the second job finds the name taken
+ * (PVR_ESTATE, "job id ... is in use"); a rank of the second job that finds
+ * the first job's segment is refused because the hash of its PVR_TOKEN
+ * (pvr-run makes one per job) differs ("belongs to another job"), before it
+ * touches the segment. Ranks that never registered do not mark a slot
+ * closed nor unlink. Without tokens (both NULL) only rank 0's O_EXCL tells
+ * jobs apart.
  *
  * Two-sided: a message is a 16-byte header (kind, tag, length) and its
  * payload, streamed through the pair's ring in chunks as space allows, so
@@ -84,7 +99,7 @@
 #include "pvr/transport_plugin.h"
 
 #define SHMTX_MAGIC 0x50565253484d3031ull /* "PVRSHM01" */
-#define SHMTX_VERSION 1u
+#define SHMTX_VERSION 2u
 #define SHMTX_MAX_RANKS 128
 #define SHMTX_SLICE_MS 50
 #define SHMTX_CHECK_MS 2  /* no progress this long: check the peers are alive */
@@ -126,6 +141,7 @@ typedef struct shmtx_hdr {
     uint32_t expose_status; /* written by rank 0 between the expose barriers */
     uint32_t expose_errno;  /* why rank 0 could not grow the segment */
     uint64_t expose_stride;
+    uint64_t token_hash;    /* of the job's PVR_TOKEN: tells jobs sharing an id apart */
     /* then: shmtx_rank ranks[P]; shmtx_bell bells[P] */
 } shmtx_hdr;
 
@@ -185,6 +201,7 @@ struct shmtx {
     int created;  /* rank 0: we created the name */
     int unlinked; /* the name is gone */
     int started;  /* startup barrier passed */
+    int registered; /* our pid is in the segment (it is our job's) */
     char name[160];
     unsigned char *base;
     size_t map_len;
@@ -467,6 +484,19 @@ static void shmtx_layout(int p, size_t *ring_size, size_t *rings_off, size_t *wi
                               shmtx_page());
 }
 
+/* FNV-1a 64 of the job token (NULL counts as ""): equal hashes say the
+ * same job, so a rank of another job that reuses the id is refused. The
+ * segment is the user's own (mode 0600), so this is an identity check,
+ * not a secret; the token itself is never stored. */
+static uint64_t shmtx_token_hash(const char *token)
+{
+    uint64_t h = 0xcbf29ce484222325ull;
+    const char *p;
+    for (p = "pvr-shm-token:"; *p; p++) h = (h ^ (unsigned char)*p) * 0x100000001b3ull;
+    for (p = token ? token : ""; *p; p++) h = (h ^ (unsigned char)*p) * 0x100000001b3ull;
+    return h;
+}
+
 /*
  * Gives the segment [off, off + len) real pages (posix_fallocate, which
  * returns the error instead of setting errno), growing it to off + len. A
@@ -499,6 +529,21 @@ static pvr_status shmtx_no_room(pvr_transport *t, const char *op, int fd, int rc
                                op, need, (double)need / 1048576.0, what, freebuf, strerror(rc));
 }
 
+/* Unlinks our segment's name, unless it now names another segment (a new
+ * job that reuses the id after ours unlinked it). */
+static void shmtx_unlink_ours(struct shmtx *s)
+{
+    struct stat a, b;
+    int fd;
+    if (s->unlinked || s->fd < 0 || !s->name[0]) return;
+    s->unlinked = 1;
+    if (fstat(s->fd, &a) != 0) return;
+    fd = shm_open(s->name, O_RDONLY, 0);
+    if (fd < 0) return;
+    if (fstat(fd, &b) == 0 && a.st_dev == b.st_dev && a.st_ino == b.st_ino) shm_unlink(s->name);
+    close(fd);
+}
+
 static void shmtx_set_ptrs(struct shmtx *s, int p)
 {
     s->hdr = (shmtx_hdr *)s->base;
@@ -513,6 +558,7 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     int p = cfg->size > 0 ? cfg->size : 1;
     int rank = cfg->rank;
     double t0 = pvri_now_ms();
+    uint64_t token_hash;
     pvr_status st;
 
     s->fd = -1;
@@ -553,12 +599,18 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     shmtx_layout(p, &ring_size, &rings_off, &window_off);
     s->map_len = window_off;
 
+    token_hash = shmtx_token_hash(cfg->token);
     if (rank == 0) {
         int rc;
         s->fd = shm_open(s->name, O_RDWR | O_CREAT | O_EXCL, 0600);
+        if (s->fd < 0 && errno == EEXIST)
+            return pvri_transport_fail(t, PVR_ESTATE,
+                                       "job id '%s' is in use: /dev/shm%s exists (another job with the same "
+                                       "PVR_JOB is starting, or one was killed while starting; remove it if "
+                                       "no such job runs)",
+                                       t->job, s->name);
         if (s->fd < 0)
-            return pvri_transport_fail(t, errno == EEXIST ? PVR_ESTATE : PVR_ETRANSPORT,
-                                       "shm_open(%s): %s", s->name, strerror(errno));
+            return pvri_transport_fail(t, PVR_ETRANSPORT, "shm_open(%s): %s", s->name, strerror(errno));
         s->created = 1;
         /* real pages, not a sparse file: no SIGBUS later when /dev/shm is short */
         if ((rc = shmtx_reserve(s->fd, 0, s->map_len)) != 0) {
@@ -579,7 +631,12 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         s->hdr->window_off = window_off;
         s->hdr->total = window_off;
         s->hdr->uid = (int64_t)geteuid();
+        s->hdr->token_hash = token_hash;
         if ((st = shmtx_init_sync(t, s)) != PVR_OK) return st;
+        /* registered before the magic: from the moment a peer can join, our
+         * death is seen (and the name unlinked by a survivor) */
+        __atomic_store_n(&s->ranks[0].pid, (int64_t)getpid(), __ATOMIC_SEQ_CST);
+        s->registered = 1;
         __atomic_store_n(&s->hdr->magic, SHMTX_MAGIC, __ATOMIC_SEQ_CST);
     } else {
         struct stat sb;
@@ -597,8 +654,9 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
                 if ((size_t)sb.st_size == s->map_len) break;
                 if (sb.st_size != 0)
                     return pvri_transport_fail(t, PVR_EPROTO,
-                                               "%s has %ld bytes, expected %zu (another size?)",
-                                               s->name, (long)sb.st_size, s->map_len);
+                                               "%s has %ld bytes, expected %zu for %d ranks (another job "
+                                               "with the same PVR_JOB and another rank count?)",
+                                               s->name, (long)sb.st_size, s->map_len, p);
                 close(s->fd);
                 s->fd = -1;
             } else if (errno != ENOENT) {
@@ -634,18 +692,27 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
                                        "segment %s: header mismatch (version %u, %u ranks; we are "
                                        "version %u of %d ranks)",
                                        s->name, s->hdr->version, s->hdr->nranks, SHMTX_VERSION, p);
+        if (s->hdr->token_hash != token_hash)
+            return pvri_transport_fail(t, PVR_ESTATE,
+                                       "rank %d: /dev/shm%s belongs to another job with the same job id "
+                                       "'%s' (its PVR_TOKEN differs from ours); refusing to join it",
+                                       rank, s->name, t->job);
+        /* Atomically: two ranks claiming the same number both check 0. */
+        {
+            int64_t zero = 0;
+            if (!__atomic_compare_exchange_n(&s->ranks[rank].pid, &zero, (int64_t)getpid(), 0,
+                                             __ATOMIC_SEQ_CST, __ATOMIC_SEQ_CST))
+                return pvri_transport_fail(t, PVR_ESTATE, "rank %d is already registered in %s (pid %lld)",
+                                           rank, s->name, (long long)zero);
+        }
+        s->registered = 1;
     }
-    if (LD(&s->ranks[rank].pid) != 0)
-        return pvri_transport_fail(t, PVR_ESTATE, "rank %d is already registered in %s", rank,
-                                   s->name);
-    __atomic_store_n(&s->ranks[rank].pid, (int64_t)getpid(), __ATOMIC_SEQ_CST);
     st = shmtx_barrier_impl(t, "startup barrier");
     if (st != PVR_OK) return st;
     s->started = 1;
-    if (rank == 0) {
-        shm_unlink(s->name);
-        s->unlinked = 1;
-    }
+    /* Every rank has it mapped: the name goes. Each rank tries, so a rank
+     * killed right here cannot leave it behind. */
+    shmtx_unlink_ours(s);
     return PVR_OK;
 }
 
@@ -661,13 +728,19 @@ static void shmtx_close(pvr_transport *t)
 {
     struct shmtx *s = shmtx_st(t);
     if (!s) return;
-    if (s->base && t->rank >= 0 && t->rank < t->size && s->hdr &&
+    /* Only a registered rank speaks for its slot: a rank of another job
+     * with the same id, or a duplicate, must not mark the real one closed. */
+    if (s->registered && s->base && t->rank >= 0 && t->rank < t->size && s->hdr &&
         __atomic_load_n(&s->hdr->magic, __ATOMIC_SEQ_CST) == SHMTX_MAGIC) {
         __atomic_store_n(&s->ranks[t->rank].closed, 1, __ATOMIC_SEQ_CST);
         for (int r = 0; r < t->size; r++)
             if (r != t->rank) shmtx_ring_bell(s, r);
     }
-    if (s->created && !s->unlinked) shm_unlink(s->name);
+    /* Still named (startup did not finish): the job cannot start any more,
+     * so whoever of it closes first removes the name - rank 0 or a joined
+     * peer - and nothing is left in /dev/shm even if the rest is killed. A
+     * rank that never registered (another job's, a duplicate) leaves it. */
+    if (!s->started && (s->created || s->registered)) shmtx_unlink_ours(s);
     s->unlinked = 1;
     shmtx_unmap_window(s);
     if (s->base) munmap(s->base, s->map_len);
