@@ -25,7 +25,18 @@
  *
  * Errors: after a transport error the handle answers PVR_ESTATE to every
  * call but close. pvr_transport_errmsg() holds the last detailed message
- * (backend text, the peer involved).
+ * (backend text, the peer involved); report it before closing.
+ *
+ * Close after an error never blocks on a peer. shm and zmq free everything
+ * as usual. mpi, after an error that may leave a peer blocked in an MPI
+ * collective (a timeout, an MPI error: see transports/mpi/mpi.c), makes no
+ * collective call at all (no MPI_Win_free, MPI_Comm_free, MPI_Finalize):
+ * if the handle initialized MPI, close prints the error on stderr and ends
+ * the whole job with MPI_Abort (exit status 1; close does not return); if
+ * the host initialized MPI, close returns and the host must end with
+ * MPI_Abort, not MPI_Finalize (which could wait for ever). Errors that
+ * leave nothing pending (a message longer than the buffer, window lengths
+ * that differ) close normally.
  *
  * Thread safety: one handle is used by one thread at a time (the thread
  * that calls the compositor); MPI_THREAD_FUNNELED suffices.
@@ -81,7 +92,8 @@ void pvr_transport_config_default(pvr_transport_config *cfg);
 pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg,
                               pvr_transport **out, pvr_err *err);
 /* Frees what open took; NULL is harmless. Never finalizes an MPI it did not
- * initialize; unlinks shm segments it owns. */
+ * initialize; unlinks shm segments it owns. After an error see "Errors"
+ * above (mpi may end the job with MPI_Abort instead of returning). */
 void pvr_transport_close(pvr_transport *t);
 
 /* 1 when backend `name` was built in. */

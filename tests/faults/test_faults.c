@@ -22,6 +22,16 @@
  *     the lost peer through the transport, exit non-zero within the
  *     timeout and say which rank was lost, on their own.
  *
+ * mpi after a timeout (issue 15, item 4): a rank that timed out must end
+ * the job (MPI_Abort), never wait in a collective its peer will not join:
+ *   mpmd: the issue's reproducer, one rank rendering 1 frame and the other
+ *     3 (mpirun MPMD, PVR_TIMEOUT_MS=8000): rank 0 leaves after frame 0
+ *     while rank 1 waits for frame 1's broadcast;
+ *   stopped: a 2-rank job rendering for ever, rank 1 gets SIGSTOP: rank 0
+ *     times out, and the stopped rank must be ended too.
+ * Either way the job ends within the timeout plus slack, non-zero, with a
+ * message naming the timeout ("within N ms"), and no process is left.
+ *
  * Processes are found through /proc/PID/environ (PVR_RANK or
  * OMPI_COMM_WORLD_RANK, plus the marker); every child gets
  * PR_SET_PDEATHSIG so nothing outlives a crashed test, and whatever is
@@ -299,19 +309,19 @@ static void fault_finish(fault_ctx *f, pid_t pgid)
 }
 
 /* Waits until the victim rank runs and frames are being written, then
- * kills it. Returns the kill time (ms) or fails the test. */
-static double fault_kill_victim(fault_ctx *f, const char *rankvar, pid_t pgid)
+ * sends it sig (SIGKILL, or SIGSTOP). Returns the time (ms) or fails. */
+static double fault_signal_victim(fault_ctx *f, const char *rankvar, pid_t pgid, int victim_rank, int sig)
 {
     pid_t victim = -1;
     double until = fault_now_ms() + 60000, t;
     while (fault_now_ms() < until) {
-        fault_scan(f->tag, rankvar, FAULT_VICTIM, NULL, 0, &victim);
+        fault_scan(f->tag, rankvar, victim_rank, NULL, 0, &victim);
         if (victim > 0) break;
         fault_sleep_ms(50);
     }
     if (victim <= 0) {
         kill(-pgid, SIGKILL);
-        cr_assert_fail("rank %d never started", FAULT_VICTIM);
+        cr_assert_fail("rank %d never started", victim_rank);
     }
     if (fault_env_of(victim, "PVR_JOB", f->job, sizeof f->job) != 0) f->job[0] = 0;
     /* mid-run: rank 0 has written a couple of frames */
@@ -321,10 +331,16 @@ static double fault_kill_victim(fault_ctx *f, const char *rankvar, pid_t pgid)
         cr_assert_fail("no frames were written within 60 s");
     }
     fault_sleep_ms(700);
-    cr_assert_eq(kill(victim, SIGKILL), 0, "kill %ld: %s", (long)victim, strerror(errno));
+    cr_assert_eq(kill(victim, sig), 0, "kill %ld: %s", (long)victim, strerror(errno));
     t = fault_now_ms();
-    cr_log_info("killed rank %d (pid %ld) after %d frames", FAULT_VICTIM, (long)victim, fault_frames(f->dir, 0));
+    cr_log_info("sent signal %d to rank %d (pid %ld) after %d frames", sig, victim_rank, (long)victim,
+                fault_frames(f->dir, 0));
     return t;
+}
+
+static double fault_kill_victim(fault_ctx *f, const char *rankvar, pid_t pgid)
+{
+    return fault_signal_victim(f, rankvar, pgid, FAULT_VICTIM, SIGKILL);
 }
 
 /* pvr-run or mpirun starts the job. */
@@ -461,7 +477,89 @@ static void fault_bare(const char *backend)
     fault_finish(&f, pgid);
 }
 
+/* Runs an mpirun job to its end (at most bound_ms after t_from) and checks
+ * it ended non-zero with a message naming the timeout of timeout_ms. */
+static void fault_mpi_expect_end(pid_t pid, const char *log, double t_from, int timeout_ms,
+                                 const char *what)
+{
+    char *out, needle[64];
+    int st = 0, ended;
+    double t_end;
+    ended = fault_wait(pid, t_from + timeout_ms + FAULT_SLACK_MS + 15000, &st);
+    t_end = fault_now_ms();
+    out = fault_slurp(log);
+    if (!ended) {
+        kill(-pid, SIGKILL);
+        waitpid(pid, &st, 0);
+    }
+    cr_log_info("mpi %s: ended %.0f ms after the fault, status %d; output:\n%s", what, t_end - t_from,
+                WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st), out);
+    cr_expect(ended, "mpi %s: job still running %d ms after the fault (a rank hangs in a collective):\n%s", what,
+              timeout_ms + FAULT_SLACK_MS + 15000, out);
+    cr_expect(!(WIFEXITED(st) && WEXITSTATUS(st) == 0), "mpi %s: job exited 0 after a timeout:\n%s", what, out);
+    snprintf(needle, sizeof needle, "within %d ms", timeout_ms);
+    cr_expect(strstr(out, needle) != NULL, "mpi %s: no message names the %d ms timeout:\n%s", what, timeout_ms,
+              out);
+    free(out);
+}
+
+/* The issue's reproducer: MPMD, one rank renders 1 frame, the other 3. */
+static void fault_mpi_mpmd(void)
+{
+    fault_ctx f;
+    char render[256], log[256], out0[256], out1[256];
+    pid_t pid;
+    double t0;
+    fault_init(&f, "mpi");
+    snprintf(render, sizeof render, "%s/bin/pvr-render", PVR_BUILD_DIR);
+    snprintf(log, sizeof log, "%s/job.log", f.dir);
+    snprintf(out0, sizeof out0, "%s/a.png", f.dir);
+    snprintf(out1, sizeof out1, "%s/b.png", f.dir);
+    {
+        char *argv[] = {"mpirun", "--oversubscribe", "-x", "PVR_TIMEOUT_MS=8000", "-np", "1", render, "--transport",
+                        "mpi", "-n", "1", "-q", "-j", "1", "-s", "48x48", "-o", out0, "builtin:ml:16", ":", "-x",
+                        "PVR_TIMEOUT_MS=8000", "-np", "1", render, "--transport", "mpi", "-n", "3", "-q", "-j", "1",
+                        "-s", "48x48", "-o", out1, "builtin:ml:16", NULL};
+        t0 = fault_now_ms();
+        pid = fault_spawn(argv, f.env, log, 0);
+    }
+    cr_assert(pid > 0);
+    /* the fault is there from the start: the ranks disagree on the frame count */
+    fault_mpi_expect_end(pid, log, t0, 8000, "mpmd 1 vs 3 frames");
+    fault_finish(&f, pid);
+}
+
+/* A rank stopped with SIGSTOP mid-run. */
+static void fault_mpi_stopped(void)
+{
+    fault_ctx f;
+    char render[256], log[256];
+    pid_t pid;
+    double t_stop;
+    fault_init(&f, "mpi");
+    snprintf(render, sizeof render, "%s/bin/pvr-render", PVR_BUILD_DIR);
+    snprintf(log, sizeof log, "%s/job.log", f.dir);
+    {
+        char *argv[] = {"mpirun", "--oversubscribe", "-np", "2", render, "--transport", "mpi", "--frames", "100000",
+                        "-q", "-j", "1", "-s", "48x48", "-o", f.out, "builtin:ml:64", NULL};
+        pid = fault_spawn(argv, f.env, log, 0);
+    }
+    cr_assert(pid > 0);
+    t_stop = fault_signal_victim(&f, "OMPI_COMM_WORLD_RANK", pid, 1, SIGSTOP);
+    fault_mpi_expect_end(pid, log, t_stop, FAULT_TIMEOUT_MS, "rank 1 stopped");
+    fault_finish(&f, pid);
+}
+
 TestSuite(faults, .timeout = 120);
+
+static void fault_skip_no_mpirun(void)
+{
+    if (!pvr_transport_available("mpi")) cr_skip_test("backend mpi is not built in");
+    if (!pvrt_have_mpirun()) cr_skip_test("mpirun is not in PATH");
+}
+
+Test(faults, mpi_mpmd_timeout_ends_job_not_hang, .timeout = 180) { fault_skip_no_mpirun(); fault_mpi_mpmd(); }
+Test(faults, mpi_stopped_rank_ends_job_not_hang, .timeout = 180) { fault_skip_no_mpirun(); fault_mpi_stopped(); }
 
 Test(faults, shm_kill9_via_pvr_run) { fault_launcher("shm"); }
 Test(faults, zmq_kill9_via_pvr_run) { fault_launcher("zmq"); }

@@ -60,10 +60,37 @@
  * Without ULFM, OpenMPI's mpirun ends the job when a rank dies, so
  * PVR_EPEERLOST is never reported; a silent peer gives PVR_ETIMEDOUT.
  *
+ * Close after an error. Such a handle is "dirty" (st->dirty): a timeout, an
+ * MPI error, a request left to MPI, or a local failure in the middle of a
+ * collective. A peer may then be blocked for good in a collective this
+ * rank will never join (MPI_Win_free, MPI_Win_allocate, MPI_Finalize's
+ * fence: all untimed), and any collective we start may match a different
+ * one of the peer's (the timed-out request is still pending). So close of a
+ * dirty handle makes no collective call at all: no window barrier, no
+ * MPI_Win_free, no MPI_Comm_free, no MPI_Finalize. Then
+ *   - if this handle initialized MPI (and open succeeded), close writes one
+ *     line "pvr: mpi rank R: <last error>; ending the job with MPI_Abort"
+ *     to stderr (the process is about to die; nobody else can report it)
+ *     and calls MPI_Abort(comm, 1): mpirun ends every rank, stopped ones
+ *     too, and exits non-zero. close does not return.
+ *   - if the host initialized MPI, close returns having freed only local
+ *     memory (the window and the communicators are left to MPI). The host
+ *     must then end with MPI_Abort, not MPI_Finalize, which may never
+ *     return.
+ *   - a failed open that initialized MPI leaves it initialized and
+ *     unfinalized (the caller has the error to print); the process should
+ *     exit (mpirun then ends the job) or call MPI_Abort.
+ * Errors that leave nothing pending close normally (timed window barrier,
+ * MPI_Win_free, frees, MPI_Finalize if ours): a message longer than the
+ * buffer (drained), window lengths that differ (every rank saw the same
+ * allreduce), a tag out of range. If close's own window barrier times out,
+ * the handle turns dirty and the rules above apply.
+ *
  * Thread safety: one thread per handle; MPI_THREAD_FUNNELED is enough.
  */
 #include <limits.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -86,9 +113,20 @@ struct mpitx {
     int one_node;           /* every rank shares memory with us */
     int win_shared;         /* win came from MPI_Win_allocate_shared */
     void **peer_base;       /* win_shared: every rank's window, mapped here */
+    int opened;             /* open succeeded */
+    int dirty;              /* MPI state a peer may be blocked on: see close */
 };
 
 /* ---- helpers --------------------------------------------------------- */
+
+/* Marks the handle dirty (a peer may be blocked on MPI state we leave
+ * behind: close then makes no collective call) and returns s. */
+static pvr_status mpitx_dirty(pvr_transport *t, pvr_status s)
+{
+    struct mpitx *st = pvri_tstate(t);
+    if (st) st->dirty = 1;
+    return s;
+}
 
 static pvr_status mpitx_err(pvr_transport *t, int rc, const char *what)
 {
@@ -96,7 +134,7 @@ static pvr_status mpitx_err(pvr_transport *t, int rc, const char *what)
     int n = 0;
     if (MPI_Error_string(rc, text, &n) != MPI_SUCCESS || n <= 0)
         strcpy(text, "unknown MPI error");
-    return pvri_transport_fail(t, PVR_ETRANSPORT, "%s: %s (MPI error %d)", what, text, rc);
+    return mpitx_dirty(t, pvri_transport_fail(t, PVR_ETRANSPORT, "%s: %s (MPI error %d)", what, text, rc));
 }
 
 static int mpitx_finalized(void)
@@ -214,10 +252,12 @@ static pvr_status mpitx_wait_req(pvr_transport *t, MPI_Request *req, const char 
         if (mpitx_backoff_step(&b)) {
             if (peer >= 0) mpitx_abandon(req);
             if (peer >= 0)
-                return pvri_transport_fail(t, PVR_ETIMEDOUT, "%s: rank %d did not answer within %d ms",
-                                           what, peer, t->timeout_ms);
-            return pvri_transport_fail(t, PVR_ETIMEDOUT, "%s: not every rank arrived within %d ms",
-                                       what, t->timeout_ms);
+                return mpitx_dirty(t, pvri_transport_fail(t, PVR_ETIMEDOUT,
+                                                          "%s: rank %d did not answer within %d ms", what,
+                                                          peer, t->timeout_ms));
+            return mpitx_dirty(t, pvri_transport_fail(t, PVR_ETIMEDOUT,
+                                                      "%s: not every rank arrived within %d ms", what,
+                                                      t->timeout_ms));
         }
     }
 }
@@ -288,31 +328,26 @@ static pvr_status mpitx_open(pvr_transport *t, const pvr_transport_config *cfg)
         st->one_node = nsize == t->size && !(no && strcmp(no, "1") == 0);
         if (!st->one_node) t->caps_off |= PVR_CAP_LOADSTORE;
     }
+    st->opened = 1;
     return PVR_OK;
 }
 
-/* The window is freed collectively; after a failure a peer may never come,
- * so close first meets the others in a timed barrier and leaks the window
- * (MPI frees it at finalize) rather than hang. */
-static void mpitx_free_window(pvr_transport *t, struct mpitx *st, int check_peers)
+/* close of a dirty handle (see the header): no collective call. Ends the
+ * job when the MPI is ours, else leaves the rest to the host. */
+static void mpitx_close_dirty(pvr_transport *t, struct mpitx *st)
 {
-    if (!st->have_win) return;
-    if (check_peers) {
-        MPI_Request req = MPI_REQUEST_NULL;
-        if (MPI_Ibarrier(st->comm, &req) != MPI_SUCCESS ||
-            mpitx_wait_req(t, &req, "close: window barrier", -1) != PVR_OK) {
-            st->have_win = 0;
-            return;
-        }
+    if (st->own_mpi && st->opened) {
+        /* User-supplied text never becomes a format: errmsg goes as %s. */
+        fprintf(stderr, "pvr: mpi rank %d: %s; ending the job with MPI_Abort\n", t->rank,
+                t->errmsg[0] ? t->errmsg : "transport error");
+        fflush(NULL);
+        MPI_Abort(st->have_comm ? st->comm : MPI_COMM_WORLD, 1);
     }
-    if (st->win_locked) MPI_Win_unlock_all(st->win);
-    st->win_locked = 0;
-    MPI_Win_free(&st->win);
-    st->have_win = 0;
-    st->win_len = 0;
-    st->win_shared = 0;
+    /* The window, the dups and MPI itself are left to MPI (Abort/Finalize). */
     free(st->peer_base);
     st->peer_base = NULL;
+    st->have_win = st->win_locked = st->have_comm = st->have_ncomm = 0;
+    st->own_mpi = 0;
 }
 
 static void mpitx_close(pvr_transport *t)
@@ -320,11 +355,34 @@ static void mpitx_close(pvr_transport *t)
     struct mpitx *st = pvri_tstate(t);
     if (!st) return;
     if (mpitx_finalized()) return; /* someone finalized under us: nothing left to free */
-    if (st->have_win) {
+    if (!st->dirty && st->have_win) {
+        /* The window is freed collectively and untimed: first meet the
+         * others in a timed barrier, so a peer that never comes makes this
+         * handle dirty instead of hanging MPI_Win_free. */
         char keep[PVR_ERR_MAX];
+        MPI_Request req = MPI_REQUEST_NULL;
+        pvr_status s;
+        int failed_before = t->failed;
         memcpy(keep, t->errmsg, sizeof keep);
-        mpitx_free_window(t, st, 1);
-        memcpy(t->errmsg, keep, sizeof keep);
+        int rc = MPI_Ibarrier(st->comm, &req);
+        if (rc != MPI_SUCCESS) s = mpitx_err(t, rc, "close: MPI_Ibarrier");
+        else s = mpitx_wait_req(t, &req, "close: window barrier", -1);
+        /* keep the error that failed the handle, if any; else say why close gave up */
+        if (s == PVR_OK || failed_before) memcpy(t->errmsg, keep, sizeof keep);
+        if (s == PVR_OK) {
+            if (st->win_locked) MPI_Win_unlock_all(st->win);
+            st->win_locked = 0;
+            MPI_Win_free(&st->win);
+            st->have_win = 0;
+            st->win_len = 0;
+            st->win_shared = 0;
+            free(st->peer_base);
+            st->peer_base = NULL;
+        }
+    }
+    if (st->dirty) {
+        mpitx_close_dirty(t, st);
+        return;
     }
     if (st->have_ncomm) MPI_Comm_free(&st->ncomm);
     if (st->have_comm) MPI_Comm_free(&st->comm);
@@ -437,6 +495,7 @@ static pvr_status mpitx_xfer(pvr_transport *t, int dst, int stag, const void *sb
         }
         if (send_done && recv_state == 2) break;
         if (mpitx_backoff_step(&b)) {
+            st->dirty = 1; /* a request is left to MPI */
             if (recv_state != 2 && !send_done)
                 s = pvri_transport_fail(t, PVR_ETIMEDOUT,
                                         "sendrecv: no exchange with rank %d (send, tag %d) / rank %d "
@@ -463,6 +522,7 @@ static pvr_status mpitx_xfer(pvr_transport *t, int dst, int stag, const void *sb
                                     mlen, src, rtag, rcap);
     }
 out:
+    if (sreq != MPI_REQUEST_NULL || rreq != MPI_REQUEST_NULL) st->dirty = 1;
     mpitx_abandon(&sreq);
     if (rreq != MPI_REQUEST_NULL) {
         /* A matched receive cannot be cancelled: MPI may still write into
@@ -559,7 +619,8 @@ static pvr_status mpitx_expose(pvr_transport *t, size_t len, void **base)
         MPI_Info info = MPI_INFO_NULL;
         int r;
         if (!(st->peer_base = calloc((size_t)t->size, sizeof *st->peer_base)))
-            return pvri_transport_fail(t, PVR_ENOMEM, "expose: out of memory");
+            /* the others go on into the untimed MPI_Win_allocate_shared */
+            return mpitx_dirty(t, pvri_transport_fail(t, PVR_ENOMEM, "expose: out of memory"));
         /* each rank's window on its own pages (first touch by its owner) */
         if (MPI_Info_create(&info) == MPI_SUCCESS) MPI_Info_set(info, "alloc_shared_noncontig", "true");
         rc = MPI_Win_allocate_shared((MPI_Aint)alloc, 1, info, st->comm, &mem, &st->win);
@@ -578,8 +639,9 @@ static pvr_status mpitx_expose(pvr_transport *t, size_t len, void **base)
             rc = MPI_Win_shared_query(st->win, r, &sz, &du, &b);
             if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Win_shared_query");
             if ((size_t)sz < alloc)
-                return pvri_transport_fail(t, PVR_ETRANSPORT, "expose: rank %d's shared window has %lld bytes, not %zu",
-                                           r, (long long)sz, alloc);
+                return mpitx_dirty(t, pvri_transport_fail(t, PVR_ETRANSPORT,
+                                                          "expose: rank %d's shared window has %lld bytes, not %zu",
+                                                          r, (long long)sz, alloc));
             st->peer_base[r] = b;
         }
     } else {
