@@ -20,6 +20,10 @@
  * after the grace period (--grace, default 2000 ms), SIGKILL. After the
  * job, /dev/shm/pvr-<job>* is removed. Bad options: usage, exit 2.
  *
+ * --hosts FILE must be a regular file of at most 1 MiB without NUL bytes;
+ * it is opened non-blocking, so a FIFO, a device (/dev/zero) or a
+ * directory is refused at once with a message naming it.
+ *
  * Structure: options, job environment, start, the wait loop (signals are
  * blocked and taken synchronously with sigtimedwait), cleanup.
  */
@@ -37,11 +41,13 @@
 #include <sys/mman.h>
 #include <sys/prctl.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 
 #define RUN_MAX_RANKS 1024
+#define RUN_HOSTS_MAX (1 << 20) /* bytes of a --hosts file */
 
 typedef struct run_rank {
     pid_t pid;
@@ -148,20 +154,90 @@ static char *run_endpoints(int n)
     return list;
 }
 
-/* Number of host:port entries in a hosts file, -1 if unreadable. */
-static int run_count_hosts(const char *path)
+static const char *run_file_kind(mode_t m)
 {
-    FILE *f = fopen(path, "r");
-    char line[1024];
-    int n = 0;
-    if (!f) return -1;
-    while (fgets(line, sizeof line, f)) {
-        char *p = line, *hash = strchr(line, '#');
-        if (hash) *hash = 0;
-        while (*p == ' ' || *p == '\t' || *p == '\r' || *p == '\n') p++;
-        if (*p) n++;
+    if (S_ISDIR(m)) return "a directory";
+    if (S_ISFIFO(m)) return "a FIFO";
+    if (S_ISCHR(m)) return "a character device";
+    if (S_ISBLK(m)) return "a block device";
+    if (S_ISSOCK(m)) return "a socket";
+    return "not a regular file";
+}
+
+/*
+ * Number of host:port entries in a hosts file, or -1 with why (size
+ * whylen) saying what is wrong. Opened non-blocking (a FIFO without a
+ * writer must not block the open), refused unless a regular file, read
+ * with a bound (a /proc file can claim size 0 and go on).
+ */
+static int run_count_hosts(const char *path, char *why, size_t whylen)
+{
+    struct stat sb;
+    char *buf;
+    size_t got = 0;
+    int fd, n = 0, in_comment = 0, has_text = 0;
+    fd = open(path, O_RDONLY | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
+    if (fd < 0) {
+        snprintf(why, whylen, "cannot open it: %s", strerror(errno));
+        return -1;
     }
-    fclose(f);
+    if (fstat(fd, &sb) != 0) {
+        snprintf(why, whylen, "cannot stat it: %s", strerror(errno));
+        close(fd);
+        return -1;
+    }
+    if (!S_ISREG(sb.st_mode)) {
+        snprintf(why, whylen, "it is %s, not a regular file", run_file_kind(sb.st_mode));
+        close(fd);
+        return -1;
+    }
+    if (sb.st_size > RUN_HOSTS_MAX) {
+        snprintf(why, whylen, "it has %lld bytes, more than the %d a hosts file may have", (long long)sb.st_size,
+                 RUN_HOSTS_MAX);
+        close(fd);
+        return -1;
+    }
+    buf = malloc((size_t)RUN_HOSTS_MAX + 1);
+    if (!buf) {
+        snprintf(why, whylen, "out of memory");
+        close(fd);
+        return -1;
+    }
+    while (got <= (size_t)RUN_HOSTS_MAX) {
+        ssize_t r = read(fd, buf + got, (size_t)RUN_HOSTS_MAX + 1 - got);
+        if (r == 0) break;
+        if (r < 0) {
+            if (errno == EINTR) continue;
+            snprintf(why, whylen, "cannot read it: %s", strerror(errno));
+            free(buf);
+            close(fd);
+            return -1;
+        }
+        got += (size_t)r;
+    }
+    close(fd);
+    if (got > (size_t)RUN_HOSTS_MAX) {
+        snprintf(why, whylen, "it holds more than the %d bytes a hosts file may have", RUN_HOSTS_MAX);
+        free(buf);
+        return -1;
+    }
+    for (size_t i = 0; i <= got; i++) {
+        char c = i < got ? buf[i] : '\n';
+        if (c == 0) {
+            snprintf(why, whylen, "it holds a NUL byte (offset %zu): not a text file", i);
+            free(buf);
+            return -1;
+        }
+        if (c == '\n') {
+            n += has_text;
+            has_text = in_comment = 0;
+        } else if (c == '#') {
+            in_comment = 1;
+        } else if (!in_comment && c != ' ' && c != '\t' && c != '\r') {
+            has_text = 1;
+        }
+    }
+    free(buf);
     return n;
 }
 
@@ -270,14 +346,15 @@ int main(int argc, char **argv)
     }
     if (hosts) {
         int nh;
+        char why[160];
         if (strcmp(transport, "zmq") != 0) {
             fprintf(stderr, "pvr-run: --hosts only applies to -t zmq\n");
             run_usage(stderr);
             return 2;
         }
-        nh = run_count_hosts(hosts);
+        nh = run_count_hosts(hosts, why, sizeof why);
         if (nh < 0) {
-            fprintf(stderr, "pvr-run: cannot read hosts file '%s': %s\n", hosts, strerror(errno));
+            fprintf(stderr, "pvr-run: --hosts '%s': %s\n", hosts, why);
             return 2;
         }
         if (nh < n) {
