@@ -10,8 +10,18 @@
  * PVR_TIMEOUT_MS (with --timeout) and, for zmq, PVR_ENDPOINTS (free
  * loopback ports found by binding port 0) or PVR_HOSTS_FILE (with --hosts).
  *
- * All ranks share one new process group that pvr-run controls, and each
- * rank gets PR_SET_PDEATHSIG so it dies with pvr-run even after a SIGKILL.
+ * All ranks share one new process group that pvr-run controls; its leader
+ * is a watchdog process forked before any rank. Each rank gets
+ * PR_SET_PDEATHSIG, so it dies with pvr-run at once; but that reaches only
+ * the direct child, not what a shell-wrapper PROGRAM started. The watchdog
+ * covers those: it holds the read end of a pipe whose only writer is
+ * pvr-run, so when pvr-run ends in any way (SIGKILL included) it reads
+ * EOF, sends SIGTERM to every process of the group, SIGKILL after the
+ * grace period to whatever is left, removes /dev/shm/pvr-<job>* (a
+ * segment of a job killed during startup) and exits. It ignores SIGINT,
+ * SIGTERM and SIGHUP (pvr-run ends ranks by signalling the group) and is
+ * killed by pvr-run itself at a normal end. Processes are found by process
+ * group in /proc; a rank that leaves the group (setsid) is out of reach.
  * The exit status is 0 when every rank exits 0, else the code of the first
  * rank to fail (its exit code, or 128 + signal; of several found failed at
  * once, one killed by a signal counts first, as the others' errors are
@@ -263,18 +273,98 @@ static void run_cleanup_shm(const char *job)
     closedir(d);
 }
 
-static void run_signal_all(run_rank *ranks, int n, pid_t pgid, int sig)
-{
-    if (pgid > 0) kill(-pgid, sig);
-    for (int i = 0; i < n; i++)
-        if (ranks[i].pid > 0 && !ranks[i].done) kill(ranks[i].pid, sig);
-}
-
 static double run_now_ms(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
+}
+
+static void run_sleep_ms(long ms)
+{
+    struct timespec ts;
+    ts.tv_sec = ms / 1000;
+    ts.tv_nsec = (ms % 1000) * 1000000L;
+    while (nanosleep(&ts, &ts) != 0 && errno == EINTR) {
+    }
+}
+
+/*
+ * Sends sig to every live (not zombie) process of group pgid except
+ * `except`, found in /proc; returns how many there were. sig 0 only
+ * counts. Without /proc, kill(-pgid) (which reaches `except` too) and 1.
+ */
+static int run_group_signal(pid_t pgid, int sig, pid_t except)
+{
+    DIR *d;
+    struct dirent *e;
+    int n = 0;
+    if (pgid <= 0) return 0;
+    if (!(d = opendir("/proc"))) {
+        if (sig) kill(-pgid, sig);
+        return 1;
+    }
+    while ((e = readdir(d)) != NULL) {
+        char path[64], buf[512], *rp, state;
+        long pid, ppid, pgrp;
+        ssize_t k;
+        int fd;
+        char *end;
+        pid = strtol(e->d_name, &end, 10);
+        if (*end || pid <= 0 || (pid_t)pid == except) continue;
+        snprintf(path, sizeof path, "/proc/%ld/stat", pid);
+        if ((fd = open(path, O_RDONLY | O_CLOEXEC)) < 0) continue;
+        k = read(fd, buf, sizeof buf - 1);
+        close(fd);
+        if (k <= 0) continue;
+        buf[k] = 0;
+        /* "pid (comm) state ppid pgrp ...": comm may hold anything */
+        if (!(rp = strrchr(buf, ')')) || sscanf(rp + 1, " %c %ld %ld", &state, &ppid, &pgrp) != 3) continue;
+        if ((pid_t)pgrp != pgid || state == 'Z' || state == 'X') continue;
+        n++;
+        if (sig) kill((pid_t)pid, sig);
+    }
+    closedir(d);
+    return n;
+}
+
+static void run_signal_all(run_rank *ranks, int n, pid_t pgid, pid_t watchdog, int sig)
+{
+    run_group_signal(pgid, sig, watchdog);
+    for (int i = 0; i < n; i++)
+        if (ranks[i].pid > 0 && !ranks[i].done) kill(ranks[i].pid, sig);
+}
+
+/*
+ * The watchdog (see the header): leader of the ranks' process group, it
+ * waits for EOF on `rfd` (pvr-run is gone), then ends the group: SIGTERM,
+ * up to `grace` ms for it to empty, then SIGKILL until it has, and
+ * removes the job's segments. Never returns.
+ */
+static void run_watchdog(int rfd, const char *job, long grace)
+{
+    pid_t me = getpid();
+    char c;
+    double until;
+    signal(SIGINT, SIG_IGN);
+    signal(SIGTERM, SIG_IGN);
+    signal(SIGHUP, SIG_IGN);
+    signal(SIGPIPE, SIG_IGN);
+    for (;;) {
+        ssize_t r = read(rfd, &c, 1);
+        if (r == 0 || (r < 0 && errno != EINTR)) break;
+    }
+    if (run_group_signal(me, 0, me) > 0) {
+        fprintf(stderr, "pvr-run: watchdog of job %s: pvr-run is gone; ending the job's processes\n", job);
+        run_group_signal(me, SIGTERM, me);
+        until = run_now_ms() + (double)grace;
+        while (run_group_signal(me, 0, me) > 0 && run_now_ms() < until) run_sleep_ms(20);
+        /* bounded: SIGKILL cannot be ignored; the rounds cover a process
+         * forking while it is being killed */
+        for (int round = 0; round < 500 && run_group_signal(me, SIGKILL, me) > 0; round++) run_sleep_ms(20);
+    }
+    run_cleanup_shm(job);
+    _exit(0);
 }
 
 int main(int argc, char **argv)
@@ -290,7 +380,8 @@ int main(int argc, char **argv)
     char *endpoints = NULL;
     run_rank *ranks;
     sigset_t mask, oldmask;
-    pid_t pgid = 0;
+    pid_t pgid = 0, watchdog = -1, launcher = getpid();
+    int wd_pipe[2] = {-1, -1};
     int c, i, live, first_fail = -1, self_sig = 0, status = 0, batch_fail, batch_sig;
     double kill_at = -1;
 
@@ -396,12 +487,38 @@ int main(int argc, char **argv)
     fflush(stdout);
     fflush(stderr);
 
+    /* The watchdog first, so that even a SIGKILL during the start leaves
+     * nothing behind; it leads the ranks' process group. */
+    if (pipe(wd_pipe) != 0 || fcntl(wd_pipe[0], F_SETFD, FD_CLOEXEC) != 0 ||
+        fcntl(wd_pipe[1], F_SETFD, FD_CLOEXEC) != 0) {
+        fprintf(stderr, "pvr-run: pipe for the watchdog: %s\n", strerror(errno));
+        return 1;
+    }
+    watchdog = fork();
+    if (watchdog < 0) {
+        fprintf(stderr, "pvr-run: fork for the watchdog: %s\n", strerror(errno));
+        return 1;
+    }
+    if (watchdog == 0) {
+        setpgid(0, 0);
+        close(wd_pipe[1]);
+        run_watchdog(wd_pipe[0], job, grace);
+    }
+    close(wd_pipe[0]);
+    if (setpgid(watchdog, watchdog) != 0 && errno != EACCES) {
+        fprintf(stderr, "pvr-run: cannot give the job its own process group: %s\n", strerror(errno));
+        kill(watchdog, SIGKILL);
+        waitpid(watchdog, NULL, 0);
+        return 1;
+    }
+    pgid = watchdog;
+
     for (i = 0; i < n; i++) {
         pid_t pid = fork();
         if (pid < 0) {
             fprintf(stderr, "pvr-run: fork for rank %d: %s\n", i, strerror(errno));
             if (first_fail < 0) first_fail = 1;
-            run_signal_all(ranks, i, pgid, SIGTERM);
+            run_signal_all(ranks, i, pgid, watchdog, SIGTERM);
             kill_at = run_now_ms() + (double)grace;
             break;
         }
@@ -409,7 +526,7 @@ int main(int argc, char **argv)
             char rbuf[16];
             setpgid(0, pgid);
             prctl(PR_SET_PDEATHSIG, SIGKILL);
-            if (getppid() == 1) _exit(127); /* pvr-run already gone */
+            if (getppid() != launcher) _exit(127); /* pvr-run already gone */
             sigprocmask(SIG_SETMASK, &oldmask, NULL);
             snprintf(rbuf, sizeof rbuf, "%d", i);
             setenv("PVR_RANK", rbuf, 1);
@@ -427,8 +544,7 @@ int main(int argc, char **argv)
             fprintf(stderr, "pvr-run: cannot run '%s': %s\n", argv[optind], strerror(errno));
             _exit(127);
         }
-        if (pgid == 0) pgid = pid;
-        if (setpgid(pid, pgid) != 0 && errno != EACCES && i == 0) pgid = 0;
+        setpgid(pid, pgid); /* also done by the child: whichever runs first */
         ranks[i].pid = pid;
     }
     live = i;
@@ -443,7 +559,7 @@ int main(int argc, char **argv)
         if (kill_at >= 0) {
             double left = kill_at - run_now_ms();
             if (left <= 0) {
-                run_signal_all(ranks, (int)n, pgid, SIGKILL);
+                run_signal_all(ranks, (int)n, pgid, watchdog, SIGKILL);
                 kill_at = -1;
             } else if (left < wait_ms) {
                 wait_ms = left;
@@ -455,7 +571,7 @@ int main(int argc, char **argv)
         if (sig == SIGINT || sig == SIGTERM || sig == SIGHUP) {
             if (!self_sig) self_sig = sig;
             fprintf(stderr, "pvr-run: got signal %d, ending the job\n", sig);
-            run_signal_all(ranks, (int)n, pgid, SIGTERM);
+            run_signal_all(ranks, (int)n, pgid, watchdog, SIGTERM);
             if (kill_at < 0) kill_at = run_now_ms() + (double)grace;
         }
         /* Reap whatever exited (SIGCHLD may coalesce; poll on every turn).
@@ -468,6 +584,11 @@ int main(int argc, char **argv)
         batch_sig = 0;
         while ((pid = waitpid(-1, &ws, WNOHANG)) > 0) {
             int r, code;
+            if (pid == watchdog) { /* killed by someone: no more cover */
+                fprintf(stderr, "pvr-run: the watchdog ended unexpectedly\n");
+                watchdog = -1;
+                continue;
+            }
             for (r = 0; r < n && ranks[r].pid != pid; r++) {}
             if (r == n) continue;
             ranks[r].done = 1;
@@ -494,13 +615,19 @@ int main(int argc, char **argv)
         if (batch_fail > 0 && first_fail < 0) {
             first_fail = batch_fail;
             if (live > 0) {
-                run_signal_all(ranks, (int)n, pgid, SIGTERM);
+                run_signal_all(ranks, (int)n, pgid, watchdog, SIGTERM);
                 if (kill_at < 0) kill_at = run_now_ms() + (double)grace;
             }
         }
     }
-    /* Stragglers a rank may have forked into the group. */
+    /* Stragglers a rank may have forked into the group, and the watchdog. */
     if (pgid > 0) kill(-pgid, SIGKILL);
+    if (watchdog > 0) {
+        kill(watchdog, SIGKILL);
+        while (waitpid(watchdog, NULL, 0) < 0 && errno == EINTR) {
+        }
+    }
+    close(wd_pipe[1]);
     run_cleanup_shm(job);
     free(ranks);
     free(endpoints);

@@ -1,15 +1,24 @@
 /*
  * pvr_run.c - tests of the pvr-run launcher: options, the environment it
  * hands each rank, exit status forwarding, ending the other ranks when one
- * fails, and removing /dev/shm/pvr-<job>* after the job. The ranks here are
- * small sh scripts, so the truth is what the shell sees.
+ * fails, and removing /dev/shm/pvr-<job>* after the job; and, with pvr-run
+ * itself SIGKILLed, that nothing of the job outlives it (the children of
+ * a shell-wrapper PROGRAM, a segment made during startup). The ranks here
+ * are small sh scripts, so the truth is what the shell sees.
  */
 #define _GNU_SOURCE
 #include <criterion/criterion.h>
+#include <dirent.h>
+#include <fcntl.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
+#include <sys/prctl.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include "support/launch.h"
@@ -253,4 +262,259 @@ Test(pvr_run, sigterm_to_launcher_ends_ranks)
     }
     rmdir(dir);
     pvrt_result_free(&r);
+}
+
+/* ---- pvr-run itself killed with SIGKILL ---------------------------------
+ * PR_SET_PDEATHSIG reaches only pvr-run's direct children. These start
+ * pvr-run (own process group, PDEATHSIG so the test cannot leak it), wait
+ * until the job runs, SIGKILL pvr-run, and then wait - event-driven, with
+ * a generous bound - until nothing of the job is left: every process whose
+ * environment holds this test's PVRT_MARK, and /dev/shm/pvr-<job>*. Any
+ * survivor fails the test and is killed. */
+
+static double run_now_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
+}
+
+static void run_nap(void)
+{
+    struct timespec ts = {0, 20000000L};
+    nanosleep(&ts, NULL);
+}
+
+/* Live (not zombie) processes whose environment holds PVRT_MARK=mark;
+ * with kill_them, SIGKILLs them. */
+static int run_marked(const char *mark, int kill_them)
+{
+    DIR *d = opendir("/proc");
+    struct dirent *e;
+    char want[128];
+    int n = 0;
+    size_t wl = (size_t)snprintf(want, sizeof want, "PVRT_MARK=%s", mark);
+    if (!d) return 0;
+    while ((e = readdir(d))) {
+        char path[64], buf[65536], st[512], *rp;
+        long pid;
+        char *end;
+        size_t got = 0, i;
+        ssize_t r;
+        int fd, hit = 0;
+        pid = strtol(e->d_name, &end, 10);
+        if (*end || pid <= 0 || pid == (long)getpid()) continue;
+        snprintf(path, sizeof path, "/proc/%ld/environ", pid);
+        if ((fd = open(path, O_RDONLY)) < 0) continue;
+        while (got < sizeof buf - 1 && (r = read(fd, buf + got, sizeof buf - 1 - got)) > 0) got += (size_t)r;
+        close(fd);
+        buf[got] = 0;
+        for (i = 0; i < got; i += strlen(buf + i) + 1)
+            if (strlen(buf + i) == wl && memcmp(buf + i, want, wl) == 0) hit = 1;
+        if (!hit) continue;
+        snprintf(path, sizeof path, "/proc/%ld/stat", pid);
+        if ((fd = open(path, O_RDONLY)) >= 0) {
+            r = read(fd, st, sizeof st - 1);
+            close(fd);
+            st[r > 0 ? r : 0] = 0;
+            rp = strrchr(st, ')');
+            if (rp && rp[1] == ' ' && (rp[2] == 'Z' || rp[2] == 'X')) continue;
+        }
+        n++;
+        if (kill_them) kill((pid_t)pid, SIGKILL);
+    }
+    closedir(d);
+    return n;
+}
+
+/* Starts pvr-run with argv (argv[0] = pvr-run) and PVRT_MARK=mark, output
+ * into log. */
+static pid_t run_start(char *const argv[], const char *mark, const char *log)
+{
+    pid_t pid = fork();
+    if (pid == 0) {
+        int fd = open(log, O_WRONLY | O_CREAT | O_TRUNC, 0600);
+        setpgid(0, 0);
+        prctl(PR_SET_PDEATHSIG, SIGKILL);
+        if (fd >= 0) {
+            dup2(fd, 1);
+            dup2(fd, 2);
+            close(fd);
+        }
+        setenv("PVRT_MARK", mark, 1);
+        execv(argv[0], argv);
+        _exit(127);
+    }
+    return pid;
+}
+
+static int run_file_ready(const char *path)
+{
+    struct stat sb;
+    return stat(path, &sb) == 0 && sb.st_size > 0;
+}
+
+static long run_read_long(const char *path)
+{
+    FILE *f = fopen(path, "r");
+    long v = -1;
+    if (!f) return -1;
+    if (fscanf(f, "%ld", &v) != 1) v = -1;
+    fclose(f);
+    return v;
+}
+
+/* Waits (bound_ms at most) until nothing carries the mark and, if job is
+ * given, no /dev/shm/pvr-<job>* is left; then checks both. Returns the ms
+ * it took. */
+static double run_expect_all_gone(const char *mark, const char *job, double t0, int bound_ms, const char *log)
+{
+    char prefix[160] = "", first[256] = "";
+    int procs = 0, segs = 0;
+    if (job) snprintf(prefix, sizeof prefix, "pvr-%s", job);
+    while (run_now_ms() - t0 < bound_ms) {
+        procs = run_marked(mark, 0);
+        segs = job ? pvrt_shm_count(prefix, first, sizeof first) : 0;
+        if (!procs && !segs) break;
+        run_nap();
+    }
+    if (procs || segs) {
+        FILE *f = fopen(log, "r");
+        char out[4096] = "";
+        if (f) {
+            size_t k = fread(out, 1, sizeof out - 1, f);
+            out[k] = 0;
+            fclose(f);
+        }
+        cr_expect_eq(procs, 0, "%d process(es) of the job still alive %d ms after pvr-run got SIGKILL; output:\n%s",
+                     procs, bound_ms, out);
+        cr_expect_eq(segs, 0, "/dev/shm/%s still there %d ms after pvr-run got SIGKILL; output:\n%s", first,
+                     bound_ms, out);
+        run_marked(mark, 1);
+        if (segs) {
+            char name[300];
+            snprintf(name, sizeof name, "/%s", first);
+            shm_unlink(name);
+        }
+    }
+    return run_now_ms() - t0;
+}
+
+/* PROGRAM is a shell wrapper that starts the real work as its own child:
+ * the grandchildren must die with a SIGKILLed pvr-run too. */
+Test(pvr_run, sigkill_of_launcher_ends_a_wrapper_programs_children, .timeout = 90)
+{
+    char dir[] = "/tmp/pvr-run-wrapXXXXXX", script[512], mark[64], log[600], gc[2][600];
+    char *argv[16];
+    long gpid[2];
+    pid_t run;
+    double t0, took;
+    int st, a = 0;
+    cr_assert_not_null(mkdtemp(dir));
+    snprintf(mark, sizeof mark, "wrap-%ld", (long)getpid());
+    snprintf(log, sizeof log, "%s/log", dir);
+    for (int i = 0; i < 2; i++) snprintf(gc[i], sizeof gc[i], "%s/gc%d", dir, i);
+    /* sh stays the parent (no exec): sleep is pvr-run's grandchild */
+    snprintf(script, sizeof script, "sleep 300 & echo $! > %s/gc$PVR_RANK; wait", dir);
+    pvrt_build_path(run_bin, sizeof run_bin, "bin/pvr-run");
+    argv[a++] = run_bin;
+    argv[a++] = "-n";
+    argv[a++] = "2";
+    argv[a++] = "-t";
+    argv[a++] = "shm";
+    argv[a++] = "--grace";
+    argv[a++] = "1000";
+    argv[a++] = "--";
+    argv[a++] = "sh";
+    argv[a++] = "-c";
+    argv[a++] = script;
+    argv[a] = NULL;
+    run = run_start(argv, mark, log);
+    cr_assert(run > 0);
+    t0 = run_now_ms();
+    while ((!run_file_ready(gc[0]) || !run_file_ready(gc[1])) && run_now_ms() - t0 < 30000) run_nap();
+    if (!run_file_ready(gc[0]) || !run_file_ready(gc[1])) {
+        kill(run, SIGKILL);
+        waitpid(run, &st, 0);
+        run_marked(mark, 1);
+        cr_assert_fail("the wrapped ranks never started");
+    }
+    for (int i = 0; i < 2; i++) {
+        gpid[i] = run_read_long(gc[i]);
+        cr_expect(gpid[i] > 0 && kill((pid_t)gpid[i], 0) == 0, "grandchild %d (pid %ld) not running", i, gpid[i]);
+    }
+    cr_expect(run_marked(mark, 0) >= 6, "the scan should see pvr-run, its watchdog, 2 wrappers and 2 grandchildren");
+    cr_assert_eq(kill(run, SIGKILL), 0);
+    waitpid(run, &st, 0);
+    t0 = run_now_ms();
+    took = run_expect_all_gone(mark, NULL, t0, 30000, log);
+    cr_log_info("every process of the job gone %.0f ms after SIGKILL of pvr-run (grace 1000 ms)", took);
+    for (int i = 0; i < 2; i++) unlink(gc[i]);
+    unlink(log);
+    rmdir(dir);
+}
+
+/* pvr-run killed while rank 0 waits in the shm startup barrier for a rank
+ * that has not come: the segment rank 0 created must not stay. */
+Test(pvr_run, sigkill_of_launcher_during_startup_leaves_no_segment, .timeout = 90)
+{
+    char dir[] = "/tmp/pvr-run-startXXXXXX", script[1024], mark[64], log[600], jobf[600], conform[512];
+    char job[128] = "", prefix[160], segpath[300];
+    char *argv[16];
+    pid_t run;
+    double t0, took;
+    int st, a = 0;
+    struct stat sb;
+    cr_assert_not_null(mkdtemp(dir));
+    snprintf(mark, sizeof mark, "start-%ld", (long)getpid());
+    snprintf(log, sizeof log, "%s/log", dir);
+    snprintf(jobf, sizeof jobf, "%s/job", dir);
+    pvrt_build_path(conform, sizeof conform, "tests/progs/conform");
+    /* rank 1 never opens the transport */
+    snprintf(script, sizeof script,
+             "echo $PVR_JOB > %s/job; if [ \"$PVR_RANK\" = 1 ]; then exec sleep 300; fi; "
+             "exec %s --backend shm",
+             dir, conform);
+    pvrt_build_path(run_bin, sizeof run_bin, "bin/pvr-run");
+    argv[a++] = run_bin;
+    argv[a++] = "-n";
+    argv[a++] = "2";
+    argv[a++] = "-t";
+    argv[a++] = "shm";
+    argv[a++] = "--timeout";
+    argv[a++] = "60000";
+    argv[a++] = "--";
+    argv[a++] = "sh";
+    argv[a++] = "-c";
+    argv[a++] = script;
+    argv[a] = NULL;
+    run = run_start(argv, mark, log);
+    cr_assert(run > 0);
+    t0 = run_now_ms();
+    while (!run_file_ready(jobf) && run_now_ms() - t0 < 30000) run_nap();
+    if (run_file_ready(jobf)) {
+        FILE *f = fopen(jobf, "r");
+        if (f) {
+            if (!fgets(job, sizeof job, f)) job[0] = 0;
+            fclose(f);
+        }
+        job[strcspn(job, "\n")] = 0;
+    }
+    snprintf(segpath, sizeof segpath, "/dev/shm/pvr-%s", job);
+    while (job[0] && stat(segpath, &sb) != 0 && run_now_ms() - t0 < 30000) run_nap();
+    if (!job[0] || stat(segpath, &sb) != 0) {
+        kill(run, SIGKILL);
+        waitpid(run, &st, 0);
+        run_marked(mark, 1);
+        cr_assert_fail("rank 0 never created %s", segpath);
+    }
+    cr_assert_eq(kill(run, SIGKILL), 0);
+    waitpid(run, &st, 0);
+    t0 = run_now_ms();
+    took = run_expect_all_gone(mark, job, t0, 30000, log);
+    snprintf(prefix, sizeof prefix, "pvr-%s", job);
+    cr_log_info("job %s: processes and %s gone %.0f ms after SIGKILL of pvr-run in startup", job, prefix, took);
+    unlink(jobf);
+    unlink(log);
+    rmdir(dir);
 }
