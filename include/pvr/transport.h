@@ -27,8 +27,8 @@
  * call but close. pvr_transport_errmsg() holds the last detailed message
  * (backend text, the peer involved); report it before closing.
  *
- * Close after an error never blocks on a peer. shm and zmq free everything
- * as usual. mpi, after an error that may leave a peer blocked in an MPI
+ * Close after an error never waits for a peer without bound. shm and zmq
+ * free everything as usual (zmq lingers at most 1 s). mpi, after an error that may leave a peer blocked in an MPI
  * collective (a timeout, an MPI error: see transports/mpi/mpi.c), makes no
  * collective call at all (no MPI_Win_free, MPI_Comm_free, MPI_Finalize):
  * if the handle initialized MPI, close prints the error on stderr and ends
