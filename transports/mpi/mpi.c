@@ -48,10 +48,12 @@
  * while such a window is exposed. Across nodes the cap is off.
  *
  * Ownership: open calls MPI_Init_thread(FUNNELED) only when MPI is not
- * initialized, and only that handle calls MPI_Finalize, at its close. A
- * handle still open on that MPI then answers PVR_ESTATE; a program that
- * wants several handles initializes MPI itself. After MPI_Finalize, open
- * fails with PVR_ESTATE. Only the dups made here are freed.
+ * initialized, and only that handle calls MPI_Finalize, at its close (or,
+ * after an error that may leave a peer blocked, MPI_Abort: see "Close after
+ * an error" below). A handle still open on that MPI then answers
+ * PVR_ESTATE; a program that wants several handles initializes MPI itself.
+ * After MPI_Finalize, open fails with PVR_ESTATE. Only the dups made here
+ * are freed.
  *
  * Errors that cannot be undone: a matched receive cannot be cancelled, so
  * after a timeout in the middle of a message MPI may still write into that
