@@ -4,21 +4,43 @@
  *
  * Layout of the segment "/pvr-<job>" (mode 0600, created O_EXCL by rank 0):
  *   shmtx_hdr      magic/version (written last), rank count, ring size,
- *                  owner uid, every rank's pid and closed flag, the barrier
- *                  counters, the expose handshake, one doorbell per rank
+ *                  owner uid, a hash of the job token, every rank's pid and
+ *                  closed flag, the barrier counters, the expose handshake,
+ *                  one doorbell per rank
  *   rings          one single-producer single-consumer byte ring per
  *                  ordered pair (src -> dst), P*P of them
  *   windows        (page-aligned, after the rings) the one-sided windows of
  *                  all ranks while a window is exposed; the segment is grown
- *                  with ftruncate on expose and shrunk again on unexpose
+ *                  on expose and shrunk again (ftruncate) on unexpose
  *
- * Lifetime: rank 0 creates and initialises the segment and writes the magic
- * word last; the others wait (with the timeout) for it to appear with the
- * right size, owner and magic. After a startup barrier (every rank has it
- * mapped) rank 0 unlinks the name at once: the mappings and the kept file
- * descriptors stay valid, and nothing is left in /dev/shm even if every
- * rank is then killed with SIGKILL. pvr-run removes "/pvr-<job>*" as a
- * backstop for a crash during startup.
+ * Memory: every byte of the segment is reserved with posix_fallocate when
+ * it is created or grown (rank 0 at open and at expose), never left sparse:
+ * with a sparse file a full /dev/shm shows up as SIGBUS at the first store
+ * into a page tmpfs cannot supply. A failed reservation is an error on
+ * every rank (PVR_ENOMEM) naming /dev/shm, the bytes needed and what is
+ * free. Shared images (pvr_image_create_shared) are expose windows too.
+ *
+ * Lifetime: rank 0 creates the segment (O_EXCL: a name already there means
+ * the job id is in use, PVR_ESTATE), reserves and initialises it, registers
+ * its pid and writes the magic word last; the others wait (with the
+ * timeout) for it to appear with the right size, owner and magic, check the
+ * token hash, and claim their rank slot (compare-and-swap of the pid). After
+ * a startup barrier (every rank has it mapped) every rank unlinks the name
+ * (the first one wins): the mappings and the kept file descriptors stay
+ * valid, and nothing is left in /dev/shm even if every rank is then killed
+ * with SIGKILL. If startup fails, the first registered rank to close
+ * unlinks the name (the job cannot start any more), so a rank killed during
+ * startup leaves nothing as long as one rank of the job survives it; the
+ * unlink checks the name still is our segment (same inode), never another
+ * job's. pvr-run's watchdog removes "/pvr-<job>*" when the whole job dies.
+ *
+ * Jobs sharing an id: rank 0 of the second job finds the name taken
+ * (PVR_ESTATE, "job id ... is in use"); a rank of the second job that finds
+ * the first job's segment is refused because the hash of its PVR_TOKEN
+ * (pvr-run makes one per job) differs ("belongs to another job"), before it
+ * touches the segment. Ranks that never registered do not mark a slot
+ * closed nor unlink. Without tokens (both NULL) only rank 0's O_EXCL tells
+ * jobs apart.
  *
  * Two-sided: a message is a 16-byte header (kind, tag, length) and its
  * payload, streamed through the pair's ring in chunks as space allows, so
@@ -55,8 +77,9 @@
  * Decisions where the headers leave room: a job id is required when
  * size > 1 (PVR_JOB); with size 1 and none given a private one is made up.
  * Rank -1 with size 1 means rank 0. At most SHMTX_MAX_RANKS ranks.
- * A too-long message for recv is PVR_EPROTO and is not consumed further
- * (the handle is failed anyway).
+ * A too-long message for recv is PVR_EPROTO with its real length in *len,
+ * nothing of it written, and is not consumed further (the handle is failed
+ * anyway).
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -69,13 +92,14 @@
 #include <string.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
 #include <time.h>
 #include <unistd.h>
 
 #include "pvr/transport_plugin.h"
 
 #define SHMTX_MAGIC 0x50565253484d3031ull /* "PVRSHM01" */
-#define SHMTX_VERSION 1u
+#define SHMTX_VERSION 2u
 #define SHMTX_MAX_RANKS 128
 #define SHMTX_SLICE_MS 50
 #define SHMTX_CHECK_MS 2  /* no progress this long: check the peers are alive */
@@ -115,8 +139,9 @@ typedef struct shmtx_hdr {
     uint32_t bar_count; /* atomic */
     uint32_t bar_gen;   /* atomic */
     uint32_t expose_status; /* written by rank 0 between the expose barriers */
-    uint32_t pad0;
+    uint32_t expose_errno;  /* why rank 0 could not grow the segment */
     uint64_t expose_stride;
+    uint64_t token_hash;    /* of the job's PVR_TOKEN: tells jobs sharing an id apart */
     /* then: shmtx_rank ranks[P]; shmtx_bell bells[P] */
 } shmtx_hdr;
 
@@ -176,6 +201,7 @@ struct shmtx {
     int created;  /* rank 0: we created the name */
     int unlinked; /* the name is gone */
     int started;  /* startup barrier passed */
+    int registered; /* our pid is in the segment (it is our job's) */
     char name[160];
     unsigned char *base;
     size_t map_len;
@@ -458,6 +484,66 @@ static void shmtx_layout(int p, size_t *ring_size, size_t *rings_off, size_t *wi
                               shmtx_page());
 }
 
+/* FNV-1a 64 of the job token (NULL counts as ""): equal hashes say the
+ * same job, so a rank of another job that reuses the id is refused. The
+ * segment is the user's own (mode 0600), so this is an identity check,
+ * not a secret; the token itself is never stored. */
+static uint64_t shmtx_token_hash(const char *token)
+{
+    uint64_t h = 0xcbf29ce484222325ull;
+    const char *p;
+    for (p = "pvr-shm-token:"; *p; p++) h = (h ^ (unsigned char)*p) * 0x100000001b3ull;
+    for (p = token ? token : ""; *p; p++) h = (h ^ (unsigned char)*p) * 0x100000001b3ull;
+    return h;
+}
+
+/*
+ * Gives the segment [off, off + len) real pages (posix_fallocate, which
+ * returns the error instead of setting errno), growing it to off + len. A
+ * sparse ftruncate would let the first store past what /dev/shm can hold
+ * kill the rank with SIGBUS; this fails here instead, naming /dev/shm, the
+ * size needed and what is free. Returns 0 or the error number.
+ */
+static int shmtx_reserve(int fd, size_t off, size_t len)
+{
+    int rc;
+    if (len == 0) return 0;
+    do rc = posix_fallocate(fd, (off_t)off, (off_t)len);
+    while (rc == EINTR);
+    return rc;
+}
+
+static pvr_status shmtx_no_room(pvr_transport *t, const char *op, int fd, int rc, const char *what, size_t need)
+{
+    struct statvfs vs;
+    char freebuf[64] = "";
+    if (fd >= 0 && fstatvfs(fd, &vs) == 0)
+        snprintf(freebuf, sizeof freebuf, ", %.1f MiB free",
+                 (double)vs.f_bavail * (double)vs.f_frsize / 1048576.0);
+    if (rc == ENOSPC || rc == ENOMEM || rc == EFBIG)
+        return pvri_transport_fail(t, PVR_ENOMEM,
+                                   "%s/dev/shm has no room for %s: it needs %zu bytes (%.1f MiB)%s (%s); "
+                                   "make /dev/shm larger or the job smaller",
+                                   op, what, need, (double)need / 1048576.0, freebuf, strerror(rc));
+    return pvri_transport_fail(t, PVR_ETRANSPORT, "%s/dev/shm: cannot reserve %zu bytes (%.1f MiB) for %s%s: %s",
+                               op, need, (double)need / 1048576.0, what, freebuf, strerror(rc));
+}
+
+/* Unlinks our segment's name, unless it now names another segment (a new
+ * job that reuses the id after ours unlinked it). */
+static void shmtx_unlink_ours(struct shmtx *s)
+{
+    struct stat a, b;
+    int fd;
+    if (s->unlinked || s->fd < 0 || !s->name[0]) return;
+    s->unlinked = 1;
+    if (fstat(s->fd, &a) != 0) return;
+    fd = shm_open(s->name, O_RDONLY, 0);
+    if (fd < 0) return;
+    if (fstat(fd, &b) == 0 && a.st_dev == b.st_dev && a.st_ino == b.st_ino) shm_unlink(s->name);
+    close(fd);
+}
+
 static void shmtx_set_ptrs(struct shmtx *s, int p)
 {
     s->hdr = (shmtx_hdr *)s->base;
@@ -472,6 +558,7 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     int p = cfg->size > 0 ? cfg->size : 1;
     int rank = cfg->rank;
     double t0 = pvri_now_ms();
+    uint64_t token_hash;
     pvr_status st;
 
     s->fd = -1;
@@ -512,15 +599,25 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     shmtx_layout(p, &ring_size, &rings_off, &window_off);
     s->map_len = window_off;
 
+    token_hash = shmtx_token_hash(cfg->token);
     if (rank == 0) {
+        int rc;
         s->fd = shm_open(s->name, O_RDWR | O_CREAT | O_EXCL, 0600);
+        if (s->fd < 0 && errno == EEXIST)
+            return pvri_transport_fail(t, PVR_ESTATE,
+                                       "job id '%s' is in use: /dev/shm%s exists (another job with the same "
+                                       "PVR_JOB is starting, or one was killed while starting; remove it if "
+                                       "no such job runs)",
+                                       t->job, s->name);
         if (s->fd < 0)
-            return pvri_transport_fail(t, errno == EEXIST ? PVR_ESTATE : PVR_ETRANSPORT,
-                                       "shm_open(%s): %s", s->name, strerror(errno));
+            return pvri_transport_fail(t, PVR_ETRANSPORT, "shm_open(%s): %s", s->name, strerror(errno));
         s->created = 1;
-        if (ftruncate(s->fd, (off_t)s->map_len) != 0)
-            return pvri_transport_fail(t, PVR_ETRANSPORT, "ftruncate(%s, %zu): %s", s->name,
-                                       s->map_len, strerror(errno));
+        /* real pages, not a sparse file: no SIGBUS later when /dev/shm is short */
+        if ((rc = shmtx_reserve(s->fd, 0, s->map_len)) != 0) {
+            char what[200];
+            snprintf(what, sizeof what, "the job's segment %s (%d ranks)", s->name, p);
+            return shmtx_no_room(t, "", s->fd, rc, what, s->map_len);
+        }
         s->base = mmap(NULL, s->map_len, PROT_READ | PROT_WRITE, MAP_SHARED, s->fd, 0);
         if (s->base == MAP_FAILED) {
             s->base = NULL;
@@ -534,7 +631,12 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         s->hdr->window_off = window_off;
         s->hdr->total = window_off;
         s->hdr->uid = (int64_t)geteuid();
+        s->hdr->token_hash = token_hash;
         if ((st = shmtx_init_sync(t, s)) != PVR_OK) return st;
+        /* registered before the magic: from the moment a peer can join, our
+         * death is seen (and the name unlinked by a survivor) */
+        __atomic_store_n(&s->ranks[0].pid, (int64_t)getpid(), __ATOMIC_SEQ_CST);
+        s->registered = 1;
         __atomic_store_n(&s->hdr->magic, SHMTX_MAGIC, __ATOMIC_SEQ_CST);
     } else {
         struct stat sb;
@@ -552,8 +654,9 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
                 if ((size_t)sb.st_size == s->map_len) break;
                 if (sb.st_size != 0)
                     return pvri_transport_fail(t, PVR_EPROTO,
-                                               "%s has %ld bytes, expected %zu (another size?)",
-                                               s->name, (long)sb.st_size, s->map_len);
+                                               "%s has %ld bytes, expected %zu for %d ranks (another job "
+                                               "with the same PVR_JOB and another rank count?)",
+                                               s->name, (long)sb.st_size, s->map_len, p);
                 close(s->fd);
                 s->fd = -1;
             } else if (errno != ENOENT) {
@@ -589,18 +692,27 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
                                        "segment %s: header mismatch (version %u, %u ranks; we are "
                                        "version %u of %d ranks)",
                                        s->name, s->hdr->version, s->hdr->nranks, SHMTX_VERSION, p);
+        if (s->hdr->token_hash != token_hash)
+            return pvri_transport_fail(t, PVR_ESTATE,
+                                       "rank %d: /dev/shm%s belongs to another job with the same job id "
+                                       "'%s' (its PVR_TOKEN differs from ours); refusing to join it",
+                                       rank, s->name, t->job);
+        /* Atomically: two ranks claiming the same number both check 0. */
+        {
+            int64_t zero = 0;
+            if (!__atomic_compare_exchange_n(&s->ranks[rank].pid, &zero, (int64_t)getpid(), 0,
+                                             __ATOMIC_SEQ_CST, __ATOMIC_SEQ_CST))
+                return pvri_transport_fail(t, PVR_ESTATE, "rank %d is already registered in %s (pid %lld)",
+                                           rank, s->name, (long long)zero);
+        }
+        s->registered = 1;
     }
-    if (LD(&s->ranks[rank].pid) != 0)
-        return pvri_transport_fail(t, PVR_ESTATE, "rank %d is already registered in %s", rank,
-                                   s->name);
-    __atomic_store_n(&s->ranks[rank].pid, (int64_t)getpid(), __ATOMIC_SEQ_CST);
     st = shmtx_barrier_impl(t, "startup barrier");
     if (st != PVR_OK) return st;
     s->started = 1;
-    if (rank == 0) {
-        shm_unlink(s->name);
-        s->unlinked = 1;
-    }
+    /* Every rank has it mapped: the name goes. Each rank tries, so a rank
+     * killed right here cannot leave it behind. */
+    shmtx_unlink_ours(s);
     return PVR_OK;
 }
 
@@ -616,13 +728,19 @@ static void shmtx_close(pvr_transport *t)
 {
     struct shmtx *s = shmtx_st(t);
     if (!s) return;
-    if (s->base && t->rank >= 0 && t->rank < t->size && s->hdr &&
+    /* Only a registered rank speaks for its slot: a rank of another job
+     * with the same id, or a duplicate, must not mark the real one closed. */
+    if (s->registered && s->base && t->rank >= 0 && t->rank < t->size && s->hdr &&
         __atomic_load_n(&s->hdr->magic, __ATOMIC_SEQ_CST) == SHMTX_MAGIC) {
         __atomic_store_n(&s->ranks[t->rank].closed, 1, __ATOMIC_SEQ_CST);
         for (int r = 0; r < t->size; r++)
             if (r != t->rank) shmtx_ring_bell(s, r);
     }
-    if (s->created && !s->unlinked) shm_unlink(s->name);
+    /* Still named (startup did not finish): the job cannot start any more,
+     * so whoever of it closes first removes the name - rank 0 or a joined
+     * peer - and nothing is left in /dev/shm even if the rest is killed. A
+     * rank that never registered (another job's, a duplicate) leaves it. */
+    if (!s->started && (s->created || s->registered)) shmtx_unlink_ours(s);
     s->unlinked = 1;
     shmtx_unmap_window(s);
     if (s->base) munmap(s->base, s->map_len);
@@ -662,10 +780,12 @@ static pvr_status shmtx_queue_match(pvr_transport *t, shmtx_post *p)
     shmtx_qmsg *q, *prev = NULL;
     for (q = s->qhead; q; prev = q, q = q->next) {
         if (q->src != p->src || q->kind != p->kind || q->tag != p->tag) continue;
-        if (q->len > p->cap)
+        if (q->len > p->cap) {
+            *p->len = q->len; /* the real length, as recv promises */
             return pvri_transport_fail(t, PVR_EPROTO,
                                        "recv from rank %d tag %d: message of %zu bytes exceeds the "
                                        "%zu-byte buffer", p->src, p->tag, q->len, p->cap);
+        }
         if (q->len) memcpy(p->buf, q->data, q->len);
         *p->len = q->len;
         if (prev) prev->next = q->next; else s->qhead = q->next;
@@ -725,11 +845,13 @@ static pvr_status shmtx_progress_in(pvr_transport *t, int src, shmtx_post *p, in
             in->h = h;
             if (p && p->active && !p->done && p->src == src && p->kind == (int)h.kind &&
                 p->tag == h.tag) {
-                if (h.len > p->cap)
+                if (h.len > p->cap) {
+                    *p->len = (size_t)h.len;
                     return pvri_transport_fail(t, PVR_EPROTO,
                                                "recv from rank %d tag %d: message of %llu bytes "
                                                "exceeds the %zu-byte buffer", src, p->tag,
                                                (unsigned long long)h.len, p->cap);
+                }
                 in->to_user = 1;
                 in->dst = p->buf;
             } else {
@@ -952,16 +1074,27 @@ static pvr_status shmtx_expose(pvr_transport *t, size_t len, void **base)
                                        r, (unsigned long long)l, len);
     }
     if (t->rank == 0) {
-        /* Truncating to the base first zero-fills the new windows. */
-        int ok = ftruncate(s->fd, (off_t)h->window_off) == 0 &&
-                 ftruncate(s->fd, (off_t)(h->window_off + total)) == 0;
+        /* Truncating to the base first drops old windows; reserving the new
+         * ones gives zero-filled pages that exist (no SIGBUS on a full
+         * /dev/shm, the error comes here). */
+        int rc = ftruncate(s->fd, (off_t)h->window_off) == 0 ? 0 : errno;
+        if (!rc && (rc = shmtx_reserve(s->fd, (size_t)h->window_off, total)) != 0) {
+            /* nothing half-grown stays (fallocate frees what it took when
+             * it fails; this is belt and braces); rc says why */
+            int ignored = ftruncate(s->fd, (off_t)h->window_off);
+            (void)ignored;
+        }
         h->expose_stride = stride;
-        __atomic_store_n(&h->expose_status, ok ? 1u : 2u, __ATOMIC_SEQ_CST);
+        h->expose_errno = (uint32_t)rc;
+        __atomic_store_n(&h->expose_status, rc ? 2u : 1u, __ATOMIC_SEQ_CST);
     }
     if ((st = shmtx_barrier_impl(t, "expose")) != PVR_OK) return st;
-    if (__atomic_load_n(&h->expose_status, __ATOMIC_SEQ_CST) != 1u)
-        return pvri_transport_fail(t, PVR_ENOMEM,
-                                   "expose: rank 0 could not grow the segment by %zu bytes", total);
+    if (__atomic_load_n(&h->expose_status, __ATOMIC_SEQ_CST) != 1u) {
+        char what[160];
+        snprintf(what, sizeof what, "%d windows of %zu bytes (every rank's window or shared image)", t->size,
+                 stride);
+        return shmtx_no_room(t, "expose: ", s->fd, (int)h->expose_errno, what, total);
+    }
     s->win = mmap(NULL, total, PROT_READ | PROT_WRITE, MAP_SHARED, s->fd, (off_t)h->window_off);
     if (s->win == MAP_FAILED) {
         s->win = NULL;
