@@ -408,7 +408,8 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
             s = pvr_image_create(cam.width, cam.height, &c->img);
         if (s) {
             pvr_tf_destroy(tf);
-            return pvr_err_set(err, s, "frame: cannot allocate a %dx%d image", cam.width, cam.height);
+            const char *why = c->t && pvr_transport_errmsg(c->t)[0] ? pvr_transport_errmsg(c->t) : pvr_strerror(s);
+            return pvr_err_set(err, s, "frame: cannot allocate a %dx%d image: %s", cam.width, cam.height, why);
         }
     }
     t0 = frame_now();

@@ -7,7 +7,10 @@
  *
  * Detail beyond the code (which file, which field, which peer) goes into a
  * caller-supplied pvr_err (see below) or into the handle's last-error text;
- * the library never prints and keeps no global error state.
+ * the library keeps no global error state and never prints, with one
+ * exception: an mpi transport that initialized MPI itself and must end the
+ * job with MPI_Abort after a timeout prints that one line first (the
+ * process does not survive to report it; transport.h).
  *
  * Thread safety: everything here is thread-safe (no state).
  */

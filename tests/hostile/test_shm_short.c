@@ -148,12 +148,8 @@ Test(hostile_shm_short, shared_images_larger_than_dev_shm_cli)
     cr_log_info("exit %d: %s", r.exit_code, r.out);
     hst_expect_fail(&r, "4096x4096", "64 MiB /dev/shm, 4096x4096");
     short_expect_no_sigbus(&r, "64 MiB /dev/shm, 4096x4096");
-    /* Known gap (lib/frame.c, not this item's file): the frame replaces the
-     * transport's message with "cannot allocate a WxH image"; the transport
-     * text names /dev/shm (next test). Logged as info: a Criterion warning
-     * makes the runner exit 1. */
-    if (!strstr(r.out, "/dev/shm"))
-        cr_log_info("known gap: pvr-render does not pass on the transport's /dev/shm message");
+    /* The frame passes on the transport's reason, which names /dev/shm. */
+    cr_expect(strstr(r.out, "/dev/shm") != NULL, "the message should name /dev/shm: %s", r.out);
     short_expect_clean("64 MiB /dev/shm, 4096x4096");
     pvrt_result_free(&r);
 }
