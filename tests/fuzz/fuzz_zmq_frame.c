@@ -1,9 +1,10 @@
 /*
  * fuzz_zmq_frame.c - libFuzzer harness for the zmq transport's receive
  * path: zmqtx_handle (frame checks: part count, header size, magic,
- * version, job, token, kind, source, destination, payload length,
- * connection binding, sequence) and zmqtx_dispatch behind it (puts into
- * the window, get requests/replies, fence, barrier, queueing).
+ * version, job, token, kind, flags, piece size, source, destination,
+ * payload length, connection binding, sequence) and zmqtx_dispatch behind
+ * it (puts into the window, get requests/replies, fence, barrier,
+ * queueing, reassembly of a message's pieces).
  *
  * zmqtx_handle is static in transports/zmq/zmq.c, so this file includes
  * zmq.c itself (no edit to the backend, no extra exports); the library it
@@ -17,7 +18,11 @@
  * next:
  *   message := nparts:u8 (1..4) then nparts x (len:u16le, bytes)
  * Part 0 is the routing id, part 1 the 80-byte header, part 2 the payload.
+ * Pieces are 64 bytes long here (PVRI_ZMQ_FRAG), not 256 KiB, so a
+ * message of several pieces fits in an input.
  */
+/* Pieces of 64 bytes: a message of two or three pieces fits in an input. */
+#define PVRI_ZMQ_FRAG 64u
 #include "../../transports/zmq/zmq.c"
 
 #define FZ_RANKS 4
@@ -42,6 +47,7 @@ static int fz_setup(pvr_transport *t, zmqtx *z)
     z->send_seq = calloc(FZ_RANKS, sizeof *z->send_seq);
     z->recv_seq = calloc(FZ_RANKS, sizeof *z->recv_seq);
     z->queue = calloc(FZ_RANKS, sizeof *z->queue);
+    z->partial = calloc(FZ_RANKS, sizeof *z->partial);
     z->conn = calloc(FZ_RANKS, sizeof *z->conn);
     z->acked = calloc(FZ_RANKS, 1);
     z->fdone = calloc(FZ_RANKS, sizeof *z->fdone);
@@ -51,8 +57,8 @@ static int fz_setup(pvr_transport *t, zmqtx *z)
     z->win = calloc(FZ_WIN, 1);
     z->win_len = FZ_WIN;
     z->in_progress = 1; /* a reply must not run the progress engine (no router) */
-    if (!z->dealers || !z->send_seq || !z->recv_seq || !z->queue || !z->conn || !z->acked || !z->fdone ||
-        !z->fready || !z->barin || !z->lost_at || !z->win)
+    if (!z->dealers || !z->send_seq || !z->recv_seq || !z->queue || !z->partial || !z->conn || !z->acked ||
+        !z->fdone || !z->fready || !z->barin || !z->lost_at || !z->win)
         return -1;
     return 0;
 }

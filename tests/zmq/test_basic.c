@@ -10,6 +10,7 @@
 #include <string.h>
 #include <unistd.h>
 #include "zmq_util.h"
+#include "../../transports/zmq/zmq_internal.h"
 
 #define CHECK(cond, ...)                                                                 \
     do {                                                                                 \
@@ -29,7 +30,18 @@ static void expect_all_ok(int size, const int *rc)
 /* --- ping-pong at several sizes ------------------------------------------ */
 static int pingpong_rank(pvr_transport *t, void *arg)
 {
-    static const size_t sizes[] = {0, 1, 8, 1000, 65536, 1 << 20};
+    /* around the piece length too: one piece, one byte more, two pieces */
+    static const size_t sizes[] = {0,
+                                   1,
+                                   8,
+                                   1000,
+                                   65536,
+                                   PVRI_ZMQ_FRAG - 1,
+                                   PVRI_ZMQ_FRAG,
+                                   PVRI_ZMQ_FRAG + 1,
+                                   2 * (size_t)PVRI_ZMQ_FRAG,
+                                   1 << 20,
+                                   3 * (size_t)PVRI_ZMQ_FRAG + 7};
     size_t cap = (size_t)1 << 20, len;
     unsigned char *buf = malloc(cap);
     int me = pvr_transport_rank(t);
@@ -177,6 +189,46 @@ Test(zmq_basic, onesided_put_get_fence_notify)
     int rc[3];
     zt_run(3, onesided_rank, NULL, 10000, NULL, 40000, rc);
     expect_all_ok(3, rc);
+}
+
+/* --- one-sided over more than one piece ------------------------------------ */
+/* A put of two pieces and a byte, at an odd offset, lands whole; a get of
+ * a piece and a byte from another odd offset reads what is there. */
+#define BIGWIN (3 * (size_t)PVRI_ZMQ_FRAG)
+static int bigwin_rank(pvr_transport *t, void *arg)
+{
+    int me = pvr_transport_rank(t), peer = 1 - me;
+    size_t n = 2 * (size_t)PVRI_ZMQ_FRAG + 1, g = (size_t)PVRI_ZMQ_FRAG + 1;
+    unsigned char *win = NULL, *buf = malloc(BIGWIN);
+    (void)arg;
+    CHECK(buf, "malloc");
+    CHECK(pvr_transport_expose(t, BIGWIN, (void **)&win) == PVR_OK, "expose");
+    zt_fill(buf, n, 60u + (unsigned)me);
+    CHECK(pvr_put(t, peer, 3, buf, n) == PVR_OK, "put");
+    CHECK(pvr_fence(t) == PVR_OK, "fence");
+    CHECK(zt_check(win + 3, n, 60u + (unsigned)peer) == n, "put arrived wrong at %zu",
+          zt_check(win + 3, n, 60u + (unsigned)peer));
+    CHECK(win[2] == 0 && win[3 + n] == 0, "put wrote outside its range");
+    memset(buf, 0, BIGWIN);
+    CHECK(pvr_get(t, peer, 5, buf, g) == PVR_OK, "get");
+    /* the peer's window holds my pattern from offset 3: bytes 2.. of it */
+    {
+        unsigned char *want = malloc(n);
+        CHECK(want, "malloc");
+        zt_fill(want, n, 60u + (unsigned)me);
+        CHECK(memcmp(buf, want + 2, g) == 0, "get read the wrong bytes");
+        free(want);
+    }
+    CHECK(pvr_transport_unexpose(t) == PVR_OK, "unexpose");
+    free(buf);
+    return 0;
+}
+
+Test(zmq_basic, onesided_over_several_pieces, .timeout = 150)
+{
+    int rc[2];
+    zt_run(2, bigwin_rank, NULL, 60000, NULL, 120000, rc);
+    expect_all_ok(2, rc);
 }
 
 /* --- barrier: no rank leaves before the last arrives; late starters ------- */

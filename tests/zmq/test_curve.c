@@ -397,41 +397,58 @@ Test(zmq_curve, intruders, .timeout = 90)
     cr_expect_eq(zt_wait(pid, 15000), 0, "rank 1 failed");
 }
 
-/* CURVE on rank 0 only: neither side can open, and both say why. */
-static int plain_rank1(void *p)
+/* CURVE on one side only: open fails naming the mismatch from the side
+ * that has it, and from the side that has not. Rank 0 runs in the test
+ * with one setting, rank 1 in a child with the other; rank 1's list points
+ * rank 0 at a port nobody listens on, so rank 1 waits in its open (killed
+ * afterwards) and rank 0's DEALER keeps meeting rank 1's ROUTER until it
+ * sees the mismatch: no race between the two sides' failures. */
+struct mixed_args {
+    const char *eps, *job;
+    int curve;
+};
+
+static int mixed_rank1(void *p)
 {
-    struct r1_args *a = p;
+    struct mixed_args *a = p;
     pvr_transport *t = NULL;
     pvr_err err;
-    pvr_status s;
-    unsetenv("PVR_ZMQ_CURVE");
-    s = zt_open(1, 2, a->eps, a->job, NULL, 3000, &t, &err);
-    if (s != PVR_ETIMEDOUT) return 20 + (int)s;
-    if (!strstr(err.msg, "refused in the security handshake")) {
-        fprintf(stderr, "rank 1 message: %s\n", err.msg);
-        return 30;
-    }
-    return 0;
+    if (a->curve) setenv("PVR_ZMQ_CURVE", "1", 1);
+    else unsetenv("PVR_ZMQ_CURVE");
+    return zt_open(1, 2, a->eps, a->job, NULL, 120000, &t, &err) == PVR_OK ? 30 : 0;
 }
 
-Test(zmq_curve, mixed, .timeout = 60)
+ParameterizedTestParameters(zmq_curve, mixed)
 {
-    char eps[256], job[128];
-    struct r1_args a;
+    static int curve0[] = {1, 0};
+    return cr_make_param_array(int, curve0, 2);
+}
+
+ParameterizedTest(int *curve0, zmq_curve, mixed, .timeout = 120)
+{
+    char eps[256], eps1[256], job[128];
+    struct mixed_args a;
     pvr_transport *t = NULL;
     pvr_err err;
     pvr_status s;
     pid_t pid;
     zt_endpoints(2, eps, sizeof eps);
+    snprintf(eps1, sizeof eps1, "127.0.0.1:%d%s", pvrt_free_port(), strchr(eps, ','));
     zt_job(job, sizeof job, "curve-mixed");
-    a.eps = eps;
+    a.eps = eps1;
     a.job = job;
-    pid = zt_spawn(plain_rank1, &a);
-    setenv("PVR_ZMQ_CURVE", "1", 1);
-    s = zt_open(0, 2, eps, job, NULL, 3000, &t, &err);
-    cr_expect_eq(s, PVR_ETIMEDOUT, "got %s", pvr_status_name(s));
-    cr_expect(strstr(err.msg, "refused in the security handshake") != NULL, "rank 0 message: %s", err.msg);
-    cr_expect_eq(zt_wait(pid, 15000), 0, "plaintext rank 1 did not fail as expected");
+    a.curve = !*curve0;
+    pid = zt_spawn(mixed_rank1, &a);
+    if (*curve0) setenv("PVR_ZMQ_CURVE", "1", 1);
+    else unsetenv("PVR_ZMQ_CURVE");
+    s = zt_open(0, 2, eps, job, NULL, 60000, &t, &err);
+    cr_expect_eq(s, PVR_ETRANSPORT, "CURVE %s on rank 0: got %s: %s", *curve0 ? "on" : "off", pvr_status_name(s),
+                 err.msg);
+    cr_expect(strstr(err.msg, "security mechanism mismatch") != NULL, "rank 0 message: %s", err.msg);
+    cr_expect(strstr(err.msg, *curve0 ? "this rank has PVR_ZMQ_CURVE=1" : "this rank authenticates with PLAIN") != NULL,
+              "rank 0 message: %s", err.msg);
+    kill(pid, SIGKILL);
+    cr_expect_eq(zt_wait(pid, 30000), 128 + SIGKILL, "rank 1 ended on its own");
 }
 
 /* ---- bytes on the wire ---------------------------------------------------- */

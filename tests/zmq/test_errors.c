@@ -6,6 +6,7 @@
 #include <criterion/parameterized.h>
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -92,21 +93,34 @@ Test(zmq_errors, open_times_out_without_peer)
     cr_expect(strstr(err.msg, "rank 1") != NULL && strstr(err.msg, "2 peer(s) missing"), "err: %s", err.msg);
 }
 
-Test(zmq_errors, wrong_token_peer_is_refused)
+/* Rank 1 has another token: its ZAP handler refuses rank 0's PLAIN
+ * password, and rank 0's open fails as soon as it learns that, naming the
+ * token (no waiting for the timeout). Rank 1's own list points rank 0 at a
+ * port nobody listens on, so rank 1 cannot be refused in turn and quit
+ * before rank 0 has tried it: the outcome does not depend on who starts
+ * first. (Rank 0's ZAP handler refusing a wrong password: test_auth.c.) */
+Test(zmq_errors, wrong_token_peer_is_refused, .timeout = 120)
 {
-    char eps[256], job[128];
+    char eps[256], eps1[256], job[128];
     struct silent_args a;
     pvr_transport *t = NULL;
     pvr_err err;
+    pvr_status s;
     int wfd;
     pid_t pid;
     zt_endpoints(2, eps, sizeof eps);
+    snprintf(eps1, sizeof eps1, "127.0.0.1:%d%s", pvrt_free_port(), strchr(eps, ','));
     zt_job(job, sizeof job, "token");
-    pid = start_silent(&a, eps, job, "ffffffffffffffffffffffffffffffff", &wfd);
-    cr_expect_eq(zt_open(0, 2, eps, job, NULL, 1000, &t, &err), PVR_ETIMEDOUT);
-    cr_expect(strstr(err.msg, "wrong job token") != NULL, "err: %s", err.msg);
+    pid = start_silent(&a, eps1, job, "ffffffffffffffffffffffffffffffff", &wfd);
+    s = zt_open(0, 2, eps, job, NULL, 60000, &t, &err);
+    cr_expect_eq(s, PVR_ETRANSPORT, "got %s: %s", pvr_status_name(s), err.msg);
+    cr_expect_null(t);
+    cr_expect(strstr(err.msg, "rank 1") && strstr(err.msg, "refused this rank's PLAIN credentials") &&
+                  strstr(err.msg, "wrong job token"),
+              "err: %s", err.msg);
+    kill(pid, SIGKILL); /* still waiting in its open */
     close(wfd);
-    cr_expect_neq(zt_wait(pid, 30000), 0, "the other side must not have connected either");
+    cr_expect_eq(zt_wait(pid, 30000), 128 + SIGKILL);
 }
 
 /* --- recv into a buffer that is too small ---------------------------------- */

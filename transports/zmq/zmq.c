@@ -19,50 +19,65 @@
  *
  * Open waits until every peer is reachable: r sends HELLO to each peer and
  * waits for each peer's ACK (a peer ACKs a HELLO whenever it progresses),
- * all under the timeout, so ranks may start at different times.
+ * all under the timeout, so ranks may start at different times. It fails
+ * at once, without waiting for the timeout, when a peer refused r's
+ * credentials or speaks another security mechanism (see Security).
+ *
+ * Pieces. No ZeroMQ frame carries more than PVRI_ZMQ_FRAG (256 KiB) of
+ * payload: a longer message travels as several frames sent back to back,
+ * reassembled in order by the receiver, which keeps the pieces' zmq
+ * messages and copies them out once, at the recv (zmq_internal.h has the
+ * header fields). So the ROUTER's ZMQ_MAXMSGSIZE can be one piece (plus
+ * room for CURVE), whatever the application sends.
  *
  * Checks. Every frame is [routing id][80-byte header][payload]. The
  * receiver drops (counts, and saves the reason in t->errmsg) a frame with a
- * wrong part count, header size, magic, version, job id, token, kind, an
- * out-of-range source, another destination, a payload size that does not
- * match the header, a connection that belongs to another rank, or a
- * sequence number already seen. The first fully valid frame on a
- * connection binds that connection to its source rank. Frames that pass
- * these checks but break the protocol (a put outside the window, a get
- * reply nobody asked for, a sequence gap = lost messages) fail the current
- * call with PVR_EPROTO.
+ * wrong part count, header size, magic, version, job id, token, kind,
+ * flags, a payload frame over PVRI_ZMQ_FRAG, an out-of-range source,
+ * another destination, a payload size that does not match the header, a
+ * connection that belongs to another rank, or a sequence number already
+ * seen. The first fully valid frame on a connection binds that connection
+ * to its source rank. Frames that pass these checks but break the protocol
+ * (a put outside the window, a get reply nobody asked for, a piece that
+ * does not continue its message or has the wrong length, a sequence gap =
+ * lost messages) fail the current call with PVR_EPROTO.
  *
- * Progress rule. Nothing happens in the background: incoming frames are
- * read, checked and acted on only inside a zmq op of this handle (send,
- * recv, sendrecv, barrier, expose/unexpose, put, get, fence, notify, wait)
- * or pvri_zmq_progress(). That is when HELLOs are ACKed, puts are applied
- * to the window, gets are answered, and messages for other (source, tag)
- * pairs are queued. A rank that computes for a long time without calling
- * the transport delays its peers' gets (not their puts, which are
- * buffered). Messages are matched per (source, tag) in arrival order.
+ * Progress rule. Nothing happens in the background but the security
+ * handshake (its ZAP handler is a thread, see Security): incoming frames
+ * are read, checked and acted on only inside a zmq op of this handle
+ * (send, recv, sendrecv, barrier, expose/unexpose, put, get, fence,
+ * notify, wait) or pvri_zmq_progress(). That is when HELLOs are ACKed,
+ * puts are applied to the window, gets are answered, and messages for
+ * other (source, tag) pairs are queued. A rank that computes for a long
+ * time without calling the transport delays its peers' gets (not their
+ * puts, which are buffered). Messages are matched per (source, tag) in
+ * arrival order.
  *
  * One-sided, emulated over messages (PVR_CAP_EMULATED). expose mallocs the
  * window, then barriers (so no put can arrive before the window exists).
- * put = a PUT message the target applies on progress; get = GETREQ
- * answered by the target's progress with GETREP, blocking until then.
- * fence = two all-to-all rounds: FDONE after my puts (per-pair order makes
- * them arrive first), wait for every FDONE, so all puts to me are applied;
- * then FREADY, wait for every FREADY, so all puts everywhere are applied
- * before anyone leaves (a get right after the fence sees them). notify is
- * a NOTIFY message behind the puts on the same pair; wait consumes one.
- * unexpose = fence + free.
+ * put = PUT frames (one per piece) the target applies on progress; get =
+ * GETREQ answered by the target's progress with GETREP pieces, blocking
+ * until the last. fence = two all-to-all rounds: FDONE after my puts
+ * (per-pair order makes them arrive first), wait for every FDONE, so all
+ * puts to me are applied; then FREADY, wait for every FREADY, so all puts
+ * everywhere are applied before anyone leaves (a get right after the fence
+ * sees them). notify is a NOTIFY message behind the puts on the same pair;
+ * wait consumes one. unexpose = fence + free.
  *
  * barrier: gather to rank 0 (BARIN), release (BAROUT), with epoch numbers.
  *
- * Queues. High-water marks are 0 (unbounded): a send never blocks, so a
- * sendrecv cannot deadlock and the progress engine can answer a get from
- * inside any call. Memory is bounded by what the application sends and
- * has not yet received, and per source by PVR_ZMQ_QUEUE_MB (default 1024
- * MiB; past it the receive fails with PVR_EPROTO naming the source; no
- * frame larger than that is read at all: ZMQ_MAXMSGSIZE on the ROUTER).
- * The payload is copied once into a zmq message on
- * send and once out of it on recv; unmatched messages wait in the queue
- * without a copy.
+ * Queues. A send never blocks: the DEALERs' high-water mark is 0
+ * (unbounded), so a sendrecv cannot deadlock and the progress engine can
+ * answer a get from inside any call; what a rank sends and its peer has
+ * not taken in yet waits in the sender's libzmq. The receiving side is
+ * bounded per peer: libzmq holds at most ZMQTX_RCVHWM (256) complete
+ * frames of a connection, then stops reading it (TCP pushes back on the
+ * sender); the progress engine queues at most PVR_ZMQ_QUEUE_MB (default
+ * 1024 MiB) of a source's messages nobody has received yet (past it the
+ * receive fails with PVR_EPROTO naming the source; a message counts in
+ * full from its first piece, so one longer than the limit fails there).
+ * The payload is copied once into zmq messages on send and once out of
+ * them on recv; unmatched messages wait in the queue without a copy.
  *
  * Timeouts and lost peers. Every wait ends after t->timeout_ms with
  * PVR_ETIMEDOUT naming the rank waited for. Each DEALER has a socket
@@ -74,46 +89,88 @@
  * Close sets ZMQ_LINGER to min(1000 ms, timeout): queued frames get that
  * long to leave, so close never hangs on a dead peer.
  *
- * Encryption: CURVE (PVR_ZMQ_CURVE=1). Off by default; every rank of a
- * job must set the same value (pvr-run passes the environment through).
- * Use it whenever ranks talk over anything but loopback: a shared or
- * untrusted network, hosts of several users, a --hosts job. Without it the
- * frames, the job token in every header included, cross the wire in clear,
- * so anyone who can sniff the network can read the data and then forge
- * frames with the token they saw.
- *   Keys come from the per-job token (PVR_TOKEN, 32 hex characters that
- * pvr-run draws from /dev/urandom), nothing is distributed: server secret
- * = BLAKE2b-256(token || "pvr-curve-server"), client secret =
+ * Security. Every connection is authenticated in the ZMTP handshake,
+ * before libzmq takes in a single frame of it for the application,
+ * whenever the job has a token (PVR_TOKEN, 32 hex characters that pvr-run
+ * draws from /dev/urandom for every job): with PLAIN by default, with
+ * CURVE when PVR_ZMQ_CURVE=1. Without a token (a library caller that
+ * passes none) the mechanism is NULL: anyone who can connect gets frames
+ * to the frame checks. zmqtx_secure() is the one place where sockets get
+ * their security options; pvri_zmq_security() says which one a handle
+ * runs.
+ *   The ZAP handler (RFC 27) that decides is a thread of the rank's own
+ * (zmqtx_zap_main), bound in its zmq context before any socket that needs
+ * it and stopped at close, so a handshake never waits for the rank to
+ * call the transport: a peer (re)connecting while this rank renders for
+ * minutes completes its handshake at once. It admits, for PLAIN, user
+ * "pvr" with password = hex(BLAKE2b-256(token || "pvr-plain-password"))
+ * (zmq_internal.h), for CURVE the job's client key, and refuses anything
+ * else with status 400; a refusal is counted (pvri_zmq_refused) with the
+ * reason and the client's address (ZAP: client ... refused: wrong
+ * password / wrong user name / unknown client key).
+ *   What the handshake bounds. Before it completes a connection can make
+ * libzmq hold its greeting and one frame of at most the ROUTER's
+ * ZMQ_MAXMSGSIZE (a piece plus 256 bytes; a frame announced longer closes
+ * the connection before anything is allocated), for at most libzmq's
+ * handshake interval (30 s). A peer without the credentials - a NULL
+ * peer, another job's token, another user name - is closed in the
+ * handshake: none of its frames reach the ROUTER's pipe (hostile suite:
+ * 1 MiB frames all flagged MORE, rank RSS +0.02 MB where it was +300 MB).
+ * Many connections multiply the per-connection bound (up to the process's
+ * file descriptor limit): a connection flood is not prevented.
+ *   What it does not bound. A peer that passed the handshake - one that
+ * holds the token - can still make libzmq buffer one unfinished multi-part
+ * message without limit: libzmq keeps every part of a message in the
+ * ROUTER's pipe, where the application cannot see it, until the last part
+ * arrives; ZMQ_RCVHWM counts whole messages and ZMQ_MAXMSGSIZE single
+ * frames, and libzmq has no per-message limit (measured: 300 MiB of 200
+ * KB frames flagged MORE from a peer with the job's password, rank RSS
+ * +300 MB). pvr's own sender never sends more than two parts, so only a
+ * malicious holder of the token can; the token is the job's trust
+ * boundary, and a message it completes with more parts is dropped by the
+ * frame checks. The same goes for what a server sends to a DEALER (which
+ * never reads; it takes frames of at most 4 KiB and one whole message):
+ * under CURVE only a holder of the token can be that server, under PLAIN
+ * also a squatter on the rank's port (below).
+ *   Mismatched ranks. A rank whose peer speaks another mechanism (CURVE on
+ * one side only, a token on one side only, an older pvr without handshake
+ * authentication) or refuses its credentials (another token) fails open
+ * (or the next wait for that peer) with PVR_ETRANSPORT naming the rank and
+ * the mismatch, as soon as its DEALER's monitor reports it; the side that
+ * only sees the other hang up reports, when its open times out, the most
+ * telling refusal it saw.
+ *   PLAIN (the default) authenticates the client only and sends its
+ * password in clear: it keeps out whoever can connect but cannot read the
+ * job's traffic (other users of a host on loopback, hosts that can reach
+ * the ports). It hides nothing: the frames, the job token in every header
+ * included, cross the wire in clear, and a process that squats a rank's
+ * port before the rank binds it is sent the password. Its cost is the
+ * handshake only.
+ *   CURVE (PVR_ZMQ_CURVE=1) - use it whenever ranks talk over anything but
+ * loopback: a shared or untrusted network, hosts of several users, a
+ * --hosts job. Keys come from the token, nothing is distributed: server
+ * secret = BLAKE2b-256(token || "pvr-curve-server"), client secret =
  * BLAKE2b-256(token || "pvr-curve-client") (libsodium crypto_generichash
  * over the 16 token bytes), public keys by crypto_scalarmult_base. Every
  * ROUTER is a CURVE server with the server secret; every DEALER a CURVE
- * client with the client pair and the server's public key; a ZAP handler
- * (bound in the rank's own context, answered by the progress engine)
- * admits only the job's client public key. Like everything else it is
- * answered only inside a zmq op (progress rule), so a peer's reconnect
- * completes its handshake at my next call (libzmq gives a handshake 30 s).
- *   What it protects: confidentiality and integrity of every byte on every
- * connection (CurveZMQ: Curve25519 key exchange, XSalsa20-Poly1305 boxes,
+ * client with the client pair and the server's public key. It protects
+ * the confidentiality and integrity of every byte on every connection
+ * (CurveZMQ: Curve25519 key exchange, XSalsa20-Poly1305 boxes,
  * per-connection short-term keys, so traffic recorded today cannot be
- * decrypted later from the long-term keys alone), and mutual
- * authentication of peers that hold the token: a client without the token
- * cannot complete the handshake (it knows neither the server's public key
- * nor the client secret), and a rank only talks to a server that proves
- * it holds the server secret. A failed handshake is counted as "refused"
- * (pvri_zmq_refused, with the reason) and none of that connection's bytes
- * reach the frame checks; an open that times out names the refusals.
- *   What it does not protect: anyone who has the token (a leak of PVR_TOKEN
- * from the environment, /proc/<pid>/environ of the same user, a log) can
- * derive every key and join or decrypt the job; all ranks share one key
- * pair, so CURVE does not tell ranks apart (the routing-id/rank binding
- * below does); it hides contents, not traffic volume or timing; it does
- * not stop a denial of service by connection floods.
- *   The job-token frame check and all the other frame checks still apply
- * inside the encrypted channel, unchanged.
+ * decrypted later from the long-term keys alone), and authenticates both
+ * ends: a client without the token cannot complete the handshake, and a
+ * rank only talks to a server that proves it holds the server secret. It
+ * costs bandwidth (every byte is encrypted; see README).
+ *   Neither protects against anyone who has the token (a leak of PVR_TOKEN
+ * from the environment, /proc/<pid>/environ of the same user, a log): they
+ * can derive every key and password and join or decrypt the job; all
+ * ranks share one credential, so the handshake does not tell ranks apart
+ * (the routing-id/rank binding does); neither hides traffic volume or
+ * timing. The job-token frame check and all the other frame checks still
+ * apply after the handshake, unchanged.
  * PVR_ZMQ_CURVE=1 without a token is PVR_EINVAL; with a libzmq built
  * without CURVE (zmq_has("curve") == 0) it is PVR_ENOTSUP; any value but
- * 0/1 is PVR_EINVAL. zmqtx_secure() is the one place where sockets get
- * their security options. Cost on loopback: see pvr-bench transport.
+ * 0/1 is PVR_EINVAL.
  */
 #include <ctype.h>
 #include <errno.h>
@@ -126,6 +183,7 @@
 #include <arpa/inet.h>
 #include <netdb.h>
 #include <sys/socket.h>
+#include <pthread.h>
 #include <sodium.h>
 #include <zmq.h>
 #include "pvr/transport_plugin.h"
@@ -138,8 +196,22 @@
 #define ZMQTX_ZAP_URL "inproc://zeromq.zap.01" /* fixed by ZAP (RFC 27) */
 #define ZMQTX_ZAP_DOMAIN "pvr"
 #define ZMQTX_ROUTER_MON "inproc://pvr-zmq-monitor-router"
+#define ZMQTX_ZAP_PAIR "inproc://pvr-zmq-zap-pair"
 #define ZMQTX_HS_FAILED \
     (ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL | ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH)
+/* Complete frames libzmq may hold per incoming connection before it stops
+ * reading that connection (TCP pushes back on the sender, whose own queue
+ * is unbounded, so no send blocks): at most ZMQTX_RCVHWM * PVRI_ZMQ_FRAG
+ * bytes per peer beside what the progress engine has queued. */
+#define ZMQTX_RCVHWM 256
+/* The longest ZMTP frame a ROUTER takes in: a piece, plus what CURVE adds
+ * to a frame it encrypts (a MESSAGE command: name, nonce, box tag). */
+#define ZMQTX_ROUTER_MAXMSG ((int64_t)PVRI_ZMQ_FRAG + 256)
+/* A DEALER never reads: nothing legitimate arrives on it but the
+ * handshake's few short commands. */
+#define ZMQTX_DEALER_MAXMSG 4096
+
+enum { ZMQTX_SEC_NULL, ZMQTX_SEC_PLAIN, ZMQTX_SEC_CURVE };
 
 /* ---- 1. header --------------------------------------------------------- */
 
@@ -406,11 +478,19 @@ static pvr_status zmqtx_parse_hosts_file(pvr_transport *t, const char *path, int
 
 /* ---- 3. state ---------------------------------------------------------- */
 
+/* A received (or being reassembled) DATA / NOTIFY message. Its payload
+ * stays in the zmq messages it arrived in, one per piece, until a recv
+ * copies them out. */
 typedef struct zmqtx_node {
     struct zmqtx_node *next;
     int kind; /* DATA or NOTIFY */
     int tag;
-    zmq_msg_t msg; /* payload (DATA) */
+    size_t len;     /* message length */
+    size_t got;     /* bytes in the pieces so far; == len once complete */
+    int npiece;     /* pieces held */
+    int maxpiece;   /* pieces the message has (piece[] entries) */
+    zmq_msg_t *piece; /* in order; == &one when maxpiece is 1 */
+    zmq_msg_t one;
 } zmqtx_node;
 
 typedef struct zmqtx_queue {
@@ -438,6 +518,7 @@ typedef struct zmqtx {
 
     uint64_t *send_seq, *recv_seq; /* [size] */
     zmqtx_queue *queue;            /* [size] unmatched DATA / NOTIFY per source */
+    zmqtx_node **partial;          /* [size] DATA message being reassembled, counted in queue[].bytes */
     zmqtx_conn *conn;              /* [size] routing id bound to each source */
 
     unsigned char *acked;     /* [size] open: peer ACKed my HELLO */
@@ -453,8 +534,8 @@ typedef struct zmqtx {
     /* the one get in flight */
     int get_src;
     uint64_t get_id, get_next;
-    void *get_buf;
-    size_t get_len;
+    unsigned char *get_buf;
+    size_t get_off, get_len, get_got;
     int get_state; /* 0 none, 1 waiting, 2 done, 3 refused */
 
     int in_progress; /* progress engine running: sends must not recurse */
@@ -463,12 +544,20 @@ typedef struct zmqtx {
     char last_drop[PVR_ERR_MAX];
 
     /* security */
-    int curve;                /* PVR_ZMQ_CURVE=1 */
+    int sec;                  /* ZMQTX_SEC_*: NULL (no token), PLAIN (token), CURVE (PVR_ZMQ_CURVE=1) */
+    int curve;                /* sec == ZMQTX_SEC_CURVE */
     pvri_zmq_curve_keys keys; /* wiped at close */
-    void *zap;                /* ZAP handler (REP), with curve only */
+    char plain_pass[65];      /* PLAIN password, wiped at close */
+    struct zmqtx_zap *zap;    /* the ZAP handler thread, PLAIN and CURVE */
+    void *zap_pair;           /* my end of the PAIR to it: "stop" out, refusal notes in */
+    char zap_note[PVR_ERR_MAX / 2]; /* its last note (why it refused whom) */
     void *rmon;               /* PAIR reading the ROUTER's handshake events */
     uint64_t refused;         /* connections that failed the handshake */
     char last_refused[PVR_ERR_MAX];
+    char best_refused[PVR_ERR_MAX]; /* the most telling one: a refusal or mismatch over a hang-up */
+    int best_rank;            /* its rank: 2 refused/mismatch, 1 other protocol error, 0 hang-up */
+    uint16_t *hs_event;       /* [size] a handshake failure on my DEALER to r that */
+    uint32_t *hs_value;       /* [size]   cannot heal (r refused me / speaks another mechanism) */
 } zmqtx;
 
 static zmqtx *zmqtx_st(pvr_transport *t) { return (zmqtx *)pvri_tstate(t); }
@@ -500,6 +589,30 @@ int pvri_zmq_curve(pvr_transport *t)
     return t && t->ops == &pvri_zmq_ops && t->state ? zmqtx_st(t)->curve : 0;
 }
 
+static const char *zmqtx_sec_name(int sec)
+{
+    return sec == ZMQTX_SEC_CURVE ? "CURVE" : sec == ZMQTX_SEC_PLAIN ? "PLAIN" : "NULL";
+}
+
+const char *pvri_zmq_security(pvr_transport *t)
+{
+    return t && t->ops == &pvri_zmq_ops && t->state ? zmqtx_sec_name(zmqtx_st(t)->sec) : "";
+}
+
+int pvri_zmq_plain_password(const uint8_t token[16], char out[65])
+{
+    static const char label[] = "pvr-plain-password";
+    unsigned char in[16 + sizeof label], h[32];
+    if (sodium_init() < 0) return -1;
+    memcpy(in, token, 16);
+    memcpy(in + 16, label, sizeof label - 1);
+    crypto_generichash(h, sizeof h, in, 16 + sizeof label - 1, NULL, 0);
+    sodium_bin2hex(out, 65, h, sizeof h);
+    sodium_memzero(in, sizeof in);
+    sodium_memzero(h, sizeof h);
+    return 0;
+}
+
 int pvri_zmq_curve_derive(const uint8_t token[16], pvri_zmq_curve_keys *k)
 {
     static const char srv[] = "pvr-curve-server", cli[] = "pvr-curve-client";
@@ -517,14 +630,58 @@ int pvri_zmq_curve_derive(const uint8_t token[16], pvri_zmq_curve_keys *k)
     return 0;
 }
 
-static size_t zmqtx_node_cost(zmqtx_node *n) { return zmq_msg_size(&n->msg) + sizeof *n; }
+/* A node for a message of len bytes in maxpiece pieces, every piece an
+ * empty zmq message; NULL when out of memory. */
+static zmqtx_node *zmqtx_node_new(int kind, int tag, size_t len, int maxpiece)
+{
+    zmqtx_node *n = malloc(sizeof *n);
+    if (!n) return NULL;
+    n->next = NULL;
+    n->kind = kind;
+    n->tag = tag;
+    n->len = len;
+    n->got = 0;
+    n->npiece = 0;
+    n->maxpiece = maxpiece < 1 ? 1 : maxpiece;
+    n->piece = n->maxpiece == 1 ? &n->one : malloc((size_t)n->maxpiece * sizeof *n->piece);
+    if (!n->piece) {
+        free(n);
+        return NULL;
+    }
+    for (int i = 0; i < n->maxpiece; i++) zmq_msg_init(&n->piece[i]);
+    return n;
+}
+
+/* What a node holds in memory: its payload and its bookkeeping. */
+static size_t zmqtx_node_cost(const zmqtx_node *n)
+{
+    return n->len + sizeof *n + (n->maxpiece > 1 ? (size_t)n->maxpiece * sizeof *n->piece : 0);
+}
+
+/* Copies the payload (n->got bytes) to buf. */
+static void zmqtx_node_copy(const zmqtx_node *n, unsigned char *buf)
+{
+    size_t o = 0;
+    for (int i = 0; i < n->npiece; i++) {
+        zmq_msg_t *m = &n->piece[i];
+        size_t k = zmq_msg_size(m);
+        if (k) memcpy(buf + o, zmq_msg_data(m), k);
+        o += k;
+    }
+}
+
+/* Appends n, whose cost is already counted in q->bytes. */
+static void zmqtx_queue_link(zmqtx_queue *q, zmqtx_node *n)
+{
+    n->next = NULL;
+    if (q->tail) q->tail->next = n; else q->head = n;
+    q->tail = n;
+}
 
 static void zmqtx_queue_push(zmqtx_queue *q, zmqtx_node *n)
 {
     q->bytes += zmqtx_node_cost(n);
-    n->next = NULL;
-    if (q->tail) q->tail->next = n; else q->head = n;
-    q->tail = n;
+    zmqtx_queue_link(q, n);
 }
 
 /* Removes and returns the first node of (kind, tag), or NULL. */
@@ -544,7 +701,8 @@ static zmqtx_node *zmqtx_queue_take(zmqtx_queue *q, int kind, int tag)
 
 static void zmqtx_node_free(zmqtx_node *n)
 {
-    zmq_msg_close(&n->msg);
+    for (int i = 0; i < n->maxpiece; i++) zmq_msg_close(&n->piece[i]);
+    if (n->piece != &n->one) free(n->piece);
     free(n);
 }
 
@@ -633,6 +791,26 @@ static pvr_status zmqtx_send_frame(pvr_transport *t, int dst, unsigned kind, uin
     return PVR_OK;
 }
 
+/* Sends buf[0..len) as frames of at most PVRI_ZMQ_FRAG payload bytes, back
+ * to back (one empty frame when len is 0). A DATA piece carries its offset
+ * in the message (off) and the message length (aux); PUT and GETREP pieces
+ * their window offset off + o and aux unchanged. */
+static pvr_status zmqtx_send_pieces(pvr_transport *t, int dst, unsigned kind, uint32_t tag, uint64_t off,
+                                    uint64_t aux, const void *buf, size_t len)
+{
+    const unsigned char *p = buf;
+    size_t o = 0;
+    do {
+        size_t n = len - o < PVRI_ZMQ_FRAG ? len - o : PVRI_ZMQ_FRAG;
+        int data = kind == PVRI_ZMQ_K_DATA;
+        pvr_status s = zmqtx_send_frame(t, dst, kind, tag, data ? o : off + o, data ? len : aux,
+                                        p ? p + o : NULL, n);
+        if (s) return s;
+        o += n;
+    } while (o < len);
+    return PVR_OK;
+}
+
 /* ---- 5. receiving ------------------------------------------------------ */
 
 static void zmqtx_drop(pvr_transport *t, const char *fmt, ...)
@@ -674,23 +852,60 @@ static pvr_status zmqtx_dispatch(pvr_transport *t, const pvri_zmq_hdr *h, zmq_ms
     case PVRI_ZMQ_K_ACK:
         z->acked[src] = 1;
         return PVR_OK;
-    case PVRI_ZMQ_K_DATA:
-    case PVRI_ZMQ_K_NOTIFY: {
-        zmqtx_node *n;
-        /* A peer may not make us hold more than queue_max bytes it sent
-         * that nobody has received yet (a flood from a rank with the token). */
-        if (z->queue[src].bytes > z->queue_max || len + sizeof *n > z->queue_max - z->queue[src].bytes)
+    case PVRI_ZMQ_K_NOTIFY:
+    case PVRI_ZMQ_K_DATA: {
+        zmqtx_node *n = z->partial[src];
+        uint64_t total = h->kind == PVRI_ZMQ_K_DATA ? h->aux : 0, off = h->kind == PVRI_ZMQ_K_DATA ? h->off : 0;
+        uint64_t want;
+        if (h->kind == PVRI_ZMQ_K_NOTIFY && (len || h->off || h->aux))
+            return pvri_transport_fail(t, PVR_EPROTO, "notify from rank %d with a payload or offset", src);
+        if (off == 0) {
+            size_t held = z->queue[src].bytes, need;
+            int pieces = 1;
+            if (n && h->kind == PVRI_ZMQ_K_DATA)
+                return pvri_transport_fail(t, PVR_EPROTO,
+                                           "rank %d began a new message (tag %u) while its %zu-byte message of tag "
+                                           "%d had %zu bytes",
+                                           src, (unsigned)h->tag, n->len, n->tag, n->got);
+            if (total <= z->queue_max && total > PVRI_ZMQ_FRAG)
+                pieces = (int)((total + PVRI_ZMQ_FRAG - 1) / PVRI_ZMQ_FRAG);
+            need = (size_t)(total <= z->queue_max ? total : 0) + sizeof *n +
+                   (pieces > 1 ? (size_t)pieces * sizeof(zmq_msg_t) : 0);
+            /* A peer may not make us hold more than queue_max bytes it sent
+             * that nobody has received yet (a flood from a rank with the
+             * token); a long message counts in full from its first piece. */
+            if (total > z->queue_max || held > z->queue_max || need > z->queue_max - held)
+                return pvri_transport_fail(t, PVR_EPROTO,
+                                           "rank %d has %zu bytes queued that nobody received yet; %llu more would "
+                                           "pass the %zu MiB limit (PVR_ZMQ_QUEUE_MB)",
+                                           src, held, (unsigned long long)total, z->queue_max >> 20);
+            n = zmqtx_node_new(h->kind, (int)h->tag, (size_t)total, pieces);
+            if (!n) return pvri_transport_fail(t, PVR_ENOMEM, "recv: out of memory queueing a message");
+            z->queue[src].bytes += zmqtx_node_cost(n);
+            if (h->kind == PVRI_ZMQ_K_DATA) z->partial[src] = n;
+        } else if (!n || h->tag != (uint32_t)n->tag || total != n->len || off != n->got) {
             return pvri_transport_fail(t, PVR_EPROTO,
-                                       "rank %d has %zu bytes queued that nobody received yet; %zu more would pass "
-                                       "the %zu MiB limit (PVR_ZMQ_QUEUE_MB)",
-                                       src, z->queue[src].bytes, len, z->queue_max >> 20);
-        n = malloc(sizeof *n);
-        if (!n) return pvri_transport_fail(t, PVR_ENOMEM, "recv: out of memory queueing a message");
-        n->kind = h->kind;
-        n->tag = (int)h->tag;
-        zmq_msg_init(&n->msg);
-        zmq_msg_move(&n->msg, payload);
-        zmqtx_queue_push(&z->queue[src], n);
+                                       "rank %d: piece at offset %llu of a %llu-byte message of tag %u does not "
+                                       "continue %s",
+                                       src, (unsigned long long)off, (unsigned long long)total, (unsigned)h->tag,
+                                       n ? "the message being received" : "any message");
+        }
+        want = total - off < PVRI_ZMQ_FRAG ? total - off : PVRI_ZMQ_FRAG;
+        if (len != want) {
+            if (z->partial[src] == n) z->partial[src] = NULL;
+            z->queue[src].bytes -= zmqtx_node_cost(n);
+            zmqtx_node_free(n);
+            return pvri_transport_fail(t, PVR_EPROTO,
+                                       "rank %d: piece at offset %llu of a %llu-byte message has %zu bytes, not %llu",
+                                       src, (unsigned long long)off, (unsigned long long)total, len,
+                                       (unsigned long long)want);
+        }
+        zmq_msg_move(&n->piece[n->npiece++], payload);
+        n->got += len;
+        if (n->got == n->len) {
+            if (z->partial[src] == n) z->partial[src] = NULL;
+            zmqtx_queue_link(&z->queue[src], n);
+        }
         *taken = 1;
         return PVR_OK;
     }
@@ -709,22 +924,29 @@ static pvr_status zmqtx_dispatch(pvr_transport *t, const pvri_zmq_hdr *h, zmq_ms
         want = zmqtx_get64(data);
         if (!z->win || h->off > z->win_len || want > z->win_len - h->off)
             return zmqtx_send_frame(t, src, PVRI_ZMQ_K_GETREP, 1, h->off, h->aux, NULL, 0);
-        return zmqtx_send_frame(t, src, PVRI_ZMQ_K_GETREP, 0, h->off, h->aux, z->win + h->off, (size_t)want);
+        return zmqtx_send_pieces(t, src, PVRI_ZMQ_K_GETREP, 0, h->off, h->aux, z->win + h->off, (size_t)want);
     }
-    case PVRI_ZMQ_K_GETREP:
+    case PVRI_ZMQ_K_GETREP: {
+        size_t want;
         if (z->get_state != 1 || src != z->get_src || h->aux != z->get_id)
             return pvri_transport_fail(t, PVR_EPROTO, "unexpected get reply from rank %d (id %llu)", src,
                                        (unsigned long long)h->aux);
-        if (h->tag != 0) {
+        if (h->tag != 0 && z->get_got == 0 && len == 0) {
             z->get_state = 3;
             return PVR_OK;
         }
-        if (len != z->get_len)
-            return pvri_transport_fail(t, PVR_EPROTO, "get reply from rank %d has %zu bytes, asked for %zu",
-                                       src, len, z->get_len);
-        if (len) memcpy(z->get_buf, data, len);
-        z->get_state = 2;
+        want = z->get_len - z->get_got < PVRI_ZMQ_FRAG ? z->get_len - z->get_got : PVRI_ZMQ_FRAG;
+        if (h->tag != 0 || h->off != z->get_off + z->get_got || len != want)
+            return pvri_transport_fail(t, PVR_EPROTO,
+                                       "get reply from rank %d: %zu bytes from offset %llu (status %u), expected %zu "
+                                       "from offset %zu of the %zu asked for",
+                                       src, len, (unsigned long long)h->off, (unsigned)h->tag, want,
+                                       z->get_off + z->get_got, z->get_len);
+        if (len) memcpy(z->get_buf + z->get_got, data, len);
+        z->get_got += len;
+        if (z->get_got == z->get_len) z->get_state = 2;
         return PVR_OK;
+    }
     case PVRI_ZMQ_K_FDONE:
     case PVRI_ZMQ_K_FREADY: {
         uint64_t *c = h->kind == PVRI_ZMQ_K_FDONE ? &z->fdone[src] : &z->fready[src];
@@ -803,6 +1025,15 @@ static pvr_status zmqtx_handle(pvr_transport *t, zmq_msg_t *parts, int nparts)
     }
     if (h.kind == 0 || h.kind >= PVRI_ZMQ_K_MAX_) {
         zmqtx_drop(t, "connection %s: unknown frame kind %u", idtxt, h.kind);
+        return PVR_OK;
+    }
+    if (h.flags != 0) {
+        zmqtx_drop(t, "connection %s: flags 0x%08x, expected 0", idtxt, (unsigned)h.flags);
+        return PVR_OK;
+    }
+    if (zmq_msg_size(&parts[2]) > PVRI_ZMQ_FRAG) {
+        zmqtx_drop(t, "connection %s: payload frame of %zu bytes, longer than the %u-byte piece limit", idtxt,
+                   zmq_msg_size(&parts[2]), PVRI_ZMQ_FRAG);
         return PVR_OK;
     }
     if (h.len != zmq_msg_size(&parts[2])) {
@@ -914,61 +1145,123 @@ static int zmqtx_mon_event(void *mon, uint16_t *ev, uint32_t *val, char *ep, siz
     return 1;
 }
 
-/* Why a security handshake failed, from a monitor event. */
-static const char *zmqtx_hs_reason(uint16_t ev, uint32_t val, char *buf, size_t n)
+/* Why a security handshake failed, from a monitor event, for a rank whose
+ * mechanism is sec. server: the event is on my ROUTER (someone connecting
+ * to me), else on my DEALER to a rank. */
+static const char *zmqtx_hs_reason(int sec, int server, uint16_t ev, uint32_t val, char *buf, size_t n)
 {
-    if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH)
-        snprintf(buf, n, "the ZAP handler refused the client key (status %u): not this job's CURVE key", val);
+    const char *me = zmqtx_sec_name(sec);
+    if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH && server)
+        snprintf(buf, n, "this rank's ZAP handler refused its credentials (status %u): %s", val,
+                 sec == ZMQTX_SEC_CURVE ? "not this job's CURVE client key (another job token?)"
+                                        : "not this job's PLAIN password: wrong job token");
+    else if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH)
+        snprintf(buf, n,
+                 "it refused this rank's %s credentials (status %u): wrong job token (PVR_TOKEN differs between "
+                 "ranks?)",
+                 me, val);
     else if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL && val == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH)
-        snprintf(buf, n, "security mechanism mismatch (PVR_ZMQ_CURVE=1 on one side only?)");
+        snprintf(buf, n, "security mechanism mismatch: %s",
+                 sec == ZMQTX_SEC_PLAIN
+                     ? "this rank authenticates with PLAIN (it has a job token), the other side does not: it has "
+                       "PVR_ZMQ_CURVE=1, or no job token, or is an older pvr without handshake authentication"
+                 : sec == ZMQTX_SEC_CURVE
+                     ? "this rank has PVR_ZMQ_CURVE=1, the other side does not (or has no job token, or is an older "
+                       "pvr)"
+                     : "this rank has no job token and does not authenticate, the other side does: give every rank "
+                       "the same PVR_TOKEN");
     else if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL && val == ZMQ_PROTOCOL_ERROR_ZMTP_CRYPTOGRAPHIC)
         snprintf(buf, n, "CURVE cryptographic check failed (keys of another job token?)");
     else if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL)
         snprintf(buf, n, "ZMTP handshake protocol error 0x%08x", val);
     else
-        snprintf(buf, n, "handshake failed: %s (peer hung up: PVR_ZMQ_CURVE on one side only, or not a pvr rank?)",
+        snprintf(buf, n,
+                 "handshake failed: %s (the other side hung up: another security mechanism or job token, or not "
+                 "a pvr rank?)",
                  zmq_strerror((int)val));
     return buf;
 }
 
-static void zmqtx_refuse(pvr_transport *t, const char *fmt, ...)
+/* How telling a handshake failure is (see best_rank). */
+static int zmqtx_hs_rank(uint16_t ev, uint32_t val)
+{
+    if (ev == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH ||
+        (ev == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL && val == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH))
+        return 2;
+    return ev == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL ? 1 : 0;
+}
+
+static void zmqtx_refuse(pvr_transport *t, int rank, const char *fmt, ...)
 #if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
+    __attribute__((format(printf, 3, 4)))
 #endif
     ;
 
-static void zmqtx_refuse(pvr_transport *t, const char *fmt, ...)
+static void zmqtx_refuse(pvr_transport *t, int rank, const char *fmt, ...)
 {
     zmqtx *z = zmqtx_st(t);
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(z->last_refused, sizeof z->last_refused, fmt, ap);
     va_end(ap);
+    if (!z->refused || rank >= z->best_rank) {
+        memcpy(z->best_refused, z->last_refused, sizeof z->best_refused);
+        z->best_rank = rank;
+    }
     z->refused++;
     pvri_transport_fail(t, PVR_OK, "refused connection #%llu: %s", (unsigned long long)z->refused,
                         z->last_refused);
 }
 
+/* Takes the ZAP thread's notes (why it refused whom); keeps the last. */
+static void zmqtx_read_notes(zmqtx *z)
+{
+    char buf[sizeof z->zap_note];
+    int n;
+    if (!z->zap_pair) return;
+    while ((n = zmq_recv(z->zap_pair, buf, sizeof buf - 1, ZMQ_DONTWAIT)) >= 0) {
+        if ((size_t)n > sizeof buf - 1) n = (int)sizeof buf - 1;
+        buf[n] = 0;
+        memcpy(z->zap_note, buf, (size_t)n + 1);
+    }
+}
+
 /* Reads connection events: a DISCONNECTED on the DEALER to rank r means
  * r's end went away (process gone, or closed); a failed handshake on any
- * socket is counted as refused. */
+ * socket is counted as refused; one on the DEALER to r that cannot heal
+ * by retrying (r refused my credentials, or speaks another mechanism) is
+ * kept, and the next wait for r fails with it. */
 static void zmqtx_read_monitors(pvr_transport *t)
 {
     zmqtx *z = zmqtx_st(t);
-    char ep[128], why[160];
+    char ep[128], why[PVR_ERR_MAX];
     uint16_t id;
     uint32_t val;
+    zmqtx_read_notes(z);
     if (z->rmon)
         while (zmqtx_mon_event(z->rmon, &id, &val, ep, sizeof ep))
-            if (id & ZMQTX_HS_FAILED)
-                zmqtx_refuse(t, "incoming connection on %s: %s", ep, zmqtx_hs_reason(id, val, why, sizeof why));
+            if (id & ZMQTX_HS_FAILED) {
+                int auth = id == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH;
+                if (auth) zmqtx_read_notes(z); /* written before the reply that caused the event */
+                zmqtx_refuse(t, zmqtx_hs_rank(id, val), "incoming connection on %s: %s%s%.200s", ep,
+                             zmqtx_hs_reason(z->sec, 1, id, val, why, sizeof why), auth && z->zap_note[0] ? "; " : "",
+                             auth ? z->zap_note : "");
+                if (auth) z->zap_note[0] = 0;
+            }
     for (int r = 0; r < z->nranks; r++) {
         if (!z->mons[r]) continue;
         while (zmqtx_mon_event(z->mons[r], &id, &val, ep, sizeof ep)) {
             if (id == ZMQ_EVENT_DISCONNECTED && !z->lost_at[r]) z->lost_at[r] = pvri_now_ms();
             if (id == ZMQ_EVENT_CONNECTED) z->lost_at[r] = 0;
-            if (id & ZMQTX_HS_FAILED)
-                zmqtx_refuse(t, "connection to rank %d (%s): %s", r, ep, zmqtx_hs_reason(id, val, why, sizeof why));
+            if (id & ZMQTX_HS_FAILED) {
+                zmqtx_refuse(t, zmqtx_hs_rank(id, val), "connection to rank %d (%s): %s", r, ep,
+                             zmqtx_hs_reason(z->sec, 0, id, val, why, sizeof why));
+                if (zmqtx_hs_rank(id, val) == 2 && !(id == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH && val == 300)) {
+                    /* (ZAP status 300 is a temporary failure) */
+                    z->hs_event[r] = id;
+                    z->hs_value[r] = val;
+                }
+            }
         }
     }
 }
@@ -979,63 +1272,188 @@ static int zmqtx_msg_is(zmq_msg_t *m, const char *s)
     return zmq_msg_size(m) == n && memcmp(zmq_msg_data(m), s, n) == 0;
 }
 
-/* The ZAP handler (RFC 27), served from the progress engine: admits a
- * CURVE client only when its long-term public key is this job's client
+/* The ZAP handler (RFC 27) runs in a thread of its own, started at open
+ * before any socket that needs it, stopped at close: a handshake never
+ * waits for this rank to call the transport (a rank may compute for
+ * minutes while a peer reconnects). It only reads what it was given at
+ * start; its refusal notes go to the handle's thread over a PAIR (at most
+ * ZMQTX_ZAP_NOTES waiting; more are dropped, the monitor still counts
+ * the refusals). */
+#define ZMQTX_ZAP_NOTES 16
+
+typedef struct zmqtx_zap {
+    pthread_t thread;
+    int started;
+    void *rep;  /* bound on ZMQTX_ZAP_URL; used by the thread only */
+    void *pair; /* the thread's end of the PAIR */
+    int sec;
+    char pass[65];
+    uint8_t client_public[32];
+} zmqtx_zap;
+
+/* Answers one request if one is waiting: 0 none, 1 answered. PLAIN admits
+ * user PVRI_ZMQ_PLAIN_USER with the job's password; CURVE the job's client
  * key. A request is [version][request id][domain][address][routing id]
- * [mechanism][client key]; the reply [version][request id][status code]
- * [status text][user id][metadata]. */
-static void zmqtx_zap_serve(pvr_transport *t)
+ * [mechanism] then [user][password] (PLAIN) or [client key] (CURVE); the
+ * reply [version][request id][status code][status text][user id]
+ * [metadata]. */
+static int zmqtx_zap_answer(zmqtx_zap *a)
 {
-    zmqtx *z = zmqtx_st(t);
-    for (;;) {
-        zmq_msg_t p[7], extra;
-        int n = 0, more = 1, ok;
-        char addr[64] = "?";
-        while (more) {
-            zmq_msg_t *m = n < 7 ? &p[n] : &extra;
-            zmq_msg_init(m);
-            if (zmq_msg_recv(m, z->zap, n == 0 ? ZMQ_DONTWAIT : 0) < 0) {
-                zmq_msg_close(m);
-                if (n == 0) return;
-                break;
-            }
-            more = zmq_msg_more(m);
-            if (n >= 7) zmq_msg_close(&extra);
-            n++;
+    zmq_msg_t p[8], extra;
+    int n = 0, more = 1, ok = 0, want = a->sec == ZMQTX_SEC_CURVE ? 7 : 8;
+    const char *mech = zmqtx_sec_name(a->sec), *why;
+    char addr[64] = "?", note[PVR_ERR_MAX / 2];
+    while (more) {
+        zmq_msg_t *m = n < 8 ? &p[n] : &extra;
+        zmq_msg_init(m);
+        if (zmq_msg_recv(m, a->rep, n == 0 ? ZMQ_DONTWAIT : 0) < 0) {
+            zmq_msg_close(m);
+            if (n == 0) return 0;
+            break;
         }
-        ok = n == 7 && zmqtx_msg_is(&p[0], "1.0") && zmqtx_msg_is(&p[5], "CURVE") && zmq_msg_size(&p[6]) == 32 &&
-             sodium_memcmp(zmq_msg_data(&p[6]), z->keys.client_public, 32) == 0;
-        if (n >= 4) {
-            size_t l = zmq_msg_size(&p[3]) < sizeof addr - 1 ? zmq_msg_size(&p[3]) : sizeof addr - 1;
-            memcpy(addr, zmq_msg_data(&p[3]), l);
-            addr[l] = 0;
-            for (size_t i = 0; i < l; i++)
-                if (!isprint((unsigned char)addr[i])) addr[i] = '?';
-        }
-        zmq_send(z->zap, "1.0", 3, ZMQ_SNDMORE);
-        if (n >= 2) zmq_send(z->zap, zmq_msg_data(&p[1]), zmq_msg_size(&p[1]), ZMQ_SNDMORE);
-        else zmq_send(z->zap, "", 0, ZMQ_SNDMORE);
-        zmq_send(z->zap, ok ? "200" : "400", 3, ZMQ_SNDMORE);
-        if (ok) zmq_send(z->zap, "OK", 2, ZMQ_SNDMORE);
-        else zmq_send(z->zap, "not a CURVE key of this job", 27, ZMQ_SNDMORE);
-        zmq_send(z->zap, ok ? "pvr" : "", ok ? 3 : 0, ZMQ_SNDMORE);
-        zmq_send(z->zap, "", 0, 0);
-        if (!ok)
-            snprintf(z->last_refused, sizeof z->last_refused, "ZAP: client at %s refused (%s)", addr,
-                     n != 7                           ? "malformed request"
-                     : !zmqtx_msg_is(&p[5], "CURVE") ? "not CURVE"
-                                                      : "unknown client key");
-        for (int i = 0; i < n && i < 7; i++) zmq_msg_close(&p[i]);
+        more = zmq_msg_more(m);
+        if (n >= 8) zmq_msg_close(&extra);
+        n++;
     }
+    if (n < 6 || !zmqtx_msg_is(&p[0], "1.0"))
+        why = "malformed request";
+    else if (!zmqtx_msg_is(&p[5], mech))
+        why = a->sec == ZMQTX_SEC_CURVE ? "not CURVE" : "not PLAIN";
+    else if (n != want)
+        why = "malformed request";
+    else if (a->sec == ZMQTX_SEC_CURVE) {
+        ok = zmq_msg_size(&p[6]) == 32 && sodium_memcmp(zmq_msg_data(&p[6]), a->client_public, 32) == 0;
+        why = "unknown client key (another job token?)";
+    } else if (!zmqtx_msg_is(&p[6], PVRI_ZMQ_PLAIN_USER)) {
+        why = "wrong user name";
+    } else {
+        ok = zmq_msg_size(&p[7]) == 64 && sodium_memcmp(zmq_msg_data(&p[7]), a->pass, 64) == 0;
+        why = "wrong password: another job token";
+    }
+    if (n >= 4) {
+        size_t l = zmq_msg_size(&p[3]) < sizeof addr - 1 ? zmq_msg_size(&p[3]) : sizeof addr - 1;
+        memcpy(addr, zmq_msg_data(&p[3]), l);
+        addr[l] = 0;
+        for (size_t i = 0; i < l; i++)
+            if (!isprint((unsigned char)addr[i])) addr[i] = '?';
+    }
+    if (!ok) { /* before the reply: the refusal event follows the reply */
+        int k = snprintf(note, sizeof note, "ZAP: client %s refused: %s", addr, why);
+        zmq_send(a->pair, note, k > 0 && (size_t)k < sizeof note ? (size_t)k : strlen(note), ZMQ_DONTWAIT);
+    }
+    zmq_send(a->rep, "1.0", 3, ZMQ_SNDMORE);
+    if (n >= 2) zmq_send(a->rep, zmq_msg_data(&p[1]), zmq_msg_size(&p[1]), ZMQ_SNDMORE);
+    else zmq_send(a->rep, "", 0, ZMQ_SNDMORE);
+    zmq_send(a->rep, ok ? "200" : "400", 3, ZMQ_SNDMORE);
+    if (ok) zmq_send(a->rep, "OK", 2, ZMQ_SNDMORE);
+    else zmq_send(a->rep, "not a member of this job", 24, ZMQ_SNDMORE);
+    zmq_send(a->rep, ok ? "pvr" : "", ok ? 3 : 0, ZMQ_SNDMORE);
+    zmq_send(a->rep, "", 0, 0);
+    for (int i = 0; i < n && i < 8; i++) zmq_msg_close(&p[i]);
+    return 1;
 }
 
-/* PVR_EPEERLOST when the connection to rank r has been down for longer
- * than a grace period (its last frames may still be arriving on the other
- * connection, r -> me, when r closed normally). */
+static void *zmqtx_zap_main(void *arg)
+{
+    zmqtx_zap *a = arg;
+    zmq_pollitem_t it[2];
+    it[0].socket = a->rep;
+    it[1].socket = a->pair;
+    for (;;) {
+        int rc;
+        it[0].fd = it[1].fd = 0;
+        it[0].events = it[1].events = ZMQ_POLLIN;
+        it[0].revents = it[1].revents = 0;
+        rc = zmq_poll(it, 2, -1);
+        if (rc < 0) {
+            if (zmq_errno() == EINTR) continue;
+            break;
+        }
+        if (it[1].revents & ZMQ_POLLIN) break; /* the handle says stop */
+        if (it[0].revents & ZMQ_POLLIN)
+            while (zmqtx_zap_answer(a)) {
+            }
+    }
+    return NULL;
+}
+
+/* Stops the ZAP thread (if it runs) and frees what zmqtx_zap_start made. */
+static void zmqtx_zap_stop(zmqtx *z)
+{
+    zmqtx_zap *a = z->zap;
+    if (!a) return;
+    if (a->started) {
+        zmq_send(z->zap_pair, "", 0, ZMQ_DONTWAIT);
+        pthread_join(a->thread, NULL);
+    }
+    if (a->rep) zmq_close(a->rep);
+    if (a->pair) zmq_close(a->pair);
+    if (z->zap_pair) zmq_close(z->zap_pair);
+    z->zap_pair = NULL;
+    sodium_memzero(a, sizeof *a);
+    free(a);
+    z->zap = NULL;
+}
+
+static pvr_status zmqtx_setopt(pvr_transport *t, void *sock, int opt, int val, const char *name)
+{
+    if (zmq_setsockopt(sock, opt, &val, sizeof val) != 0) return zmqtx_zfail(t, name);
+    return PVR_OK;
+}
+
+/* Binds the ZAP handler and starts its thread: before any socket that
+ * authenticates exists. */
+static pvr_status zmqtx_zap_start(pvr_transport *t)
+{
+    zmqtx *z = zmqtx_st(t);
+    zmqtx_zap *a = calloc(1, sizeof *a);
+    pvr_status s;
+    int e;
+    if (!a) return pvri_transport_fail(t, PVR_ENOMEM, "open: out of memory for the ZAP handler");
+    z->zap = a;
+    a->sec = z->sec;
+    memcpy(a->pass, z->plain_pass, sizeof a->pass);
+    memcpy(a->client_public, z->keys.client_public, sizeof a->client_public);
+    if (!(a->rep = zmq_socket(z->ctx, ZMQ_REP)) || !(a->pair = zmq_socket(z->ctx, ZMQ_PAIR)) ||
+        !(z->zap_pair = zmq_socket(z->ctx, ZMQ_PAIR)))
+        return zmqtx_zfail(t, "socket");
+    if ((s = zmqtx_setopt(t, a->rep, ZMQ_LINGER, 0, "ZMQ_LINGER")) ||
+        (s = zmqtx_setopt(t, a->pair, ZMQ_LINGER, 0, "ZMQ_LINGER")) ||
+        (s = zmqtx_setopt(t, z->zap_pair, ZMQ_LINGER, 0, "ZMQ_LINGER")) ||
+        (s = zmqtx_setopt(t, a->pair, ZMQ_SNDHWM, ZMQTX_ZAP_NOTES, "ZMQ_SNDHWM")) ||
+        (s = zmqtx_setopt(t, z->zap_pair, ZMQ_RCVHWM, ZMQTX_ZAP_NOTES, "ZMQ_RCVHWM")))
+        return s;
+    if (zmq_bind(a->rep, ZMQTX_ZAP_URL) != 0) return zmqtx_zfail(t, "bind ZAP handler");
+    if (zmq_bind(z->zap_pair, ZMQTX_ZAP_PAIR) != 0 || zmq_connect(a->pair, ZMQTX_ZAP_PAIR) != 0)
+        return zmqtx_zfail(t, "ZAP handler pair");
+    if ((e = pthread_create(&a->thread, NULL, zmqtx_zap_main, a)) != 0)
+        return pvri_transport_fail(t, PVR_ETRANSPORT, "open: cannot start the ZAP handler thread: %s",
+                                   strerror(e));
+    a->started = 1;
+    return PVR_OK;
+}
+
+/* PVR_ETRANSPORT when rank r refused my credentials or speaks another
+ * security mechanism (retrying cannot help). */
+static pvr_status zmqtx_check_handshake(pvr_transport *t, int r, const char *what)
+{
+    zmqtx *z = zmqtx_st(t);
+    char why[PVR_ERR_MAX];
+    if (r < 0 || !z->hs_event || !z->hs_event[r]) return PVR_OK;
+    return pvri_transport_fail(t, PVR_ETRANSPORT, "%s: rank %d (%s) cannot be reached: %s", what, r,
+                               z->eps ? z->eps[r].connect_url : "?",
+                               zmqtx_hs_reason(z->sec, 0, z->hs_event[r], z->hs_value[r], why, sizeof why));
+}
+
+/* zmqtx_check_handshake, then PVR_EPEERLOST when the connection to rank r
+ * has been down for longer than a grace period (its last frames may still
+ * be arriving on the other connection, r -> me, when r closed normally). */
 static pvr_status zmqtx_check_peer(pvr_transport *t, int r, const char *what)
 {
     zmqtx *z = zmqtx_st(t);
     double grace = t->timeout_ms < ZMQTX_LOST_GRACE_MS ? t->timeout_ms : ZMQTX_LOST_GRACE_MS;
+    pvr_status s = zmqtx_check_handshake(t, r, what);
+    if (s) return s;
     if (r < 0 || !z->lost_at || !z->lost_at[r] || pvri_now_ms() - z->lost_at[r] < grace) return PVR_OK;
     return pvri_transport_fail(t, PVR_EPEERLOST, "%s: rank %d (%s) is gone: its connection closed %.0f ms ago",
                                what, r, z->eps ? z->eps[r].connect_url : "?", pvri_now_ms() - z->lost_at[r]);
@@ -1065,7 +1483,6 @@ pvr_status pvri_zmq_progress(pvr_transport *t, int ms)
     }
     if (rc == 0) return PVR_OK;
     if (z->nitems > 1) zmqtx_read_monitors(t);
-    if (z->zap) zmqtx_zap_serve(t);
     z->in_progress++;
     while ((rc = zmqtx_recv_one(t, &s)) > 0) {
     }
@@ -1075,42 +1492,65 @@ pvr_status pvri_zmq_progress(pvr_transport *t, int ms)
 
 /* ---- 6. ops ------------------------------------------------------------ */
 
-/* Reads PVR_ZMQ_CURVE and, when it is 1, checks that CURVE can work and
- * derives the job's keys from the token. */
-static pvr_status zmqtx_curve_config(pvr_transport *t, const pvr_transport_config *cfg)
+/* Chooses the handshake mechanism: CURVE with PVR_ZMQ_CURVE=1 (checks
+ * that it can work, derives the keys), else PLAIN whenever the job has a
+ * token (derives the password), else NULL. */
+static pvr_status zmqtx_sec_config(pvr_transport *t, const pvr_transport_config *cfg)
 {
     zmqtx *z = zmqtx_st(t);
     const char *v = getenv("PVR_ZMQ_CURVE");
-    if (!v || !*v || strcmp(v, "0") == 0) return PVR_OK;
-    if (strcmp(v, "1") != 0)
+    int token = cfg->token && *cfg->token;
+    if (v && *v && strcmp(v, "0") != 0 && strcmp(v, "1") != 0)
         return pvri_transport_fail(t, PVR_EINVAL, "PVR_ZMQ_CURVE must be 0 or 1, not '%.40s'", v);
-    if (!zmq_has("curve")) {
-        int major, minor, patch;
-        zmq_version(&major, &minor, &patch);
-        return pvri_transport_fail(t, PVR_ENOTSUP,
-                                   "PVR_ZMQ_CURVE=1, but this libzmq %d.%d.%d has no CURVE support "
-                                   "(zmq_has(\"curve\") is 0): use a libzmq built with libsodium, or unset "
-                                   "PVR_ZMQ_CURVE",
-                                   major, minor, patch);
+    if (v && strcmp(v, "1") == 0) {
+        if (!zmq_has("curve")) {
+            int major, minor, patch;
+            zmq_version(&major, &minor, &patch);
+            return pvri_transport_fail(t, PVR_ENOTSUP,
+                                       "PVR_ZMQ_CURVE=1, but this libzmq %d.%d.%d has no CURVE support "
+                                       "(zmq_has(\"curve\") is 0): use a libzmq built with libsodium, or unset "
+                                       "PVR_ZMQ_CURVE",
+                                       major, minor, patch);
+        }
+        if (!token)
+            return pvri_transport_fail(t, PVR_EINVAL,
+                                       "PVR_ZMQ_CURVE=1 needs the job token the CURVE keys are derived from: set "
+                                       "PVR_TOKEN (32 hex characters; pvr-run sets one) or cfg.token");
+        if (pvri_zmq_curve_derive(z->token, &z->keys) != 0)
+            return pvri_transport_fail(t, PVR_ETRANSPORT, "PVR_ZMQ_CURVE=1: libsodium failed to initialise");
+        z->sec = ZMQTX_SEC_CURVE;
+        z->curve = 1;
+        return PVR_OK;
     }
-    if (!cfg->token || !*cfg->token)
-        return pvri_transport_fail(t, PVR_EINVAL,
-                                   "PVR_ZMQ_CURVE=1 needs the job token the CURVE keys are derived from: set "
-                                   "PVR_TOKEN (32 hex characters; pvr-run sets one) or cfg.token");
-    if (pvri_zmq_curve_derive(z->token, &z->keys) != 0)
-        return pvri_transport_fail(t, PVR_ETRANSPORT, "PVR_ZMQ_CURVE=1: libsodium failed to initialise");
-    z->curve = 1;
+    if (token) {
+        if (pvri_zmq_plain_password(z->token, z->plain_pass) != 0)
+            return pvri_transport_fail(t, PVR_ETRANSPORT, "handshake authentication: libsodium failed to initialise");
+        z->sec = ZMQTX_SEC_PLAIN;
+    }
     return PVR_OK;
 }
 
-/* The one place sockets get their security options: with CURVE, the
- * ROUTER (server) gets the server secret key and the ZAP domain, a DEALER
- * (client) the client key pair and the server's public key. */
+/* The one place sockets get their security options: the ROUTER (server)
+ * the PLAIN server role or the CURVE server secret, and the ZAP domain; a
+ * DEALER (client) the PLAIN user and password, or the CURVE client key
+ * pair and the server's public key. */
 static pvr_status zmqtx_secure(pvr_transport *t, void *sock, int server)
 {
     zmqtx *z = zmqtx_st(t);
     int one = 1;
-    if (!z->curve) return PVR_OK;
+    if (z->sec == ZMQTX_SEC_PLAIN) {
+        if (server) {
+            if (zmq_setsockopt(sock, ZMQ_PLAIN_SERVER, &one, sizeof one) != 0 ||
+                zmq_setsockopt(sock, ZMQ_ZAP_DOMAIN, ZMQTX_ZAP_DOMAIN, strlen(ZMQTX_ZAP_DOMAIN)) != 0)
+                return zmqtx_zfail(t, "PLAIN server options");
+            return PVR_OK;
+        }
+        if (zmq_setsockopt(sock, ZMQ_PLAIN_USERNAME, PVRI_ZMQ_PLAIN_USER, strlen(PVRI_ZMQ_PLAIN_USER)) != 0 ||
+            zmq_setsockopt(sock, ZMQ_PLAIN_PASSWORD, z->plain_pass, 64) != 0)
+            return zmqtx_zfail(t, "PLAIN client options");
+        return PVR_OK;
+    }
+    if (z->sec != ZMQTX_SEC_CURVE) return PVR_OK;
     if (server) {
         if (zmq_setsockopt(sock, ZMQ_CURVE_SERVER, &one, sizeof one) != 0 ||
             zmq_setsockopt(sock, ZMQ_CURVE_SECRETKEY, z->keys.server_secret, 32) != 0 ||
@@ -1122,12 +1562,6 @@ static pvr_status zmqtx_secure(pvr_transport *t, void *sock, int server)
         zmq_setsockopt(sock, ZMQ_CURVE_PUBLICKEY, z->keys.client_public, 32) != 0 ||
         zmq_setsockopt(sock, ZMQ_CURVE_SECRETKEY, z->keys.client_secret, 32) != 0)
         return zmqtx_zfail(t, "CURVE client options");
-    return PVR_OK;
-}
-
-static pvr_status zmqtx_setopt(pvr_transport *t, void *sock, int opt, int val, const char *name)
-{
-    if (zmq_setsockopt(sock, opt, &val, sizeof val) != 0) return zmqtx_zfail(t, name);
     return PVR_OK;
 }
 
@@ -1176,6 +1610,9 @@ static void zmqtx_close(pvr_transport *t)
                 next = n->next;
                 zmqtx_node_free(n);
             }
+    if (z->partial)
+        for (int r = 0; r < z->nranks; r++)
+            if (z->partial[r]) zmqtx_node_free(z->partial[r]);
     if (z->mons)
         for (int r = 0; r < z->nranks; r++)
             if (z->mons[r]) {
@@ -1195,7 +1632,7 @@ static void zmqtx_close(pvr_transport *t)
         zmq_close(z->router);
     }
     if (z->rmon) zmq_close(z->rmon);
-    if (z->zap) zmq_close(z->zap);
+    zmqtx_zap_stop(z); /* after the ROUTER: no handshake can need it any more */
     if (z->ctx)
         while (zmq_ctx_term(z->ctx) != 0 && zmq_errno() == EINTR) {
         }
@@ -1204,6 +1641,7 @@ static void zmqtx_close(pvr_transport *t)
     free(z->send_seq);
     free(z->recv_seq);
     free(z->queue);
+    free(z->partial);
     free(z->conn);
     free(z->acked);
     free(z->fdone);
@@ -1213,7 +1651,10 @@ static void zmqtx_close(pvr_transport *t)
     free(z->mons);
     free(z->lost_at);
     free(z->items);
+    free(z->hs_event);
+    free(z->hs_value);
     sodium_memzero(&z->keys, sizeof z->keys);
+    sodium_memzero(z->plain_pass, sizeof z->plain_pass);
     memset(z, 0, sizeof *z);
 }
 
@@ -1232,7 +1673,7 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         return pvri_transport_fail(t, PVR_EINVAL, "rank %d out of range 0..%d (PVR_RANK or cfg.rank)", me, n - 1);
     if (pvri_zmq_parse_token(cfg->token, z->token) != 0)
         return pvri_transport_fail(t, PVR_EINVAL, "job token must be 32 hexadecimal characters (PVR_TOKEN)");
-    if ((s = zmqtx_curve_config(t, cfg))) return s;
+    if ((s = zmqtx_sec_config(t, cfg))) return s;
     {
         const char *v = getenv("PVR_ZMQ_QUEUE_MB");
         long mb = 1024;
@@ -1261,9 +1702,13 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     z->barin = calloc((size_t)n, sizeof *z->barin);
     z->mons = calloc((size_t)n, sizeof *z->mons);
     z->lost_at = calloc((size_t)n, sizeof *z->lost_at);
-    z->items = calloc((size_t)n + 3, sizeof *z->items);
-    if (!z->mons || !z->lost_at || !z->items ||!z->eps || !z->dealers || !z->send_seq || !z->recv_seq || !z->queue || !z->conn || !z->acked ||
-        !z->fdone || !z->fready || !z->barin)
+    z->items = calloc((size_t)n + 2, sizeof *z->items);
+    z->partial = calloc((size_t)n, sizeof *z->partial);
+    z->hs_event = calloc((size_t)n, sizeof *z->hs_event);
+    z->hs_value = calloc((size_t)n, sizeof *z->hs_value);
+    if (!z->mons || !z->lost_at || !z->items || !z->eps || !z->dealers || !z->send_seq || !z->recv_seq ||
+        !z->queue || !z->conn || !z->acked || !z->fdone || !z->fready || !z->barin || !z->partial ||
+        !z->hs_event || !z->hs_value)
         return pvri_transport_fail(t, PVR_ENOMEM, "open: out of memory for %d ranks", n);
 
     if (!cfg->endpoints || !*cfg->endpoints) hosts = getenv("PVR_HOSTS_FILE");
@@ -1280,16 +1725,14 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     for (int r = 0; r < n; r++) ipv6 |= z->eps[r].ipv6;
 
     if (!(z->ctx = zmq_ctx_new())) return zmqtx_zfail(t, "zmq_ctx_new");
-    if (z->curve) { /* the ZAP handler must be bound before any handshake */
-        if (!(z->zap = zmq_socket(z->ctx, ZMQ_REP))) return zmqtx_zfail(t, "socket");
-        if ((s = zmqtx_setopt(t, z->zap, ZMQ_LINGER, 0, "ZMQ_LINGER"))) return s;
-        if (zmq_bind(z->zap, ZMQTX_ZAP_URL) != 0) return zmqtx_zfail(t, "bind ZAP handler");
-    }
+    /* the ZAP handler must be bound before any handshake */
+    if (z->sec != ZMQTX_SEC_NULL && (s = zmqtx_zap_start(t))) return s;
     if (!(z->router = zmq_socket(z->ctx, ZMQ_ROUTER))) return zmqtx_zfail(t, "socket");
     {
-        /* No single frame larger than the queue limit is even taken in:
-         * libzmq allocates a frame's announced size before reading it. */
-        int64_t mx = (int64_t)z->queue_max;
+        /* No frame longer than a piece is taken in, before or after the
+         * handshake: libzmq allocates a frame's announced size before
+         * reading it. */
+        int64_t mx = ZMQTX_ROUTER_MAXMSG;
         if (zmq_setsockopt(z->router, ZMQ_MAXMSGSIZE, &mx, sizeof mx) != 0)
             return zmqtx_zfail(t, "ZMQ_MAXMSGSIZE");
     }
@@ -1298,7 +1741,7 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     if (!(z->rmon = zmq_socket(z->ctx, ZMQ_PAIR))) return zmqtx_zfail(t, "socket");
     if ((s = zmqtx_setopt(t, z->rmon, ZMQ_LINGER, 0, "ZMQ_LINGER"))) return s;
     if (zmq_connect(z->rmon, ZMQTX_ROUTER_MON) != 0) return zmqtx_zfail(t, "monitor connect");
-    if ((s = zmqtx_setopt(t, z->router, ZMQ_RCVHWM, 0, "ZMQ_RCVHWM")) ||
+    if ((s = zmqtx_setopt(t, z->router, ZMQ_RCVHWM, ZMQTX_RCVHWM, "ZMQ_RCVHWM")) ||
         (s = zmqtx_setopt(t, z->router, ZMQ_LINGER, 0, "ZMQ_LINGER")) ||
         (s = zmqtx_setopt(t, z->router, ZMQ_IPV6, ipv6, "ZMQ_IPV6")) || (s = zmqtx_secure(t, z->router, 1)))
         return s;
@@ -1312,7 +1755,13 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         zmqtx_put32(id + 5, (uint32_t)z->job);
         if (zmq_setsockopt(z->dealers[r], ZMQ_ROUTING_ID, id, sizeof id) != 0)
             return zmqtx_zfail(t, "ZMQ_ROUTING_ID");
+        {
+            int64_t mx = ZMQTX_DEALER_MAXMSG;
+            if (zmq_setsockopt(z->dealers[r], ZMQ_MAXMSGSIZE, &mx, sizeof mx) != 0)
+                return zmqtx_zfail(t, "ZMQ_MAXMSGSIZE");
+        }
         if ((s = zmqtx_setopt(t, z->dealers[r], ZMQ_SNDHWM, 0, "ZMQ_SNDHWM")) ||
+            (s = zmqtx_setopt(t, z->dealers[r], ZMQ_RCVHWM, 1, "ZMQ_RCVHWM")) ||
             (s = zmqtx_setopt(t, z->dealers[r], ZMQ_LINGER, 0, "ZMQ_LINGER")) ||
             (s = zmqtx_setopt(t, z->dealers[r], ZMQ_RECONNECT_IVL, 50, "ZMQ_RECONNECT_IVL")) ||
             (s = zmqtx_setopt(t, z->dealers[r], ZMQ_RECONNECT_IVL_MAX, 500, "ZMQ_RECONNECT_IVL_MAX")) ||
@@ -1342,11 +1791,6 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     z->items[1].socket = z->rmon;
     z->items[1].events = ZMQ_POLLIN;
     z->nitems = 2;
-    if (z->zap) {
-        z->items[2].socket = z->zap;
-        z->items[2].events = ZMQ_POLLIN;
-        z->nitems = 3;
-    }
     for (int r = 0; r < n; r++)
         if (z->mons[r]) {
             z->items[z->nitems].socket = z->mons[r];
@@ -1365,20 +1809,26 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
                 nmissing++;
             }
         if (missing < 0) break;
+        for (int r = 0; r < n; r++) /* a peer that refused me, or speaks another mechanism */
+            if (r != me && !z->acked[r] && (s = zmqtx_check_handshake(t, r, "open"))) return s;
         if (!(left = zmqtx_left(deadline))) {
-            char why[PVR_ERR_MAX / 2] = "";
-            size_t o = 0;
+            /* the handshake's refusals say most; then the frames dropped */
+            if (z->refused)
+                return pvri_transport_fail(t, PVR_ETIMEDOUT,
+                                           "open: rank %d (%s) did not answer within %d ms (%d peer(s) missing); "
+                                           "%llu connection(s) refused in the security handshake: %.300s",
+                                           missing, z->eps[missing].connect_url, t->timeout_ms, nmissing,
+                                           (unsigned long long)z->refused, z->best_refused);
             if (z->dropped)
-                o = (size_t)snprintf(why, sizeof why, "; %llu frame(s) dropped, last: %.120s",
-                                     (unsigned long long)z->dropped, z->last_drop);
-            if (z->refused && o < sizeof why)
-                snprintf(why + o, sizeof why - o,
-                         "; %llu connection(s) refused in the security handshake, last: %.120s",
-                         (unsigned long long)z->refused, z->last_refused);
+                return pvri_transport_fail(t, PVR_ETIMEDOUT,
+                                           "open: rank %d (%s) did not answer within %d ms (%d peer(s) missing; "
+                                           "same job and token?); %llu frame(s) dropped, last: %.200s",
+                                           missing, z->eps[missing].connect_url, t->timeout_ms, nmissing,
+                                           (unsigned long long)z->dropped, z->last_drop);
             return pvri_transport_fail(t, PVR_ETIMEDOUT,
                                        "open: rank %d (%s) did not answer within %d ms (%d peer(s) missing; "
-                                       "started, same job, token and PVR_ZMQ_CURVE?)%s",
-                                       missing, z->eps[missing].connect_url, t->timeout_ms, nmissing, why);
+                                       "started, same job, token and PVR_ZMQ_CURVE?)",
+                                       missing, z->eps[missing].connect_url, t->timeout_ms, nmissing);
         }
         if ((s = pvri_zmq_progress(t, left))) return s;
     }
@@ -1389,20 +1839,22 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
 static pvr_status zmqtx_send(pvr_transport *t, int dst, int tag, const void *buf, size_t len)
 {
     zmqtx *z = zmqtx_st(t);
-    if (dst == t->rank) {
-        zmqtx_node *n = malloc(sizeof *n);
+    if (dst == t->rank) { /* one piece of any length: it never crosses the wire */
+        zmqtx_node *n = zmqtx_node_new(PVRI_ZMQ_K_DATA, tag, len, 1);
         if (!n) return pvri_transport_fail(t, PVR_ENOMEM, "send to self: out of memory");
-        if (zmq_msg_init_size(&n->msg, len) != 0) {
-            free(n);
+        zmq_msg_close(&n->one);
+        if (zmq_msg_init_size(&n->one, len) != 0) {
+            zmq_msg_init(&n->one);
+            zmqtx_node_free(n);
             return pvri_transport_fail(t, PVR_ENOMEM, "send to self: no memory for %zu bytes", len);
         }
-        if (len) memcpy(zmq_msg_data(&n->msg), buf, len);
-        n->kind = PVRI_ZMQ_K_DATA;
-        n->tag = tag;
+        if (len) memcpy(zmq_msg_data(&n->one), buf, len);
+        n->npiece = 1;
+        n->got = len;
         zmqtx_queue_push(&z->queue[dst], n);
         return PVR_OK;
     }
-    return zmqtx_send_frame(t, dst, PVRI_ZMQ_K_DATA, (uint32_t)tag, 0, 0, buf, len);
+    return zmqtx_send_pieces(t, dst, PVRI_ZMQ_K_DATA, (uint32_t)tag, 0, 0, buf, len);
 }
 
 static pvr_status zmqtx_recv(pvr_transport *t, int src, int tag, void *buf, size_t cap, size_t *len)
@@ -1414,7 +1866,7 @@ static pvr_status zmqtx_recv(pvr_transport *t, int src, int tag, void *buf, size
         zmqtx_node *n = zmqtx_queue_take(&z->queue[src], PVRI_ZMQ_K_DATA, tag);
         int left;
         if (n) {
-            size_t sz = zmq_msg_size(&n->msg);
+            size_t sz = n->len;
             *len = sz;
             if (sz > cap) {
                 zmqtx_node_free(n);
@@ -1423,7 +1875,7 @@ static pvr_status zmqtx_recv(pvr_transport *t, int src, int tag, void *buf, size
                                            "%zu-byte buffer",
                                            src, tag, sz, cap);
             }
-            if (sz) memcpy(buf, zmq_msg_data(&n->msg), sz);
+            zmqtx_node_copy(n, buf);
             zmqtx_node_free(n);
             return PVR_OK;
         }
@@ -1539,7 +1991,7 @@ static pvr_status zmqtx_put(pvr_transport *t, int dst, size_t off, const void *b
         if (len) memmove(z->win + off, buf, len);
         return PVR_OK;
     }
-    return zmqtx_send_frame(t, dst, PVRI_ZMQ_K_PUT, 0, off, 0, buf, len);
+    return zmqtx_send_pieces(t, dst, PVRI_ZMQ_K_PUT, 0, off, 0, buf, len);
 }
 
 static pvr_status zmqtx_get(pvr_transport *t, int src, size_t off, void *buf, size_t len)
@@ -1558,7 +2010,9 @@ static pvr_status zmqtx_get(pvr_transport *t, int src, size_t off, void *buf, si
     z->get_src = src;
     z->get_id = ++z->get_next;
     z->get_buf = buf;
+    z->get_off = off;
     z->get_len = len;
+    z->get_got = 0;
     z->get_state = 1;
     zmqtx_put64(want, len);
     if ((s = zmqtx_send_frame(t, src, PVRI_ZMQ_K_GETREQ, 0, off, z->get_id, want, sizeof want))) {
@@ -1588,11 +2042,9 @@ static pvr_status zmqtx_notify(pvr_transport *t, int dst, int tag)
 {
     zmqtx *z = zmqtx_st(t);
     if (dst == t->rank) {
-        zmqtx_node *n = malloc(sizeof *n);
+        zmqtx_node *n = zmqtx_node_new(PVRI_ZMQ_K_NOTIFY, tag, 0, 1);
         if (!n) return pvri_transport_fail(t, PVR_ENOMEM, "notify: out of memory");
-        zmq_msg_init(&n->msg);
-        n->kind = PVRI_ZMQ_K_NOTIFY;
-        n->tag = tag;
+        n->npiece = 1;
         zmqtx_queue_push(&z->queue[dst], n);
         return PVR_OK;
     }

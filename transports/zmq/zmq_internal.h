@@ -5,11 +5,20 @@
  * tests (tests/zmq/), which forge frames with the same encoder to check
  * that the receiver drops them.
  *
- * Wire format. Every message is one ZeroMQ multi-part message of exactly
+ * Wire format. Every frame is one ZeroMQ multi-part message of exactly
  * two parts, sent on a DEALER socket to the peer's bound ROUTER (which
  * prepends the connection's routing id):
  *   part 1: an 80-byte header, little-endian, laid out as below;
- *   part 2: the payload, exactly `len` bytes (may be empty).
+ *   part 2: the payload, exactly `len` bytes (may be empty), at most
+ *           PVRI_ZMQ_FRAG bytes.
+ * A longer payload travels as several frames (pieces) of PVRI_ZMQ_FRAG
+ * bytes, the last one shorter, sent back to back:
+ *   DATA    off = offset of the piece in the message, aux = message length;
+ *           the receiver reassembles them in order;
+ *   PUT     each piece is a put of its own at window offset off;
+ *   GETREP  each piece carries the window offset it was read from.
+ * So no ZeroMQ frame is longer than PVRI_ZMQ_FRAG (the ROUTER's
+ * ZMQ_MAXMSGSIZE), whatever the message length.
  *
  *   off size field
  *    0   4   magic    PVRI_ZMQ_MAGIC ("PVRZ")
@@ -21,10 +30,13 @@
  *   36   4   dst      receiving rank
  *   40   4   tag      user tag (DATA, NOTIFY), status (GETREP)
  *   44   4   flags    0
- *   48   8   seq      per (src, dst) pair, 1, 2, 3, ...
- *   56   8   len      payload length in bytes
- *   64   8   off      window offset (PUT, GETREQ)
- *   72   8   aux      GETREQ/GETREP request id, epochs, GETREQ length
+ *   48   8   seq      per (src, dst) pair, 1, 2, 3, ... (every frame, pieces too)
+ *   56   8   len      payload length of this frame in bytes
+ *   64   8   off      window offset (PUT, GETREQ, GETREP), piece offset (DATA)
+ *   72   8   aux      GETREQ/GETREP request id, epochs, message length (DATA)
+ *
+ * Version 2 (pieces, handshake authentication) replaced version 1 (one
+ * frame per message of any length, no authentication).
  *
  * Thread safety: the helpers here are pure; the hooks take a handle and
  * follow the handle's one-thread rule.
@@ -37,8 +49,17 @@
 #include "pvr/transport_plugin.h"
 
 #define PVRI_ZMQ_MAGIC 0x5A525650u /* "PVRZ" read little-endian */
-#define PVRI_ZMQ_VERSION 1u
+#define PVRI_ZMQ_VERSION 2u
 #define PVRI_ZMQ_HDR_SIZE 80u
+/* Largest payload of one frame; with a little room for CURVE, also the
+ * ROUTER's ZMQ_MAXMSGSIZE, so the most a connection can make libzmq
+ * allocate for one frame, before or after the security handshake. (The
+ * fuzz harness, which compiles zmq.c into itself, makes it small so that
+ * its short inputs reach the reassembly of pieces; every rank of a job
+ * must use the same value.) */
+#ifndef PVRI_ZMQ_FRAG
+#define PVRI_ZMQ_FRAG (256u * 1024u)
+#endif
 
 enum {
     PVRI_ZMQ_K_HELLO = 1,   /* open: "I am up"; answered by ACK */
@@ -92,19 +113,30 @@ typedef struct pvri_zmq_curve_keys {
  * cannot be initialised. */
 int pvri_zmq_curve_derive(const uint8_t token[16], pvri_zmq_curve_keys *k);
 
+/* PLAIN credentials of a job (the default whenever it has a token):
+ * user name PVRI_ZMQ_PLAIN_USER, password = the 64 lower-case hex digits
+ * of BLAKE2b-256(token[16] || "pvr-plain-password") (libsodium
+ * crypto_generichash, unkeyed), into out[65]. 0 on success, -1 when
+ * libsodium cannot be initialised. */
+#define PVRI_ZMQ_PLAIN_USER "pvr"
+int pvri_zmq_plain_password(const uint8_t token[16], char out[65]);
+
 /* Test hooks. They return 0/"" for a handle of another backend.
  * dropped/last_drop: frames that reached the frame checks and failed them.
  * refused/last_refused: connections that failed the ZMTP security
- * handshake (CURVE off on one side, keys of another token, a client key
- * the ZAP handler refused), incoming on my ROUTER or outgoing from my
- * DEALERs, so none of their frames reached the frame checks. They are
+ * handshake (another mechanism on one side, another token's password or
+ * keys, credentials the ZAP handler refused), incoming on my ROUTER or
+ * outgoing from my DEALERs, so none of their frames reached the frame
+ * checks. They are
  * read from socket monitors inside the progress engine. curve: 1 when the
- * handle runs with CURVE. */
+ * handle runs with CURVE. security: the handshake mechanism, "PLAIN"
+ * (a token, no PVR_ZMQ_CURVE), "CURVE" or "NULL" (no token). */
 uint64_t pvri_zmq_dropped(pvr_transport *t);
 const char *pvri_zmq_last_drop(pvr_transport *t);
 uint64_t pvri_zmq_refused(pvr_transport *t);
 const char *pvri_zmq_last_refused(pvr_transport *t);
 int pvri_zmq_curve(pvr_transport *t);
+const char *pvri_zmq_security(pvr_transport *t);
 /* Runs the progress engine (receives, applies puts, serves gets) for up to
  * ms milliseconds without waiting for anything in particular. */
 pvr_status pvri_zmq_progress(pvr_transport *t, int ms);
