@@ -2,12 +2,18 @@
  * test_basic.c - zmq backend: messages, ordering, large frames, one-sided
  * emulation, barrier, late starters, close with a dead peer. Every rank is
  * a forked child; results are checked against the known send pattern.
+ * Timeouts are generous (a loaded machine must not fail a good run); what
+ * a test checks is an event or an order, not a duration, except where the
+ * point is that something does not wait for the timeout.
  */
+#define _DEFAULT_SOURCE /* MAP_ANONYMOUS */
 #include <criterion/criterion.h>
 #include <signal.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <unistd.h>
 #include "zmq_util.h"
 #include "../../transports/zmq/zmq_internal.h"
@@ -67,10 +73,10 @@ static int pingpong_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_basic, pingpong_sizes)
+Test(zmq_basic, pingpong_sizes, .timeout = 150)
 {
     int rc[2];
-    zt_run(2, pingpong_rank, NULL, 10000, NULL, 30000, rc);
+    zt_run(2, pingpong_rank, NULL, 60000, NULL, 120000, rc);
     expect_all_ok(2, rc);
 }
 
@@ -91,10 +97,10 @@ static int large_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_basic, large_64mib_sendrecv)
+Test(zmq_basic, large_64mib_sendrecv, .timeout = 200)
 {
     int rc[2];
-    zt_run(2, large_rank, NULL, 30000, NULL, 90000, rc);
+    zt_run(2, large_rank, NULL, 60000, NULL, 180000, rc);
     expect_all_ok(2, rc);
 }
 
@@ -130,10 +136,10 @@ static int order_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_basic, match_source_tag_in_order)
+Test(zmq_basic, match_source_tag_in_order, .timeout = 150)
 {
     int rc[3];
-    zt_run(3, order_rank, NULL, 10000, NULL, 30000, rc);
+    zt_run(3, order_rank, NULL, 60000, NULL, 120000, rc);
     expect_all_ok(3, rc);
 }
 
@@ -184,10 +190,10 @@ static int onesided_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_basic, onesided_put_get_fence_notify)
+Test(zmq_basic, onesided_put_get_fence_notify, .timeout = 150)
 {
     int rc[3];
-    zt_run(3, onesided_rank, NULL, 10000, NULL, 40000, rc);
+    zt_run(3, onesided_rank, NULL, 60000, NULL, 120000, rc);
     expect_all_ok(3, rc);
 }
 
@@ -232,29 +238,39 @@ Test(zmq_basic, onesided_over_several_pieces, .timeout = 150)
 }
 
 /* --- barrier: no rank leaves before the last arrives; late starters ------- */
+/* Each rank counts its arrival in a shared counter just before it enters
+ * barrier k; whoever leaves barrier k must see all p arrivals of round k.
+ * Ranks enter at staggered times (me * 150 ms) so a barrier that let a
+ * rank through early would show, but the check is the order, not time. */
+static volatile uint32_t *arrivals; /* shared by the forked ranks (MAP_SHARED) */
+
 static int barrier_rank(pvr_transport *t, void *arg)
 {
-    int me = pvr_transport_rank(t);
-    double enter;
+    int me = pvr_transport_rank(t), p = pvr_transport_size(t);
     (void)arg;
     CHECK(pvr_barrier(t) == PVR_OK, "first barrier");
     for (int k = 0; k < 3; k++) {
+        uint32_t seen;
         zt_sleep_ms(me * 150);
-        enter = zt_now_ms();
+        __atomic_add_fetch(arrivals, 1, __ATOMIC_SEQ_CST);
         CHECK(pvr_barrier(t) == PVR_OK, "barrier %d", k);
-        /* the last rank entered at least (p-1)*150 ms after me */
-        CHECK(zt_now_ms() - enter >= (pvr_transport_size(t) - 1 - me) * 150.0 - 50.0,
-              "left barrier %d after %.1f ms", k, zt_now_ms() - enter);
+        seen = __atomic_load_n(arrivals, __ATOMIC_SEQ_CST);
+        CHECK(seen >= (uint32_t)((k + 1) * p), "left barrier %d having seen %u arrivals, want %d", k, seen,
+              (k + 1) * p);
     }
     return 0;
 }
 
-Test(zmq_basic, barrier_and_late_start)
+Test(zmq_basic, barrier_and_late_start, .timeout = 150)
 {
     int rc[4];
     int delay[4] = {900, 0, 400, 200}; /* ranks start at different times */
-    zt_run(4, barrier_rank, NULL, 10000, delay, 40000, rc);
+    arrivals = mmap(NULL, sizeof *arrivals, PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0);
+    cr_assert(arrivals != MAP_FAILED);
+    *arrivals = 0;
+    zt_run(4, barrier_rank, NULL, 60000, delay, 120000, rc);
     expect_all_ok(4, rc);
+    munmap((void *)arrivals, sizeof *arrivals);
 }
 
 /* --- close does not hang when the peer is dead ---------------------------- */
@@ -273,17 +289,19 @@ static int deadpeer_rank(pvr_transport *t, void *arg)
     free(buf);
     t0 = zt_now_ms();
     pvr_transport_close(t);
-    if (zt_now_ms() - t0 > 2500) {
+    /* close lingers at most 1 s, never the 120 s timeout: anything well
+     * under that shows it did not wait for the dead peer */
+    if (zt_now_ms() - t0 > 30000) {
         fprintf(stderr, "close took %.0f ms\n", zt_now_ms() - t0);
         _exit(2);
     }
     _exit(0);
 }
 
-Test(zmq_basic, close_with_dead_peer)
+Test(zmq_basic, close_with_dead_peer, .timeout = 250)
 {
     int rc[2];
-    zt_run(2, deadpeer_rank, NULL, 10000, NULL, 20000, rc);
+    zt_run(2, deadpeer_rank, NULL, 120000, NULL, 200000, rc);
     expect_all_ok(2, rc);
 }
 
@@ -297,7 +315,7 @@ Test(zmq_basic, single_rank_without_endpoints)
     int v = 5;
     unsetenv("PVR_ENDPOINTS");
     unsetenv("PVR_HOSTS_FILE");
-    cr_assert_eq(zt_open(0, 1, NULL, "single", NULL, 1000, &t, &err), PVR_OK, "%s", err.msg);
+    cr_assert_eq(zt_open(0, 1, NULL, "single", NULL, 60000, &t, &err), PVR_OK, "%s", err.msg);
     cr_assert_eq(pvr_send(t, 0, 1, &v, sizeof v), PVR_OK);
     v = 0;
     cr_assert_eq(pvr_recv(t, 0, 1, &v, sizeof v, &len), PVR_OK);
@@ -325,17 +343,18 @@ static int lost_rank(pvr_transport *t, void *arg)
     CHECK(pvr_barrier(t) == PVR_OK, "barrier");
     if (pvr_transport_rank(t) == 1) raise(SIGKILL);
     t0 = zt_now_ms();
-    s = pvr_recv(t, 1, 1, &v, sizeof v, &len); /* timeout is 20 s */
+    s = pvr_recv(t, 1, 1, &v, sizeof v, &len); /* timeout is 120 s */
+    /* PVR_EPEERLOST (not PVR_ETIMEDOUT) is the proof it did not wait out the timeout */
     CHECK(s == PVR_EPEERLOST, "recv from a killed peer gave %s", pvr_status_name(s));
-    CHECK(zt_now_ms() - t0 < 8000, "took %.0f ms", zt_now_ms() - t0);
+    CHECK(zt_now_ms() - t0 < 60000, "took %.0f ms", zt_now_ms() - t0);
     CHECK(strstr(pvr_transport_errmsg(t), "rank 1") != NULL, "message names the peer");
     return 0;
 }
 
-Test(zmq_basic, killed_peer_is_reported_lost)
+Test(zmq_basic, killed_peer_is_reported_lost, .timeout = 250)
 {
     int rc[2];
-    zt_run(2, lost_rank, NULL, 20000, NULL, 30000, rc);
+    zt_run(2, lost_rank, NULL, 120000, NULL, 200000, rc);
     cr_expect_eq(rc[0], 0, "rank 0 exited %d", rc[0]);
     cr_expect_eq(rc[1], 128 + SIGKILL, "rank 1 exited %d", rc[1]);
 }

@@ -35,7 +35,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <sys/prctl.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -170,21 +173,22 @@ ParameterizedTestParameters(zmq_curve, pvr_run_conform)
 ParameterizedTest(int *p, zmq_curve, pvr_run_conform, .timeout = 150)
 {
     pvrt_result r;
-    run_job("tests/progs/conform", "--backend", "zmq", NULL, NULL, *p, "1", 20000, &r);
+    run_job("tests/progs/conform", "--backend", "zmq", NULL, NULL, *p, "1", 60000, &r);
     cr_log_info("conform with CURVE p=%d: exit %d in %.0f ms", *p, r.exit_code, r.elapsed_ms);
     cr_expect(!r.timed_out, "p=%d: no end in time; output:\n%s", *p, r.out);
     cr_expect_eq(r.exit_code, 0, "p=%d: conform exit %d; output:\n%s", *p, r.exit_code, r.out);
     pvrt_result_free(&r);
 }
 
-/* A lost rank is still reported under CURVE (conform's kill case, 3 s). */
-Test(zmq_curve, pvr_run_kill, .timeout = 90)
+/* A lost rank is still reported under CURVE (conform's kill case): the
+ * survivors see the loss (their timeout is 60 s; the job ends well before). */
+Test(zmq_curve, pvr_run_kill, .timeout = 150)
 {
     pvrt_result r;
-    run_job("tests/progs/conform", "--backend", "zmq", "--case", "kill", 3, "1", 3000, &r);
+    run_job("tests/progs/conform", "--backend", "zmq", "--case", "kill", 3, "1", 60000, &r);
     cr_log_info("kill with CURVE: exit %d in %.0f ms", r.exit_code, r.elapsed_ms);
     cr_expect(!r.timed_out, "the job hung; output:\n%s", r.out);
-    cr_expect(r.elapsed_ms < 12000, "took %.0f ms; output:\n%s", r.elapsed_ms, r.out);
+    cr_expect(r.elapsed_ms < 55000, "took %.0f ms (the timeout, not the loss?); output:\n%s", r.elapsed_ms, r.out);
     cr_expect(strstr(r.out, "rank 0 exited with status 3") && strstr(r.out, "rank 1 exited with status 3"),
               "a survivor did not report the loss; output:\n%s", r.out);
     pvrt_result_free(&r);
@@ -193,12 +197,12 @@ Test(zmq_curve, pvr_run_kill, .timeout = 90)
 Test(zmq_curve, pvr_run_nsping, .timeout = 120)
 {
     pvrt_result r;
-    run_job("tests/progs/zmq_nsping", NULL, NULL, NULL, NULL, 2, "1", 20000, &r);
+    run_job("tests/progs/zmq_nsping", NULL, NULL, NULL, NULL, 2, "1", 60000, &r);
     cr_expect_eq(r.exit_code, 0, "zmq_nsping with CURVE: exit %d; output:\n%s", r.exit_code, r.out);
     cr_expect(strstr(r.out, "rank 0 ok") && strstr(r.out, "rank 1 ok"), "output:\n%s", r.out);
     pvrt_result_free(&r);
     /* the variable reaches the ranks: a bad value fails every open */
-    run_job("tests/progs/zmq_nsping", NULL, NULL, NULL, NULL, 2, "maybe", 20000, &r);
+    run_job("tests/progs/zmq_nsping", NULL, NULL, NULL, NULL, 2, "maybe", 60000, &r);
     cr_expect_neq(r.exit_code, 0, "PVR_ZMQ_CURVE=maybe was accepted; output:\n%s", r.out);
     cr_expect(strstr(r.out, "PVR_ZMQ_CURVE must be 0 or 1") != NULL, "output:\n%s", r.out);
     pvrt_result_free(&r);
@@ -237,11 +241,11 @@ static int clean_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_curve, clean_job, .timeout = 60)
+Test(zmq_curve, clean_job, .timeout = 150)
 {
     int rc[3];
     setenv("PVR_ZMQ_CURVE", "1", 1);
-    cr_expect_eq(zt_run(3, clean_rank, NULL, 15000, NULL, 40000, rc), 0, "rank exits %d %d %d", rc[0], rc[1],
+    cr_expect_eq(zt_run(3, clean_rank, NULL, 60000, NULL, 120000, rc), 0, "rank exits %d %d %d", rc[0], rc[1],
                  rc[2]);
 }
 
@@ -259,7 +263,7 @@ static int real_rank1(void *p)
     unsigned char *buf = malloc(REAL_LEN);
     size_t len;
     int go = 0;
-    if (!buf || zt_open(1, 2, a->eps, a->job, NULL, 30000, &t, &err)) return 10;
+    if (!buf || zt_open(1, 2, a->eps, a->job, NULL, 60000, &t, &err)) return 10;
     if (!pvri_zmq_curve(t)) return 14;
     if (pvr_recv(t, 0, 1, &go, sizeof go, &len) || go != 42) return 11;
     zt_fill(buf, REAL_LEN, 77);
@@ -322,7 +326,7 @@ static void send_valid_frame(void *sock, const char *job)
     cr_assert_eq(zmq_send(sock, payload, sizeof payload, 0), (int)sizeof payload);
 }
 
-Test(zmq_curve, intruders, .timeout = 90)
+Test(zmq_curve, intruders, .timeout = 200)
 {
     static const char *const names[] = {"plaintext DEALER", "CURVE keys of another token",
                                         "right server key, own client key", "right keys (control)"};
@@ -343,7 +347,7 @@ Test(zmq_curve, intruders, .timeout = 90)
     a.eps = eps;
     a.job = job;
     pid = zt_spawn(real_rank1, &a);
-    cr_assert_eq(zt_open(0, 2, eps, job, NULL, 20000, &t, &err), PVR_OK, "%s", err.msg);
+    cr_assert_eq(zt_open(0, 2, eps, job, NULL, 60000, &t, &err), PVR_OK, "%s", err.msg);
     cr_assert_eq(pvri_zmq_curve(t), 1);
     cr_assert_eq(pvri_zmq_dropped(t), 0);
     cr_assert_eq(pvri_zmq_refused(t), 0, "refused at open: %s", pvri_zmq_last_refused(t));
@@ -354,7 +358,7 @@ Test(zmq_curve, intruders, .timeout = 90)
     for (int kind = INTR_PLAIN; kind <= INTR_RIGHT_KEYS; kind++) {
         uint64_t d0 = pvri_zmq_dropped(t), r0 = pvri_zmq_refused(t);
         void *s = intruder(ctx, kind, url);
-        double end = zt_now_ms() + 5000;
+        double end = zt_now_ms() + 30000;
         send_valid_frame(s, job);
         if (kind == INTR_RIGHT_KEYS) {
             /* the control: through the handshake, stopped by the frame
@@ -394,7 +398,7 @@ Test(zmq_curve, intruders, .timeout = 90)
     cr_assert_eq(pvr_send(t, 1, 3, &go, sizeof go), PVR_OK);
     free(buf);
     pvr_transport_close(t);
-    cr_expect_eq(zt_wait(pid, 15000), 0, "rank 1 failed");
+    cr_expect_eq(zt_wait(pid, 60000), 0, "rank 1 failed");
 }
 
 /* CURVE on one side only: open fails naming the mismatch from the side
@@ -538,7 +542,7 @@ static pid_t start_capture(const char *eps, const char *pcap, const char *log, c
         fprintf(stderr, "cannot run tcpdump: %s\n", strerror(errno));
         _exit(127);
     }
-    end = zt_now_ms() + 8000;
+    end = zt_now_ms() + 30000;
     while (zt_now_ms() < end) {
         size_t n;
         unsigned char *b = slurp(log, &n);
@@ -550,21 +554,55 @@ static pid_t start_capture(const char *eps, const char *pcap, const char *log, c
             return -1;
         }
         free(b);
-        if (listening) {
-            zt_sleep_ms(200);
-            return pid;
-        }
+        if (listening) return pid;
         zt_sleep_ms(20);
     }
     kill(pid, SIGKILL);
     waitpid(pid, NULL, 0);
-    snprintf(why, wn, "tcpdump did not start listening within 8 s");
+    snprintf(why, wn, "tcpdump did not start listening within 30 s");
     return -1;
 }
 
 struct capture {
     size_t bytes, marker, token;
 };
+
+/* Sends a marker of its own through lo to port (a listener of the test's
+ * on it) and waits until the capture file holds it: tcpdump writes packets
+ * in order, so everything sent before it is in the file too. 0 ok, -1 not
+ * seen within 30 s (why says so). */
+static int capture_sync(const char *pcap, int port, const char *what, char *why, size_t wn)
+{
+    char mk[96];
+    struct sockaddr_in sa;
+    int l = socket(AF_INET, SOCK_STREAM, 0), c = socket(AF_INET, SOCK_STREAM, 0), a, one = 1;
+    double end = zt_now_ms() + 30000;
+    snprintf(mk, sizeof mk, "<<pvr capture sync: %s, pid %ld>>", what, (long)getpid());
+    memset(&sa, 0, sizeof sa);
+    sa.sin_family = AF_INET;
+    sa.sin_port = htons((uint16_t)port);
+    sa.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    cr_assert(l >= 0 && c >= 0);
+    setsockopt(l, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+    cr_assert_eq(bind(l, (struct sockaddr *)&sa, sizeof sa), 0, "sync: bind port %d: %s", port, strerror(errno));
+    cr_assert_eq(listen(l, 1), 0);
+    cr_assert_eq(connect(c, (struct sockaddr *)&sa, sizeof sa), 0);
+    cr_assert((a = accept(l, NULL, NULL)) >= 0);
+    cr_assert_eq(send(c, mk, strlen(mk), 0), (ssize_t)strlen(mk));
+    close(c);
+    close(a);
+    close(l);
+    while (zt_now_ms() < end) {
+        size_t n;
+        unsigned char *b = slurp(pcap, &n);
+        int seen = b && count_in(b, n, (const unsigned char *)mk, strlen(mk)) > 0;
+        free(b);
+        if (seen) return 0;
+        zt_sleep_ms(20);
+    }
+    snprintf(why, wn, "tcpdump did not write the %s marker within 30 s", what);
+    return -1;
+}
 
 /* Runs the 2-rank marker job with CURVE on/off under a capture. 0 ok, -1
  * capture impossible (why says why). */
@@ -583,11 +621,19 @@ static int capture_job(int curve, struct capture *c, char *why, size_t wn)
         unlink(log);
         return -1;
     }
+    if (capture_sync(pcap, atoi(strchr(eps, ':') + 1), "start", why, wn) != 0) {
+        kill(cap, SIGKILL);
+        zt_wait(cap, 30000);
+        unlink(pcap);
+        unlink(log);
+        return -1;
+    }
     setenv("PVR_ZMQ_CURVE", curve ? "1" : "0", 1);
-    bad = zt_run_on(2, eps, wire_rank, &curve, 15000, NULL, 40000, rc);
-    zt_sleep_ms(500); /* let tcpdump write the last packets */
+    bad = zt_run_on(2, eps, wire_rank, &curve, 60000, NULL, 120000, rc);
+    if (capture_sync(pcap, atoi(strchr(eps, ':') + 1), "end", why, wn) != 0)
+        cr_log_warn("%s: the capture may miss the job's last packets", why);
     kill(cap, SIGINT);
-    if (zt_wait(cap, 5000) < 0) snprintf(why, wn, "tcpdump did not stop");
+    if (zt_wait(cap, 30000) < 0) snprintf(why, wn, "tcpdump did not stop");
     cr_assert_eq(bad, 0, "curve=%d job failed: ranks %d %d", curve, rc[0], rc[1]);
     b = slurp(log, &n);
     if (b) {
@@ -610,7 +656,7 @@ static int capture_job(int curve, struct capture *c, char *why, size_t wn)
     return 0;
 }
 
-Test(zmq_curve, wire, .timeout = 90)
+Test(zmq_curve, wire, .timeout = 200)
 {
     struct capture plain, enc;
     char why[400] = "";

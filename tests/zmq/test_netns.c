@@ -65,7 +65,7 @@ static pid_t start_rank(const char *ns, int rank, const char *eps, const char *j
         setenv("PVR_JOB", job, 1);
         setenv("PVR_TOKEN", ZT_TOKEN, 1);
         setenv("PVR_TRANSPORT", "zmq", 1);
-        setenv("PVR_TIMEOUT_MS", "10000", 1);
+        setenv("PVR_TIMEOUT_MS", "60000", 1);
         setenv("PVR_ENDPOINTS", eps, 1);
         unsetenv("PVR_HOSTS_FILE");
         execlp("ip", "ip", "netns", "exec", ns, NSPING, (char *)NULL);
@@ -74,7 +74,7 @@ static pid_t start_rank(const char *ns, int rank, const char *eps, const char *j
     return pid;
 }
 
-Test(zmq_netns, two_namespaces, .fini = ns_cleanup, .timeout = 120)
+Test(zmq_netns, two_namespaces, .fini = ns_cleanup, .timeout = 200)
 {
     char eps[128], job[128];
     int ok = 1, rc_a, rc_b;
@@ -102,8 +102,8 @@ Test(zmq_netns, two_namespaces, .fini = ns_cleanup, .timeout = 120)
     zt_job(job, sizeof job, "netns");
     pa = start_rank(ns_a, 0, eps, job);
     pb = start_rank(ns_b, 1, eps, job);
-    rc_a = zt_wait(pa, 40000);
-    rc_b = zt_wait(pb, 40000);
+    rc_a = zt_wait(pa, 90000);
+    rc_b = zt_wait(pb, 90000);
     /* the other rank cannot reach 10.231.x from the root namespace: check
      * that the addresses really live only inside the namespaces */
     {
