@@ -57,6 +57,7 @@ static int fz_setup(pvr_transport *t, zmqtx *z)
     z->win = calloc(FZ_WIN, 1);
     z->win_len = FZ_WIN;
     z->in_progress = 1; /* a reply must not run the progress engine (no router) */
+    z->queue_max = 4096; /* PVR_ZMQ_QUEUE_MB's bound, small: 0 would refuse every DATA and NOTIFY */
     if (!z->dealers || !z->send_seq || !z->recv_seq || !z->queue || !z->partial || !z->conn || !z->acked ||
         !z->fdone || !z->fready || !z->barin || !z->lost_at || !z->win)
         return -1;
