@@ -112,10 +112,13 @@
  * libzmq hold its greeting and one frame of at most the ROUTER's
  * ZMQ_MAXMSGSIZE (a piece plus 256 bytes; a frame announced longer closes
  * the connection before anything is allocated), for at most libzmq's
- * handshake interval (30 s). A peer without the credentials - a NULL
- * peer, another job's token, another user name - is closed in the
- * handshake: none of its frames reach the ROUTER's pipe (hostile suite:
- * 1 MiB frames all flagged MORE, rank RSS +0.02 MB where it was +300 MB).
+ * handshake interval (30 s). A peer without the credentials never gets
+ * past the handshake: another mechanism (a NULL peer) is closed after the
+ * greeting; another job's token or user name gets an ERROR command (which
+ * libzmq 4.3.4 sends with a garbled name; its own clients still read it)
+ * and is closed at its next frame or when the handshake interval ends.
+ * None of its frames reach the ROUTER's pipe (hostile suite: 1 MiB frames
+ * all flagged MORE, rank RSS +0.02 MB where it was +300 MB).
  * Many connections multiply the per-connection bound (up to the process's
  * file descriptor limit): a connection flood is not prevented.
  *   What it does not bound. A peer that passed the handshake - one that
