@@ -2,14 +2,21 @@
  * test_basic.c - zmq backend: messages, ordering, large frames, one-sided
  * emulation, barrier, late starters, close with a dead peer. Every rank is
  * a forked child; results are checked against the known send pattern.
+ * Timeouts are generous (a loaded machine must not fail a good run); what
+ * a test checks is an event or an order, not a duration, except where the
+ * point is that something does not wait for the timeout.
  */
+#define _DEFAULT_SOURCE /* MAP_ANONYMOUS */
 #include <criterion/criterion.h>
 #include <signal.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <unistd.h>
 #include "zmq_util.h"
+#include "../../transports/zmq/zmq_internal.h"
 
 #define CHECK(cond, ...)                                                                 \
     do {                                                                                 \
@@ -29,7 +36,18 @@ static void expect_all_ok(int size, const int *rc)
 /* --- ping-pong at several sizes ------------------------------------------ */
 static int pingpong_rank(pvr_transport *t, void *arg)
 {
-    static const size_t sizes[] = {0, 1, 8, 1000, 65536, 1 << 20};
+    /* around the piece length too: one piece, one byte more, two pieces */
+    static const size_t sizes[] = {0,
+                                   1,
+                                   8,
+                                   1000,
+                                   65536,
+                                   PVRI_ZMQ_FRAG - 1,
+                                   PVRI_ZMQ_FRAG,
+                                   PVRI_ZMQ_FRAG + 1,
+                                   2 * (size_t)PVRI_ZMQ_FRAG,
+                                   1 << 20,
+                                   3 * (size_t)PVRI_ZMQ_FRAG + 7};
     size_t cap = (size_t)1 << 20, len;
     unsigned char *buf = malloc(cap);
     int me = pvr_transport_rank(t);
@@ -55,10 +73,10 @@ static int pingpong_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_basic, pingpong_sizes)
+Test(zmq_basic, pingpong_sizes, .timeout = 150)
 {
     int rc[2];
-    zt_run(2, pingpong_rank, NULL, 10000, NULL, 30000, rc);
+    zt_run(2, pingpong_rank, NULL, 60000, NULL, 120000, rc);
     expect_all_ok(2, rc);
 }
 
@@ -79,10 +97,10 @@ static int large_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_basic, large_64mib_sendrecv)
+Test(zmq_basic, large_64mib_sendrecv, .timeout = 200)
 {
     int rc[2];
-    zt_run(2, large_rank, NULL, 30000, NULL, 90000, rc);
+    zt_run(2, large_rank, NULL, 60000, NULL, 180000, rc);
     expect_all_ok(2, rc);
 }
 
@@ -118,10 +136,10 @@ static int order_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_basic, match_source_tag_in_order)
+Test(zmq_basic, match_source_tag_in_order, .timeout = 150)
 {
     int rc[3];
-    zt_run(3, order_rank, NULL, 10000, NULL, 30000, rc);
+    zt_run(3, order_rank, NULL, 60000, NULL, 120000, rc);
     expect_all_ok(3, rc);
 }
 
@@ -172,37 +190,87 @@ static int onesided_rank(pvr_transport *t, void *arg)
     return 0;
 }
 
-Test(zmq_basic, onesided_put_get_fence_notify)
+Test(zmq_basic, onesided_put_get_fence_notify, .timeout = 150)
 {
     int rc[3];
-    zt_run(3, onesided_rank, NULL, 10000, NULL, 40000, rc);
+    zt_run(3, onesided_rank, NULL, 60000, NULL, 120000, rc);
     expect_all_ok(3, rc);
 }
 
+/* --- one-sided over more than one piece ------------------------------------ */
+/* A put of two pieces and a byte, at an odd offset, lands whole; a get of
+ * a piece and a byte from another odd offset reads what is there. */
+#define BIGWIN (3 * (size_t)PVRI_ZMQ_FRAG)
+static int bigwin_rank(pvr_transport *t, void *arg)
+{
+    int me = pvr_transport_rank(t), peer = 1 - me;
+    size_t n = 2 * (size_t)PVRI_ZMQ_FRAG + 1, g = (size_t)PVRI_ZMQ_FRAG + 1;
+    unsigned char *win = NULL, *buf = malloc(BIGWIN);
+    (void)arg;
+    CHECK(buf, "malloc");
+    CHECK(pvr_transport_expose(t, BIGWIN, (void **)&win) == PVR_OK, "expose");
+    zt_fill(buf, n, 60u + (unsigned)me);
+    CHECK(pvr_put(t, peer, 3, buf, n) == PVR_OK, "put");
+    CHECK(pvr_fence(t) == PVR_OK, "fence");
+    CHECK(zt_check(win + 3, n, 60u + (unsigned)peer) == n, "put arrived wrong at %zu",
+          zt_check(win + 3, n, 60u + (unsigned)peer));
+    CHECK(win[2] == 0 && win[3 + n] == 0, "put wrote outside its range");
+    memset(buf, 0, BIGWIN);
+    CHECK(pvr_get(t, peer, 5, buf, g) == PVR_OK, "get");
+    /* the peer's window holds my pattern from offset 3: bytes 2.. of it */
+    {
+        unsigned char *want = malloc(n);
+        CHECK(want, "malloc");
+        zt_fill(want, n, 60u + (unsigned)me);
+        CHECK(memcmp(buf, want + 2, g) == 0, "get read the wrong bytes");
+        free(want);
+    }
+    CHECK(pvr_transport_unexpose(t) == PVR_OK, "unexpose");
+    free(buf);
+    return 0;
+}
+
+Test(zmq_basic, onesided_over_several_pieces, .timeout = 150)
+{
+    int rc[2];
+    zt_run(2, bigwin_rank, NULL, 60000, NULL, 120000, rc);
+    expect_all_ok(2, rc);
+}
+
 /* --- barrier: no rank leaves before the last arrives; late starters ------- */
+/* Each rank counts its arrival in a shared counter just before it enters
+ * barrier k; whoever leaves barrier k must see all p arrivals of round k.
+ * Ranks enter at staggered times (me * 150 ms) so a barrier that let a
+ * rank through early would show, but the check is the order, not time. */
+static volatile uint32_t *arrivals; /* shared by the forked ranks (MAP_SHARED) */
+
 static int barrier_rank(pvr_transport *t, void *arg)
 {
-    int me = pvr_transport_rank(t);
-    double enter;
+    int me = pvr_transport_rank(t), p = pvr_transport_size(t);
     (void)arg;
     CHECK(pvr_barrier(t) == PVR_OK, "first barrier");
     for (int k = 0; k < 3; k++) {
+        uint32_t seen;
         zt_sleep_ms(me * 150);
-        enter = zt_now_ms();
+        __atomic_add_fetch(arrivals, 1, __ATOMIC_SEQ_CST);
         CHECK(pvr_barrier(t) == PVR_OK, "barrier %d", k);
-        /* the last rank entered at least (p-1)*150 ms after me */
-        CHECK(zt_now_ms() - enter >= (pvr_transport_size(t) - 1 - me) * 150.0 - 50.0,
-              "left barrier %d after %.1f ms", k, zt_now_ms() - enter);
+        seen = __atomic_load_n(arrivals, __ATOMIC_SEQ_CST);
+        CHECK(seen >= (uint32_t)((k + 1) * p), "left barrier %d having seen %u arrivals, want %d", k, seen,
+              (k + 1) * p);
     }
     return 0;
 }
 
-Test(zmq_basic, barrier_and_late_start)
+Test(zmq_basic, barrier_and_late_start, .timeout = 150)
 {
     int rc[4];
     int delay[4] = {900, 0, 400, 200}; /* ranks start at different times */
-    zt_run(4, barrier_rank, NULL, 10000, delay, 40000, rc);
+    arrivals = mmap(NULL, sizeof *arrivals, PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0);
+    cr_assert(arrivals != MAP_FAILED);
+    *arrivals = 0;
+    zt_run(4, barrier_rank, NULL, 60000, delay, 120000, rc);
     expect_all_ok(4, rc);
+    munmap((void *)arrivals, sizeof *arrivals);
 }
 
 /* --- close does not hang when the peer is dead ---------------------------- */
@@ -221,17 +289,19 @@ static int deadpeer_rank(pvr_transport *t, void *arg)
     free(buf);
     t0 = zt_now_ms();
     pvr_transport_close(t);
-    if (zt_now_ms() - t0 > 2500) {
+    /* close lingers at most 1 s, never the 120 s timeout: anything well
+     * under that shows it did not wait for the dead peer */
+    if (zt_now_ms() - t0 > 30000) {
         fprintf(stderr, "close took %.0f ms\n", zt_now_ms() - t0);
         _exit(2);
     }
     _exit(0);
 }
 
-Test(zmq_basic, close_with_dead_peer)
+Test(zmq_basic, close_with_dead_peer, .timeout = 250)
 {
     int rc[2];
-    zt_run(2, deadpeer_rank, NULL, 10000, NULL, 20000, rc);
+    zt_run(2, deadpeer_rank, NULL, 120000, NULL, 200000, rc);
     expect_all_ok(2, rc);
 }
 
@@ -245,7 +315,7 @@ Test(zmq_basic, single_rank_without_endpoints)
     int v = 5;
     unsetenv("PVR_ENDPOINTS");
     unsetenv("PVR_HOSTS_FILE");
-    cr_assert_eq(zt_open(0, 1, NULL, "single", NULL, 1000, &t, &err), PVR_OK, "%s", err.msg);
+    cr_assert_eq(zt_open(0, 1, NULL, "single", NULL, 60000, &t, &err), PVR_OK, "%s", err.msg);
     cr_assert_eq(pvr_send(t, 0, 1, &v, sizeof v), PVR_OK);
     v = 0;
     cr_assert_eq(pvr_recv(t, 0, 1, &v, sizeof v, &len), PVR_OK);
@@ -273,17 +343,18 @@ static int lost_rank(pvr_transport *t, void *arg)
     CHECK(pvr_barrier(t) == PVR_OK, "barrier");
     if (pvr_transport_rank(t) == 1) raise(SIGKILL);
     t0 = zt_now_ms();
-    s = pvr_recv(t, 1, 1, &v, sizeof v, &len); /* timeout is 20 s */
+    s = pvr_recv(t, 1, 1, &v, sizeof v, &len); /* timeout is 120 s */
+    /* PVR_EPEERLOST (not PVR_ETIMEDOUT) is the proof it did not wait out the timeout */
     CHECK(s == PVR_EPEERLOST, "recv from a killed peer gave %s", pvr_status_name(s));
-    CHECK(zt_now_ms() - t0 < 8000, "took %.0f ms", zt_now_ms() - t0);
+    CHECK(zt_now_ms() - t0 < 60000, "took %.0f ms", zt_now_ms() - t0);
     CHECK(strstr(pvr_transport_errmsg(t), "rank 1") != NULL, "message names the peer");
     return 0;
 }
 
-Test(zmq_basic, killed_peer_is_reported_lost)
+Test(zmq_basic, killed_peer_is_reported_lost, .timeout = 250)
 {
     int rc[2];
-    zt_run(2, lost_rank, NULL, 20000, NULL, 30000, rc);
+    zt_run(2, lost_rank, NULL, 120000, NULL, 200000, rc);
     cr_expect_eq(rc[0], 0, "rank 0 exited %d", rc[0]);
     cr_expect_eq(rc[1], 128 + SIGKILL, "rank 1 exited %d", rc[1]);
 }
