@@ -59,6 +59,8 @@ ifeq ($(PVR_WITH_SHM),1)
 TR_C += $(wildcard transports/shm/*.c)
 DEFS += -DPVR_WITH_SHM
 endif
+# loop (ranks as threads of one process) needs no library: always built.
+TR_C += $(wildcard transports/loop/*.c)
 EXT_LIBS += -lteem -lcjson $(OIIO_LIBS) -lz -lstdc++ -lrt -lpthread -lm -fopenmp
 
 # The embedded default dataset, turned into C by a tiny host tool.

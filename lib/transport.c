@@ -23,6 +23,7 @@ extern const pvr_transport_ops pvri_zmq_ops;
 #ifdef PVR_WITH_SHM
 extern const pvr_transport_ops pvri_shm_ops;
 #endif
+extern const pvr_transport_ops pvri_loop_ops; /* always built in */
 
 static const pvr_transport_ops *const transport_table[] = {
 #ifdef PVR_WITH_MPI
@@ -34,6 +35,7 @@ static const pvr_transport_ops *const transport_table[] = {
 #ifdef PVR_WITH_SHM
     &pvri_shm_ops,
 #endif
+    &pvri_loop_ops,
     NULL};
 
 static const char *const transport_names[] = {
@@ -46,6 +48,7 @@ static const char *const transport_names[] = {
 #ifdef PVR_WITH_SHM
     "shm",
 #endif
+    "loop",
     NULL};
 
 const char *const *pvr_transport_names(void) { return transport_names; }
@@ -134,12 +137,14 @@ pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_
     if (!out) return pvr_err_set(err, PVR_EINVAL, "transport: no output handle");
     *out = NULL;
     ops = transport_find(name);
-    if (!ops)
-        return pvr_err_set(err, PVR_ENOTSUP, "transport '%s' is not built in (have:%s%s%s)",
-                           name ? name : "(null)",
-                           pvr_transport_available("mpi") ? " mpi" : "",
-                           pvr_transport_available("zmq") ? " zmq" : "",
-                           pvr_transport_available("shm") ? " shm" : "");
+    if (!ops) {
+        char have[64] = "";
+        size_t n = 0;
+        for (int i = 0; transport_names[i] && n < sizeof have; i++)
+            n += (size_t)snprintf(have + n, sizeof have - n, " %s", transport_names[i]);
+        return pvr_err_set(err, PVR_ENOTSUP, "transport '%s' is not built in (have:%s)", name ? name : "(null)",
+                           have);
+    }
     missing = transport_missing_op(ops);
     if (missing)
         return pvr_err_set(err, PVR_EINVAL, "transport '%s': ops table lacks '%s'", ops->name, missing);

@@ -12,6 +12,7 @@
 #include "image.h"
 #include "render.h"
 #include "transport.h"
+#include "loop.h"
 #include "decomp.h"
 #include "composite.h"
 #include "frame.h"

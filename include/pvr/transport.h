@@ -3,7 +3,8 @@
  *
  * A transport connects the `size` ranks of one job. Backends: "mpi"
  * (OpenMPI), "zmq" (libzmq over TCP, one host or several), "shm" (POSIX
- * shared memory, one host). Which were built in: pvr_transport_available().
+ * shared memory, one host), "loop" (the ranks are threads of one process;
+ * always built in; pvr/loop.h). Which were built in: pvr_transport_available().
  *
  * Two-sided: send/recv are blocking, matched per (source, tag) in order.
  * recv reports the real length and fails with PVR_EPROTO (nothing written
@@ -71,12 +72,14 @@ typedef struct pvr_transport_config {
                                NULL: PVR_ENDPOINTS, else PVR_HOSTS_FILE */
     int timeout_ms;         /* 0: PVR_TIMEOUT_MS, else PVR_DEFAULT_TIMEOUT_MS */
     void *mpi_comm;         /* mpi: pointer to an MPI_Comm to dup; NULL: MPI_COMM_WORLD */
+    struct pvr_loop_job *loop_job; /* loop: the job from pvr_loop_job_create (pvr/loop.h);
+                                      NULL: a private one-rank job (size 1 only) */
 } pvr_transport_config;
 
 /* rank -1, size 0, everything else 0/NULL. */
 void pvr_transport_config_default(pvr_transport_config *cfg);
 
-/* Opens backend `name` ("mpi", "zmq", "shm"). cfg NULL = all defaults.
+/* Opens backend `name` ("mpi", "zmq", "shm", "loop"). cfg NULL = all defaults.
  * On failure *out is NULL and err (if given) says why. */
 pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg,
                               pvr_transport **out, pvr_err *err);

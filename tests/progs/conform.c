@@ -504,6 +504,7 @@ static void case_eproto(conf *c)
 }
 
 /* --- kill ----------------------------------------------------------------- */
+#ifndef PVR_CONFORM_NO_MAIN /* a process case: it raises SIGKILL */
 
 static volatile sig_atomic_t kill_got_term;
 static void kill_on_term(int sig)
@@ -550,7 +551,9 @@ static int case_kill(conf *c)
     return 1;
 }
 
-/* --- main ----------------------------------------------------------------- */
+#endif
+
+/* --- running the cases ---------------------------------------------------- */
 
 typedef struct conf_case {
     const char *name;
@@ -563,6 +566,32 @@ static const conf_case cases[] = {
     {"barrier", case_barrier},   {"collectives", case_collectives},
     {"eproto", case_eproto},     {NULL, NULL}};
 
+/*
+ * Runs the cases (only: one of them, NULL = all but kill) on an open
+ * transport, then the closing barrier unless a case broke the handle.
+ * Returns the number of failures on this rank. The in-process suite
+ * (tests/inproc) includes this file with PVR_CONFORM_NO_MAIN and runs it
+ * on every thread of a loop job.
+ */
+static int conform_run(pvr_transport *t, const char *backend, const char *only)
+{
+    conf c;
+    memset(&c, 0, sizeof c);
+    c.t = t;
+    c.backend = backend;
+    c.rank = pvr_transport_rank(t);
+    c.size = pvr_transport_size(t);
+    for (int i = 0; cases[i].name && !c.broken; i++) {
+        if (only && strcmp(only, cases[i].name) != 0) continue;
+        cases[i].fn(&c);
+    }
+    if (!c.broken) conf_ok(&c, "final", pvr_barrier(c.t), "closing barrier");
+    if (c.failures)
+        fprintf(stderr, "conform[%d/%d %s]: %d failure(s)\n", c.rank, c.size, backend, c.failures);
+    return c.failures;
+}
+
+#ifndef PVR_CONFORM_NO_MAIN
 static void usage(FILE *f)
 {
     fprintf(f, "usage: conform --backend NAME [--case NAME]\n"
@@ -621,15 +650,8 @@ int main(int argc, char **argv)
         pvr_transport_close(c.t);
         return rc;
     }
-    for (int i = 0; cases[i].name && !c.broken; i++) {
-        if (only && strcmp(only, cases[i].name) != 0) continue;
-        cases[i].fn(&c);
-    }
-    if (!c.broken) conf_ok(&c, "final", pvr_barrier(c.t), "closing barrier");
+    c.failures = conform_run(c.t, backend, only);
     pvr_transport_close(c.t);
-    if (c.failures) {
-        fprintf(stderr, "conform[%d/%d %s]: %d failure(s)\n", c.rank, c.size, backend, c.failures);
-        return 1;
-    }
-    return 0;
+    return c.failures ? 1 : 0;
 }
+#endif
