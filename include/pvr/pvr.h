@@ -13,6 +13,7 @@
 #include "render.h"
 #include "transport.h"
 #include "loop.h"
+#include "fault.h"
 #include "decomp.h"
 #include "composite.h"
 #include "frame.h"

@@ -5,6 +5,7 @@
  * (OpenMPI), "zmq" (libzmq over TCP, one host or several), "shm" (POSIX
  * shared memory, one host), "loop" (the ranks are threads of one process;
  * always built in; pvr/loop.h). Which were built in: pvr_transport_available().
+ * pvr/fault.h wraps any open transport in a fault-injecting one (tests).
  *
  * Two-sided: send/recv are blocking, matched per (source, tag) in order.
  * recv reports the real length and fails with PVR_EPROTO (nothing written

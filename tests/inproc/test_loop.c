@@ -40,6 +40,15 @@ static void conf_rank(int rank, void *arg)
         snprintf(cr->err[rank], sizeof cr->err[rank], "%s", err.msg);
         return;
     }
+    if (cr->wrap) {
+        pvr_transport *w = NULL;
+        if (pvr_transport_fault_wrap(t, NULL, &w, &err) != PVR_OK) {
+            snprintf(cr->err[rank], sizeof cr->err[rank], "wrap: %s", err.msg);
+            pvr_transport_close(t);
+            return;
+        }
+        t = w;
+    }
     cr->opened[rank] = 1;
     cr->failures[rank] = conform_run(t, cr->wrap ? "fault(loop)" : "loop", NULL);
     pvr_transport_close(t);
@@ -55,7 +64,7 @@ ParameterizedTestParameters(loop, conformance)
 {
     static struct loop_conf_param params[] = {
         {1, 0, 0}, {2, 0, 0}, {3, 0, 0}, {4, 0, 0}, {8, 0, 0},
-        {3, PVR_LOOP_NO_LOADSTORE, 0},
+        {3, PVR_LOOP_NO_LOADSTORE, 0}, {4, 0, 1}, {3, PVR_LOOP_NO_LOADSTORE, 1},
     };
     return cr_make_param_array(struct loop_conf_param, params, sizeof params / sizeof params[0]);
 }
