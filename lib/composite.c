@@ -644,7 +644,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     pvr_rect full;
     pvr_status s;
     uint64_t px = 0;
-    int p, rank, i, sparse = 0, in_place, in_place_piece;
+    int p, rank, i, sparse = 0, in_place_piece;
     if (!img) return pvr_err_set(err, PVR_EINVAL, "gather: no image");
     if (flags & ~PVR_COMPOSITE_FLAGS_ALL)
         return pvr_err_set(err, PVR_EINVAL, "gather: unknown flags 0x%x", flags & ~PVR_COMPOSITE_FLAGS_ALL);
@@ -666,7 +666,6 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         return pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
     memset(&c, 0, sizeof c);
     c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags;
-    in_place = (pvr_transport_caps(t) & PVR_CAP_LOADSTORE) != 0;
     if (rank == 0) {
         /* Rank 0's own piece never travels: an empty block, its rectangle
          * known here. */
@@ -737,13 +736,19 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         free(rs);
         free(xs);
     }
-    if (in_place) {
-        /* Release: nobody reads a shared image after this; rank 0 tells
-         * whether it accepted every piece, so all ranks agree. */
+    /* The verdict, on every path: rank 0 tells whether it accepted every
+     * piece and holds the final image, so no rank returns OK for a frame
+     * rank 0 could not finish (a sent piece alone proves nothing). It is
+     * also the release of the in-place pieces: nobody reads a shared image
+     * after it. A rank whose transport failed cannot hear it and keeps its
+     * own error; rank 0 with a failed transport cannot send it, and the
+     * others fail when its absence becomes known (the peer is lost, or the
+     * timeout). */
+    {
         unsigned char ok = s ? 1 : 0;
         pvr_status bs = pvr_bcast(t, 0, &ok, 1);
-        if (bs && !s) s = pvri_comp_fail(&c, bs, "gather release");
-        if (!s && ok) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 rejected a piece (see its error)");
+        if (bs && !s) s = pvri_comp_fail(&c, bs, "gather verdict");
+        if (!s && ok) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 could not complete the image (see its error)");
     }
     free(lens);
     free(all);

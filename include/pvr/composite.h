@@ -128,6 +128,19 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
  * img; may be img itself) receives the final image; other ranks pass NULL.
  * Pieces from peers are checked: a rectangle outside the image, pieces that
  * overlap, or a length that does not match give PVR_EPROTO.
+ *
+ * Ends with rank 0's verdict, broadcast to every rank (one byte down the
+ * binomial tree): PVR_OK on any rank means rank 0 accepted every piece and
+ * holds the complete final image. A failure anywhere in a frame (a failed
+ * transport call, a bad piece, a rank that never came) therefore makes
+ * every rank's gather (or its composite before it) return an error: the
+ * rank that saw it at once, the others when the verdict says so or its
+ * absence becomes known (the lost peer, or the transport's timeout). The
+ * one exception is a failure while the verdict itself travels: a rank whose
+ * own part of the broadcast fails returns an error although rank 0's image
+ * is complete; still no rank returns OK with the image missing or wrong.
+ * (tests/inproc injects a failure at every transport call of every rank
+ * and checks exactly this.)
  */
 /* The gather with the job's flags and scratch (see pvr_gather_image_ex). */
 pvr_status pvr_gather_image_job(const pvr_composite_job *job, pvr_image *img, pvr_rect piece, pvr_image *out,

@@ -1,0 +1,356 @@
+/*
+ * test_composite.c - every strategy and the gather on p = 1 .. 16 threads of
+ * a loop job: (a) the final image equals a reference blended per pixel in
+ * ray-entry order (frames.h), on the in-place, copy and mixed paths, sparse
+ * and dense; (b) a fault at every transport call of every rank of a frame.
+ *
+ * The contract under faults (composite.h), checked per case:
+ *   - the frame ends on every rank (a bounded join: a hang fails the test);
+ *   - the rank whose call failed returns an error;
+ *   - a rank that returns PVR_OK vouches for the frame: rank 0's final
+ *     image is then complete and correct (a rank may not return OK for a
+ *     frame whose image is wrong or missing);
+ *   - the other ranks learn of a failure from the failing rank itself
+ *     (its transport's close: PVR_EPEERLOST on loop), not by waiting out
+ *     a timeout;
+ *   - nothing is left: the loop job (queues, windows) is freed.
+ * A dropped message must be noticed (some rank fails, by timeout) and a
+ * delayed call must not change the result.
+ */
+#include <criterion/criterion.h>
+#include <criterion/parameterized.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "frames.h"
+
+#define TOL 2e-5
+
+static const char *const strategies[] = {"serial", "direct-send", "binary-swap"};
+
+/* --- (a) correctness ------------------------------------------------------------ */
+
+struct comp_param {
+    int strategy;
+    int p;
+};
+
+ParameterizedTestParameters(composite, equals_ray_order_reference)
+{
+    static struct comp_param params[3 * 16];
+    int n = 0;
+    for (int s = 0; s < 3; s++)
+        for (int p = 1; p <= 16; p++) {
+            params[n].strategy = s;
+            params[n].p = p;
+            n++;
+        }
+    return cr_make_param_array(struct comp_param, params, (size_t)n);
+}
+
+static void check_frame_ok(ip_frame *f, const char *what)
+{
+    char rep[4096];
+    cr_assert(f->finished, "%s: a rank did not end:%s", what, ip_frame_report(f, rep, sizeof rep));
+    for (int r = 0; r < f->sc->p; r++)
+        cr_assert_eq(f->final[r], PVR_OK, "%s: rank %d failed:%s", what, r, ip_frame_report(f, rep, sizeof rep));
+    {
+        double d = ip_diff(f->out, f->sc->ref, (size_t)f->sc->w * (size_t)f->sc->h * 4);
+        cr_assert_leq(d, TOL, "%s: final image differs from the ray-order reference by %g", what, d);
+    }
+    cr_expect_eq(pvr_loop_jobs_live(), 0, "%s: the loop job was not freed", what);
+}
+
+ParameterizedTest(struct comp_param *prm, composite, equals_ray_order_reference, .timeout = 120)
+{
+    static const int sizes[][2] = {{40, 30}, {17, 5}, {3, 2}};
+    int layered = 0;
+    for (int kind = 0; kind < SC_COUNT; kind++)
+        for (int sz = 0; sz < 3; sz++) {
+            ip_scene sc;
+            if (sz > 0 && kind != SC_CUBE && kind != SC_STACK) continue;
+            ip_scene_make(&sc, kind, prm->p, sizes[sz][0], sizes[sz][1], 11u + (unsigned)sz);
+            layered += sc.layered_px;
+            for (int path = 0; path < 3; path++)
+                for (int dense = 0; dense < 2; dense++) {
+                    ip_frame f;
+                    char what[160];
+                    memset(&f, 0, sizeof f);
+                    f.sc = &sc;
+                    f.strategy = strategies[prm->strategy];
+                    f.path = path;
+                    f.flags = dense ? PVR_COMPOSITE_DENSE : 0;
+                    f.timeout_ms = 30000;
+                    f.fault_rank = -1;
+                    snprintf(what, sizeof what, "%s p=%d %s %dx%d %s %s", f.strategy, prm->p, ip_scene_name(kind),
+                             sc.w, sc.h, ip_path_name(path), dense ? "dense" : "sparse");
+                    ip_frame_run(&f);
+                    check_frame_ok(&f, what);
+                    if (path == PATH_INPLACE && prm->p > 1 && sc.w * sc.h > 100) {
+                        uint64_t inplace = 0;
+                        for (int r = 0; r < prm->p; r++) inplace += f.st[r].bytes_in_place;
+                        cr_expect_gt(inplace, 0, "%s: nothing was read in place", what);
+                    }
+                    if (path == PATH_COPY)
+                        for (int r = 0; r < prm->p; r++)
+                            cr_expect_eq(f.st[r].bytes_in_place, 0, "%s: rank %d read in place", what, r);
+                    ip_frame_free(&f);
+                }
+            ip_scene_free(&sc);
+        }
+    /* the scenes must test visibility order at all */
+    if (prm->p > 1) cr_expect_gt(layered, 100, "only %d pixels where bricks overlap", layered);
+}
+
+/* --- (b) faults ---------------------------------------------------------------------- */
+
+typedef struct sweep_stats {
+    int cases, ok_cases, all_failed;
+    unsigned covered[IP_MAXP]; /* classes injected per rank */
+} sweep_stats;
+
+static const pvr_status fail_statuses[] = {PVR_EIO, PVR_ETIMEDOUT, PVR_EPEERLOST};
+
+/* Runs one faulted frame and checks the contract. kind: FAIL, DROP, DELAY. */
+static void fault_case(const ip_scene *sc, const char *strategy, int path, int rank, const pvr_fault_spec *sp,
+                       int timeout_ms, sweep_stats *ss, const char *what)
+{
+    ip_frame f;
+    char rep[4096];
+    int any_ok = 0, nfail = 0;
+    memset(&f, 0, sizeof f);
+    f.sc = sc;
+    f.strategy = strategy;
+    f.path = path;
+    f.timeout_ms = timeout_ms;
+    f.fault_rank = rank;
+    f.spec = *sp;
+    ip_frame_run(&f);
+    cr_assert(f.finished, "%s: a rank did not end within the bound (hang):%s", what,
+              ip_frame_report(&f, rep, sizeof rep));
+    for (int r = 0; r < sc->p; r++) {
+        if (f.final[r] == PVR_OK) any_ok = 1;
+        else nfail++;
+    }
+    if (sp->action == PVR_FAULT_FAIL) {
+        cr_assert_neq(f.final[rank], PVR_OK, "%s: the rank whose call failed returned OK:%s", what,
+                      ip_frame_report(&f, rep, sizeof rep));
+        for (int r = 0; r < sc->p; r++)
+            if (r != rank)
+                cr_assert_neq(f.final[r], PVR_ETIMEDOUT,
+                              "%s: rank %d waited out its timeout for a peer that had already failed:%s", what, r,
+                              ip_frame_report(&f, rep, sizeof rep));
+    }
+    if (sp->action == PVR_FAULT_DROP)
+        cr_assert_gt(nfail, 0, "%s: a message was lost and no rank noticed:%s", what,
+                     ip_frame_report(&f, rep, sizeof rep));
+    if (any_ok) {
+        double d = ip_diff(f.out, sc->ref, (size_t)sc->w * (size_t)sc->h * 4);
+        cr_assert_leq(d, TOL, "%s: a rank returned OK but rank 0's image is %s (diff %g):%s", what,
+                      d >= 1e30 ? "incomplete" : "wrong", d, ip_frame_report(&f, rep, sizeof rep));
+    }
+    cr_assert_eq(pvr_loop_jobs_live(), 0, "%s: the loop job (queues, windows) was not freed", what);
+    if (ss) {
+        ss->cases++;
+        ss->ok_cases += any_ok;
+        ss->all_failed += !any_ok;
+    }
+    ip_frame_free(&f);
+}
+
+/* The fault-free frame: its calls per rank, class by class. */
+static void count_calls(const ip_scene *sc, const char *strategy, int path, ip_frame *f)
+{
+    memset(f, 0, sizeof *f);
+    f->sc = sc;
+    f->strategy = strategy;
+    f->path = path;
+    f->timeout_ms = 30000;
+    f->fault_rank = -1;
+    ip_frame_run(f);
+    check_frame_ok(f, "counting run");
+}
+
+struct sweep_param {
+    int strategy;
+    int p;
+    int path;
+    int sampled;
+};
+
+ParameterizedTestParameters(faults, fail_every_call)
+{
+    static struct sweep_param params[3 * 8 * 2];
+    static const int ps[] = {2, 3, 4, 5, 8, 16};
+    int n = 0;
+    for (int s = 0; s < 3; s++)
+        for (int i = 0; i < 6; i++)
+            for (int path = 0; path < 2; path++) {
+                params[n].strategy = s;
+                params[n].p = ps[i];
+                params[n].path = path;
+                params[n].sampled = ps[i] >= 8;
+                n++;
+            }
+    for (int s = 0; s < 3; s++) { /* the mixed path at p = 4 */
+        params[n].strategy = s;
+        params[n].p = 4;
+        params[n].path = PATH_MIXED;
+        params[n].sampled = 0;
+        n++;
+    }
+    return cr_make_param_array(struct sweep_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct sweep_param *prm, faults, fail_every_call, .timeout = 300)
+{
+    const char *strategy = strategies[prm->strategy];
+    ip_scene sc;
+    ip_frame cnt;
+    sweep_stats ss;
+    int k = 0;
+    memset(&ss, 0, sizeof ss);
+    ip_scene_make(&sc, SC_CUBE, prm->p, 24, 18, 5);
+    count_calls(&sc, strategy, prm->path, &cnt);
+    for (int r = 0; r < prm->p; r++) {
+        unsigned seen = 0;
+        if (prm->sampled && !(r == 0 || r == 1 || r == prm->p / 2 + 1 || r == prm->p - 1)) continue;
+        for (unsigned long n = 1; n <= cnt.calls[r] && n <= IP_LOG; n++) {
+            unsigned cls = cnt.cls[r][n - 1];
+            /* sampled: the first call of each class, then every third */
+            int first = !(seen & cls);
+            seen |= cls;
+            if (prm->sampled && !first && n % 3 != 0) continue;
+            for (int after = 0; after < 2; after++) {
+                pvr_fault_spec sp;
+                char what[256];
+                if (prm->sampled && after != (int)(n % 2)) continue;
+                memset(&sp, 0, sizeof sp);
+                sp.action = PVR_FAULT_FAIL;
+                sp.nth = n;
+                sp.after = after;
+                sp.status = fail_statuses[k++ % 3];
+                snprintf(what, sizeof what, "%s p=%d %s: %s at call %lu (%s) of rank %d%s", strategy, prm->p,
+                         ip_path_name(prm->path), pvr_status_name(sp.status), n, pvr_fault_class_name(cls), r,
+                         after ? " after forwarding" : "");
+                fault_case(&sc, strategy, prm->path, r, &sp, 20000, &ss, what);
+                ss.covered[r] |= cls;
+            }
+        }
+        /* every kind of call this rank makes was failed at least once */
+        cr_expect_eq(ss.covered[r], seen, "rank %d: classes 0x%x called, 0x%x failed", r, seen, ss.covered[r]);
+    }
+    cr_log_info("%s p=%d %s: %d fault cases, %d with some rank OK (image checked), %d all failed", strategy,
+                prm->p, ip_path_name(prm->path), ss.cases, ss.ok_cases, ss.all_failed);
+    ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}
+
+/* Drops: each sending call of each rank loses its message once (p = 3),
+ * and one rank's link dies from a call on (persist). */
+struct drop_param {
+    int strategy;
+    int path;
+};
+
+ParameterizedTestParameters(faults, drop_every_send)
+{
+    static struct drop_param params[3 * 2];
+    int n = 0;
+    for (int s = 0; s < 3; s++)
+        for (int path = 0; path < 2; path++) {
+            params[n].strategy = s;
+            params[n].path = path;
+            n++;
+        }
+    return cr_make_param_array(struct drop_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct drop_param *prm, faults, drop_every_send, .timeout = 300)
+{
+    const unsigned sending = PVR_FAULT_OP_SEND | PVR_FAULT_OP_SENDRECV | PVR_FAULT_OP_NOTIFY | PVR_FAULT_OP_PUT;
+    const char *strategy = strategies[prm->strategy];
+    ip_scene sc;
+    ip_frame cnt;
+    sweep_stats ss;
+    memset(&ss, 0, sizeof ss);
+    ip_scene_make(&sc, SC_CUBE, 3, 24, 18, 6);
+    count_calls(&sc, strategy, prm->path, &cnt);
+    for (int r = 0; r < 3; r++)
+        for (unsigned long n = 1; n <= cnt.calls[r] && n <= IP_LOG; n++) {
+            pvr_fault_spec sp;
+            char what[256];
+            if (!(cnt.cls[r][n - 1] & sending)) continue;
+            memset(&sp, 0, sizeof sp);
+            sp.action = PVR_FAULT_DROP;
+            sp.nth = n;
+            sp.persist = n == cnt.calls[r] ? 0 : (int)(n % 2);
+            /* short: the loss is only noticed by a timeout */
+            snprintf(what, sizeof what, "%s p=3 %s: drop at call %lu (%s) of rank %d%s", strategy,
+                     ip_path_name(prm->path), n, pvr_fault_class_name(cnt.cls[r][n - 1]), r,
+                     sp.persist ? " and after" : "");
+            fault_case(&sc, strategy, prm->path, r, &sp, 150, &ss, what);
+        }
+    cr_expect_gt(ss.cases, 0);
+    cr_log_info("%s p=3 %s: %d drop cases", strategy, ip_path_name(prm->path), ss.cases);
+    ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}
+
+/* Delays: every call of one rank slowed down changes nothing; a delay far
+ * beyond the timeout may fail the frame, but never with a wrong OK. */
+ParameterizedTestParameters(faults, delays)
+{
+    static struct drop_param params[3 * 2];
+    int n = 0;
+    for (int s = 0; s < 3; s++)
+        for (int path = 0; path < 2; path++) {
+            params[n].strategy = s;
+            params[n].path = path;
+            n++;
+        }
+    return cr_make_param_array(struct drop_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct drop_param *prm, faults, delays, .timeout = 300)
+{
+    const char *strategy = strategies[prm->strategy];
+    ip_scene sc;
+    ip_frame cnt;
+    ip_scene_make(&sc, SC_CUBE, 4, 24, 18, 7);
+    count_calls(&sc, strategy, prm->path, &cnt);
+    for (int r = 0; r < 4; r++) {
+        ip_frame f;
+        char what[256];
+        memset(&f, 0, sizeof f);
+        f.sc = &sc;
+        f.strategy = strategy;
+        f.path = prm->path;
+        f.timeout_ms = 30000;
+        f.fault_rank = r;
+        f.spec.action = PVR_FAULT_DELAY;
+        f.spec.nth = 1;
+        f.spec.persist = 1;
+        f.spec.delay_ms = 3;
+        snprintf(what, sizeof what, "%s p=4 %s: every call of rank %d delayed", strategy, ip_path_name(prm->path),
+                 r);
+        ip_frame_run(&f);
+        check_frame_ok(&f, what);
+        cr_expect_eq(f.injected, cnt.calls[r], "%s: %lu delays for %lu calls", what, f.injected, cnt.calls[r]);
+        ip_frame_free(&f);
+    }
+    for (int r = 0; r < 4; r += 3) {
+        pvr_fault_spec sp;
+        char what[256];
+        memset(&sp, 0, sizeof sp);
+        sp.action = PVR_FAULT_DELAY;
+        sp.nth = cnt.calls[r] / 2 + 1;
+        sp.delay_ms = 400;
+        snprintf(what, sizeof what, "%s p=4 %s: call %lu of rank %d delayed past the 100 ms timeout", strategy,
+                 ip_path_name(prm->path), sp.nth, r);
+        fault_case(&sc, strategy, prm->path, r, &sp, 100, NULL, what);
+    }
+    ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}
