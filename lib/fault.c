@@ -51,7 +51,7 @@ static int fault_class_index(unsigned op)
 
 static pvr_status fault_check_spec(const pvr_fault_spec *s, pvr_err *err)
 {
-    if ((unsigned)s->action > PVR_FAULT_DELAY)
+    if ((unsigned)s->action > PVR_FAULT_CORRUPT)
         return pvr_err_set(err, PVR_EINVAL, "fault: unknown action %d", (int)s->action);
     if (s->ops & ~PVR_FAULT_OP_ALL) return pvr_err_set(err, PVR_EINVAL, "fault: unknown op classes 0x%x", s->ops);
     if ((int)s->status < 0 || (int)s->status >= PVR_STATUS_COUNT_)
@@ -136,11 +136,37 @@ static void fault_close(pvr_transport *t)
     if (f) f->inner = NULL;
 }
 
+/* CORRUPT: a copy of the payload with its first byte inverted (NULL for
+ * an empty payload: sent unchanged). *bad says whether it ran out of
+ * memory. */
+static unsigned char *fault_corrupt(const void *buf, size_t len, int *bad)
+{
+    unsigned char *c;
+    *bad = 0;
+    if (!len) return NULL;
+    if (!(c = malloc(len))) {
+        *bad = 1;
+        return NULL;
+    }
+    memcpy(c, buf, len);
+    c[0] = (unsigned char)~c[0];
+    return c;
+}
+
 static pvr_status fault_send(pvr_transport *t, int dst, int tag, const void *buf, size_t len)
 {
     pvr_fault_action a = fault_hit(t, PVR_FAULT_OP_SEND);
     fault_state *f = fault_st(t);
     if (a == PVR_FAULT_DROP) return PVR_OK;
+    if (a == PVR_FAULT_CORRUPT) {
+        int bad;
+        unsigned char *c = fault_corrupt(buf, len, &bad);
+        pvr_status s;
+        if (bad) return pvri_transport_fail(t, PVR_ENOMEM, "corrupt: out of memory");
+        s = fault_fwd(t, pvr_send(f->inner, dst, tag, c ? c : buf, len));
+        free(c);
+        return s;
+    }
     if (a == PVR_FAULT_FAIL) {
         if (f->spec.after) (void)pvr_send(f->inner, dst, tag, buf, len);
         return fault_fail(t, PVR_FAULT_OP_SEND);
@@ -160,6 +186,15 @@ static pvr_status fault_sendrecv(pvr_transport *t, int dst, int stag, const void
     fault_state *f = fault_st(t);
     if (a == PVR_FAULT_DROP) /* the send half is lost, the receive goes on */
         return fault_fwd(t, pvr_recv(f->inner, src, rtag, rbuf, rcap, rlen));
+    if (a == PVR_FAULT_CORRUPT) {
+        int bad;
+        unsigned char *c = fault_corrupt(sbuf, slen, &bad);
+        pvr_status s;
+        if (bad) return pvri_transport_fail(t, PVR_ENOMEM, "corrupt: out of memory");
+        s = fault_fwd(t, pvr_sendrecv(f->inner, dst, stag, c ? c : sbuf, slen, src, rtag, rbuf, rcap, rlen));
+        free(c);
+        return s;
+    }
     if (a == PVR_FAULT_FAIL) {
         if (f->spec.after) (void)pvr_sendrecv(f->inner, dst, stag, sbuf, slen, src, rtag, rbuf, rcap, rlen);
         return fault_fail(t, PVR_FAULT_OP_SENDRECV);
@@ -184,6 +219,15 @@ static pvr_status fault_put(pvr_transport *t, int dst, size_t off, const void *b
     pvr_fault_action a = fault_hit(t, PVR_FAULT_OP_PUT);
     fault_state *f = fault_st(t);
     if (a == PVR_FAULT_DROP) return PVR_OK;
+    if (a == PVR_FAULT_CORRUPT) {
+        int bad;
+        unsigned char *c = fault_corrupt(buf, len, &bad);
+        pvr_status s;
+        if (bad) return pvri_transport_fail(t, PVR_ENOMEM, "corrupt: out of memory");
+        s = fault_fwd(t, pvr_put(f->inner, dst, off, c ? c : buf, len));
+        free(c);
+        return s;
+    }
     if (a == PVR_FAULT_FAIL) {
         if (f->spec.after) (void)pvr_put(f->inner, dst, off, buf, len);
         return fault_fail(t, PVR_FAULT_OP_PUT);

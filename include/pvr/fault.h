@@ -28,6 +28,12 @@
  *                    receive half is still forwarded; a call that sends
  *                    nothing is forwarded unchanged.
  *   PVR_FAULT_DELAY  the call sleeps spec.delay_ms, then is forwarded.
+ *   PVR_FAULT_CORRUPT a call that sends a payload (send, the send half of
+ *                    sendrecv, put) sends a copy with its first byte
+ *                    inverted (the caller's buffer is untouched): the
+ *                    transport stays healthy and the receiver has to notice
+ *                    (for pvr's own messages the first bytes are a header);
+ *                    an empty payload goes unchanged.
  * action 0 (PVR_FAULT_NONE) only counts.
  *
  * The wrapper's caps are inner's (PVR_CAP_LOADSTORE included: peer windows
@@ -66,7 +72,8 @@ typedef enum pvr_fault_action {
     PVR_FAULT_NONE = 0,
     PVR_FAULT_FAIL = 1,
     PVR_FAULT_DROP = 2,
-    PVR_FAULT_DELAY = 3
+    PVR_FAULT_DELAY = 3,
+    PVR_FAULT_CORRUPT = 4
 } pvr_fault_action;
 
 typedef struct pvr_fault_spec {

@@ -170,6 +170,38 @@ double ip_diff(const float *a, const float *b, size_t n)
     return m;
 }
 
+/* One composite + gather on img; rank 0's result into out_px. */
+static pvr_status frame_once(ip_frame *f, int rank, pvr_transport *w, pvr_image *img, float *out_px,
+                             pvr_status *comp, pvr_status *gath, pvr_err *err)
+{
+    const ip_scene *sc = f->sc;
+    pvr_composite_job job;
+    pvr_rect piece = {0, 0, 0, 0};
+    pvr_status s;
+    memcpy(pvr_image_pixels(img), sc->part[rank], (size_t)sc->w * (size_t)sc->h * 4 * sizeof(float));
+    pvr_image_set_active(img, sc->act[rank]);
+    memset(&job, 0, sizeof job);
+    job.t = w;
+    job.decomp = sc->d;
+    job.cam = &sc->cam;
+    for (int k = 0; k < 3; k++) job.spacing[k] = 1;
+    job.flags = f->flags | (f->path == PATH_MIXED && rank % 3 == 1 ? PVR_COMPOSITE_COPY : 0);
+    s = *comp = pvr_composite(f->strategy, &job, img, &piece, &f->st[rank], err);
+    if (s == PVR_OK) {
+        pvr_image *out = NULL;
+        if (rank == 0 && pvr_image_create(sc->w, sc->h, &out) == PVR_OK) {
+            float *px = pvr_image_pixels(out);
+            for (size_t i = 0; i < (size_t)sc->w * (size_t)sc->h * 4; i++) px[i] = NAN;
+        }
+        s = *gath = pvr_gather_image_job(&job, img, piece, out, &f->st[rank], err);
+        if (out) {
+            memcpy(out_px, pvr_image_cpixels(out), (size_t)sc->w * (size_t)sc->h * 4 * sizeof(float));
+            pvr_image_destroy(out);
+        }
+    }
+    return s;
+}
+
 static void frame_rank(int rank, void *arg)
 {
     ip_frame *f = arg;
@@ -177,20 +209,20 @@ static void frame_rank(int rank, void *arg)
     pvr_err err = {{0}};
     pvr_transport *t, *w = NULL;
     pvr_image *img = NULL;
-    pvr_composite_job job;
-    pvr_rect piece = {0, 0, 0, 0};
-    pvr_status s;
+    pvr_status s, c2, g2;
     int shared = f->path == PATH_INPLACE || (f->path == PATH_MIXED && rank % 3 != 2);
-    f->final[rank] = f->setup[rank] = f->comp[rank] = f->gath[rank] = PVR_ECANCELED;
+    f->final[rank] = f->setup[rank] = f->comp[rank] = f->gath[rank] = f->final2[rank] = PVR_ECANCELED;
     t = ip_open(f->job, rank, f->timeout_ms, &err);
     if (!t) {
         snprintf(f->err[rank], sizeof f->err[rank], "open: %s", err.msg);
+        if (f->keep_open) pthread_barrier_wait(&f->done);
         return;
     }
     if ((s = pvr_transport_fault_wrap(t, rank == f->fault_rank ? &f->spec : NULL, &w, &err)) != PVR_OK) {
         f->setup[rank] = f->final[rank] = s;
         snprintf(f->err[rank], sizeof f->err[rank], "wrap: %s", err.msg);
         pvr_transport_close(t);
+        if (f->keep_open) pthread_barrier_wait(&f->done);
         return;
     }
     if (shared) {
@@ -204,41 +236,20 @@ static void frame_rank(int rank, void *arg)
         if (s == PVR_OK) s = pvr_image_create(sc->w, sc->h, &img);
     }
     f->setup[rank] = s;
-    if (s == PVR_OK) {
-        memcpy(pvr_image_pixels(img), sc->part[rank], (size_t)sc->w * (size_t)sc->h * 4 * sizeof(float));
-        pvr_image_set_active(img, sc->act[rank]);
-        memset(&job, 0, sizeof job);
-        job.t = w;
-        job.decomp = sc->d;
-        job.cam = &sc->cam;
-        for (int k = 0; k < 3; k++) job.spacing[k] = 1;
-        job.flags = f->flags | (f->path == PATH_MIXED && rank % 3 == 1 ? PVR_COMPOSITE_COPY : 0);
-        s = f->comp[rank] = pvr_composite(f->strategy, &job, img, &piece, &f->st[rank], &err);
-        if (s == PVR_OK) {
-            pvr_image *out = NULL;
-            if (rank == 0) {
-                /* the harness's own image handle over f->out's pixels */
-                if (pvr_image_create(sc->w, sc->h, &out) == PVR_OK) {
-                    float *px = pvr_image_pixels(out);
-                    for (size_t i = 0; i < (size_t)sc->w * (size_t)sc->h * 4; i++) px[i] = NAN;
-                }
-            }
-            s = f->gath[rank] = pvr_gather_image_job(&job, img, piece, out, &f->st[rank], &err);
-            if (out) {
-                memcpy(f->out, pvr_image_cpixels(out), (size_t)sc->w * (size_t)sc->h * 4 * sizeof(float));
-                pvr_image_destroy(out);
-            }
-        }
-    } else {
-        snprintf(err.msg, sizeof err.msg, "image: %s (%s)", pvr_status_name(s), pvr_transport_errmsg(w));
-    }
+    if (s == PVR_OK) s = frame_once(f, rank, w, img, f->out, &f->comp[rank], &f->gath[rank], &err);
+    else snprintf(err.msg, sizeof err.msg, "image: %s (%s)", pvr_status_name(s), pvr_transport_errmsg(w));
     f->final[rank] = s;
     if (s) snprintf(f->err[rank], sizeof f->err[rank], "%s", err.msg);
     f->calls[rank] = pvr_fault_calls(w, PVR_FAULT_OP_ALL);
     for (unsigned long i = 0; i < f->calls[rank] && i < IP_LOG; i++)
         f->cls[rank][i] = (unsigned short)pvr_fault_call_class(w, i + 1);
     if (rank == f->fault_rank) f->injected = pvr_fault_injected(w);
+    if (f->retry && img) {
+        pvr_fault_set(w, NULL); /* the retry itself is fault-free */
+        f->final2[rank] = frame_once(f, rank, w, img, f->out2, &c2, &g2, &err);
+    }
     pvr_image_destroy(img);
+    if (f->keep_open) pthread_barrier_wait(&f->done);
     pvr_transport_close(w);
 }
 
@@ -247,7 +258,9 @@ void ip_frame_run(ip_frame *f)
     const ip_scene *sc = f->sc;
     size_t n = (size_t)sc->w * (size_t)sc->h * 4;
     f->out = malloc(n * sizeof(float));
-    for (size_t i = 0; i < n; i++) f->out[i] = NAN;
+    f->out2 = malloc(n * sizeof(float));
+    for (size_t i = 0; i < n; i++) f->out[i] = f->out2[i] = NAN;
+    if (f->keep_open) pthread_barrier_init(&f->done, NULL, (unsigned)sc->p);
     if (pvr_loop_job_create(sc->p, f->path == PATH_COPY ? PVR_LOOP_NO_LOADSTORE : 0, &f->job) != PVR_OK) {
         f->finished = 0;
         return;
@@ -255,12 +268,14 @@ void ip_frame_run(ip_frame *f)
     f->finished = ip_run_threads(sc->p, frame_rank, f, f->bound_ms ? f->bound_ms : 60000);
     pvr_loop_job_release(f->job);
     f->job = NULL;
+    if (f->keep_open && f->finished) pthread_barrier_destroy(&f->done);
 }
 
 void ip_frame_free(ip_frame *f)
 {
     free(f->out);
-    f->out = NULL;
+    free(f->out2);
+    f->out = f->out2 = NULL;
 }
 
 const char *ip_frame_report(const ip_frame *f, char *buf, size_t cap)

@@ -20,6 +20,8 @@
 #ifndef PVR_TEST_FRAMES_H
 #define PVR_TEST_FRAMES_H
 
+#include <pthread.h>
+
 #include "inproc.h"
 
 enum { SC_STACK, SC_STACK_BACK, SC_CUBE, SC_CUBE_ORTHO, SC_INSIDE, SC_COUNT };
@@ -59,6 +61,11 @@ typedef struct ip_frame {
     int fault_rank;       /* -1: none */
     pvr_fault_spec spec;  /* for fault_rank */
     int bound_ms;         /* 0: 60 s */
+    int retry;            /* then a second frame on the same transports, as an
+                             application retrying after an error would (every
+                             rank tries it, whatever its first frame gave) */
+    int keep_open;        /* close only once every rank is done (a failed rank
+                             stays open: peers learn nothing from a close) */
     /* out */
     int finished;         /* every rank's thread ended within the bound */
     pvr_status setup[IP_MAXP], comp[IP_MAXP], gath[IP_MAXP], final[IP_MAXP];
@@ -68,6 +75,9 @@ typedef struct ip_frame {
     unsigned long injected;
     pvr_composite_stats st[IP_MAXP];
     float *out;           /* rank 0's final image (w * h * 4), NaN before */
+    pvr_status final2[IP_MAXP]; /* the retried frame */
+    float *out2;
+    pthread_barrier_t done; /* keep_open */
     pvr_loop_job *job;
 } ip_frame;
 

@@ -354,3 +354,142 @@ ParameterizedTest(struct drop_param *prm, faults, delays, .timeout = 300)
     ip_frame_free(&cnt);
     ip_scene_free(&sc);
 }
+
+/* The general check of a prepared faulted frame (f->sc, strategy, path,
+ * fault set), with the retried frame when f->retry. */
+static void check_faulted(ip_frame *f, const char *what)
+{
+    const ip_scene *sc = f->sc;
+    const size_t n = (size_t)sc->w * (size_t)sc->h * 4;
+    char rep[4096];
+    int ok1 = 0, ok2 = 0;
+    ip_frame_run(f);
+    cr_assert(f->finished, "%s: a rank did not end within the bound (hang):%s", what,
+              ip_frame_report(f, rep, sizeof rep));
+    for (int r = 0; r < sc->p; r++) {
+        ok1 |= f->final[r] == PVR_OK;
+        ok2 |= f->final2[r] == PVR_OK;
+    }
+    if (f->spec.action == PVR_FAULT_FAIL)
+        cr_assert_neq(f->final[f->fault_rank], PVR_OK, "%s: the rank whose call failed returned OK:%s", what,
+                      ip_frame_report(f, rep, sizeof rep));
+    if (ok1)
+        cr_assert_leq(ip_diff(f->out, sc->ref, n), TOL, "%s: a rank returned OK but rank 0's image is wrong (%g):%s",
+                      what, ip_diff(f->out, sc->ref, n), ip_frame_report(f, rep, sizeof rep));
+    if (f->retry && ok2) {
+        char st2[512];
+        size_t o = 0;
+        for (int r = 0; r < sc->p; r++)
+            o += (size_t)snprintf(st2 + o, sizeof st2 - o, " %d:%s", r, pvr_status_name(f->final2[r]));
+        cr_assert_leq(ip_diff(f->out2, sc->ref, n), TOL,
+                      "%s: in the retried frame a rank returned OK but rank 0's image is wrong (%g); retry:%s; "
+                      "first frame:%s",
+                      what, ip_diff(f->out2, sc->ref, n), st2, ip_frame_report(f, rep, sizeof rep));
+    }
+    cr_assert_eq(pvr_loop_jobs_live(), 0, "%s: the loop job was not freed", what);
+}
+
+/* A failed rank that keeps its transport open: its peers can only give up
+ * by their own timeouts, and must. */
+ParameterizedTestParameters(faults, failed_rank_stays_open)
+{
+    static struct drop_param params[3 * 2];
+    int n = 0;
+    for (int s = 0; s < 3; s++)
+        for (int path = 0; path < 2; path++) {
+            params[n].strategy = s;
+            params[n].path = path;
+            n++;
+        }
+    return cr_make_param_array(struct drop_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct drop_param *prm, faults, failed_rank_stays_open, .timeout = 300)
+{
+    const char *strategy = strategies[prm->strategy];
+    ip_scene sc;
+    ip_frame cnt;
+    ip_scene_make(&sc, SC_CUBE, 4, 24, 18, 8);
+    count_calls(&sc, strategy, prm->path, &cnt);
+    for (int r = 0; r < 4; r += 2)
+        for (int i = 0; i < 3; i++) {
+            ip_frame f;
+            char what[256];
+            unsigned long nth = i == 0 ? 1 : i == 1 ? (cnt.calls[r] + 1) / 2 : cnt.calls[r];
+            memset(&f, 0, sizeof f);
+            f.sc = &sc;
+            f.strategy = strategy;
+            f.path = prm->path;
+            f.timeout_ms = 150;
+            f.keep_open = 1;
+            f.fault_rank = r;
+            f.spec.action = PVR_FAULT_FAIL;
+            f.spec.nth = nth;
+            f.spec.status = PVR_EIO;
+            snprintf(what, sizeof what, "%s p=4 %s: call %lu of rank %d failed, every rank stays open", strategy,
+                     ip_path_name(prm->path), nth, r);
+            check_faulted(&f, what);
+            ip_frame_free(&f);
+        }
+    ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}
+
+/* A corrupted message (its header's first byte inverted, the transport
+ * healthy): the frame may fail, never with a wrong OK; and a frame retried
+ * on the same transports afterwards may fail too, but never take the
+ * failed frame's leftovers for its own. */
+struct corrupt_param {
+    int strategy;
+    int p;
+    int path;
+};
+
+ParameterizedTestParameters(faults, corrupt_then_retry)
+{
+    static struct corrupt_param params[3 * 2 * 2];
+    int n = 0;
+    for (int s = 0; s < 3; s++)
+        for (int p = 3; p <= 4; p++)
+            for (int path = 0; path < 2; path++) {
+                params[n].strategy = s;
+                params[n].p = p;
+                params[n].path = path;
+                n++;
+            }
+    return cr_make_param_array(struct corrupt_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct corrupt_param *prm, faults, corrupt_then_retry, .timeout = 300)
+{
+    const unsigned sending = PVR_FAULT_OP_SEND | PVR_FAULT_OP_SENDRECV | PVR_FAULT_OP_PUT;
+    const char *strategy = strategies[prm->strategy];
+    ip_scene sc;
+    ip_frame cnt;
+    int cases = 0;
+    ip_scene_make(&sc, SC_CUBE, prm->p, 24, 18, 9);
+    count_calls(&sc, strategy, prm->path, &cnt);
+    for (int r = 0; r < prm->p; r++)
+        for (unsigned long n = 1; n <= cnt.calls[r] && n <= IP_LOG; n++) {
+            ip_frame f;
+            char what[256];
+            if (!(cnt.cls[r][n - 1] & sending)) continue;
+            memset(&f, 0, sizeof f);
+            f.sc = &sc;
+            f.strategy = strategy;
+            f.path = prm->path;
+            f.timeout_ms = 150;
+            f.retry = 1;
+            f.fault_rank = r;
+            f.spec.action = PVR_FAULT_CORRUPT;
+            f.spec.nth = n;
+            snprintf(what, sizeof what, "%s p=%d %s: call %lu (%s) of rank %d corrupted", strategy, prm->p,
+                     ip_path_name(prm->path), n, pvr_fault_class_name(cnt.cls[r][n - 1]), r);
+            check_faulted(&f, what);
+            ip_frame_free(&f);
+            cases++;
+        }
+    cr_log_info("%s p=%d %s: %d corruption cases", strategy, prm->p, ip_path_name(prm->path), cases);
+    ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}
