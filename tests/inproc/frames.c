@@ -212,7 +212,17 @@ static void frame_rank(int rank, void *arg)
     pvr_status s, c2, g2;
     int shared = f->path == PATH_INPLACE || (f->path == PATH_MIXED && rank % 3 != 2);
     f->final[rank] = f->setup[rank] = f->comp[rank] = f->gath[rank] = f->final2[rank] = PVR_ECANCELED;
-    t = ip_open(f->job, rank, f->timeout_ms, &err);
+    if (f->backend) {
+        pvr_transport_config cfg;
+        pvr_transport_config_default(&cfg);
+        cfg.rank = rank;
+        cfg.size = sc->p;
+        cfg.job = f->shm_job;
+        cfg.timeout_ms = f->timeout_ms;
+        if (pvr_transport_open(f->backend, &cfg, &t, &err) != PVR_OK) t = NULL;
+    } else {
+        t = ip_open(f->job, rank, f->timeout_ms, &err);
+    }
     if (!t) {
         snprintf(f->err[rank], sizeof f->err[rank], "open: %s", err.msg);
         if (f->keep_open) pthread_barrier_wait(&f->done);

@@ -64,6 +64,8 @@ typedef struct ip_frame {
     int retry;            /* then a second frame on the same transports, as an
                              application retrying after an error would (every
                              rank tries it, whatever its first frame gave) */
+    const char *backend;  /* NULL: loop; "shm": ranks as threads on shm (job id below) */
+    char shm_job[64];
     int keep_open;        /* close only once every rank is done (a failed rank
                              stays open: peers learn nothing from a close) */
     /* out */

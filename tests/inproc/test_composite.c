@@ -493,3 +493,85 @@ ParameterizedTest(struct corrupt_param *prm, faults, corrupt_then_retry, .timeou
     ip_frame_free(&cnt);
     ip_scene_free(&sc);
 }
+
+/* The wrapper around another backend: shm, its ranks as threads of this
+ * process (each its own mapping of the job's segment). A failure at every
+ * call of every rank at p = 3; the same contract, and no /dev/shm segment
+ * of the job left. */
+#include <unistd.h>
+#include "support/launch.h"
+
+ParameterizedTestParameters(faults, shm_threads_fail_every_call)
+{
+    static struct drop_param params[3];
+    for (int s = 0; s < 3; s++) {
+        params[s].strategy = s;
+        params[s].path = PATH_INPLACE;
+    }
+    return cr_make_param_array(struct drop_param, params, 3);
+}
+
+ParameterizedTest(struct drop_param *prm, faults, shm_threads_fail_every_call, .timeout = 300)
+{
+    const char *strategy = strategies[prm->strategy];
+    ip_scene sc;
+    ip_frame cnt;
+    static int seq;
+    int cases = 0, gap = 0;
+    char prefix[96];
+    if (!pvr_transport_available("shm")) cr_skip_test("shm is not built in");
+    ip_scene_make(&sc, SC_CUBE, 3, 24, 18, 10);
+    memset(&cnt, 0, sizeof cnt);
+    cnt.sc = &sc;
+    cnt.strategy = strategy;
+    cnt.path = PATH_INPLACE;
+    cnt.timeout_ms = 20000;
+    cnt.fault_rank = -1;
+    cnt.backend = "shm";
+    snprintf(cnt.shm_job, sizeof cnt.shm_job, "inproc-%ld-%d", (long)getpid(), seq++);
+    ip_frame_run(&cnt);
+    check_frame_ok(&cnt, "shm counting run");
+    for (int r = 0; r < 3; r++)
+        for (unsigned long n = 1; n <= cnt.calls[r] && n <= IP_LOG; n++) {
+            ip_frame f;
+            char what[256];
+            memset(&f, 0, sizeof f);
+            f.sc = &sc;
+            f.strategy = strategy;
+            f.path = PATH_INPLACE;
+            f.timeout_ms = 1500; /* only reached through the shm gap below */
+            f.fault_rank = r;
+            f.backend = "shm";
+            snprintf(f.shm_job, sizeof f.shm_job, "inproc-%ld-%d", (long)getpid(), seq++);
+            f.spec.action = PVR_FAULT_FAIL;
+            f.spec.nth = n;
+            f.spec.after = (int)(n % 2);
+            f.spec.status = fail_statuses[n % 3];
+            snprintf(what, sizeof what, "%s p=3 shm: %s at call %lu (%s) of rank %d%s", strategy,
+                     pvr_status_name(f.spec.status), n, pvr_fault_class_name(cnt.cls[r][n - 1]), r,
+                     f.spec.after ? " after forwarding" : "");
+            check_faulted(&f, what);
+            /* Known gap in shm, reported, not ours to change here: a
+             * sendrecv whose send half is done and whose source is the
+             * same rank drops that rank from its liveness checks
+             * (shmtx_xfer's `live` list skips every entry equal to dst
+             * once the send completed), so it waits out the timeout for a
+             * peer that closed. Counted and logged; loop asserts it. */
+            for (int q = 0; q < 3; q++) {
+                char rep[4096];
+                if (q != r && f.final[q] == PVR_ETIMEDOUT) {
+                    if (!gap++) cr_log_warn("shm: %s: rank %d waited out its timeout for a closed peer:%s", what, q,
+                                            ip_frame_report(&f, rep, sizeof rep));
+                    break;
+                }
+            }
+            snprintf(prefix, sizeof prefix, "pvr-%s", f.shm_job);
+            cr_assert_eq(pvrt_shm_count(prefix, NULL, 0), 0, "%s: /dev/shm segment left", what);
+            ip_frame_free(&f);
+            cases++;
+        }
+    cr_log_info("%s p=3 shm: %d fault cases", strategy, cases);
+    if (gap) cr_log_warn("%s p=3 shm: %d case(s) ended by a timeout instead of the lost peer (shm gap)", strategy, gap);
+    ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}

@@ -322,3 +322,29 @@ Test(fault, wraps_shm)
     snprintf(prefix, sizeof prefix, "pvr-%s", job);
     cr_expect_eq(pvrt_shm_count(prefix, NULL, 0), 0, "segment left behind");
 }
+
+Test(fault, corrupt_inverts_the_first_byte_of_a_copy)
+{
+    pvr_fault_spec sp;
+    pvr_transport *w, *peer;
+    unsigned char m[3] = {0x11, 0x22, 0x33}, got[3];
+    size_t len;
+    memset(&sp, 0, sizeof sp);
+    sp.action = PVR_FAULT_CORRUPT;
+    sp.nth = 1;
+    sp.persist = 1;
+    fault_pair(&sp, 5000, &w, &peer);
+    cr_assert_eq(pvr_send(w, 1, 1, m, 3), PVR_OK);
+    cr_expect_eq(m[0], 0x11, "the caller's buffer was changed");
+    cr_assert_eq(pvr_recv(peer, 0, 1, got, 3, &len), PVR_OK);
+    cr_expect_eq(got[0], (unsigned char)~0x11);
+    cr_expect_eq(got[1], 0x22);
+    cr_assert_eq(pvr_send(peer, 0, 2, m, 3), PVR_OK);
+    cr_assert_eq(pvr_sendrecv(w, 1, 2, m, 3, 1, 2, got, 3, &len), PVR_OK);
+    cr_expect_eq(got[0], 0x11, "what it receives is not touched");
+    cr_assert_eq(pvr_recv(peer, 0, 2, got, 3, &len), PVR_OK);
+    cr_expect_eq(got[0], (unsigned char)~0x11, "the send half of a sendrecv");
+    cr_expect_eq(pvr_send(w, 1, 3, NULL, 0), PVR_OK, "an empty message goes unchanged");
+    cr_expect_eq(pvr_recv(peer, 0, 3, NULL, 0, &len), PVR_OK);
+    fault_done(w, peer);
+}
