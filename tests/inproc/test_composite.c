@@ -560,7 +560,7 @@ ParameterizedTest(struct drop_param *prm, faults, shm_threads_fail_every_call, .
             for (int q = 0; q < 3; q++) {
                 char rep[4096];
                 if (q != r && f.final[q] == PVR_ETIMEDOUT) {
-                    if (!gap++) cr_log_warn("shm: %s: rank %d waited out its timeout for a closed peer:%s", what, q,
+                    if (!gap++) cr_log_info("warning: shm: %s: rank %d waited out its timeout for a closed peer:%s", what, q,
                                             ip_frame_report(&f, rep, sizeof rep));
                     break;
                 }
@@ -571,7 +571,7 @@ ParameterizedTest(struct drop_param *prm, faults, shm_threads_fail_every_call, .
             cases++;
         }
     cr_log_info("%s p=3 shm: %d fault cases", strategy, cases);
-    if (gap) cr_log_warn("%s p=3 shm: %d case(s) ended by a timeout instead of the lost peer (shm gap)", strategy, gap);
+    if (gap) cr_log_info("warning: %s p=3 shm: %d case(s) ended by a timeout instead of the lost peer (shm gap)", strategy, gap);
     ip_frame_free(&cnt);
     ip_scene_free(&sc);
 }
