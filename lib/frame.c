@@ -373,6 +373,16 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     if (!c->distributed) return pvr_err_set(err, PVR_ESTATE, "frame: call pvr_ctx_distribute first");
     memset(&st, 0, sizeof st);
     t0 = frame_now();
+    /* Rank 0 checks its output image before the update, so that a bad one
+     * aborts the frame on every rank (the update's header says so) instead
+     * of failing rank 0 alone after it, with the others waiting for it in
+     * the composite until their timeout. */
+    if (c->rank == 0 && cam_in && (!out || out->width != cam_in->width || out->height != cam_in->height)) {
+        s = ctx_update(c, NULL, NULL, NULL, &cam, &tf, &rp, err);
+        if (s != PVR_ECANCELED) return s; /* the abort could not be broadcast */
+        return pvr_err_set(err, PVR_EINVAL,
+                           "frame: rank 0 needs an output image of the camera's size (frame aborted on every rank)");
+    }
     if ((s = ctx_update(c, cam_in, tf_in, rp_in, &cam, &tf, &rp, err))) return s;
     st.update = frame_now() - t0;
     if (c->rank == 0 && (!out || out->width != cam.width || out->height != cam.height)) {

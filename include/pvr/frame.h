@@ -78,7 +78,11 @@ void pvr_ctx_volume_box(const pvr_ctx *c, double lo[3], double hi[3]);
 /* This rank's owned box (voxel indices). */
 void pvr_ctx_brick_box(const pvr_ctx *c, int lo[3], int hi[3]);
 
-/* One frame. out: rank 0's final image (the camera's size). */
+/* One frame. out: rank 0's final image (the camera's size); a missing or
+ * wrong-size out on rank 0 aborts the frame on every rank (PVR_EINVAL on
+ * rank 0, PVR_ECANCELED on the others), as a NULL camera, TF or params do.
+ * PVR_OK on any rank means rank 0 holds the frame's complete image (see
+ * pvr_gather_image_job). */
 pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam, const pvr_tf *tf, const pvr_render_params *rp,
                          pvr_image *out, pvr_frame_stats *stats, pvr_err *err);
 

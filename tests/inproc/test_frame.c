@@ -13,6 +13,7 @@
 #include <criterion/criterion.h>
 #include <criterion/parameterized.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -292,5 +293,63 @@ ParameterizedTest(struct frame_param *prm, frame, fail_every_call, .timeout = 30
             }
     cr_log_info("frame %s p=%d %s: %d fault cases", strategy, prm->p, prm->copy ? "copy" : "in-place", cases);
     ctx_free(&cnt);
+    ctx_scene_free(&sc);
+}
+
+/* Rank 0 passes an output image of the wrong size (or none): every rank
+ * must give up with an error at once. The transports stay open until every
+ * rank is done and the timeout is an hour, so only the frame's own protocol
+ * (rank 0 aborting the update) can end the other ranks' frames. */
+typedef struct bad_out_run {
+    pvr_loop_job *job;
+    const ctx_scene *sc;
+    int out_w;
+    pthread_barrier_t done;
+    pvr_status st[IP_MAXP];
+} bad_out_run;
+
+static void bad_out_rank(int rank, void *arg)
+{
+    bad_out_run *b = arg;
+    pvr_err err = {{0}};
+    pvr_transport *t = ip_open(b->job, rank, 3600 * 1000, &err);
+    pvr_ctx *ctx = NULL;
+    pvr_image *out = NULL;
+    b->st[rank] = PVR_ECANCELED + 100;
+    if (t && pvr_ctx_create(t, "binary-swap", &ctx, &err) == PVR_OK) {
+        pvr_ctx_set_threads(ctx, 1);
+        if (pvr_ctx_distribute(ctx, rank == 0 ? b->sc->vol : NULL, NULL, &err) == PVR_OK) {
+            if (rank == 0 && b->out_w > 0) pvr_image_create(b->out_w, FH, &out);
+            b->st[rank] = pvr_ctx_frame(ctx, rank == 0 ? &b->sc->cam[0] : NULL, rank == 0 ? b->sc->tf : NULL,
+                                        rank == 0 ? &b->sc->rp : NULL, out, NULL, &err);
+        }
+    }
+    pthread_barrier_wait(&b->done);
+    pvr_image_destroy(out);
+    pvr_ctx_destroy(ctx);
+    pvr_transport_close(t);
+}
+
+Test(frame, rank0_bad_output_aborts_every_rank, .timeout = 120)
+{
+    ctx_scene sc;
+    memset(&sc, 0, sizeof sc);
+    ctx_scene_make(&sc);
+    for (int k = 0; k < 2; k++) {
+        bad_out_run b;
+        memset(&b, 0, sizeof b);
+        b.sc = &sc;
+        b.out_w = k == 0 ? FW + 1 : 0;
+        pthread_barrier_init(&b.done, NULL, 3);
+        cr_assert_eq(pvr_loop_job_create(3, 0, &b.job), PVR_OK);
+        cr_assert(ip_run_threads(3, bad_out_rank, &b, 30000),
+                  "%s output on rank 0: the other ranks did not end (waiting for rank 0)", k ? "no" : "a wrong-size");
+        pvr_loop_job_release(b.job);
+        pthread_barrier_destroy(&b.done);
+        cr_expect_eq(b.st[0], PVR_EINVAL, "rank 0: %s", pvr_status_name(b.st[0]));
+        cr_expect_eq(b.st[1], PVR_ECANCELED, "rank 1: %s", pvr_status_name(b.st[1]));
+        cr_expect_eq(b.st[2], PVR_ECANCELED, "rank 2: %s", pvr_status_name(b.st[2]));
+        cr_expect_eq(pvr_loop_jobs_live(), 0);
+    }
     ctx_scene_free(&sc);
 }
