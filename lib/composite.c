@@ -642,7 +642,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     unsigned char *sbuf, *all = NULL;
     size_t slen, *lens = NULL, off = 0;
     pvr_rect full;
-    pvr_status s;
+    pvr_status s, bad = PVR_OK;
     uint64_t px = 0;
     int p, rank, i, sparse = 0, in_place_piece;
     if (!img) return pvr_err_set(err, PVR_EINVAL, "gather: no image");
@@ -662,8 +662,12 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         if (out) out->active = piece;
         return PVR_OK;
     }
+    /* A failure of one rank alone (rank 0's output, memory) does not return
+     * at once: the rank still takes part, so that the others hear of it
+     * from the verdict instead of waiting for this rank until their
+     * timeout. */
     if (rank == 0 && (!out || out->width != img->width || out->height != img->height))
-        return pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
+        bad = pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
     memset(&c, 0, sizeof c);
     c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags;
     if (rank == 0) {
@@ -671,9 +675,10 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
          * known here. */
         slen = 0;
         sbuf = NULL;
+    } else if (!(sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece)))) {
+        bad = pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
+        slen = 0; /* an empty block: rank 0 rejects it, and says so */
     } else {
-        sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece));
-        if (!sbuf) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
         slen = comp_piece_out(&c, piece, sbuf, &in_place_piece, &px, &sparse);
     }
     if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
@@ -686,9 +691,11 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     }
     if (s) {
         free(lens);
+        free(all);
         return pvri_comp_fail(&c, s, "gather");
     }
-    if (rank == 0) {
+    s = bad;
+    if (rank == 0 && !s) {
         /* Every piece is checked (inside the image, format and length, and
          * no two rectangles overlapping: strategies own disjoint pieces)
          * before any pixel is copied. Then the pixels outside every piece

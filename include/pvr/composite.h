@@ -140,7 +140,10 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
  * own part of the broadcast fails returns an error although rank 0's image
  * is complete; still no rank returns OK with the image missing or wrong.
  * (tests/inproc injects a failure at every transport call of every rank
- * and checks exactly this.)
+ * and checks exactly this.) A failure of one rank alone before any message
+ * (rank 0's out missing or of another size: PVR_EINVAL; no memory for the
+ * piece) does not leave the others waiting: that rank still takes part and
+ * the verdict fails the gather everywhere.
  */
 /* The gather with the job's flags and scratch (see pvr_gather_image_ex). */
 pvr_status pvr_gather_image_job(const pvr_composite_job *job, pvr_image *img, pvr_rect piece, pvr_image *out,

@@ -575,3 +575,71 @@ ParameterizedTest(struct drop_param *prm, faults, shm_threads_fail_every_call, .
     ip_frame_free(&cnt);
     ip_scene_free(&sc);
 }
+
+/* Rank 0 gathers into an output image of the wrong size (or none): every
+ * rank must end with an error, not wait for rank 0 until its timeout. The
+ * transports stay open until all are done and the timeout is an hour, so
+ * only the gather's own verdict can end the others' waits. */
+typedef struct bad_gather {
+    const ip_scene *sc;
+    pvr_loop_job *job;
+    int path, out_w;
+    pthread_barrier_t done;
+    pvr_status comp[IP_MAXP], gath[IP_MAXP];
+} bad_gather;
+
+static void bad_gather_rank(int rank, void *arg)
+{
+    bad_gather *b = arg;
+    const ip_scene *sc = b->sc;
+    pvr_err err = {{0}};
+    pvr_transport *t = ip_open(b->job, rank, 3600 * 1000, &err);
+    pvr_image *img = NULL, *out = NULL;
+    pvr_composite_job job;
+    pvr_rect piece;
+    b->comp[rank] = b->gath[rank] = PVR_ECANCELED;
+    if (t && (b->path == PATH_INPLACE ? pvr_image_create_shared(t, sc->w, sc->h, &img)
+                                      : pvr_image_create(sc->w, sc->h, &img)) == PVR_OK) {
+        memcpy(pvr_image_pixels(img), sc->part[rank], (size_t)sc->w * (size_t)sc->h * 4 * sizeof(float));
+        pvr_image_set_active(img, sc->act[rank]);
+        memset(&job, 0, sizeof job);
+        job.t = t;
+        job.decomp = sc->d;
+        job.cam = &sc->cam;
+        for (int k = 0; k < 3; k++) job.spacing[k] = 1;
+        if (rank == 0 && b->out_w > 0) pvr_image_create(b->out_w, sc->h, &out);
+        b->comp[rank] = pvr_composite("direct-send", &job, img, &piece, NULL, &err);
+        if (b->comp[rank] == PVR_OK) b->gath[rank] = pvr_gather_image_job(&job, img, piece, out, NULL, &err);
+    }
+    pthread_barrier_wait(&b->done);
+    pvr_image_destroy(out);
+    pvr_image_destroy(img);
+    pvr_transport_close(t);
+}
+
+Test(faults, rank0_bad_gather_output_fails_every_rank, .timeout = 120)
+{
+    ip_scene sc;
+    ip_scene_make(&sc, SC_CUBE, 3, 24, 18, 12);
+    for (int path = 0; path < 2; path++)
+        for (int k = 0; k < 2; k++) {
+            bad_gather b;
+            memset(&b, 0, sizeof b);
+            b.sc = &sc;
+            b.path = path;
+            b.out_w = k == 0 ? sc.w - 1 : 0;
+            pthread_barrier_init(&b.done, NULL, 3);
+            cr_assert_eq(pvr_loop_job_create(3, path == PATH_COPY ? PVR_LOOP_NO_LOADSTORE : 0, &b.job), PVR_OK);
+            cr_assert(ip_run_threads(3, bad_gather_rank, &b, 30000),
+                      "%s, %s output on rank 0: the other ranks did not end (waiting for rank 0)",
+                      ip_path_name(path), k ? "no" : "a wrong-size");
+            pvr_loop_job_release(b.job);
+            pthread_barrier_destroy(&b.done);
+            for (int r = 0; r < 3; r++) cr_expect_eq(b.comp[r], PVR_OK, "rank %d composite", r);
+            cr_expect_eq(b.gath[0], PVR_EINVAL, "rank 0: %s", pvr_status_name(b.gath[0]));
+            cr_expect_neq(b.gath[1], PVR_OK, "rank 1 returned OK without an image on rank 0");
+            cr_expect_neq(b.gath[2], PVR_OK, "rank 2 returned OK without an image on rank 0");
+            cr_expect_eq(pvr_loop_jobs_live(), 0);
+        }
+    ip_scene_free(&sc);
+}
