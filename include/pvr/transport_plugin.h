@@ -26,7 +26,7 @@ extern "C" {
 
 typedef struct pvr_transport_ops {
     int version;        /* PVR_TRANSPORT_OPS_V2 */
-    const char *name;   /* "mpi", "zmq", "shm" */
+    const char *name;   /* "mpi", "zmq", "shm", "loop" ("fault": the wrapper) */
     unsigned caps;      /* PVR_CAP_* */
     size_t state_size;  /* bytes of backend state the core allocates */
 
