@@ -642,9 +642,9 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     unsigned char *sbuf, *all = NULL;
     size_t slen, *lens = NULL, off = 0;
     pvr_rect full;
-    pvr_status s;
+    pvr_status s, bad = PVR_OK;
     uint64_t px = 0;
-    int p, rank, i, sparse = 0, in_place, in_place_piece;
+    int p, rank, i, sparse = 0, in_place_piece;
     if (!img) return pvr_err_set(err, PVR_EINVAL, "gather: no image");
     if (flags & ~PVR_COMPOSITE_FLAGS_ALL)
         return pvr_err_set(err, PVR_EINVAL, "gather: unknown flags 0x%x", flags & ~PVR_COMPOSITE_FLAGS_ALL);
@@ -662,19 +662,23 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         if (out) out->active = piece;
         return PVR_OK;
     }
+    /* A failure of one rank alone (rank 0's output, memory) does not return
+     * at once: the rank still takes part, so that the others hear of it
+     * from the verdict instead of waiting for this rank until their
+     * timeout. */
     if (rank == 0 && (!out || out->width != img->width || out->height != img->height))
-        return pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
+        bad = pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
     memset(&c, 0, sizeof c);
     c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags;
-    in_place = (pvr_transport_caps(t) & PVR_CAP_LOADSTORE) != 0;
     if (rank == 0) {
         /* Rank 0's own piece never travels: an empty block, its rectangle
          * known here. */
         slen = 0;
         sbuf = NULL;
+    } else if (!(sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece)))) {
+        bad = pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
+        slen = 0; /* an empty block: rank 0 rejects it, and says so */
     } else {
-        sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece));
-        if (!sbuf) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
         slen = comp_piece_out(&c, piece, sbuf, &in_place_piece, &px, &sparse);
     }
     if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
@@ -687,9 +691,11 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     }
     if (s) {
         free(lens);
+        free(all);
         return pvri_comp_fail(&c, s, "gather");
     }
-    if (rank == 0) {
+    s = bad;
+    if (rank == 0 && !s) {
         /* Every piece is checked (inside the image, format and length, and
          * no two rectangles overlapping: strategies own disjoint pieces)
          * before any pixel is copied. Then the pixels outside every piece
@@ -737,13 +743,19 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         free(rs);
         free(xs);
     }
-    if (in_place) {
-        /* Release: nobody reads a shared image after this; rank 0 tells
-         * whether it accepted every piece, so all ranks agree. */
+    /* The verdict, on every path: rank 0 tells whether it accepted every
+     * piece and holds the final image, so no rank returns OK for a frame
+     * rank 0 could not finish (a sent piece alone proves nothing). It is
+     * also the release of the in-place pieces: nobody reads a shared image
+     * after it. A rank whose transport failed cannot hear it and keeps its
+     * own error; rank 0 with a failed transport cannot send it, and the
+     * others fail when its absence becomes known (the peer is lost, or the
+     * timeout). */
+    {
         unsigned char ok = s ? 1 : 0;
         pvr_status bs = pvr_bcast(t, 0, &ok, 1);
-        if (bs && !s) s = pvri_comp_fail(&c, bs, "gather release");
-        if (!s && ok) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 rejected a piece (see its error)");
+        if (bs && !s) s = pvri_comp_fail(&c, bs, "gather verdict");
+        if (!s && ok) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 could not complete the image (see its error)");
     }
     free(lens);
     free(all);
