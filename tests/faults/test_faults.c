@@ -465,15 +465,10 @@ static void fault_bare(const char *backend)
         free(out);
     }
     /* Every survivor fails; at least one (the first to notice) names rank
-     * 2 - the others may report the rank that left after it. Known gap,
-     * reported: shm's sendrecv does not check its peers' liveness and ends
-     * with "shm: sendrecv: no progress for 5000 ms", naming no rank; when
-     * every survivor is stuck in a sendrecv, none names rank 2. So for shm
-     * this is a warning until the backend names the peer; zmq must. */
-    if (strcmp(backend, "shm") == 0 && named == 0)
-        cr_log_warn("shm: no survivor names rank 2 (known gap: sendrecv timeouts name no peer)");
-    else
-        cr_expect(named >= 1, "%s: no survivor names rank 2", backend);
+     * 2 - the others may report the rank that left after it. (shm used to
+     * drop a sendrecv's peer from its liveness checks once the send half was
+     * done, and so ended by a timeout naming nobody; fixed in shmtx_xfer.) */
+    cr_expect(named >= 1, "%s: no survivor names rank 2", backend);
     fault_finish(&f, pgid);
 }
 

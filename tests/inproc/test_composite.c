@@ -551,17 +551,16 @@ ParameterizedTest(struct drop_param *prm, faults, shm_threads_fail_every_call, .
                      pvr_status_name(f.spec.status), n, pvr_fault_class_name(cnt.cls[r][n - 1]), r,
                      f.spec.after ? " after forwarding" : "");
             check_faulted(&f, what);
-            /* Known gap in shm, reported, not ours to change here: a
-             * sendrecv whose send half is done and whose source is the
-             * same rank drops that rank from its liveness checks
-             * (shmtx_xfer's `live` list skips every entry equal to dst
-             * once the send completed), so it waits out the timeout for a
-             * peer that closed. Counted and logged; loop asserts it. */
+            /* No survivor may wait out its timeout for a peer that closed:
+             * shm notices a closed rank, also in a sendrecv whose send half
+             * is done and whose source is the same rank (shmtx_xfer kept
+             * that rank out of its liveness checks; fixed). */
             for (int q = 0; q < 3; q++) {
                 char rep[4096];
                 if (q != r && f.final[q] == PVR_ETIMEDOUT) {
-                    if (!gap++) cr_log_info("warning: shm: %s: rank %d waited out its timeout for a closed peer:%s", what, q,
-                                            ip_frame_report(&f, rep, sizeof rep));
+                    gap++;
+                    cr_expect(0, "%s: rank %d waited out its timeout for a closed peer:%s", what, q,
+                              ip_frame_report(&f, rep, sizeof rep));
                     break;
                 }
             }
@@ -571,7 +570,7 @@ ParameterizedTest(struct drop_param *prm, faults, shm_threads_fail_every_call, .
             cases++;
         }
     cr_log_info("%s p=3 shm: %d fault cases", strategy, cases);
-    if (gap) cr_log_info("warning: %s p=3 shm: %d case(s) ended by a timeout instead of the lost peer (shm gap)", strategy, gap);
+    cr_expect_eq(gap, 0, "%s p=3 shm: %d case(s) ended by a timeout instead of the lost peer", strategy, gap);
     ip_frame_free(&cnt);
     ip_scene_free(&sc);
 }

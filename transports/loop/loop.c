@@ -286,6 +286,7 @@ static pvr_status loop_take(pvr_transport *t, int kind, int src, int tag, void *
         if (m) {
             if (m->len > cap) {
                 size_t n = m->len;
+                *len = n; /* the real length, as transport.h promises */
                 pthread_mutex_unlock(&j->mu);
                 return pvri_transport_fail(t, PVR_EPROTO,
                                            "%s from rank %d tag %d: message of %zu bytes exceeds the %zu-byte buffer",

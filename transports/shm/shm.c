@@ -1019,8 +1019,11 @@ static pvr_status shmtx_xfer(pvr_transport *t, int kind, int dst, int stag, cons
         {
             int live[2], nl = 0;
             for (int i = 0; i < np; i++) {
-                if (peers[i] == dst && !o.active) continue;
-                if (peers[i] == src && (!p.active || p.done)) continue;
+                int recv_pending = p.active && !p.done && peers[i] == src;
+                /* a finished send's peer still counts when the receive
+                 * half waits for the same rank (sendrecv with src == dst) */
+                if (peers[i] == dst && !o.active && !recv_pending) continue;
+                if (peers[i] == src && !recv_pending) continue;
                 live[nl++] = peers[i];
             }
             if ((st = shmtx_block(t, &w, live, nl, what)) != PVR_OK) return st;
