@@ -73,7 +73,7 @@ if [ ! -f "$DIR/gen/head_data.c" ] || [ data/headsq_64x64x93_int16.raw -nt "$DIR
     "$DIR/host/bin2c" pvri_head_data data/headsq_64x64x93_int16.raw > "$DIR/gen/head_data.c" || exit 2
 fi
 OBJS=""
-for src in lib/*.c lib/composite/*.c lib/io/*.c "$DIR/gen/head_data.c"; do
+for src in lib/*.c lib/composite/*.c lib/io/*.c transports/loop/*.c "$DIR/gen/head_data.c"; do
     case $src in lib/io/image_io.c) continue ;; esac
     obj="$DIR/obj/$(echo "$src" | sed "s|^$DIR/||; s|\.c$|.o|")"
     build_obj "$src" "$obj" "$CJSON_CFLAGS" || fail=1
