@@ -255,17 +255,31 @@ static pvr_status check_peer(pvr_transport *t, int peer, const char *what)
     return PVR_OK;
 }
 
-static pvr_status check_tag(pvr_transport *t, int tag)
+/* Any tag in [0, 0x7ffffffe]; a backend with a smaller tag space sets
+ * t->tag_ub, and then a tag above it is refused here (the handle stays
+ * usable), unless it is one of pvr's own, which the backend renumbers. */
+static pvr_status check_tag(pvr_transport *t, int tag, const char *what)
 {
     if (tag < 0 || tag >= 0x7fffffff)
-        return pvri_transport_fail(t, PVR_EINVAL, "tag %d out of range", tag);
+        return pvri_transport_fail(t, PVR_EINVAL, "%s: tag %d out of range", what, tag);
+    if (t->tag_ub > 0 && tag > t->tag_ub && pvri_tag_reserved(tag) < 0)
+        return pvri_transport_fail(t, PVR_EINVAL,
+                                   "%s: tag %d is above the tag bound %d of this transport "
+                                   "(for mpi, MPI_TAG_UB): use tags 0..%d",
+                                   what, tag, t->tag_ub, t->tag_ub);
     return PVR_OK;
+}
+
+int pvr_transport_max_tag(const pvr_transport *t)
+{
+    if (!t) return -1;
+    return t->tag_ub > 0 && t->tag_ub < PVR_TAG_USER_MAX - 1 ? t->tag_ub : PVR_TAG_USER_MAX - 1;
 }
 
 pvr_status pvr_send(pvr_transport *t, int dst, int tag, const void *buf, size_t len)
 {
     T_ENTER(t);
-    if (check_peer(t, dst, "send") || check_tag(t, tag)) return PVR_EINVAL;
+    if (check_peer(t, dst, "send") || check_tag(t, tag, "send")) return PVR_EINVAL;
     if (!buf && len) return pvri_transport_fail(t, PVR_EINVAL, "send: NULL buffer");
     T_CALL(t, t->ops->send(t, dst, tag, buf, len));
 }
@@ -274,7 +288,7 @@ pvr_status pvr_recv(pvr_transport *t, int src, int tag, void *buf, size_t cap, s
 {
     size_t dummy;
     T_ENTER(t);
-    if (check_peer(t, src, "recv") || check_tag(t, tag)) return PVR_EINVAL;
+    if (check_peer(t, src, "recv") || check_tag(t, tag, "recv")) return PVR_EINVAL;
     if (!buf && cap) return pvri_transport_fail(t, PVR_EINVAL, "recv: NULL buffer");
     T_CALL(t, t->ops->recv(t, src, tag, buf, cap, len ? len : &dummy));
 }
@@ -284,8 +298,8 @@ pvr_status pvr_sendrecv(pvr_transport *t, int dst, int stag, const void *sbuf, s
 {
     size_t dummy;
     T_ENTER(t);
-    if (dst != -1 && (check_peer(t, dst, "sendrecv") || check_tag(t, stag))) return PVR_EINVAL;
-    if (src != -1 && (check_peer(t, src, "sendrecv") || check_tag(t, rtag))) return PVR_EINVAL;
+    if (dst != -1 && (check_peer(t, dst, "sendrecv") || check_tag(t, stag, "sendrecv"))) return PVR_EINVAL;
+    if (src != -1 && (check_peer(t, src, "sendrecv") || check_tag(t, rtag, "sendrecv"))) return PVR_EINVAL;
     if ((!sbuf && slen && dst != -1) || (!rbuf && rcap && src != -1))
         return pvri_transport_fail(t, PVR_EINVAL, "sendrecv: NULL buffer");
     if (dst == -1 && src == -1) return PVR_OK;
@@ -370,7 +384,7 @@ pvr_status pvr_notify(pvr_transport *t, int dst, int tag)
 {
     T_ENTER(t);
     if (need_caps(t, PVR_CAP_NOTIFY, "notify")) return PVR_ENOTSUP;
-    if (check_peer(t, dst, "notify") || check_tag(t, tag)) return PVR_EINVAL;
+    if (check_peer(t, dst, "notify") || check_tag(t, tag, "notify")) return PVR_EINVAL;
     T_CALL(t, t->ops->notify(t, dst, tag));
 }
 
@@ -378,7 +392,7 @@ pvr_status pvr_wait(pvr_transport *t, int src, int tag)
 {
     T_ENTER(t);
     if (need_caps(t, PVR_CAP_NOTIFY, "wait")) return PVR_ENOTSUP;
-    if (check_peer(t, src, "wait") || check_tag(t, tag)) return PVR_EINVAL;
+    if (check_peer(t, src, "wait") || check_tag(t, tag, "wait")) return PVR_EINVAL;
     T_CALL(t, t->ops->wait(t, src, tag));
 }
 

@@ -61,7 +61,20 @@ enum {
     PVR_CAP_LOADSTORE = 1u << 5   /* peers' windows are mapped here (shm) */
 };
 
-/* Tags at or above this are reserved for pvr's own collectives. */
+/*
+ * Tags. Callers' tags are in [0, PVR_TAG_USER_MAX), and at most
+ * pvr_transport_max_tag(t) on a given handle: mpi carries tags up to
+ * MPI_TAG_UB as MPI_COMM_WORLD holds it (the standard guarantees 32767;
+ * OpenMPI's ob1 gives 2^31 - 1), zmq and shm all of them. A larger tag is
+ * PVR_EINVAL with a message naming the bound, and the handle stays usable.
+ * pvr's own traffic uses three blocks of 4096 tags: [PVR_TAG_USER_MAX,
+ * +4096) (pvr_bcast, pvr_gatherv) and, inside the callers' range,
+ * [0x3e000000, +4096) (the frame) and [0x3f000000, +4096) (the
+ * compositors). Callers should not use those: a message there may be taken
+ * by the library. mpi carries the three blocks on a communicator of its
+ * own, renumbered to MPI tags 0..24575, so they fit any MPI_TAG_UB on any
+ * communicator (transports/mpi/mpi.c).
+ */
 #define PVR_TAG_USER_MAX 0x40000000
 #define PVR_DEFAULT_TIMEOUT_MS 30000
 
@@ -81,7 +94,11 @@ typedef struct pvr_transport_config {
     const char *endpoints;  /* zmq: "host:port,host:port,..." one per rank;
                                NULL: PVR_ENDPOINTS, else PVR_HOSTS_FILE */
     int timeout_ms;         /* 0: PVR_TIMEOUT_MS, else PVR_DEFAULT_TIMEOUT_MS */
-    void *mpi_comm;         /* mpi: pointer to an MPI_Comm to dup; NULL: MPI_COMM_WORLD */
+    void *mpi_comm;         /* mpi: pointer to an MPI_Comm (any intracommunicator:
+                               a split, a reordered one, one from
+                               MPI_Comm_create_group); open dups it, the
+                               caller keeps and frees its own. NULL:
+                               MPI_COMM_WORLD */
 } pvr_transport_config;
 
 /* rank -1, size 0, everything else 0/NULL. */
@@ -107,9 +124,12 @@ unsigned pvr_transport_caps(const pvr_transport *t);
 const char *pvr_transport_name(const pvr_transport *t);
 const char *pvr_transport_errmsg(const pvr_transport *t);
 int pvr_transport_timeout(const pvr_transport *t);
+/* The largest tag a caller may use on t (see "Tags" above): at least 32767
+ * on every backend, below PVR_TAG_USER_MAX. -1 for NULL. */
+int pvr_transport_max_tag(const pvr_transport *t);
 pvr_status pvr_transport_set_timeout(pvr_transport *t, int timeout_ms);
 
-/* Two-sided. tag in [0, PVR_TAG_USER_MAX) for callers. */
+/* Two-sided. tag in [0, pvr_transport_max_tag(t)] for callers. */
 pvr_status pvr_send(pvr_transport *t, int dst, int tag, const void *buf, size_t len);
 pvr_status pvr_recv(pvr_transport *t, int src, int tag, void *buf, size_t cap, size_t *len);
 /* Sends to dst and receives from src at once (no deadlock when both sides

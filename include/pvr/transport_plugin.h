@@ -67,9 +67,38 @@ struct pvr_transport {
     void *state;                /* ops->state_size bytes, zeroed */
     char job[128];              /* job id (cfg or PVR_JOB) */
     char errmsg[PVR_ERR_MAX];   /* last error text */
+    int tag_ub;                 /* open may set it: the largest caller tag
+                                   (outside pvr's blocks below) the backend
+                                   carries; the core refuses larger ones
+                                   with PVR_EINVAL. 0: no bound of its own
+                                   (tags up to 0x7ffffffe) */
 };
 
 static inline void *pvri_tstate(pvr_transport *t) { return t->state; }
+
+/*
+ * pvr's own tags. Every message and notification the library itself sends
+ * (collectives, the frame's brick scatter, the compositors) uses a tag in
+ * one of PVRI_TAG_NBLOCKS blocks of PVRI_TAG_BLOCK_LEN tags:
+ *   [0x3e000000, +4096)          lib/frame.c (FRAME_TAG_BRICK)
+ *   [0x3f000000, +4096)          lib/composite (PVRI_TAG_COMPOSITE ...)
+ *   [PVR_TAG_USER_MAX, +4096)    lib/collective.c (COLL_TAG_*)
+ * A new library tag must go into one of them. pvri_tag_reserved(tag) is
+ * the tag's index among them, 0 .. PVRI_TAG_NRESERVED - 1, or -1 for any
+ * other tag: a backend with a small tag space (mpi: MPI_TAG_UB may be as
+ * low as 32767) carries these renumbered, apart from the callers' tags.
+ */
+#define PVRI_TAG_BLOCK_LEN 4096
+#define PVRI_TAG_NBLOCKS 3
+#define PVRI_TAG_NRESERVED (PVRI_TAG_NBLOCKS * PVRI_TAG_BLOCK_LEN)
+static inline int pvri_tag_reserved(int tag)
+{
+    static const int base[PVRI_TAG_NBLOCKS] = {0x3e000000, 0x3f000000, PVR_TAG_USER_MAX};
+    int b;
+    for (b = 0; b < PVRI_TAG_NBLOCKS; b++)
+        if (tag >= base[b] && tag - base[b] < PVRI_TAG_BLOCK_LEN) return b * PVRI_TAG_BLOCK_LEN + (tag - base[b]);
+    return -1;
+}
 
 /* Sets t->errmsg ("<backend>: ...") and returns s. */
 pvr_status pvri_transport_fail(pvr_transport *t, pvr_status s, const char *fmt, ...)

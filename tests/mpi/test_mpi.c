@@ -357,7 +357,9 @@ static int case_boundary(void)
 }
 
 /* Tags across the whole pvr range (reserved ones included), zero-length
- * messages, and a notify never mistaken for a message of the same tag. */
+ * messages, and a notify never mistaken for a message of the same tag,
+ * a caller's tag (3) and one in pvr's own blocks (2^30 + 1, which mpi
+ * renumbers onto a communicator of its own) alike. */
 static int case_tags(void)
 {
     static const int tags[] = {0, 1, 32767, 32768, PVR_TAG_USER_MAX - 1, PVR_TAG_USER_MAX, 0x7ffffffe};
@@ -380,6 +382,9 @@ static int case_tags(void)
         v = 33;
         W_CHECK(pvr_send(t, 1, 3, &v, sizeof v) == PVR_OK, "send: %s", pvr_transport_errmsg(t));
         W_CHECK(pvr_notify(t, 1, 3) == PVR_OK, "notify: %s", pvr_transport_errmsg(t));
+        v = 44;
+        W_CHECK(pvr_send(t, 1, PVR_TAG_USER_MAX + 1, &v, sizeof v) == PVR_OK, "send: %s", pvr_transport_errmsg(t));
+        W_CHECK(pvr_notify(t, 1, PVR_TAG_USER_MAX + 1) == PVR_OK, "notify: %s", pvr_transport_errmsg(t));
     } else {
         for (size_t i = 0; i < sizeof tags / sizeof tags[0]; i++) {
             v = -1;
@@ -392,6 +397,10 @@ static int case_tags(void)
         len = 99;
         W_CHECK(pvr_recv(t, 0, 3, &v, sizeof v, &len) == PVR_OK && len == 0, "zero-length recv len %zu", len);
         W_CHECK(pvr_recv(t, 0, 3, &v, sizeof v, &len) == PVR_OK && v == 33, "recv after notify: %d", v);
+        W_CHECK(pvr_wait(t, 0, PVR_TAG_USER_MAX + 1) == PVR_OK, "wait (pvr's tag): %s", pvr_transport_errmsg(t));
+        v = -1;
+        W_CHECK(pvr_recv(t, 0, PVR_TAG_USER_MAX + 1, &v, sizeof v, &len) == PVR_OK && len == sizeof v && v == 44,
+                "recv (pvr's tag) after notify: %d len %zu", v, len);
     }
     W_CHECK(pvr_barrier(t) == PVR_OK, "barrier");
     pvr_transport_close(t);

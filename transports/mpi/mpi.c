@@ -18,11 +18,25 @@
  * PVR_ETIMEDOUT naming the peer. The communicators use MPI_ERRORS_RETURN, so
  * MPI failures come back as PVR_ETRANSPORT with MPI_Error_string text.
  *
- * Tags: messages travel on one dup of the caller's communicator with the
- * pvr tag as the MPI tag; notifications travel on a second dup, so notify
- * tags can never match message tags and no MPI tags need to be reserved.
- * A pvr tag above MPI_TAG_UB (at least 32767; OpenMPI gives INT_MAX) is
- * refused with PVR_ENOTSUP.
+ * Communicators and tags. open duplicates the caller's communicator (any
+ * intracommunicator: MPI_COMM_WORLD, a split with any rank order, one from
+ * MPI_Comm_create_group) three times, so pvr has tag spaces of its own and
+ * never matches the host's messages, and maps each pvr tag to one of them:
+ *   comm   the caller's messages: MPI tag = pvr tag;
+ *   ncomm  the caller's notifications: MPI tag = pvr tag;
+ *   lcomm  pvr's own traffic: a tag in one of the library's blocks
+ *          (pvri_tag_reserved, transport_plugin.h: collectives, frame,
+ *          compositors; 3 x 4096 tags) becomes 2 * index, + 1 for a
+ *          notification, i.e. 0 .. 24575.
+ * So the library's tags always fit the 32767 that the MPI standard
+ * guarantees for MPI_TAG_UB, whatever their pvr values (up to 2^30 + 4095).
+ * The bound for callers' tags is MPI_TAG_UB as MPI_COMM_WORLD carries it
+ * (the standard defines it there; OpenMPI attaches it to no other
+ * communicator, which is why a split communicator used to fail with "tag
+ * 1056964610 does not fit MPI_TAG_UB 32767"). open puts it in t->tag_ub
+ * and the core refuses a caller's tag above it with PVR_EINVAL naming the
+ * bound, the handle left usable (OpenMPI's ob1 gives 2^31 - 1, UCX less).
+ * Barriers and windows use comm (collectives never match messages).
  *
  * Messages: counted in bytes. Up to INT_MAX bytes go as MPI_BYTE; longer
  * ones as one element of a struct type (n chunks of 1 GiB + the rest), and
@@ -104,11 +118,12 @@
 #define MPITX_SLEEP_MAX_NS 1000000L
 
 struct mpitx {
-    MPI_Comm comm;          /* messages, barrier, window */
-    MPI_Comm ncomm;         /* notifications */
-    int have_comm, have_ncomm;
+    MPI_Comm comm;          /* callers' messages, barrier, window */
+    MPI_Comm ncomm;         /* callers' notifications */
+    MPI_Comm lcomm;         /* pvr's own messages and notifications */
+    int have_comm, have_ncomm, have_lcomm;
     int own_mpi;            /* we called MPI_Init_thread: finalize at close */
-    int tag_ub;
+    int tag_ub;             /* MPI_TAG_UB of MPI_COMM_WORLD */
     MPI_Win win;
     int have_win, win_locked;
     size_t win_len;
@@ -264,11 +279,41 @@ static pvr_status mpitx_wait_req(pvr_transport *t, MPI_Request *req, const char 
     }
 }
 
-static pvr_status mpitx_check_tag(pvr_transport *t, const struct mpitx *st, int tag, const char *what)
+/* Where pvr tag `tag` travels (see "Communicators and tags" above):
+ * *comm and the MPI tag *mtag, for a message or (notify = 1) a
+ * notification. The core has refused callers' tags above the bound
+ * already; the check here only keeps MPI from ever seeing one. */
+static pvr_status mpitx_map_tag(pvr_transport *t, const struct mpitx *st, int tag, int notify, MPI_Comm *comm,
+                                int *mtag, const char *what)
 {
+    int r = pvri_tag_reserved(tag);
+    if (r >= 0) {
+        *comm = st->lcomm;
+        *mtag = 2 * r + (notify ? 1 : 0);
+        return PVR_OK;
+    }
     if (tag < 0 || tag > st->tag_ub)
-        return pvri_transport_fail(t, PVR_ENOTSUP, "%s: tag %d does not fit MPI_TAG_UB %d", what, tag,
-                                   st->tag_ub);
+        return pvri_transport_fail(t, PVR_EINVAL, "%s: tag %d is above MPI_TAG_UB %d", what, tag, st->tag_ub);
+    *comm = notify ? st->ncomm : st->comm;
+    *mtag = tag;
+    return PVR_OK;
+}
+
+/* One more dup of `base` for open, set to return errors. Collective: the
+ * nonblocking form, so a rank that never opens gives PVR_ETIMEDOUT instead
+ * of a hang. */
+static pvr_status mpitx_dup(pvr_transport *t, MPI_Comm base, MPI_Comm *out, int *have, const char *what)
+{
+    MPI_Request req = MPI_REQUEST_NULL;
+    char where[64];
+    pvr_status s;
+    int rc = MPI_Comm_idup(base, out, &req);
+    snprintf(where, sizeof where, "open: MPI_Comm_idup (%s)", what);
+    if (rc != MPI_SUCCESS) return mpitx_err(t, rc, where);
+    if ((s = mpitx_wait_req(t, &req, where, -1)) != PVR_OK) return s;
+    *have = 1;
+    rc = MPI_Comm_set_errhandler(*out, MPI_ERRORS_RETURN);
+    if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_set_errhandler");
     return PVR_OK;
 }
 
@@ -278,7 +323,6 @@ static pvr_status mpitx_open(pvr_transport *t, const pvr_transport_config *cfg)
 {
     struct mpitx *st = pvri_tstate(t);
     MPI_Comm base = MPI_COMM_WORLD;
-    MPI_Request req = MPI_REQUEST_NULL;
     int inited = 0, fin = 0, provided = 0, rc, flag = 0, *ub = NULL;
     pvr_status s;
 
@@ -296,25 +340,25 @@ static pvr_status mpitx_open(pvr_transport *t, const pvr_transport_config *cfg)
     if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "mpi_comm: MPI_Comm_test_inter");
     if (flag) return pvri_transport_fail(t, PVR_EINVAL, "mpi_comm is an intercommunicator");
 
-    /* Dup is collective: the nonblocking form, so a rank that never opens
-     * gives PVR_ETIMEDOUT here instead of a hang. */
-    rc = MPI_Comm_idup(base, &st->comm, &req);
-    if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_idup");
-    if ((s = mpitx_wait_req(t, &req, "open: MPI_Comm_idup", -1)) != PVR_OK) return s;
-    st->have_comm = 1;
-    rc = MPI_Comm_set_errhandler(st->comm, MPI_ERRORS_RETURN);
-    if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_set_errhandler");
-    rc = MPI_Comm_idup(st->comm, &st->ncomm, &req);
-    if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_idup (notify)");
-    if ((s = mpitx_wait_req(t, &req, "open: MPI_Comm_idup (notify)", -1)) != PVR_OK) return s;
-    st->have_ncomm = 1;
-    rc = MPI_Comm_set_errhandler(st->ncomm, MPI_ERRORS_RETURN);
-    if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_set_errhandler");
+    /* The tag bound is an attribute of MPI_COMM_WORLD only (OpenMPI sets
+     * it on no other communicator) and holds for every communicator. */
+    rc = MPI_Comm_get_attr(MPI_COMM_WORLD, MPI_TAG_UB, &ub, &flag);
+    st->tag_ub = (rc == MPI_SUCCESS && flag && ub) ? *ub : 32767;
+    if (st->tag_ub > 0x7ffffffe) st->tag_ub = 0x7ffffffe;
+    if (st->tag_ub < 2 * PVRI_TAG_NRESERVED - 1)
+        return pvri_transport_fail(t, PVR_ENOTSUP,
+                                   "MPI_TAG_UB is %d, below the 32767 the MPI standard guarantees (pvr's "
+                                   "own traffic needs tags 0..%d)",
+                                   st->tag_ub, 2 * PVRI_TAG_NRESERVED - 1);
+
+    /* Dups are collective and timed (mpitx_dup). */
+    if ((s = mpitx_dup(t, base, &st->comm, &st->have_comm, "messages")) != PVR_OK) return s;
+    if ((s = mpitx_dup(t, st->comm, &st->ncomm, &st->have_ncomm, "notify")) != PVR_OK) return s;
+    if ((s = mpitx_dup(t, st->comm, &st->lcomm, &st->have_lcomm, "pvr's own")) != PVR_OK) return s;
+    t->tag_ub = st->tag_ub;
 
     if ((rc = MPI_Comm_rank(st->comm, &t->rank)) != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_rank");
     if ((rc = MPI_Comm_size(st->comm, &t->size)) != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_size");
-    rc = MPI_Comm_get_attr(st->comm, MPI_TAG_UB, &ub, &flag);
-    st->tag_ub = (rc == MPI_SUCCESS && flag && ub) ? *ub : 32767;
     {
         /* One node? Then windows can be shared memory (PVR_CAP_LOADSTORE).
          * Collective, like the dups above. PVR_MPI_NO_SHARED=1 turns it
@@ -348,7 +392,7 @@ static void mpitx_close_dirty(pvr_transport *t, struct mpitx *st)
     /* The window, the dups and MPI itself are left to MPI (Abort/Finalize). */
     free(st->peer_base);
     st->peer_base = NULL;
-    st->have_win = st->win_locked = st->have_comm = st->have_ncomm = 0;
+    st->have_win = st->win_locked = st->have_comm = st->have_ncomm = st->have_lcomm = 0;
     st->own_mpi = 0;
 }
 
@@ -386,9 +430,10 @@ static void mpitx_close(pvr_transport *t)
         mpitx_close_dirty(t, st);
         return;
     }
+    if (st->have_lcomm) MPI_Comm_free(&st->lcomm);
     if (st->have_ncomm) MPI_Comm_free(&st->ncomm);
     if (st->have_comm) MPI_Comm_free(&st->comm);
-    st->have_ncomm = st->have_comm = 0;
+    st->have_lcomm = st->have_ncomm = st->have_comm = 0;
     if (st->own_mpi) MPI_Finalize();
     st->own_mpi = 0;
 }
@@ -414,15 +459,17 @@ static pvr_status mpitx_xfer(pvr_transport *t, int dst, int stag, const void *sb
     size_t mlen = 0;
     pvr_status s = PVR_OK;
     mpitx_backoff b;
+    MPI_Comm scomm = MPI_COMM_NULL, rcomm = MPI_COMM_NULL;
+    int smtag = 0, rmtag = 0;
 
     MPITX_ENTER(t, st);
-    if (dst >= 0 && (s = mpitx_check_tag(t, st, stag, "send"))) return s;
-    if (src >= 0 && (s = mpitx_check_tag(t, st, rtag, "recv"))) return s;
+    if (dst >= 0 && (s = mpitx_map_tag(t, st, stag, 0, &scomm, &smtag, "send"))) return s;
+    if (src >= 0 && (s = mpitx_map_tag(t, st, rtag, 0, &rcomm, &rmtag, "recv"))) return s;
 
     if (dst >= 0) {
         rc = mpitx_bytes_type(slen, &sdt, &scount, &sown);
         if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "send: datatype");
-        rc = MPI_Isend(slen ? sbuf : (const void *)&dummy, scount, sdt, dst, stag, st->comm, &sreq);
+        rc = MPI_Isend(slen ? sbuf : (const void *)&dummy, scount, sdt, dst, smtag, scomm, &sreq);
         if (rc != MPI_SUCCESS) {
             s = mpitx_err(t, rc, "MPI_Isend");
             goto out;
@@ -435,7 +482,7 @@ static pvr_status mpitx_xfer(pvr_transport *t, int dst, int stag, const void *sb
             MPI_Message msg;
             MPI_Status status;
             MPI_Count n = 0;
-            rc = MPI_Improbe(src, rtag, st->comm, &flag, &msg, &status);
+            rc = MPI_Improbe(src, rmtag, rcomm, &flag, &msg, &status);
             if (rc != MPI_SUCCESS) {
                 s = mpitx_err(t, rc, "MPI_Improbe");
                 goto out;
@@ -750,17 +797,18 @@ static pvr_status mpitx_notify(pvr_transport *t, int dst, int tag)
 {
     struct mpitx *st = pvri_tstate(t);
     MPI_Request req = MPI_REQUEST_NULL;
+    MPI_Comm comm = MPI_COMM_NULL;
     char dummy = 0;
     pvr_status s;
-    int rc;
+    int rc, mtag = 0;
     MPITX_ENTER(t, st);
-    if ((s = mpitx_check_tag(t, st, tag, "notify"))) return s;
+    if ((s = mpitx_map_tag(t, st, tag, 1, &comm, &mtag, "notify"))) return s;
     if (st->have_win) {
         /* puts are flushed already; this also covers stores to our own window */
         MPI_Win_flush(dst, st->win);
         MPI_Win_sync(st->win);
     }
-    rc = MPI_Isend(&dummy, 0, MPI_BYTE, dst, tag, st->ncomm, &req);
+    rc = MPI_Isend(&dummy, 0, MPI_BYTE, dst, mtag, comm, &req);
     if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "notify: MPI_Isend");
     return mpitx_wait_req(t, &req, "notify", dst);
 }
@@ -769,12 +817,13 @@ static pvr_status mpitx_wait(pvr_transport *t, int src, int tag)
 {
     struct mpitx *st = pvri_tstate(t);
     MPI_Request req = MPI_REQUEST_NULL;
+    MPI_Comm comm = MPI_COMM_NULL;
     char dummy = 0;
     pvr_status s;
-    int rc;
+    int rc, mtag = 0;
     MPITX_ENTER(t, st);
-    if ((s = mpitx_check_tag(t, st, tag, "wait"))) return s;
-    rc = MPI_Irecv(&dummy, 0, MPI_BYTE, src, tag, st->ncomm, &req);
+    if ((s = mpitx_map_tag(t, st, tag, 1, &comm, &mtag, "wait"))) return s;
+    rc = MPI_Irecv(&dummy, 0, MPI_BYTE, src, mtag, comm, &req);
     if (rc != MPI_SUCCESS) return mpitx_err(t, rc, "wait: MPI_Irecv");
     if ((s = mpitx_wait_req(t, &req, "wait", src)) != PVR_OK) return s;
     if (st->have_win) MPI_Win_sync(st->win);
