@@ -3,6 +3,7 @@
  * File formats are in lib/io/image_io.c.
  */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include "pvri.h"
@@ -32,25 +33,32 @@ pvr_rect pvr_rect_union(pvr_rect a, pvr_rect b)
     return r;
 }
 
-pvr_status pvr_image_create(int width, int height, pvr_image **out)
+pvr_status pvr_image_create_err(int width, int height, pvr_image **out, pvr_err *err)
 {
     pvr_image *img;
     size_t n;
-    if (!out) return PVR_EINVAL;
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "image: no output pointer");
     *out = NULL;
-    if (width < 1 || height < 1 || width > 65536 || height > 65536) return PVR_EINVAL;
-    if (!pvri_mul_size((size_t)width * (size_t)height, 4 * sizeof(float), &n)) return PVR_EOVERFLOW;
+    if (width < 1 || height < 1 || width > 65536 || height > 65536)
+        return pvr_err_set(err, PVR_EINVAL, "image %dx%d: sides must be 1..65536", width, height);
+    if (!pvri_mul_size((size_t)width * (size_t)height, 4 * sizeof(float), &n))
+        return pvr_err_set(err, PVR_EOVERFLOW, "image %dx%d: the size overflows", width, height);
     img = calloc(1, sizeof *img);
-    if (!img) return PVR_ENOMEM;
+    if (!img) return pvr_err_set(err, PVR_ENOMEM, "image %dx%d: out of memory", width, height);
     img->px = calloc(1, n);
     if (!img->px) {
         free(img);
-        return PVR_ENOMEM;
+        return pvr_err_set(err, PVR_ENOMEM, "image %dx%d: out of memory for %zu bytes", width, height, n);
     }
     img->width = width;
     img->height = height;
     *out = img;
     return PVR_OK;
+}
+
+pvr_status pvr_image_create(int width, int height, pvr_image **out)
+{
+    return pvr_image_create_err(width, height, out, NULL);
 }
 
 void pvr_image_destroy(pvr_image *img)
@@ -88,11 +96,16 @@ void pvr_image_clear(pvr_image *img)
     img->active.x0 = img->active.y0 = img->active.x1 = img->active.y1 = 0;
 }
 
-pvr_status pvr_image_over(pvr_image *dst, const pvr_image *src)
+pvr_status pvr_image_over(pvr_image *dst, const pvr_image *src) { return pvr_image_over_err(dst, src, NULL); }
+
+pvr_status pvr_image_over_err(pvr_image *dst, const pvr_image *src, pvr_err *err)
 {
     pvr_rect r;
     int x, y;
-    if (!dst || !src || dst->width != src->width || dst->height != src->height) return PVR_EINVAL;
+    if (!dst || !src) return pvr_err_set(err, PVR_EINVAL, "image over: NULL %s image", !dst ? "back" : "front");
+    if (dst->width != src->width || dst->height != src->height)
+        return pvr_err_set(err, PVR_EINVAL, "image over: sizes differ (front %dx%d, back %dx%d)", src->width,
+                           src->height, dst->width, dst->height);
     r = src->active;
     if (pvr_rect_empty(r)) return PVR_OK;
     for (y = r.y0; y < r.y1; y++) {

@@ -4,6 +4,7 @@
  * table for the renderer is in render.c.
  */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include "pvri.h"
@@ -131,69 +132,131 @@ static pvr_status tf_insert_many(pvri_tf_point **pts, int *n, int *cap, const pv
 
 static int unit(double v) { return isfinite(v) && v >= 0.0 && v <= 1.0; }
 
-pvr_status pvr_tf_add_rgb(pvr_tf *tf, double x, double r, double g, double b)
+/* The first of ncomp components of v (a point after x) outside [0, 1]. */
+static int bad_component(const double *v, int ncomp)
+{
+    int c;
+    for (c = 0; c < ncomp; c++)
+        if (!unit(v[c])) return c;
+    return -1;
+}
+
+static const char *const comp_name[2][3] = {{"r", "g", "b"}, {"a", "", ""}};
+
+/* The message for a refused point: which, and what was wrong. */
+static pvr_status point_err(pvr_err *err, int alpha, long index, double x, const double *v, int ncomp)
+{
+    const char *curve = alpha ? "opacity" : "colour";
+    char which[48] = "";
+    int c;
+    if (index >= 0) snprintf(which, sizeof which, " %ld", index);
+    if (!isfinite(x)) return pvr_err_set(err, PVR_EINVAL, "tf: %s point%s: x %g is not finite", curve, which, x);
+    c = bad_component(v, ncomp);
+    return pvr_err_set(err, PVR_EINVAL, "tf: %s point%s at x %g: %s %g out of [0, 1]", curve, which, x,
+                       comp_name[alpha][c < 0 ? 0 : c], c < 0 ? 0.0 : v[c]);
+}
+
+static pvr_status full_err(pvr_err *err, pvr_status s, int alpha, int have, long more)
+{
+    if (s == PVR_ERANGE)
+        return pvr_err_set(err, s, "tf: %ld more %s points would exceed PVR_TF_MAX_POINTS (%d; the curve holds %d)",
+                           more, alpha ? "opacity" : "colour", PVR_TF_MAX_POINTS, have);
+    if (s == PVR_ENOMEM) return pvr_err_set(err, s, "tf: out of memory");
+    return s;
+}
+
+pvr_status pvr_tf_add_rgb_err(pvr_tf *tf, double x, double r, double g, double b, pvr_err *err)
 {
     pvri_tf_point p;
-    if (!tf || !isfinite(x) || !unit(r) || !unit(g) || !unit(b)) return PVR_EINVAL;
+    double v[3];
+    pvr_status s;
+    if (!tf) return pvr_err_set(err, PVR_EINVAL, "tf: NULL transfer function");
+    v[0] = r;
+    v[1] = g;
+    v[2] = b;
+    if (!isfinite(x) || bad_component(v, 3) >= 0) return point_err(err, 0, -1, x, v, 3);
     p.x = x;
     p.v[0] = r;
     p.v[1] = g;
     p.v[2] = b;
-    return tf_insert(&tf->rgb, &tf->nrgb, &tf->caprgb, p);
+    s = tf_insert(&tf->rgb, &tf->nrgb, &tf->caprgb, p);
+    return s ? full_err(err, s, 0, tf->nrgb, 1) : PVR_OK;
 }
 
-pvr_status pvr_tf_add_alpha(pvr_tf *tf, double x, double a)
+pvr_status pvr_tf_add_rgb(pvr_tf *tf, double x, double r, double g, double b)
+{
+    return pvr_tf_add_rgb_err(tf, x, r, g, b, NULL);
+}
+
+pvr_status pvr_tf_add_alpha_err(pvr_tf *tf, double x, double a, pvr_err *err)
 {
     pvri_tf_point p;
-    if (!tf || !isfinite(x) || !unit(a)) return PVR_EINVAL;
+    pvr_status s;
+    if (!tf) return pvr_err_set(err, PVR_EINVAL, "tf: NULL transfer function");
+    if (!isfinite(x) || !unit(a)) return point_err(err, 1, -1, x, &a, 1);
     memset(&p, 0, sizeof p);
     p.x = x;
     p.v[0] = a;
-    return tf_insert(&tf->alpha, &tf->nalpha, &tf->capalpha, p);
+    s = tf_insert(&tf->alpha, &tf->nalpha, &tf->capalpha, p);
+    return s ? full_err(err, s, 1, tf->nalpha, 1) : PVR_OK;
 }
+
+pvr_status pvr_tf_add_alpha(pvr_tf *tf, double x, double a) { return pvr_tf_add_alpha_err(tf, x, a, NULL); }
 
 /* pvr_tf_add_rgb_points / pvr_tf_add_alpha_points: ncomp values a point
  * after x. Everything is checked before anything is added. */
-static pvr_status tf_add_points(pvri_tf_point **pts, int *cnt, int *cap, const double *v, int n, int ncomp, int *bad)
+static pvr_status tf_add_points(pvri_tf_point **pts, int *cnt, int *cap, const double *v, int n, int ncomp, int *bad,
+                                pvr_err *err)
 {
     pvri_tf_point *p;
     pvr_status s;
-    int i, c, stride = ncomp + 1;
+    int i, c, stride = ncomp + 1, alpha = ncomp == 1;
     if (bad) *bad = -1;
-    if (n < 0 || (n > 0 && !v)) return PVR_EINVAL;
-    if (n > PVR_TF_MAX_POINTS - *cnt) return PVR_ERANGE;
+    if (n < 0) return pvr_err_set(err, PVR_EINVAL, "tf: %d points: the count is negative", n);
+    if (n > 0 && !v) return pvr_err_set(err, PVR_EINVAL, "tf: %d points but a NULL array", n);
+    if (n > PVR_TF_MAX_POINTS - *cnt) return full_err(err, PVR_ERANGE, alpha, *cnt, n);
     for (i = 0; i < n; i++) {
         int ok = isfinite(v[stride * i]);
         for (c = 1; c <= ncomp; c++) ok = ok && unit(v[stride * i + c]);
         if (!ok) {
             if (bad) *bad = i;
-            return PVR_EINVAL;
+            return point_err(err, alpha, i, v[stride * i], v + stride * i + 1, ncomp);
         }
     }
     if (n == 0) return PVR_OK;
     p = calloc((size_t)n, sizeof *p);
-    if (!p) return PVR_ENOMEM;
+    if (!p) return full_err(err, PVR_ENOMEM, alpha, *cnt, n);
     for (i = 0; i < n; i++) {
         p[i].x = v[stride * i];
         for (c = 0; c < ncomp; c++) p[i].v[c] = v[stride * i + 1 + c];
     }
     s = tf_insert_many(pts, cnt, cap, p, n);
     free(p);
-    return s;
+    return s ? full_err(err, s, alpha, *cnt, n) : PVR_OK;
+}
+
+pvr_status pvr_tf_add_rgb_points_err(pvr_tf *tf, const double *xrgb, int n, int *bad, pvr_err *err)
+{
+    if (bad) *bad = -1;
+    if (!tf) return pvr_err_set(err, PVR_EINVAL, "tf: NULL transfer function");
+    return tf_add_points(&tf->rgb, &tf->nrgb, &tf->caprgb, xrgb, n, 3, bad, err);
 }
 
 pvr_status pvr_tf_add_rgb_points(pvr_tf *tf, const double *xrgb, int n, int *bad)
 {
+    return pvr_tf_add_rgb_points_err(tf, xrgb, n, bad, NULL);
+}
+
+pvr_status pvr_tf_add_alpha_points_err(pvr_tf *tf, const double *xa, int n, int *bad, pvr_err *err)
+{
     if (bad) *bad = -1;
-    if (!tf) return PVR_EINVAL;
-    return tf_add_points(&tf->rgb, &tf->nrgb, &tf->caprgb, xrgb, n, 3, bad);
+    if (!tf) return pvr_err_set(err, PVR_EINVAL, "tf: NULL transfer function");
+    return tf_add_points(&tf->alpha, &tf->nalpha, &tf->capalpha, xa, n, 1, bad, err);
 }
 
 pvr_status pvr_tf_add_alpha_points(pvr_tf *tf, const double *xa, int n, int *bad)
 {
-    if (bad) *bad = -1;
-    if (!tf) return PVR_EINVAL;
-    return tf_add_points(&tf->alpha, &tf->nalpha, &tf->capalpha, xa, n, 1, bad);
+    return pvr_tf_add_alpha_points_err(tf, xa, n, bad, NULL);
 }
 
 /* The position at which a TF is evaluated for data value x. Relative TFs
@@ -271,11 +334,13 @@ double pvr_tf_max_alpha(const pvr_tf *tf, double x0, double x1, const double ran
     return m;
 }
 
-pvr_status pvr_tf_preset(const char *name, pvr_tf **out)
+pvr_status pvr_tf_preset(const char *name, pvr_tf **out) { return pvr_tf_preset_err(name, out, NULL); }
+
+pvr_status pvr_tf_preset_err(const char *name, pvr_tf **out, pvr_err *err)
 {
     pvr_tf *tf;
     pvr_status s;
-    if (!name || !out) return PVR_EINVAL;
+    if (!name || !out) return pvr_err_set(err, PVR_EINVAL, "tf: %s", !name ? "no preset name" : "no output pointer");
     *out = NULL;
     if (strcmp(name, "opaque") == 0) {
         /* Skin iso-surface (CT skin ~500 of 0..3926 in the embedded head):
@@ -305,11 +370,11 @@ pvr_status pvr_tf_preset(const char *name, pvr_tf **out)
         if (!s) s = pvr_tf_add_rgb(tf, 0.30, 1.00, 1.00, 0.95);
         if (!s) s = pvr_tf_add_rgb(tf, 1.0, 1.00, 1.00, 1.00);
     } else {
-        return PVR_EINVAL;
+        return pvr_err_set(err, PVR_EINVAL, "tf: unknown preset '%s' (have: opaque, transparent)", name);
     }
     if (s) {
         pvr_tf_destroy(tf);
-        return s;
+        return pvr_err_set(err, s, "tf: preset '%s': %s", name, pvr_strerror(s));
     }
     *out = tf;
     return PVR_OK;
@@ -318,6 +383,6 @@ pvr_status pvr_tf_preset(const char *name, pvr_tf **out)
 pvr_status pvr_tf_open(const char *spec, pvr_tf **out, pvr_err *err)
 {
     if (!spec || !out) return pvr_err_set(err, PVR_EINVAL, "tf: no name");
-    if (strcmp(spec, "opaque") == 0 || strcmp(spec, "transparent") == 0) return pvr_tf_preset(spec, out);
+    if (strcmp(spec, "opaque") == 0 || strcmp(spec, "transparent") == 0) return pvr_tf_preset_err(spec, out, err);
     return pvr_tf_read_paraview(spec, out, err);
 }

@@ -28,7 +28,11 @@ typedef struct pvr_rect {
 
 typedef struct pvr_image pvr_image;
 
+/* PVR_EINVAL unless 1 <= width, height <= 65536. */
 pvr_status pvr_image_create(int width, int height, pvr_image **out);
+/* The same, with the reason in err (may be NULL): "image 0x5: sides must
+ * be 1..65536", or which size ran out of memory. */
+pvr_status pvr_image_create_err(int width, int height, pvr_image **out, pvr_err *err);
 void pvr_image_destroy(pvr_image *img);
 int pvr_image_width(const pvr_image *img);
 int pvr_image_height(const pvr_image *img);
@@ -41,6 +45,8 @@ void pvr_image_clear(pvr_image *img);
 /* dst = src over dst (front-to-back: src is in front), per pixel, over the
  * union of active rectangles. Sizes must match (PVR_EINVAL). */
 pvr_status pvr_image_over(pvr_image *dst_back, const pvr_image *src_front);
+/* The same, with the reason in err (may be NULL): both sizes when they differ. */
+pvr_status pvr_image_over_err(pvr_image *dst_back, const pvr_image *src_front, pvr_err *err);
 /* Largest absolute difference over all channels and pixels. */
 double pvr_image_max_abs_diff(const pvr_image *a, const pvr_image *b);
 

@@ -13,6 +13,12 @@
  * Opacity means the opacity of one reference step (one voxel of the
  * smallest spacing); the renderer corrects it for its actual step.
  *
+ * Errors: the calls that add points and pvr_tf_preset have forms ending in
+ * _err that say what was wrong ("tf: colour point 3 at x 0.5: g 1.2 out
+ * of [0, 1]", "tf: 2 more opacity points would exceed PVR_TF_MAX_POINTS
+ * (65536; the curve holds 65535)", "tf: unknown preset 'x' (have: opaque,
+ * transparent)"); the forms without are kept as they were.
+ *
  * Ownership: create/destroy pairs; destroy(NULL) is harmless.
  * Thread safety: a TF may be read from many threads; editing is not
  * thread-safe.
@@ -44,8 +50,10 @@ int pvr_tf_relative(const pvr_tf *tf);
  * the bulk calls below). PVR_EINVAL for a bad value, PVR_ERANGE when the
  * curve already holds PVR_TF_MAX_POINTS. */
 pvr_status pvr_tf_add_rgb(pvr_tf *tf, double x, double r, double g, double b);
+pvr_status pvr_tf_add_rgb_err(pvr_tf *tf, double x, double r, double g, double b, pvr_err *err);
 /* Adds an opacity point (x, a), a in [0,1]. */
 pvr_status pvr_tf_add_alpha(pvr_tf *tf, double x, double a);
+pvr_status pvr_tf_add_alpha_err(pvr_tf *tf, double x, double a, pvr_err *err);
 /* Bulk forms, O(n log n) in any order: n points as x,r,g,b quadruples
  * (xrgb) or x,a pairs (xa), the same as adding them one by one in array
  * order (equal positions keep that order). All are checked first: on
@@ -53,6 +61,8 @@ pvr_status pvr_tf_add_alpha(pvr_tf *tf, double x, double a);
  * PVR_ERANGE (too many points) nothing is added. */
 pvr_status pvr_tf_add_rgb_points(pvr_tf *tf, const double *xrgb, int n, int *bad);
 pvr_status pvr_tf_add_alpha_points(pvr_tf *tf, const double *xa, int n, int *bad);
+pvr_status pvr_tf_add_rgb_points_err(pvr_tf *tf, const double *xrgb, int n, int *bad, pvr_err *err);
+pvr_status pvr_tf_add_alpha_points_err(pvr_tf *tf, const double *xa, int n, int *bad, pvr_err *err);
 int pvr_tf_rgb_count(const pvr_tf *tf);
 int pvr_tf_alpha_count(const pvr_tf *tf);
 
@@ -72,6 +82,7 @@ double pvr_tf_max_alpha(const pvr_tf *tf, double x0, double x1, const double ran
  * rays terminate early) and "transparent" (opacity <= 0.05 everywhere: no
  * ray terminates early). PVR_EINVAL for an unknown name. */
 pvr_status pvr_tf_preset(const char *name, pvr_tf **out);
+pvr_status pvr_tf_preset_err(const char *name, pvr_tf **out, pvr_err *err);
 
 /* ParaView transfer-function / colour-map JSON (an object or an array of
  * objects with "RGBPoints": [x,r,g,b,...] and optional "Points":
