@@ -66,8 +66,10 @@ static void usage(FILE *f)
             "      --azimuth DEG --elevation DEG --zoom Z\n"
             "                         orbit camera around the volume centre (default 0 0 1); zoom 1\n"
             "                         fits the volume in view, zoom Z moves the eye Z times closer\n"
-            "      --eye X,Y,Z --focus X,Y,Z --up X,Y,Z\n"
+            "      --eye X,Y,Z --focus X,Y,Z\n"
             "                         look-at camera in world units (origin + index * spacing)\n"
+            "      --up X,Y,Z         the up axis (default 0,0,-1): the look-at camera's up, or the\n"
+            "                         axis the orbit camera's azimuth turns about\n"
             "      --fov DEG          vertical field of view (default 30)\n"
             "      --ortho            orthographic instead of perspective\n"
             "      --data-root DIR    a detached NRRD header may name data files only inside DIR\n"
@@ -392,8 +394,6 @@ static int parse_args(int argc, char **argv, opts *o)
                     o->output, "");
     if (o->have_eye != o->have_focus)
         return fail("--eye and --focus go together%s%s", "", "");
-    if (o->have_up && !o->have_eye)
-        return fail("--up needs --eye and --focus (the orbit camera keeps the volume's -z axis up)%s%s", "", "");
     if (!o->have_orbit) o->orbit = o->frames > 1 ? 360.0 / o->frames : 0;
     if (o->no_ert) o->rp.ert = 1;
     {
@@ -538,11 +538,12 @@ static int load_inputs(const opts *o, pvr_volume **vol, pvr_tf **tf)
 
 static int make_camera(const opts *o, const pvr_ctx *ctx, int f, pvr_camera *cam)
 {
+    double up[3] = {0, 0, -1};
+    pvr_err err = {{0}};
+    if (o->have_up) memcpy(up, o->up, sizeof up);
     if (o->have_eye) {
-        double up[3] = {0, 0, -1};
-        if (o->have_up) memcpy(up, o->up, sizeof up);
-        if (pvr_camera_lookat(cam, o->eye, o->focus, up, o->fov, o->ortho, o->width, o->height)) {
-            fprintf(stderr, "%s: bad look-at camera: eye equals focus, or up is parallel to the view\n", prog);
+        if (pvr_camera_lookat_err(cam, o->eye, o->focus, up, o->fov, o->ortho, o->width, o->height, &err)) {
+            fprintf(stderr, "%s: bad look-at camera (--eye, --focus, --up): %s\n", prog, err.msg);
             return 1;
         }
     } else {
@@ -557,10 +558,10 @@ static int make_camera(const opts *o, const pvr_ctx *ctx, int f, pvr_camera *cam
                     prog, wlo[0], wlo[1], wlo[2], whi[0], whi[1], whi[2], diag > 0 ? "too large" : "empty");
             return 1;
         }
-        if (pvr_camera_orbit(cam, wlo, whi, o->az + f * o->orbit, o->el, o->zoom, o->fov, o->ortho, o->width,
-                             o->height)) {
-            fprintf(stderr, "%s: cannot place the orbit camera (azimuth %g, elevation %g, zoom %g)\n", prog,
-                    o->az + f * o->orbit, o->el, o->zoom);
+        if (pvr_camera_orbit_up(cam, wlo, whi, o->az + f * o->orbit, o->el, o->zoom, o->fov, o->ortho, o->width,
+                                o->height, up, &err)) {
+            fprintf(stderr, "%s: cannot place the orbit camera (azimuth %g, elevation %g, zoom %g): %s\n", prog,
+                    o->az + f * o->orbit, o->el, o->zoom, err.msg);
             return 1;
         }
     }
