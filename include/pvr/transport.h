@@ -65,8 +65,9 @@ enum {
  * Tags. Callers' tags are in [0, PVR_TAG_USER_MAX), and at most
  * pvr_transport_max_tag(t) on a given handle: mpi carries tags up to
  * MPI_TAG_UB as MPI_COMM_WORLD holds it (the standard guarantees 32767;
- * OpenMPI's ob1 gives 2^31 - 1), zmq and shm all of them. A larger tag is
- * PVR_EINVAL with a message naming the bound, and the handle stays usable.
+ * OpenMPI's ob1 gives 2^31 - 1), zmq and shm all of them. A tag above the
+ * backend's bound is PVR_EINVAL with a message naming the bound, and the
+ * handle stays usable.
  * pvr's own traffic uses three blocks of 4096 tags: [PVR_TAG_USER_MAX,
  * +4096) (pvr_bcast, pvr_gatherv) and, inside the callers' range,
  * [0x3e000000, +4096) (the frame) and [0x3f000000, +4096) (the

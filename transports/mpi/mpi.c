@@ -113,6 +113,9 @@
 #include <mpi.h>
 #include "pvr/transport_plugin.h"
 
+/* pvr's own tags, renumbered (mpitx_map_tag), fit the guaranteed 32767. */
+typedef char mpitx_reserved_tags_fit[2 * PVRI_TAG_NRESERVED <= 32768 ? 1 : -1];
+
 #define MPITX_CHUNK ((size_t)1 << 30)
 #define MPITX_SPIN_MS 2.0       /* poll without sleeping this long first */
 #define MPITX_SLEEP_MAX_NS 1000000L
@@ -345,11 +348,10 @@ static pvr_status mpitx_open(pvr_transport *t, const pvr_transport_config *cfg)
     rc = MPI_Comm_get_attr(MPI_COMM_WORLD, MPI_TAG_UB, &ub, &flag);
     st->tag_ub = (rc == MPI_SUCCESS && flag && ub) ? *ub : 32767;
     if (st->tag_ub > 0x7ffffffe) st->tag_ub = 0x7ffffffe;
-    if (st->tag_ub < 2 * PVRI_TAG_NRESERVED - 1)
-        return pvri_transport_fail(t, PVR_ENOTSUP,
-                                   "MPI_TAG_UB is %d, below the 32767 the MPI standard guarantees (pvr's "
-                                   "own traffic needs tags 0..%d)",
-                                   st->tag_ub, 2 * PVRI_TAG_NRESERVED - 1);
+    /* pvr's own traffic needs 0 .. 2 * PVRI_TAG_NRESERVED - 1 = 24575 */
+    if (st->tag_ub < 32767)
+        return pvri_transport_fail(t, PVR_ENOTSUP, "MPI_TAG_UB is %d, below the 32767 the MPI standard guarantees",
+                                   st->tag_ub);
 
     /* Dups are collective and timed (mpitx_dup). */
     if ((s = mpitx_dup(t, base, &st->comm, &st->have_comm, "messages")) != PVR_OK) return s;
