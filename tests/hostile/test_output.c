@@ -157,7 +157,8 @@ Test(hostile_output, long_names_are_never_truncated)
     }
     snprintf(out, sizeof out, "%simage.png", sub);
     cr_assert(strlen(out) > 1100);
-    snprintf(victim, 1024, "%s", out); /* what a 1024-byte buffer held */
+    memcpy(victim, out, 1023); /* what a 1024-byte buffer held */
+    victim[1023] = 0;
     {
         FILE *f = fopen(victim, "wb");
         if (f) { /* the truncated name may be a folder prefix; only a file counts */
@@ -360,12 +361,15 @@ Test(hostile_output, json_escapes_the_file_name)
     pvrt_result_free(&r);
 }
 
-Test(hostile_output, camera_options_that_would_be_ignored)
+Test(hostile_output, camera_options_that_make_no_camera)
 {
     pvrt_result r;
-    const char *up[] = {"builtin:ml:8", "-s", "16x16", "--up", "0,1,0", "-o", "x.png", NULL};
-    render(up, &r);
-    hst_expect_fail(&r, "--up needs --eye", "--up alone");
+    /* --up sets the orbit camera's axis too now; a zero axis or one along
+     * the view has no meaning and must be named, not ignored. */
+    const char *zero[] = {"builtin:ml:8", "-s", "16x16", "--up", "0,0,0", "-o", "x.png", NULL};
+    render(zero, &r);
+    hst_expect_fail(&r, "up", "--up 0,0,0");
+    cr_expect(!hst_exists("x.png"));
     pvrt_result_free(&r);
 }
 
