@@ -414,14 +414,17 @@ static int parse_args(int argc, char **argv, opts *o)
  * with EFBIG and a message instead of killing the process mid-file.
  */
 static pthread_mutex_t write_lock = PTHREAD_MUTEX_INITIALIZER;
-static sigset_t term_set;
+static sigset_t term_set, wait_set; /* wait_set: term_set + the stop signal */
+static pthread_t sig_thread;
+static int sig_stop; /* SIGRTMIN: asks the thread to end at exit */
 
 static void *signal_thread(void *arg)
 {
     int sig = 0;
     (void)arg;
     for (;;) {
-        if (sigwait(&term_set, &sig) != 0) continue;
+        if (sigwait(&wait_set, &sig) != 0) continue;
+        if (sig == sig_stop) return NULL; /* the process is exiting */
         pthread_mutex_lock(&write_lock); /* a write under way lands first */
         signal(sig, SIG_DFL);
         {
@@ -436,12 +439,16 @@ static void *signal_thread(void *arg)
     return NULL;
 }
 
+/* At exit: end the signal thread and join it (so nothing of it is left). */
+static void signals_stop(void)
+{
+    if (pthread_kill(sig_thread, sig_stop) == 0) pthread_join(sig_thread, NULL);
+}
+
 static int signals_setup(void)
 {
     static const int sigs[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF,
                                SIGXCPU};
-    pthread_t th;
-    pthread_attr_t at;
     size_t i;
     sigemptyset(&term_set);
     for (i = 0; i < sizeof sigs / sizeof sigs[0]; i++) {
@@ -450,16 +457,16 @@ static int signals_setup(void)
         if (sigaction(sigs[i], NULL, &old) == 0 && old.sa_handler == SIG_IGN) continue;
         sigaddset(&term_set, sigs[i]);
     }
+    sig_stop = SIGRTMIN;
+    wait_set = term_set;
+    sigaddset(&wait_set, sig_stop);
     signal(SIGXFSZ, SIG_IGN);
-    if (pthread_sigmask(SIG_BLOCK, &term_set, NULL) != 0) return -1;
-    pthread_attr_init(&at);
-    pthread_attr_setdetachstate(&at, PTHREAD_CREATE_DETACHED);
-    if (pthread_create(&th, &at, signal_thread, NULL) != 0) {
-        pthread_attr_destroy(&at);
-        pthread_sigmask(SIG_UNBLOCK, &term_set, NULL);
+    if (pthread_sigmask(SIG_BLOCK, &wait_set, NULL) != 0) return -1;
+    if (pthread_create(&sig_thread, NULL, signal_thread, NULL) != 0) {
+        pthread_sigmask(SIG_UNBLOCK, &wait_set, NULL);
         return -1;
     }
-    pthread_attr_destroy(&at);
+    if (atexit(signals_stop) != 0) return -1;
     return 0;
 }
 
