@@ -49,38 +49,67 @@ double pvr_shells(double x, double y, double z)
     return 0.5 + 0.5 * cos(2.0 * M_PI * 4.0 * r);
 }
 
-static pvr_status builtin_sample(int n, double (*f)(double, double, double), const char *what,
-                                 pvr_volume **out, pvr_err *err)
+/* Quantizes a value of a function whose analytic range is [0,1] to a
+ * voxel type's full range: uint8 round(v*255), uint16 round(v*65535), int16
+ * round(v*65535) - 32768 (so [0,1] -> [-32768, 32767], one step apart from
+ * uint16 everywhere). v is clamped to [0,1] first. */
+static void builtin_store(void *d, size_t at, pvr_voxel_type type, double v)
+{
+    if (type == PVR_FLOAT32) { /* unchanged: the value itself, unclamped */
+        ((float *)d)[at] = (float)v;
+        return;
+    }
+    v = v < 0 ? 0 : v > 1 ? 1 : v;
+    switch (type) {
+    case PVR_UINT8: ((uint8_t *)d)[at] = (uint8_t)round(v * 255.0); break;
+    case PVR_UINT16: ((uint16_t *)d)[at] = (uint16_t)round(v * 65535.0); break;
+    case PVR_INT16: ((int16_t *)d)[at] = (int16_t)((long)round(v * 65535.0) - 32768L); break;
+    case PVR_FLOAT32: break;
+    }
+}
+
+static pvr_status builtin_sample(int n, pvr_voxel_type type, double (*f)(double, double, double),
+                                 const char *what, pvr_volume **out, pvr_err *err)
 {
     int dims[3] = {n, n, n};
     double h, spacing[3], origin[3] = {-1, -1, -1};
     pvr_volume *v;
     pvr_status s;
-    float *d;
+    void *d;
     int i, j, k;
     if (!out) return pvr_err_set(err, PVR_EINVAL, "%s: no output pointer", what);
     *out = NULL;
     if (n < 2 || n > 4096) return pvr_err_set(err, PVR_EINVAL, "%s: N = %d must be in 2..4096", what, n);
+    if (!pvr_voxel_size(type)) return pvr_err_set(err, PVR_EINVAL, "%s: unknown voxel type %d", what, (int)type);
     h = 2.0 / (n - 1);
     spacing[0] = spacing[1] = spacing[2] = h;
-    if ((s = pvr_volume_create(PVR_FLOAT32, dims, spacing, origin, &v, err))) return s;
+    if ((s = pvr_volume_create(type, dims, spacing, origin, &v, err))) return s;
     d = pvr_volume_data(v);
 #pragma omp parallel for schedule(static) private(i, j)
     for (k = 0; k < n; k++)
         for (j = 0; j < n; j++)
             for (i = 0; i < n; i++)
-                d[(size_t)i + (size_t)n * ((size_t)j + (size_t)n * (size_t)k)] =
-                    (float)f(-1 + i * h, -1 + j * h, -1 + k * h);
+                builtin_store(d, (size_t)i + (size_t)n * ((size_t)j + (size_t)n * (size_t)k), type,
+                              f(-1 + i * h, -1 + j * h, -1 + k * h));
     *out = v;
     return PVR_OK;
 }
 
 pvr_status pvr_volume_marschner_lobb(int n, pvr_volume **out, pvr_err *err)
 {
-    return builtin_sample(n, pvr_marschner_lobb, "builtin:ml", out, err);
+    return builtin_sample(n, PVR_FLOAT32, pvr_marschner_lobb, "builtin:ml", out, err);
 }
 
 pvr_status pvr_volume_shells(int n, pvr_volume **out, pvr_err *err)
 {
-    return builtin_sample(n, pvr_shells, "builtin:shells", out, err);
+    return builtin_sample(n, PVR_FLOAT32, pvr_shells, "builtin:shells", out, err);
+}
+
+/* builtin:ml:N:TYPE and builtin:shells:N:TYPE (which = 'm' or 's'), for
+ * pvr_volume_open in volume.c, which declares it (the only caller). */
+pvr_status pvri_volume_builtin_typed(char which, int n, pvr_voxel_type type, pvr_volume **out, pvr_err *err);
+pvr_status pvri_volume_builtin_typed(char which, int n, pvr_voxel_type type, pvr_volume **out, pvr_err *err)
+{
+    if (which == 's') return builtin_sample(n, type, pvr_shells, "builtin:shells", out, err);
+    return builtin_sample(n, type, pvr_marschner_lobb, "builtin:ml", out, err);
 }

@@ -210,12 +210,22 @@ static int ends_with(const char *s, const char *suf)
     return n >= m && strcmp(s + n - m, suf) == 0;
 }
 
-static pvr_status parse_n(const char *s, const char *what, int *n, pvr_err *err)
+/* Defined in builtin.c: builtin:ml / builtin:shells ('m' / 's') as TYPE. */
+pvr_status pvri_volume_builtin_typed(char which, int n, pvr_voxel_type type, pvr_volume **out, pvr_err *err);
+
+/* "N" or "N:TYPE" after "builtin:ml:" / "builtin:shells:"; TYPE defaults to float32. */
+static pvr_status parse_n(const char *s, const char *what, int *n, pvr_voxel_type *type, pvr_err *err)
 {
     char *end;
     long v = strtol(s, &end, 10);
-    if (end == s || *end || v < 2 || v > 4096)
-        return pvr_err_set(err, PVR_EINVAL, "%s: size '%s' must be an integer in 2..4096", what, s);
+    *type = PVR_FLOAT32;
+    if (end == s || (*end && *end != ':') || v < 2 || v > 4096) {
+        int len = (int)strcspn(s, ":");
+        return pvr_err_set(err, PVR_EINVAL, "%s: size '%.*s' must be an integer in 2..4096", what, len, s);
+    }
+    if (*end == ':' && pvr_voxel_type_parse(end + 1, type))
+        return pvr_err_set(err, PVR_EINVAL, "%s: voxel type '%s' must be uint8, int16, uint16 or float32", what,
+                           end + 1);
     *n = (int)v;
     return PVR_OK;
 }
@@ -223,22 +233,24 @@ static pvr_status parse_n(const char *s, const char *what, int *n, pvr_err *err)
 pvr_status pvr_volume_open(const char *spec, pvr_volume **out, pvr_err *err)
 {
     int n;
+    pvr_voxel_type t;
     pvr_status s;
     if (!out) return pvr_err_set(err, PVR_EINVAL, "volume: no output pointer");
     *out = NULL;
     if (!spec || !*spec) return pvr_err_set(err, PVR_EINVAL, "volume: empty name");
     if (strcmp(spec, "builtin:head") == 0) return pvr_volume_builtin_head(out, err);
     if (strncmp(spec, "builtin:ml:", 11) == 0) {
-        if ((s = parse_n(spec + 11, "builtin:ml", &n, err))) return s;
-        return pvr_volume_marschner_lobb(n, out, err);
+        if ((s = parse_n(spec + 11, "builtin:ml", &n, &t, err))) return s;
+        return pvri_volume_builtin_typed('m', n, t, out, err);
     }
     if (strncmp(spec, "builtin:shells:", 15) == 0) {
-        if ((s = parse_n(spec + 15, "builtin:shells", &n, err))) return s;
-        return pvr_volume_shells(n, out, err);
+        if ((s = parse_n(spec + 15, "builtin:shells", &n, &t, err))) return s;
+        return pvri_volume_builtin_typed('s', n, t, out, err);
     }
     if (strncmp(spec, "builtin:", 8) == 0)
         return pvr_err_set(err, PVR_EINVAL,
-                           "unknown built-in volume '%s' (have builtin:head, builtin:ml:N, builtin:shells:N)",
+                           "unknown built-in volume '%s' (have builtin:head, builtin:ml:N[:TYPE], "
+                           "builtin:shells:N[:TYPE])",
                            spec);
     if (ends_with(spec, ".nrrd") || ends_with(spec, ".nhdr") || ends_with(spec, ".NRRD") ||
         ends_with(spec, ".NHDR"))

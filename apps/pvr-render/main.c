@@ -55,7 +55,7 @@ static void usage(FILE *f)
             "Ray casts a volume and writes the image.\n"
             "\n"
             "  VOLUME                 a .nrrd/.nhdr file; a raw file with --raw XxYxZ:TYPE[:SPACING];\n"
-            "                         or builtin:head | builtin:ml:N | builtin:shells:N\n"
+            "                         or builtin:head | builtin:ml:N[:TYPE] | builtin:shells:N[:TYPE]\n"
             "  -o, --output FILE      .png or .exr (default pvr.png)\n"
             "  -s, --size WxH         image size (default 512x512)\n"
             "  -t, --tf NAME|FILE     opaque | transparent | a ParaView JSON file (default opaque)\n"

@@ -112,8 +112,15 @@ double pvr_marschner_lobb(double x, double y, double z);
 pvr_status pvr_volume_shells(int n, pvr_volume **out, pvr_err *err);
 double pvr_shells(double x, double y, double z);
 
-/* Opens "builtin:head", "builtin:ml:N", "builtin:shells:N", or a path
- * ending in .nrrd/.nhdr. (Raw files need pvr_volume_read_raw.) */
+/* Opens "builtin:head", "builtin:ml:N[:TYPE]", "builtin:shells:N[:TYPE]",
+ * or a path ending in .nrrd/.nhdr. (Raw files need pvr_volume_read_raw.)
+ * TYPE is uint8, int16, uint16 or float32 (the default; also the aliases of
+ * pvr_voxel_type_parse). float32 stores the function's value as above; the
+ * integer types quantize it over the analytic range [0,1] of both functions
+ * (clamped to it) onto the type's full range: uint8 round(v * 255), uint16
+ * round(v * 65535), int16 round(v * 65535) - 32768 (so [0,1] -> [-32768,
+ * 32767]). Geometry is the same for every type. An unknown TYPE is
+ * PVR_EINVAL with a message naming it. */
 pvr_status pvr_volume_open(const char *spec, pvr_volume **out, pvr_err *err);
 
 #ifdef __cplusplus
