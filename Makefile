@@ -81,7 +81,7 @@ LIBSO := $(BUILD)/lib/libpvr.so.$(VERSION)
 
 TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspath .)"'
 
-.PHONY: all deps demo test test-loaded mutate bench sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
+.PHONY: all deps demo test test-loaded mutate bench bench-peers sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
 all: lib apps tests
 lib: $(LIBA) $(LIBSO)
 apps: $(APP_BINS)
@@ -173,6 +173,12 @@ mutate: deps
 bench: deps
 	@$(MAKE) --no-print-directory all
 	@sh scripts/bench.sh $(BUILD)
+
+# pvr against other renderers (VTK 9.1), same machine, same run; optional:
+# installs its own Debian packages (scripts/peers/deps.sh), writes $(BUILD)/peers/.
+bench-peers: deps
+	@$(MAKE) --no-print-directory -j$(JOBS) lib apps
+	@sh scripts/bench-peers.sh $(BUILD)
 
 # ASan + UBSan over the whole suite, in its own build tree.
 sanitize: deps
