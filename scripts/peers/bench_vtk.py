@@ -37,16 +37,30 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 PY = sys.executable
 
 
-def run(cmd, xvfb=False):
-    """Runs cmd under /usr/bin/time; returns (stdout, peak RSS KB, wall s)."""
+def cpu_busy_s():
+    """Busy CPU seconds of the whole machine so far (/proc/stat, all cores)."""
+    with open("/proc/stat") as fh:
+        f = [int(x) for x in fh.readline().split()[1:]]
+    return (sum(f[:8]) - f[3] - f[4]) / os.sysconf("SC_CLK_TCK")  # minus idle, iowait
+
+
+def run(cmd, xvfb=False, info=None):
+    """Runs cmd under /usr/bin/time; returns (stdout, peak RSS KB, wall s).
+    info, a dict, gets other_cpu_s: the CPU seconds the rest of the machine
+    used meanwhile (busy time of all cores minus the command's user + sys),
+    how much the run had to share the cores."""
     with tempfile.NamedTemporaryFile("r", suffix=".time") as tf:
-        full = ["/usr/bin/time", "-f", "%M %e", "-o", tf.name] + cmd
+        full = ["/usr/bin/time", "-f", "%M %e %U %S", "-o", tf.name] + cmd
         if xvfb:
             full = ["xvfb-run", "-a", "-s", "-screen 0 1024x768x24"] + full
+        b0 = cpu_busy_s()
         p = subprocess.run(full, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        b1 = cpu_busy_s()
         if p.returncode != 0:
             sys.exit("bench_vtk: %s failed (exit %d):\n%s" % (" ".join(cmd), p.returncode, p.stderr[-2000:]))
-        rss, wall = tf.read().split()[-2:]
+        rss, wall, us, ss = tf.read().split()[-4:]
+    if info is not None:
+        info["other_cpu_s"] = max(0.0, b1 - b0 - float(us) - float(ss))
     return p.stdout, int(rss), float(wall)
 
 
@@ -130,37 +144,43 @@ def main():
     for r in range(a.rounds):
         for t in threads:
             def one_pvr():
+                info = {}
                 so, rss, wall = run([render, spec, "--frames", str(a.repeat), "--orbit", "0", "--json",
-                                     "--threads", str(t), "-o", os.path.join(out, "pvr_bench.png")] + base)
+                                     "--threads", str(t), "-o", os.path.join(out, "pvr_bench.png")] + base, info=info)
                 js = last_json(so)
                 if js["counters"]["rays_terminated"] != 0:
                     sys.exit("bench_vtk: %d rays terminated early: the TF is not transparent enough"
                              % js["counters"]["rays_terminated"])
                 runs.append({"round": r, "threads": t, "peer": "pvr", "render_ms": 1e3 * js["phases"]["render"],
-                             "rss_mb": rss / 1024.0, "wall_s": wall, "samples": js["counters"]["samples"]})
+                             "rss_mb": rss / 1024.0, "wall_s": wall, "samples": js["counters"]["samples"],
+                             "other_cpu_s": info["other_cpu_s"]})
 
             def one_vtk():
+                info = {}
                 so, rss, wall = run([PY, vtkr, "--threads", str(t), "--repeat", str(a.repeat)] + base +
-                                    geometry_args(vol), xvfb=True)
+                                    geometry_args(vol), xvfb=True, info=info)
                 js = last_json(so)
                 if js["threads"] != t:
                     sys.exit("bench_vtk: VTK mapper runs %d threads, asked %d" % (js["threads"], t))
                 runs.append({"round": r, "threads": t, "peer": "vtk", "render_ms": 1e3 * js["median_s"],
-                             "rss_mb": rss / 1024.0, "wall_s": wall, "samples": ""})
+                             "rss_mb": rss / 1024.0, "wall_s": wall, "samples": "",
+                             "other_cpu_s": info["other_cpu_s"]})
 
             for f in ((one_pvr, one_vtk) if r % 2 == 0 else (one_vtk, one_pvr)):
                 f()
                 x = runs[-1]
                 print("round %d  %d thread%s  %-3s render %8.1f ms  wall %6.2f s  peak RSS %6.1f MB"
-                      % (r, t, "s" if t > 1 else " ", x["peer"], x["render_ms"], x["wall_s"], x["rss_mb"]),
-                      flush=True)
+                      "  (others used %.1f CPU s meanwhile)"
+                      % (r, t, "s" if t > 1 else " ", x["peer"], x["render_ms"], x["wall_s"], x["rss_mb"],
+                         x["other_cpu_s"]), flush=True)
 
     # baseline RSS: the same programs on an 8^3 volume
     _, pvr_base, _ = run([render, "builtin:ml:8:uint8", "-q", "-o", os.path.join(out, "pvr_small.png")] + base)
     vo, vtk_base, _ = run([PY, vtkr, "--repeat", "1"] + base + geometry_args(small), xvfb=True)
 
     with open(os.path.join(out, "vtk_runs.csv"), "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["round", "threads", "peer", "render_ms", "rss_mb", "wall_s", "samples"])
+        w = csv.DictWriter(fh, fieldnames=["round", "threads", "peer", "render_ms", "rss_mb", "wall_s", "samples",
+                                           "other_cpu_s"])
         w.writeheader()
         w.writerows(runs)
 
@@ -178,6 +198,8 @@ def main():
                      "pvr_rss_mb": round(max(x["rss_mb"] for x in p), 1),
                      "vtk_rss_mb": round(max(x["rss_mb"] for x in v), 1),
                      "pvr_rss_8cube_mb": round(pvr_base / 1024.0, 1), "vtk_rss_8cube_mb": round(vtk_base / 1024.0, 1),
+                     "other_cpu_s_pvr": round(sum(x["other_cpu_s"] for x in p), 1),
+                     "other_cpu_s_vtk": round(sum(x["other_cpu_s"] for x in v), 1),
                      "rounds": a.rounds, "renders_per_process": a.repeat})
     with open(os.path.join(out, "vtk.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -194,6 +216,9 @@ def main():
               % (x["threads"], x["pvr_best_ms"], x["pvr_median_ms"], x["vtk_best_ms"], x["vtk_median_ms"],
                  x["ratio_best"], x["ratio_median"], x["pvr_wall_s"], x["vtk_wall_s"], x["pvr_rss_mb"],
                  x["vtk_rss_mb"], x["pvr_rss_8cube_mb"], x["vtk_rss_8cube_mb"]))
+    for x in rows:
+        print("  %d thread%s: the rest of the machine used %.1f CPU s during the pvr runs, %.1f during VTK's"
+              % (x["threads"], "s" if x["threads"] > 1 else "", x["other_cpu_s_pvr"], x["other_cpu_s_vtk"]))
     print("CSV: %s (table), %s (every run); check images %s/check_*.png"
           % (os.path.join(out, "vtk.csv"), os.path.join(out, "vtk_runs.csv"), out))
 
