@@ -20,7 +20,10 @@ Timing, per round and thread count, pvr then VTK (VTK first on odd rounds):
        the R frames, the first of which also builds pvr's gradient cache);
   VTK  vtk_render.py under xvfb-run: one warm-up Render() (VTK builds its
        encoded normals there), then R timed renWin.Render() calls, median.
-Each process is run under /usr/bin/time for its peak RSS and wall time.
+Each process is run under /usr/bin/time for its peak RSS and wall time, after
+waiting (PEERS_QUIET_WAIT, default at most 60 s) for the machine to be idle
+(busy below PEERS_QUIET = 0.3 cores); the CPU the rest of the machine used
+during each run is recorded all the same.
 Best and median over the rounds go to OUT/vtk.csv (every run to
 OUT/vtk_runs.csv) and are printed.
 """
@@ -32,6 +35,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 PY = sys.executable
@@ -42,6 +46,17 @@ def cpu_busy_s():
     with open("/proc/stat") as fh:
         f = [int(x) for x in fh.readline().split()[1:]]
     return (sum(f[:8]) - f[3] - f[4]) / os.sysconf("SC_CLK_TCK")  # minus idle, iowait
+
+
+def wait_quiet(max_cores, max_wait):
+    """Waits (up to max_wait s) until the machine is idle: the busy CPU over
+    a 2 s window below max_cores cores. Returns the seconds waited."""
+    t0 = time.monotonic()
+    while True:
+        b0 = cpu_busy_s()
+        time.sleep(2.0)
+        if (cpu_busy_s() - b0) / 2.0 < max_cores or time.monotonic() - t0 >= max_wait:
+            return time.monotonic() - t0
 
 
 def run(cmd, xvfb=False, info=None):
@@ -93,6 +108,10 @@ def main():
                     help="renders timed per process")
     ap.add_argument("--threads", default=os.environ.get("PEERS_THREADS", "1,2"))
     ap.add_argument("--n", type=int, default=int(os.environ.get("PEERS_N", "256")), help="ML volume edge")
+    ap.add_argument("--quiet", type=float, default=float(os.environ.get("PEERS_QUIET", "0.3")),
+                    help="before each timed run wait until the machine's busy CPU is below this many cores")
+    ap.add_argument("--quiet-wait", type=float, default=float(os.environ.get("PEERS_QUIET_WAIT", "60")),
+                    help="... but at most this many seconds (0: never wait)")
     a = ap.parse_args()
     out = os.path.join(a.build, "peers")
     os.makedirs(out, exist_ok=True)
@@ -167,12 +186,14 @@ def main():
                              "other_cpu_s": info["other_cpu_s"]})
 
             for f in ((one_pvr, one_vtk) if r % 2 == 0 else (one_vtk, one_pvr)):
+                waited = wait_quiet(a.quiet, a.quiet_wait) if a.quiet_wait > 0 else 0.0
                 f()
                 x = runs[-1]
+                x["waited_s"] = round(waited, 1)
                 print("round %d  %d thread%s  %-3s render %8.1f ms  wall %6.2f s  peak RSS %6.1f MB"
-                      "  (others used %.1f CPU s meanwhile)"
+                      "  (others used %.1f CPU s meanwhile; waited %.0f s for quiet)"
                       % (r, t, "s" if t > 1 else " ", x["peer"], x["render_ms"], x["wall_s"], x["rss_mb"],
-                         x["other_cpu_s"]), flush=True)
+                         x["other_cpu_s"], waited), flush=True)
 
     # baseline RSS: the same programs on an 8^3 volume
     _, pvr_base, _ = run([render, "builtin:ml:8:uint8", "-q", "-o", os.path.join(out, "pvr_small.png")] + base)
@@ -180,7 +201,7 @@ def main():
 
     with open(os.path.join(out, "vtk_runs.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=["round", "threads", "peer", "render_ms", "rss_mb", "wall_s", "samples",
-                                           "other_cpu_s"])
+                                           "other_cpu_s", "waited_s"])
         w.writeheader()
         w.writerows(runs)
 
