@@ -154,6 +154,9 @@ def main():
               "  mean %.1f vs %.1f  corr %.4f" % (label, c["coverage_iou"], c["bbox_pvr"], c["bbox_vtk"],
                                                   c["centroid_shift_px"], c["rmse"], c["mean_pvr"], c["mean_vtk"],
                                                   c["corr"]))
+        if c["coverage_iou"] < 0.95 or c["centroid_shift_px"] > 2:
+            print("WARNING: %s: the two renderers frame the volume differently (camera mismatch?); see %s"
+                  % (label, os.path.join(out, "check_%s.png" % label)))
     with open(os.path.join(out, "vtk_check.json"), "w") as fh:
         json.dump(checks, fh, indent=1)
 
