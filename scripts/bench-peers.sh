@@ -3,7 +3,8 @@
 # same run (optional; never part of the build or make test). Installs what
 # the peers need (scripts/peers/deps.sh: Debian's python3-vtk9, xvfb, ...),
 # then runs each peer; results and pictures go to BUILD/peers/.
-#   VTK 9.1 vtkFixedPointVolumeRayCastMapper: scripts/peers/bench_vtk.py
+#   VTK vtkFixedPointVolumeRayCastMapper (9.1 from python3-vtk9, or the 9.2 of
+#   python3-paraview when that is installed): scripts/peers/bench_vtk.py
 #   (PEERS_ROUNDS=4, PEERS_REPEAT=3, PEERS_THREADS=1,2, PEERS_N=256).
 set -e
 BUILD=${1:-build}

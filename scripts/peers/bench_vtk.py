@@ -1,6 +1,8 @@
 #!/usr/bin/python3
-"""pvr against VTK 9.1's vtkFixedPointVolumeRayCastMapper on one machine, in
-one run, interleaved (make bench-peers; scripts/bench-peers.sh calls this).
+"""pvr against VTK's vtkFixedPointVolumeRayCastMapper (9.1, Debian's
+python3-vtk9; the version run is printed and kept in the CSV) on one
+machine, in one run, interleaved (make bench-peers; scripts/bench-peers.sh
+calls this).
 
 The scene (issue 10): Marschner-Lobb 256^3 quantized to uint8 (pvr reads
 builtin:ml:256:uint8, VTK a raw copy of the same bytes that pvr's own
@@ -163,6 +165,7 @@ def main():
     # --- timing, interleaved -------------------------------------------------
     base = ["--tf", tf_ml, "--rate", "2", "--shading", "phong"]
     runs = []
+    vtk_version = set()
     for r in range(a.rounds):
         for t in threads:
             def one_pvr():
@@ -184,6 +187,7 @@ def main():
                 js = last_json(so)
                 if js["threads"] != t:
                     sys.exit("bench_vtk: VTK mapper runs %d threads, asked %d" % (js["threads"], t))
+                vtk_version.add(js["vtk"])
                 runs.append({"round": r, "threads": t, "peer": "vtk", "render_ms": 1e3 * js["median_s"],
                              "rss_mb": rss / 1024.0, "wall_s": wall, "samples": "",
                              "other_cpu_s": info["other_cpu_s"]})
@@ -224,7 +228,8 @@ def main():
                      "pvr_rss_8cube_mb": round(pvr_base / 1024.0, 1), "vtk_rss_8cube_mb": round(vtk_base / 1024.0, 1),
                      "other_cpu_s_pvr": round(sum(x["other_cpu_s"] for x in p), 1),
                      "other_cpu_s_vtk": round(sum(x["other_cpu_s"] for x in v), 1),
-                     "rounds": a.rounds, "renders_per_process": a.repeat})
+                     "rounds": a.rounds, "renders_per_process": a.repeat,
+                     "vtk_version": " ".join(sorted(vtk_version))})
     with open(os.path.join(out, "vtk.csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
