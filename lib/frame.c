@@ -33,6 +33,7 @@ struct pvr_ctx {
     pvr_brick *brick;
     pvr_image *img;
     int distributed;
+    int show_bricks; /* rank 0's is broadcast: tint each rank's partial image */
 };
 
 static double frame_now(void)
@@ -89,6 +90,20 @@ void pvr_ctx_set_threads(pvr_ctx *c, int threads)
     if (c) c->threads = threads < 0 ? 0 : threads;
 }
 void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags) { if (c) c->comp_flags = flags; }
+void pvr_ctx_set_show_bricks(pvr_ctx *c, int on) { if (c) c->show_bricks = on != 0; }
+
+/* --show-bricks: this rank's pixels in its own tint (colour scaled, alpha
+ * kept, so the image stays premultiplied). */
+static void ctx_tint(pvr_image *img, int rank)
+{
+    static const float pal[8][3] = {{1, .3f, .3f}, {.3f, 1, .3f}, {.35f, .5f, 1}, {1, 1, .25f},
+                                    {1, .35f, 1},  {.25f, 1, 1}, {1, .6f, .25f}, {.65f, .45f, 1}};
+    pvr_rect r = img->active;
+    int x, y, k;
+    for (y = r.y0; y < r.y1; y++)
+        for (x = r.x0; x < r.x1; x++)
+            for (k = 0; k < 3; k++) img->px[4 * ((size_t)y * (size_t)img->width + (size_t)x) + (size_t)k] *= pal[rank % 8][k];
+}
 
 pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor)
 {
@@ -256,13 +271,15 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
             h[29] = rp_in->preintegrate;
             h[30] = rp_in->preint_size;
             h[31] = rp_in->light[0]; h[32] = rp_in->light[1]; h[33] = rp_in->light[2];
+            h[34] = tf_in->unit_d; h[35] = tf_in->unit_diag; h[36] = c->show_bricks;
         }
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
     if (h[0] != 1) return pvr_err_set(err, PVR_ECANCELED, "update: rank 0 aborted the frame");
     if (!(h[1] >= 0 && h[1] < 3) || !(h[26] >= 0 && h[26] <= FRAME_MAX_TF_POINTS) ||
-        !(h[27] >= 0 && h[27] <= FRAME_MAX_TF_POINTS))
+        !(h[27] >= 0 && h[27] <= FRAME_MAX_TF_POINTS) || !(h[34] >= 0 && h[34] < INFINITY))
         return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0");
+    c->show_bricks = h[36] != 0;
     c->compositor = (int)h[1];
     nrgb = (int)h[26];
     nal = (int)h[27];
@@ -314,6 +331,8 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     }
     for (i = 0; i < nrgb && !s; i++) s = pvr_tf_add_rgb(*tf, pts[4 * i], pts[4 * i + 1], pts[4 * i + 2], pts[4 * i + 3]);
     for (i = 0; i < nal && !s; i++) s = pvr_tf_add_alpha(*tf, pts[4 * nrgb + 2 * i], pts[4 * nrgb + 2 * i + 1]);
+    if (!s) s = pvr_tf_set_unit_distance(*tf, h[34], h[35] != 0);
+    if (!s) s = pvr_tf_bind_volume(*tf, c->gdims, c->spacing); /* opacity per unit distance -> per step */
     free(pts);
     if (s) {
         pvr_tf_destroy(*tf);
@@ -416,6 +435,7 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     s = pvr_render_brick(c->brick, tf, &cam, &rp, c->img, &st.counters, err);
     pvr_tf_destroy(tf);
     if (s) return s;
+    if (c->show_bricks) ctx_tint(c->img, c->rank);
     st.render = frame_now() - t0;
     t0 = frame_now();
     memset(&job, 0, sizeof job);

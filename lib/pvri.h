@@ -30,6 +30,9 @@ struct pvr_tf {
     int nrgb, nalpha, caprgb, capalpha;
     pvri_tf_point *rgb;
     pvri_tf_point *alpha;
+    double unit_d;   /* opacity per this distance; 0: per reference step */
+    int unit_diag;   /* unit_d is a fraction of the box diagonal */
+    double unit_k;   /* bound (pvr_tf_bind_volume): reference step / distance; 0 unbound */
 };
 
 struct pvr_image {

@@ -65,6 +65,10 @@ void pvr_ctx_set_threads(pvr_ctx *c, int threads);
  * context's partial image is a shared one (pvr_image_create_shared) and
  * holds the transport's window, unless a window was already exposed. */
 void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags);
+/* Each rank's partial image in a tint of its own (rank % 8: red, green,
+ * blue, yellow, magenta, cyan, orange, violet) before compositing, to show
+ * who rendered what. Rank 0's setting is broadcast with every frame. */
+void pvr_ctx_set_show_bricks(pvr_ctx *c, int on);
 
 /*
  * Distributes the volume: rank 0 passes it (the others NULL). Rank 0 may

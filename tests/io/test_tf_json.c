@@ -40,7 +40,7 @@ Test(tfjson, paraview_export_at_and_between_points)
     pvr_tf *tf = parse_ok(PV_EXPORT);
     double c[4];
     cr_expect_eq(pvr_tf_relative(tf), 0);
-    cr_expect_eq(pvr_tf_rgb_count(tf), 3);
+    cr_expect_gt(pvr_tf_rgb_count(tf), 3, "the Diverging segments are resampled");
     cr_expect_eq(pvr_tf_alpha_count(tf), 3);
     eval(tf, -1000, c);
     cr_expect_float_eq(c[0], 0.23, 1e-12);
@@ -53,15 +53,23 @@ Test(tfjson, paraview_export_at_and_between_points)
     cr_expect_float_eq(c[3], 0.25 + (1000.0 - 200.0) / 2800.0 * 0.75, 1e-12);
     eval(tf, 200, c);
     cr_expect_float_eq(c[3], 0.25, 1e-12);
-    /* Colour halfway between the first two points. */
+    /* "Diverging": halfway between the first two points is not the RGB
+     * mean (0.5475, 0.582, 0.8095) but Moreland's Msh interpolation, the
+     * grey end taking the blue's hue spun (values computed by hand with
+     * the formulas of Moreland 2009 and VTK's sRGB/Lab constants). */
     eval(tf, 0, c);
-    cr_expect_float_eq(c[0], (0.23 + 0.865) / 2, 1e-12);
-    cr_expect_float_eq(c[1], (0.299 + 0.865) / 2, 1e-12);
-    cr_expect_float_eq(c[2], (0.754 + 0.865) / 2, 1e-12);
+    cr_expect_float_eq(c[0], 0.553401, 1e-3);
+    cr_expect_float_eq(c[1], 0.688811, 1e-3);
+    cr_expect_float_eq(c[2], 0.995169, 1e-3);
     cr_expect_float_eq(c[3], 0.25 * 1000.0 / 1200.0, 1e-12);
+    eval(tf, -500, c);
+    cr_expect_float_eq(c[0], 0.383542, 1e-3);
+    cr_expect_float_eq(c[1], 0.509510, 1e-3);
+    cr_expect_float_eq(c[2], 0.917411, 1e-3);
     eval(tf, 2000, c);
-    cr_expect_float_eq(c[0], (0.865 + 0.706) / 2, 1e-12);
-    cr_expect_float_eq(c[2], (0.865 + 0.150) / 2, 1e-12);
+    cr_expect_float_eq(c[0], 0.958130, 1e-3);
+    cr_expect_float_eq(c[1], 0.602819, 1e-3);
+    cr_expect_float_eq(c[2], 0.481968, 1e-3);
     /* End values are held outside. */
     eval(tf, 1e6, c);
     cr_expect_float_eq(c[0], 0.706, 1e-12);
@@ -130,7 +138,7 @@ Test(tfjson, read_file)
     tio_write_file(tio_path(p, "pv.json"), PV_EXPORT, strlen(PV_EXPORT), "wb");
     cr_assert_eq(pvr_tf_read_paraview(p, &tf, &err), PVR_OK, "%s", err.msg);
     eval(tf, 3000, c);
-    cr_expect_float_eq(c[1], 0.016, 1e-12);
+    cr_expect_float_eq(c[1], 0.016, 1e-12); /* the end point exactly as given */
     pvr_tf_destroy(tf);
     tf = NULL;
     cr_expect_eq(pvr_tf_read_paraview(tio_path(p, "none.json"), &tf, &err), PVR_ENOENT);
@@ -303,4 +311,105 @@ Test(tfjson, oversized_file_refused_by_size)
     tio_truncate(p, (long)(65 << 20)); /* sparse */
     cr_expect_eq(pvr_tf_read_paraview(p, &tf, &err), PVR_EFORMAT);
     cr_expect(strstr(err.msg, "68157440 bytes") != NULL, "%s", err.msg);
+}
+
+/* The same two colours in RGB: the plain mean. */
+Test(tfjson, rgb_space_is_linear)
+{
+    pvr_tf *tf = parse_ok("{\"ColorSpace\": \"RGB\", \"RGBPoints\": [0, 0.23, 0.299, 0.754, 1, 0.865, 0.865, 0.865]}");
+    double c[4];
+    eval(tf, 0.5, c);
+    cr_expect_float_eq(c[0], (0.23 + 0.865) / 2, 1e-12);
+    cr_expect_float_eq(c[2], (0.754 + 0.865) / 2, 1e-12);
+    cr_expect_eq(pvr_tf_rgb_count(tf), 2, "RGB needs no resampling");
+    pvr_tf_destroy(tf);
+}
+
+/* Red to blue in Lab: L*a*b* interpolated, the green channel clipped at 0
+ * (computed by hand: sRGB -> linear -> XYZ (D65) -> Lab and back). */
+Test(tfjson, lab_space)
+{
+    pvr_tf *tf = parse_ok("{\"ColorSpace\": \"Lab\", \"RGBPoints\": [10, 1, 0, 0, 20, 0, 0, 1]}");
+    double c[4];
+    eval(tf, 15, c);
+    cr_expect_float_eq(c[0], 0.790313, 1e-3, "%g", c[0]);
+    cr_expect_float_eq(c[1], 0.0, 1e-3);
+    cr_expect_float_eq(c[2], 0.535188, 1e-3, "%g", c[2]);
+    eval(tf, 13, c);
+    cr_expect_float_eq(c[0], 0.888820, 1e-3, "%g", c[0]);
+    cr_expect_float_eq(c[2], 0.356901, 1e-3, "%g", c[2]);
+    eval(tf, 10, c);
+    cr_expect_float_eq(c[0], 1.0, 1e-12);
+    eval(tf, 20, c);
+    cr_expect_float_eq(c[2], 1.0, 1e-12);
+    pvr_tf_destroy(tf);
+}
+
+/* Two saturated ends of distant hue: white (M = 88 at least) in between;
+ * the cool-warm map's middle is Moreland's published grey 0.865. */
+Test(tfjson, diverging_puts_white_between_saturated_ends)
+{
+    pvr_tf *tf = parse_ok("{\"ColorSpace\": \"Diverging\", \"RGBPoints\": [0, 0.230, 0.299, 0.754, 1, 0.706, 0.016, 0.150]}");
+    double c[4];
+    eval(tf, 0.5, c);
+    cr_expect_float_eq(c[0], 0.865, 1e-3, "%g", c[0]);
+    cr_expect_float_eq(c[1], 0.865, 1e-3, "%g", c[1]);
+    cr_expect_float_eq(c[2], 0.865, 1e-3, "%g", c[2]);
+    eval(tf, 0.25, c);
+    cr_expect_float_eq(c[0], 0.553194, 1e-3);
+    cr_expect_float_eq(c[1], 0.689038, 1e-3);
+    cr_expect_float_eq(c[2], 0.995441, 1e-3);
+    pvr_tf_destroy(tf);
+}
+
+/* Opacity midpoint and sharpness (vtkPiecewiseFunction's curve). */
+Test(tfjson, opacity_midpoint_and_sharpness)
+{
+    double c[4];
+    /* midpoint 0.25, sharpness 0: halfway (0.5) reached at x = 25, then linear to 1 at 100 */
+    pvr_tf *tf = parse_ok("{\"RGBPoints\": [0, 1, 1, 1, 100, 1, 1, 1], \"Points\": [0, 0, 0.25, 0, 100, 1, 0.5, 0]}");
+    eval(tf, 25, c);
+    cr_expect_float_eq(c[3], 0.5, 1e-3);
+    eval(tf, 12.5, c);
+    cr_expect_float_eq(c[3], 0.25, 1e-3);
+    eval(tf, 62.5, c);
+    cr_expect_float_eq(c[3], 0.75, 1e-3);
+    pvr_tf_destroy(tf);
+    /* sharpness 1: a step at the midpoint (x = 70) */
+    tf = parse_ok("{\"RGBPoints\": [0, 1, 1, 1, 100, 1, 1, 1], \"Points\": [0, 0.1, 0.7, 1, 100, 0.9, 0.5, 0]}");
+    eval(tf, 69.9, c);
+    cr_expect_float_eq(c[3], 0.1, 1e-9);
+    eval(tf, 70.1, c);
+    cr_expect_float_eq(c[3], 0.9, 1e-9);
+    pvr_tf_destroy(tf);
+    /* sharpness 0.5: the Hermite curve, computed by hand (s' = 0.5 (2s)^6,
+     * end slopes 0.5 (y1 - y0)) */
+    tf = parse_ok("{\"RGBPoints\": [0, 1, 1, 1, 10, 1, 1, 1], \"Points\": [0, 0.2, 0.5, 0.5, 10, 0.8, 0.5, 0]}");
+    eval(tf, 3, c);
+    cr_expect_float_eq(c[3], 0.207481, 1e-3, "%g", c[3]);
+    eval(tf, 5, c);
+    cr_expect_float_eq(c[3], 0.5, 1e-3, "%g", c[3]);
+    pvr_tf_destroy(tf);
+    tf = parse_ok("{\"RGBPoints\": [0, 1, 1, 1, 10, 1, 1, 1], \"Points\": [0, 0.2, 0.7, 0.5, 10, 0.8, 0.5, 0]}");
+    eval(tf, 8, c);
+    cr_expect_float_eq(c[3], 0.785148, 1e-3, "%g", c[3]);
+    eval(tf, 7, c);
+    cr_expect_float_eq(c[3], 0.5, 1e-3, "%g", c[3]);
+    pvr_tf_destroy(tf);
+}
+
+Test(tfjson, bad_color_space_and_midpoint_are_named)
+{
+    pvr_tf *tf = NULL;
+    pvr_err err = {""};
+    const char *js = "{\"ColorSpace\": \"Step\", \"RGBPoints\": [0, 0, 0, 0, 1, 1, 1, 1]}";
+    cr_expect_eq(pvr_tf_parse_paraview(js, strlen(js), &tf, &err), PVR_EFORMAT);
+    cr_expect(strstr(err.msg, "Step") && strstr(err.msg, "Diverging"), "%s", err.msg);
+    js = "{\"ColorSpace\": 3, \"RGBPoints\": [0, 0, 0, 0, 1, 1, 1, 1]}";
+    cr_expect_eq(pvr_tf_parse_paraview(js, strlen(js), &tf, &err), PVR_EFORMAT);
+    cr_expect(strstr(err.msg, "ColorSpace"), "%s", err.msg);
+    js = "{\"RGBPoints\": [0, 0, 0, 0, 1, 1, 1, 1], \"Points\": [0, 0, 1.5, 0, 1, 1, 0.5, 0]}";
+    cr_expect_eq(pvr_tf_parse_paraview(js, strlen(js), &tf, &err), PVR_EFORMAT);
+    cr_expect(strstr(err.msg, "midpoint"), "%s", err.msg);
+    cr_expect_null(tf);
 }
