@@ -39,6 +39,7 @@ typedef struct opts {
     double budget;
     double eye[3], focus[3], up[3];
     float bg[3];
+    int have_bg, alpha, show_bricks, gif, fps; /* --background, --alpha, --show-bricks, -o x.gif, --fps */
     /* -o as a frame pattern (only with --frames > 1): the one %d field */
     int pat;               /* 1: the name holds a field */
     size_t pat_at, pat_len; /* where the field starts, its length */
@@ -56,9 +57,12 @@ static void usage(FILE *f)
             "\n"
             "  VOLUME                 a .nrrd/.nhdr file; a raw file with --raw XxYxZ:TYPE[:SPACING];\n"
             "                         or builtin:head | builtin:ml:N | builtin:shells:N\n"
-            "  -o, --output FILE      .png or .exr (default pvr.png)\n"
+            "  -o, --output FILE      .png, .exr, .jpg or .gif (default pvr.png); with --frames, a\n"
+            "                         .gif holds every frame as an animation\n"
             "  -s, --size WxH         image size (default 512x512)\n"
-            "  -t, --tf NAME|FILE     opaque | transparent | a ParaView JSON file (default opaque)\n"
+            "  -t, --tf NAME|FILE     a preset or a ParaView JSON file (default opaque); presets:\n"
+            "                         opaque, transparent, ct-skin, ct-bone, ct-skin-bone,\n"
+            "                         mri-head, mri-brain, rainbow, cool-warm, viridis\n"
             "  -S, --shading MODE     phong | gouraud | none (default phong)\n"
             "  -r, --rate R           samples per voxel along each ray (default 1)\n"
             "  -k, --supersample K    K x K rays per pixel (default 1)\n"
@@ -74,10 +78,16 @@ static void usage(FILE *f)
             "      --raw XxYxZ:TYPE[:SPACING][:be]\n"
             "                         read VOLUME as headerless raw voxels (TYPE uint8, int16,\n"
             "                         uint16, float32; SPACING S or SX,SY,SZ)\n"
-            "      --background R,G,B background for PNG output, 0..1 (default 0,0,0)\n"
+            "      --background R,G,B the image over this colour, 0..1, for every output (default:\n"
+            "                         black for .png/.jpg/.gif, transparent for .exr)\n"
+            "      --alpha            .png with straight (unassociated) alpha over no background\n"
+            "      --show-bricks      each rank's part of the image in a tint of its own\n"
+            "      --fps N            frames per second of a .gif animation (default 12)\n"
             "      --light X,Y,Z      a light fixed in the world, shining from direction X,Y,Z\n"
             "                         (default: a headlight; with a fixed light gouraud preshades\n"
             "                         once instead of every view)\n"
+            );
+    fprintf(f, /* in two parts: C99 compilers need only take 4095-character strings */
             "  -j, --threads N        worker threads per rank (default: all cores)\n"
             "  -T, --transport NAME   mpi | shm | zmq: render distributed over the ranks of a job\n"
             "                         (default: PVR_TRANSPORT as pvr-run sets it, else one process)\n"
@@ -232,7 +242,7 @@ static int parse_pattern(opts *o)
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
     OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE,
-    OPT_DATAROOT
+    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -255,6 +265,8 @@ static int parse_args(int argc, char **argv, opts *o)
         {"preint", no_argument, 0, OPT_PREINT}, {"error-budget", required_argument, 0, OPT_BUDGET},
         {"no-sparse", no_argument, 0, OPT_NOSPARSE}, {"light", required_argument, 0, OPT_LIGHT},
         {"no-in-place", no_argument, 0, OPT_NOINPLACE}, {"data-root", required_argument, 0, OPT_DATAROOT},
+        {"alpha", no_argument, 0, OPT_ALPHA}, {"show-bricks", no_argument, 0, OPT_SHOWBRICKS},
+        {"fps", required_argument, 0, OPT_FPS},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -267,6 +279,7 @@ static int parse_args(int argc, char **argv, opts *o)
     o->fov = 30;
     o->frames = 1;
     o->compositor = "binary-swap";
+    o->fps = 12;
     o->transport = getenv("PVR_TRANSPORT");
     if (o->transport && !*o->transport) o->transport = NULL;
     pvr_render_params_default(&o->rp);
@@ -333,6 +346,12 @@ static int parse_args(int argc, char **argv, opts *o)
                 v3[2] > 1)
                 return fail("--background '%s': expected R,G,B in [0, 1]%s", optarg, "");
             o->bg[0] = (float)v3[0]; o->bg[1] = (float)v3[1]; o->bg[2] = (float)v3[2];
+            o->have_bg = 1;
+            break;
+        case OPT_ALPHA: o->alpha = 1; break;
+        case OPT_SHOWBRICKS: o->show_bricks = 1; break;
+        case OPT_FPS:
+            if (parse_int(optarg, 1, 100, &o->fps)) return fail("--fps '%s': expected 1..100%s", optarg, "");
             break;
         case 'q': o->quiet = 1; break;
         case 'T':
@@ -380,13 +399,20 @@ static int parse_args(int argc, char **argv, opts *o)
         return 2;
     }
     o->volume = argv[optind];
-    if (!has_ext(o->output, ".png") && !has_ext(o->output, ".exr"))
-        return fail("--output '%s': the file must end in .png or .exr%s", o->output, "");
+    if (!has_ext(o->output, ".png") && !has_ext(o->output, ".exr") && !has_ext(o->output, ".jpg") &&
+        !has_ext(o->output, ".jpeg") && !has_ext(o->output, ".gif"))
+        return fail("--output '%s': the file must end in .png, .exr, .jpg or .gif%s", o->output, "");
+    o->gif = has_ext(o->output, ".gif") && o->frames > 1;
+    if (o->alpha && !has_ext(o->output, ".png"))
+        return fail("--alpha: straight alpha is written as PNG; '%s' is not a .png%s", o->output, "");
+    if (o->alpha && o->have_bg)
+        return fail("--alpha and --background exclude each other (alpha over no background, or the image over a "
+                    "colour)%s%s", "", "");
     if (strlen(o->output) >= PATH_MAX - 16)
         return fail("--output: the name is too long (%s characters; the system allows %s)",
                     (snprintf(num_a, sizeof num_a, "%zu", strlen(o->output)), num_a),
                     (snprintf(num_b, sizeof num_b, "%d", PATH_MAX - 17), num_b));
-    if (o->frames > 1 && parse_pattern(o))
+    if (o->frames > 1 && !o->gif && parse_pattern(o))
         return fail("--output '%s': a name for several frames may hold one frame-number field (%%d, %%4d or "
                     "%%04d) and no other '%%'%s",
                     o->output, "");
@@ -463,11 +489,23 @@ static int signals_setup(void)
     return 0;
 }
 
-static pvr_status write_image(const pvr_image *img, const char *name, const float bg[3], pvr_err *err)
+static pvr_status write_image(const pvr_image *img, const char *name, const opts *o, pvr_err *err)
+{
+    pvr_write_opts wo;
+    pvr_status s;
+    memset(&wo, 0, sizeof wo);
+    wo.alpha = o->alpha; /* the background, if any, is already in the image */
+    pthread_mutex_lock(&write_lock);
+    s = pvr_image_write_opts(img, name, &wo, err);
+    pthread_mutex_unlock(&write_lock);
+    return s;
+}
+
+static pvr_status write_anim(pvr_anim *an, pvr_err *err)
 {
     pvr_status s;
     pthread_mutex_lock(&write_lock);
-    s = pvr_image_write(img, name, bg, err);
+    s = pvr_anim_write(an, err);
     pthread_mutex_unlock(&write_lock);
     return s;
 }
@@ -529,9 +567,16 @@ static int load_inputs(const opts *o, pvr_volume **vol, pvr_tf **tf)
         fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
         return 1;
     }
-    if ((s = pvr_tf_open(o->tf, tf, &err))) {
+    if ((s = pvr_tf_open_for(o->tf, *vol, tf, &err))) {
         fprintf(stderr, "%s: --tf '%s': %s\n", prog, o->tf, err.msg[0] ? err.msg : pvr_strerror(s));
         return 1;
+    }
+    {   /* opacity per unit distance needs the geometry (the reference renderer of --error-budget) */
+        int d[3];
+        double sp[3];
+        pvr_volume_dims(*vol, d);
+        pvr_volume_spacing(*vol, sp);
+        pvr_tf_bind_volume(*tf, d, sp);
     }
     return 0;
 }
@@ -576,6 +621,7 @@ int main(int argc, char **argv)
     pvr_volume *vol = NULL;
     pvr_tf *tf = NULL;
     pvr_image *img = NULL;
+    pvr_anim *anim = NULL;
     pvr_camera cam;
     pvr_frame_stats st, last;
     pvr_status s;
@@ -623,6 +669,12 @@ int main(int argc, char **argv)
     }
     pvr_ctx_set_threads(ctx, o.rp.threads);
     pvr_ctx_set_composite_flags(ctx, (o.dense ? PVR_COMPOSITE_DENSE : 0u) | (o.copy ? PVR_COMPOSITE_COPY : 0u));
+    pvr_ctx_set_show_bricks(ctx, o.show_bricks);
+    if (rank == 0 && o.gif && (s = pvr_anim_create(o.output, o.fps, &anim, &err))) {
+        fprintf(stderr, "%s: %s\n", prog, err.msg);
+        if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err); /* tell the other ranks */
+        goto out;
+    }
     if (rank == 0) {
         int lr = load_inputs(&o, &vol, &tf);
         if (lr) {
@@ -682,7 +734,11 @@ int main(int argc, char **argv)
                 if (f < o.frames - 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
                 goto out;
             }
-            if ((o.frames == 1 || o.pat || f == o.frames - 1) && (s = write_image(img, name, o.bg, &err))) {
+            if (o.have_bg) pvr_image_background(img, o.bg); /* in memory: every output type shows it */
+            if (anim) s = pvr_anim_add(anim, img, NULL, &err);
+            if (anim && !s && f == o.frames - 1) s = write_anim(anim, &err);
+            if (!anim && (o.frames == 1 || o.pat || f == o.frames - 1)) s = write_image(img, name, &o, &err);
+            if (s) {
                 fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
                 free(name);
                 /* the other ranks finish their frames; we stop after this one */
@@ -746,6 +802,7 @@ int main(int argc, char **argv)
 out:
     for (k = 0; k < 4; k++) free(ph[k]);
     pvr_image_destroy(img);
+    pvr_anim_destroy(anim);
     pvr_tf_destroy(tf);
     pvr_volume_destroy(vol);
     pvr_ctx_destroy(ctx);

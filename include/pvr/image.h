@@ -51,15 +51,46 @@ pvr_rect pvr_rect_union(pvr_rect a, pvr_rect b);
 
 /* --- files (lib/io, through OpenImageIO) -------------------------------- */
 
-/* Writes by the file's extension: .png as 8-bit RGB, the image composited
- * over the background colour bg (NULL = black); .exr as float RGBA,
- * premultiplied, as rendered. Atomic: encoded in memory, written to an
+/* Writes by the file's extension (any case): .png as 8-bit RGB, the image
+ * composited over the background colour bg (NULL = black); .jpg/.jpeg the
+ * same as JPEG (quality 90); .gif the same as a one-frame GIF (256
+ * colours); .exr as float RGBA, premultiplied, as rendered (bg unused: see
+ * pvr_image_background). Atomic: encoded in memory, written to an
  * unnamed temporary file in the same folder (a named one where the file
  * system lacks O_TMPFILE), every write checked, fsync'd, read back, then
  * renamed over the target, which keeps its permissions. A failed write
  * (ENOSPC, EFBIG, ...) leaves the old file as it was and no other file. */
 pvr_status pvr_image_write(const pvr_image *img, const char *path, const float bg[3], pvr_err *err);
-/* Reads a PNG/EXR back (tests, tools) as premultiplied RGBA float. */
+
+typedef struct pvr_write_opts {
+    const float *background; /* 8-bit outputs without alpha: over this colour (NULL = black) */
+    int alpha;               /* .png only: 8-bit RGBA with straight (unassociated) alpha, colour
+                                divided by alpha, no background (PVR_EINVAL for other formats) */
+    int quality;             /* JPEG quality 1..100, 0 = 90 */
+} pvr_write_opts;
+/* pvr_image_write with options (o may be NULL: the defaults). */
+pvr_status pvr_image_write_opts(const pvr_image *img, const char *path, const pvr_write_opts *o, pvr_err *err);
+/* Encodes into memory as format "png", "jpeg" (or "jpg") or "gif", as the
+ * writer would: *bytes is malloc'd (free() it), *len its size. */
+pvr_status pvr_image_encode(const pvr_image *img, const char *format, const pvr_write_opts *o,
+                            unsigned char **bytes, size_t *len, pvr_err *err);
+/* Composites the image over an opaque colour in memory: colour += (1 - a)
+ * bg, alpha = 1, the active rectangle the whole image; so every output
+ * (EXR too) shows the background. */
+void pvr_image_background(pvr_image *img, const float bg[3]);
+
+/* An animated GIF (OpenImageIO's writer: 256 colours a frame, looping
+ * forever), written atomically like pvr_image_write. create checks the
+ * path (.gif) and fps (1..100); add copies a frame as 8-bit RGB over bg
+ * (NULL = black; every frame the first one's size, at most 10000); write
+ * encodes and writes them all. */
+typedef struct pvr_anim pvr_anim;
+pvr_status pvr_anim_create(const char *path, int fps, pvr_anim **out, pvr_err *err);
+pvr_status pvr_anim_add(pvr_anim *a, const pvr_image *img, const float bg[3], pvr_err *err);
+pvr_status pvr_anim_write(pvr_anim *a, pvr_err *err);
+void pvr_anim_destroy(pvr_anim *a);
+
+/* Reads a PNG/EXR/JPEG/GIF (first frame) back (tests, tools) as premultiplied RGBA float. */
 pvr_status pvr_image_read(const char *path, pvr_image **out, pvr_err *err);
 
 #ifdef __cplusplus

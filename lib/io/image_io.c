@@ -202,20 +202,28 @@ static int imgio_verify(int fd, const unsigned char *b, size_t n)
     return 0;
 }
 
-pvr_status pvr_image_write(const pvr_image *img, const char *path, const float bg[3], pvr_err *err)
+/* The output format of a path, by extension (any case): 0 png, 1 exr,
+ * 2 jpeg, 3 gif; -1 none. */
+static int imgio_kind(const char *dot)
 {
-    const char *slash, *dot, *fmt, *base;
-    char tmp[PATH_MAX], emsg[PVR_ERR_MAX];
-    const float *px;
-    void *buf = NULL;
-    unsigned char *bytes = NULL;
-    size_t nbytes = 0, dirlen, plen;
-    int w, h, is_png, fd = -1, rc, named = 0, have_target = 0;
-    size_t npx, i;
-    struct stat st_target;
-    pvr_status st;
+    if (!dot) return -1;
+    if (imgio_ext_is(dot + 1, "png")) return 0;
+    if (imgio_ext_is(dot + 1, "exr")) return 1;
+    if (imgio_ext_is(dot + 1, "jpg") || imgio_ext_is(dot + 1, "jpeg")) return 2;
+    if (imgio_ext_is(dot + 1, "gif")) return 3;
+    return -1;
+}
 
-    if (!img || !path || !*path) return pvr_err_set(err, PVR_EINVAL, "image write: NULL image or empty path");
+/* Checks a target path before anything is encoded: length, the folder, an
+ * existing target (a regular file, whose mode the new one keeps), and the
+ * extension (*kind). */
+static pvr_status imgio_check_target(const char *path, size_t *dirlen, int *have_target, struct stat *st_target,
+                                     int *kind, pvr_err *err)
+{
+    const char *slash, *dot, *base;
+    char tmp[PATH_MAX];
+    size_t plen;
+    if (!path || !*path) return pvr_err_set(err, PVR_EINVAL, "image write: empty path");
     plen = strlen(path);
     if (plen >= PATH_MAX)
         return pvr_err_set(err, PVR_EINVAL, "image write: the path is %zu characters long; at most %d are allowed",
@@ -225,31 +233,13 @@ pvr_status pvr_image_write(const pvr_image *img, const char *path, const float b
     if (strlen(base) > NAME_MAX)
         return pvr_err_set(err, PVR_EINVAL, "image write: the file name is %zu characters long; at most %d are allowed",
                            strlen(base), NAME_MAX);
-    dirlen = (size_t)(base - path);
+    *dirlen = (size_t)(base - path);
     dot = strrchr(base, '.');
     if (!dot || dot == base)
-        return pvr_err_set(err, PVR_EINVAL, "%s: no file extension; use .png or .exr", path);
-    if (imgio_ext_is(dot + 1, "png")) {
-        is_png = 1;
-        fmt = "png";
-    } else if (imgio_ext_is(dot + 1, "exr")) {
-        is_png = 0;
-        fmt = "openexr";
-    } else {
-        return pvr_err_set(err, PVR_EINVAL, "%s: unsupported image extension '%s'; use .png or .exr", path, dot);
-    }
-    if (bg)
-        for (i = 0; i < 3; i++)
-            if (!(bg[i] >= 0.0f && bg[i] <= 1.0f))
-                return pvr_err_set(err, PVR_EINVAL, "image write: background component %zu is %g; must be in [0,1]",
-                                   i, (double)bg[i]);
-
-    w = pvr_image_width(img);
-    h = pvr_image_height(img);
-    px = pvr_image_cpixels(img);
-    if (w < 1 || h < 1 || !px) return pvr_err_set(err, PVR_EINVAL, "image write: empty image");
-    npx = (size_t)w * (size_t)h; /* <= 2^32: both sides are <= 65536 */
-
+        return pvr_err_set(err, PVR_EINVAL, "%s: no file extension; use .png, .exr, .jpg or .gif", path);
+    if ((*kind = imgio_kind(dot)) < 0)
+        return pvr_err_set(err, PVR_EINVAL, "%s: unsupported image extension '%s'; use .png, .exr, .jpg or .gif", path,
+                           dot);
     /* The folder must exist; say so plainly rather than via a temp name. */
     if (slash) {
         size_t dl = (size_t)(slash - path);
@@ -267,41 +257,145 @@ pvr_status pvr_image_write(const pvr_image *img, const char *path, const float b
     }
     /* An existing target: it must be a file we replace, and the new one
      * keeps its permissions (a 0600 image stays 0600). */
-    if (stat(path, &st_target) == 0) {
-        if (S_ISDIR(st_target.st_mode)) return pvr_err_set(err, PVR_EIO, "%s: cannot write: is a folder", path);
-        if (!S_ISREG(st_target.st_mode))
+    *have_target = 0;
+    if (stat(path, st_target) == 0) {
+        if (S_ISDIR(st_target->st_mode)) return pvr_err_set(err, PVR_EIO, "%s: cannot write: is a folder", path);
+        if (!S_ISREG(st_target->st_mode))
             return pvr_err_set(err, PVR_EIO, "%s: cannot write: exists and is not a regular file", path);
-        have_target = 1;
+        *have_target = 1;
     }
+    return PVR_OK;
+}
 
-    /* Convert. */
-    if (is_png) {
-        unsigned char *o = malloc(npx * 3);
-        float b[3] = {0.0f, 0.0f, 0.0f};
-        if (!o) return pvr_err_set(err, PVR_ENOMEM, "%s: out of memory", path);
-        if (bg) memcpy(b, bg, sizeof b);
-        for (i = 0; i < npx; i++) {
-            const float *p = px + 4 * i;
-            float a = p[3];
-            int c;
-            if (!(a >= 0.0f)) a = 0.0f; /* NaN or negative */
-            if (a > 1.0f) a = 1.0f;
-            for (c = 0; c < 3; c++) {
-                float v = p[c] + (1.0f - a) * b[c];
-                if (!(v >= 0.0f)) v = 0.0f; /* NaN too */
-                if (v > 1.0f) v = 1.0f;
-                o[3 * i + (size_t)c] = (unsigned char)floorf(v * 255.0f + 0.5f);
-            }
+static pvr_status imgio_check_bg(const float bg[3], pvr_err *err)
+{
+    int i;
+    if (bg)
+        for (i = 0; i < 3; i++)
+            if (!(bg[i] >= 0.0f && bg[i] <= 1.0f))
+                return pvr_err_set(err, PVR_EINVAL, "image write: background component %d is %g; must be in [0,1]", i,
+                                   (double)bg[i]);
+    return PVR_OK;
+}
+
+static unsigned char imgio_q8(float v)
+{
+    if (!(v >= 0.0f)) v = 0.0f; /* NaN too */
+    if (v > 1.0f) v = 1.0f;
+    return (unsigned char)floorf(v * 255.0f + 0.5f);
+}
+
+/* 8-bit pixels of a premultiplied float image: RGB over bg (NULL =
+ * black), or (alpha) RGBA with straight alpha, colour divided by alpha. */
+static void imgio_to8(const float *px, size_t npx, const float bg[3], int alpha, unsigned char *o)
+{
+    float b[3] = {0.0f, 0.0f, 0.0f};
+    size_t i;
+    int c;
+    if (bg) memcpy(b, bg, sizeof b);
+    for (i = 0; i < npx; i++) {
+        const float *p = px + 4 * i;
+        float a = p[3];
+        if (!(a >= 0.0f)) a = 0.0f; /* NaN or negative */
+        if (a > 1.0f) a = 1.0f;
+        if (alpha) {
+            unsigned char a8 = imgio_q8(a);
+            for (c = 0; c < 3; c++) o[4 * i + (size_t)c] = a8 ? imgio_q8(p[c] / a) : 0;
+            o[4 * i + 3] = a8;
+        } else {
+            for (c = 0; c < 3; c++) o[3 * i + (size_t)c] = imgio_q8(p[c] + (1.0f - a) * b[c]);
         }
-        buf = o;
     }
+}
 
-    /* Encode in memory: every byte then goes through a write(2) we check. */
-    rc = pvri_oiio_encode(fmt, w, h, is_png ? 3 : 4, is_png ? PVRI_OIIO_U8 : PVRI_OIIO_F32, is_png ? buf : px,
-                          &bytes, &nbytes, emsg, sizeof emsg);
-    free(buf);
-    buf = NULL;
-    if (rc != 0) return pvr_err_set(err, PVR_EIO, "%s: cannot encode the image: %s", path, emsg);
+static const char *const imgio_formats[] = {"png", "openexr", "jpeg", "gif"};
+
+/* Encodes one image as format kind into a malloc'd buffer. */
+static pvr_status imgio_encode_kind(const pvr_image *img, int kind, const pvr_write_opts *o, unsigned char **bytes,
+                                    size_t *nbytes, pvr_err *err)
+{
+    char emsg[PVR_ERR_MAX];
+    const float *px;
+    unsigned char *buf;
+    const unsigned char *frames[1];
+    int w, h, rc, alpha = o && o->alpha, quality = o ? o->quality : 0;
+    size_t npx;
+    pvr_status st;
+    if (!img) return pvr_err_set(err, PVR_EINVAL, "image write: NULL image");
+    if ((st = imgio_check_bg(o ? o->background : NULL, err))) return st;
+    if (alpha && kind != 0)
+        return pvr_err_set(err, PVR_EINVAL, "image write: straight alpha is for PNG only (%s has %s)",
+                           imgio_formats[kind], kind == 1 ? "premultiplied alpha always" : "no alpha");
+    if (quality < 0 || quality > 100)
+        return pvr_err_set(err, PVR_EINVAL, "image write: JPEG quality %d; must be 1..100 (0: 90)", quality);
+    w = pvr_image_width(img);
+    h = pvr_image_height(img);
+    px = pvr_image_cpixels(img);
+    if (w < 1 || h < 1 || !px) return pvr_err_set(err, PVR_EINVAL, "image write: empty image");
+    npx = (size_t)w * (size_t)h; /* <= 2^32: both sides are <= 65536 */
+    if (kind == 1) {
+        rc = pvri_oiio_encode("openexr", w, h, 4, PVRI_OIIO_F32, px, bytes, nbytes, emsg, sizeof emsg);
+    } else {
+        if (!(buf = malloc(npx * (alpha ? 4 : 3)))) return pvr_err_set(err, PVR_ENOMEM, "image write: out of memory");
+        imgio_to8(px, npx, o ? o->background : NULL, alpha, buf);
+        frames[0] = buf;
+        if (kind == 0)
+            rc = pvri_oiio_encode("png", w, h, alpha ? 4 : 3, PVRI_OIIO_U8, buf, bytes, nbytes, emsg, sizeof emsg);
+        else
+            rc = pvri_oiio_encode_frames(imgio_formats[kind], w, h, 3, 1, frames, 0, kind == 2 ? (quality ? quality : 90) : 0,
+                                         bytes, nbytes, emsg, sizeof emsg);
+        free(buf);
+    }
+    if (rc != 0) return pvr_err_set(err, PVR_EIO, "cannot encode the image as %s: %s", imgio_formats[kind], emsg);
+    return PVR_OK;
+}
+
+pvr_status pvr_image_encode(const pvr_image *img, const char *format, const pvr_write_opts *o, unsigned char **bytes,
+                            size_t *len, pvr_err *err)
+{
+    int kind;
+    char dotted[16];
+    if (!bytes || !len) return pvr_err_set(err, PVR_EINVAL, "image encode: no output pointer");
+    *bytes = NULL;
+    *len = 0;
+    if (!format || strlen(format) > 8) return pvr_err_set(err, PVR_EINVAL, "image encode: no format");
+    snprintf(dotted, sizeof dotted, ".%s", format);
+    if ((kind = imgio_kind(dotted)) < 0 || kind == 1)
+        return pvr_err_set(err, PVR_EINVAL, "image encode: format '%s'; use png, jpeg or gif", format);
+    return imgio_encode_kind(img, kind, o, bytes, len, err);
+}
+
+void pvr_image_background(pvr_image *img, const float bg[3])
+{
+    float *px;
+    size_t i, npx;
+    pvr_rect all;
+    if (!img || !bg) return;
+    px = pvr_image_pixels(img);
+    npx = (size_t)pvr_image_width(img) * (size_t)pvr_image_height(img);
+    for (i = 0; i < npx; i++) {
+        float *p = px + 4 * i, a = p[3];
+        int c;
+        if (!(a >= 0.0f)) a = 0.0f;
+        if (a > 1.0f) a = 1.0f;
+        for (c = 0; c < 3; c++) p[c] += (1.0f - a) * bg[c];
+        p[3] = 1.0f;
+    }
+    all.x0 = all.y0 = 0;
+    all.x1 = pvr_image_width(img);
+    all.y1 = pvr_image_height(img);
+    pvr_image_set_active(img, all);
+}
+
+/* Writes the encoded bytes to path atomically (see the top of the file);
+ * takes the bytes (frees them). */
+static pvr_status imgio_commit(const char *path, size_t dirlen, int have_target, const struct stat *st_target_p,
+                               unsigned char *bytes, size_t nbytes, pvr_err *err)
+{
+    char tmp[PATH_MAX];
+    struct stat st_target = *st_target_p;
+    int fd = -1, named = 0;
+    pvr_status st;
 
     fd = imgio_open_tmp(path, dirlen, tmp, sizeof tmp, &named);
     if (fd < 0) {
@@ -392,6 +486,121 @@ fail:
     if (named) unlink(tmp);
     free(bytes);
     return st;
+}
+
+
+pvr_status pvr_image_write_opts(const pvr_image *img, const char *path, const pvr_write_opts *o, pvr_err *err)
+{
+    unsigned char *bytes = NULL;
+    size_t nbytes = 0, dirlen = 0;
+    int have_target = 0, kind = -1;
+    struct stat st_target;
+    pvr_status st;
+    if (!img || !path || !*path) return pvr_err_set(err, PVR_EINVAL, "image write: NULL image or empty path");
+    memset(&st_target, 0, sizeof st_target);
+    if ((st = imgio_check_target(path, &dirlen, &have_target, &st_target, &kind, err))) return st;
+    if ((st = imgio_encode_kind(img, kind, o, &bytes, &nbytes, err))) {
+        pvr_err tmp;
+        if (err) {
+            memcpy(&tmp, err, sizeof tmp);
+            pvr_err_set(err, st, "%s: %s", path, tmp.msg);
+        }
+        return st;
+    }
+    return imgio_commit(path, dirlen, have_target, &st_target, bytes, nbytes, err);
+}
+
+pvr_status pvr_image_write(const pvr_image *img, const char *path, const float bg[3], pvr_err *err)
+{
+    pvr_write_opts o;
+    memset(&o, 0, sizeof o);
+    o.background = bg;
+    return pvr_image_write_opts(img, path, &o, err);
+}
+
+/* --- animations --------------------------------------------------------- */
+
+struct pvr_anim {
+    char *path;
+    int fps, w, h, n, cap;
+    unsigned char **frames;
+};
+
+pvr_status pvr_anim_create(const char *path, int fps, pvr_anim **out, pvr_err *err)
+{
+    size_t dirlen;
+    int have_target, kind;
+    struct stat st_target;
+    pvr_status st;
+    pvr_anim *a;
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "animation: no output pointer");
+    *out = NULL;
+    if (fps < 1 || fps > 100) return pvr_err_set(err, PVR_EINVAL, "animation: %d frames per second; must be 1..100", fps);
+    if ((st = imgio_check_target(path, &dirlen, &have_target, &st_target, &kind, err))) return st;
+    if (kind != 3) return pvr_err_set(err, PVR_EINVAL, "%s: an animation is written as .gif", path);
+    if (!(a = calloc(1, sizeof *a)) || !(a->path = malloc(strlen(path) + 1))) {
+        free(a);
+        return pvr_err_set(err, PVR_ENOMEM, "animation: out of memory");
+    }
+    strcpy(a->path, path);
+    a->fps = fps;
+    *out = a;
+    return PVR_OK;
+}
+
+pvr_status pvr_anim_add(pvr_anim *a, const pvr_image *img, const float bg[3], pvr_err *err)
+{
+    int w, h;
+    pvr_status st;
+    if (!a || !img) return pvr_err_set(err, PVR_EINVAL, "animation: NULL argument");
+    if ((st = imgio_check_bg(bg, err))) return st;
+    w = pvr_image_width(img);
+    h = pvr_image_height(img);
+    if (a->n > 0 && (w != a->w || h != a->h))
+        return pvr_err_set(err, PVR_EINVAL, "animation: frame %d is %dx%d, the first was %dx%d", a->n, w, h, a->w, a->h);
+    if (a->n >= 10000) return pvr_err_set(err, PVR_ERANGE, "animation: at most 10000 frames");
+    if (a->n == a->cap) {
+        int nc = a->cap ? 2 * a->cap : 16;
+        unsigned char **nf = realloc(a->frames, (size_t)nc * sizeof *nf);
+        if (!nf) return pvr_err_set(err, PVR_ENOMEM, "animation: out of memory");
+        a->frames = nf;
+        a->cap = nc;
+    }
+    if (!(a->frames[a->n] = malloc((size_t)w * (size_t)h * 3)))
+        return pvr_err_set(err, PVR_ENOMEM, "animation: out of memory for frame %d", a->n);
+    imgio_to8(pvr_image_cpixels(img), (size_t)w * (size_t)h, bg, 0, a->frames[a->n]);
+    a->w = w;
+    a->h = h;
+    a->n++;
+    return PVR_OK;
+}
+
+pvr_status pvr_anim_write(pvr_anim *a, pvr_err *err)
+{
+    char emsg[PVR_ERR_MAX];
+    unsigned char *bytes = NULL;
+    size_t nbytes = 0, dirlen;
+    int have_target, kind;
+    struct stat st_target;
+    pvr_status st;
+    if (!a) return pvr_err_set(err, PVR_EINVAL, "animation: NULL handle");
+    if (a->n < 1) return pvr_err_set(err, PVR_EINVAL, "%s: an animation needs at least one frame", a->path);
+    memset(&st_target, 0, sizeof st_target);
+    if ((st = imgio_check_target(a->path, &dirlen, &have_target, &st_target, &kind, err))) return st;
+    if (pvri_oiio_encode_frames("gif", a->w, a->h, 3, a->n, (const unsigned char *const *)a->frames, a->fps, 0, &bytes,
+                                &nbytes, emsg, sizeof emsg) != 0)
+        return pvr_err_set(err, PVR_EIO, "%s: cannot encode the animation: %s", a->path, emsg);
+    return imgio_commit(a->path, dirlen, have_target, &st_target, bytes, nbytes, err);
+}
+
+void pvr_anim_destroy(pvr_anim *a)
+{
+    int i;
+    if (!a) return;
+    for (i = 0; i < a->n; i++) free(a->frames[i]);
+    free(a->frames);
+    free(a->path);
+    free(a);
 }
 
 pvr_status pvr_image_read(const char *path, pvr_image **out, pvr_err *err)

@@ -147,6 +147,93 @@ extern "C" int pvri_oiio_encode(const char *format, int w, int h, int channels, 
     return -1;
 }
 
+extern "C" int pvri_oiio_encode_frames(const char *format, int w, int h, int channels, int n,
+                                       const unsigned char *const *frames, int fps, int quality,
+                                       unsigned char **bytes, size_t *len, char *errbuf, size_t errlen)
+{
+    unsigned char *res = nullptr;
+    try {
+        if (!format || !frames || !bytes || !len || w < 1 || h < 1 || (channels != 3 && channels != 4) || n < 1 ||
+            quality < 0 || quality > 100) {
+            shim_err(errbuf, errlen, "bad arguments to the image encoder");
+            return -1;
+        }
+        for (int i = 0; i < n; i++)
+            if (!frames[i]) {
+                shim_err(errbuf, errlen, "bad arguments to the image encoder");
+                return -1;
+            }
+        *bytes = nullptr;
+        *len = 0;
+        std::unique_ptr<OIIO::ImageOutput> out = OIIO::ImageOutput::create(format);
+        if (!out) {
+            shim_err(errbuf, errlen, std::string("no writer for this format: ") + global_error());
+            return -1;
+        }
+        if (!out->supports("ioproxy") || (n > 1 && !out->supports("multiimage"))) {
+            shim_err(errbuf, errlen, std::string("the ") + format + " writer cannot encode " +
+                                         (n > 1 ? "several frames" : "to memory"));
+            return -1;
+        }
+        std::vector<unsigned char> buf;
+        OIIO::Filesystem::IOVecOutput vec(buf);
+        OIIO::ImageSpec spec(w, h, channels, OIIO::TypeDesc::UINT8);
+        if (channels == 4) {
+            spec.alpha_channel = 3;
+            spec.attribute("oiio:UnassociatedAlpha", 1);
+        }
+        if (quality > 0) spec.attribute("Compression", std::string("jpeg:") + std::to_string(quality));
+        if (n > 1) {
+            int rate[2] = {fps > 0 ? fps : 10, 1};
+            spec.attribute("FramesPerSecond", OIIO::TypeRational, rate);
+            spec.attribute("oiio:Movie", 1);
+            spec.attribute("oiio:LoopCount", 0);
+        }
+        OIIO::Filesystem::IOProxy *proxy = &vec;
+        spec.attribute("oiio:ioproxy", OIIO::TypeDesc::PTR, &proxy);
+        std::vector<OIIO::ImageSpec> specs((size_t)n, spec);
+        bool ok = n > 1 ? out->open(std::string("memory.") + format, n, specs.data())
+                        : out->open(std::string("memory.") + format, spec);
+        if (!ok) {
+            std::string e = out->geterror();
+            shim_err(errbuf, errlen, e.empty() ? global_error() : e);
+            return -1;
+        }
+        std::string e1;
+        for (int i = 0; i < n && ok; i++) {
+            if (i > 0) ok = out->open(std::string("memory.") + format, spec, OIIO::ImageOutput::AppendSubimage);
+            if (ok) ok = out->write_image(OIIO::TypeDesc::UINT8, frames[i]);
+            if (!ok) e1 = out->geterror();
+        }
+        bool closed = out->close();
+        std::string e2 = closed ? std::string() : out->geterror();
+        if (!ok || !closed) {
+            shim_err(errbuf, errlen, !e1.empty() ? e1 : !e2.empty() ? e2 : std::string("encoding failed"));
+            return -1;
+        }
+        if (buf.empty()) {
+            shim_err(errbuf, errlen, "the encoder produced no bytes");
+            return -1;
+        }
+        res = static_cast<unsigned char *>(std::malloc(buf.size()));
+        if (!res) {
+            shim_err(errbuf, errlen, "out of memory");
+            return -1;
+        }
+        std::memcpy(res, buf.data(), buf.size());
+        *bytes = res;
+        *len = buf.size();
+        return 0;
+    } catch (const std::exception &ex) {
+        shim_err(errbuf, errlen, std::string("OpenImageIO exception: ") + ex.what());
+    } catch (...) {
+        shim_err(errbuf, errlen, "unknown C++ exception in the image encoder");
+    }
+    std::free(res);
+    (void)OIIO::geterror();
+    return -1;
+}
+
 extern "C" int pvri_oiio_read_rgba(const char *path, int max_side, int *w, int *h, float **pixels,
                                    char *errbuf, size_t errlen)
 {

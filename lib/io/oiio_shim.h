@@ -42,6 +42,17 @@ int pvri_oiio_encode(const char *format, int w, int h, int channels, pvri_oiio_p
                      const void *pixels, unsigned char **bytes, size_t *len, char *errbuf, size_t errlen);
 
 /*
+ * Encodes n >= 1 frames of w x h 8-bit pixels (`channels` 3 or 4; 4 as
+ * straight, unassociated alpha) into memory as one file of `format`:
+ * "jpeg" (quality 1..100, 0 = 90; 3 channels), "png" (one frame), "gif"
+ * (3 channels; n frames as an animation at fps frames per second, looping
+ * forever). Result as for pvri_oiio_encode.
+ */
+int pvri_oiio_encode_frames(const char *format, int w, int h, int channels, int n,
+                            const unsigned char *const *frames, int fps, int quality,
+                            unsigned char **bytes, size_t *len, char *errbuf, size_t errlen);
+
+/*
  * Reads the first subimage of path as float RGBA (premultiplied, as OIIO
  * delivers it): grey is replicated, a missing alpha is 1. On success
  * *pixels is a malloc'd w*h*4 floats the caller frees with free().

@@ -145,7 +145,7 @@ Test(image, exr_uppercase_extension_and_active_rect)
 
 Test(image, bad_extensions)
 {
-    static const char *const names[] = {"x.jpg", "x.tiff", "noext", "x.", ".png", "x.pngx"};
+    static const char *const names[] = {"x.tif", "x.tiff", "noext", "x.", ".png", "x.pngx", "x.jpgx"};
     char p[TIO_PATH_MAX];
     pvr_image *a = pattern(4, 4, 0);
     size_t i;
@@ -157,8 +157,8 @@ Test(image, bad_extensions)
     }
     {
         pvr_err err = {""};
-        pvr_image_write(a, tio_path(p, "x.jpg"), NULL, &err);
-        cr_expect(strstr(err.msg, ".jpg"), "%s", err.msg);
+        pvr_image_write(a, tio_path(p, "x.tiff"), NULL, &err);
+        cr_expect(strstr(err.msg, ".tiff"), "%s", err.msg);
     }
     cr_expect_eq(tio_count_entries(tio_dir(), &tmp), 0, "rejected writes created files");
     cr_expect_eq(pvr_image_write(NULL, p, NULL, NULL), PVR_EINVAL);
