@@ -34,6 +34,24 @@ int pvr_tf_relative(const pvr_tf *tf) { return tf ? tf->relative : 0; }
 int pvr_tf_rgb_count(const pvr_tf *tf) { return tf ? tf->nrgb : 0; }
 int pvr_tf_alpha_count(const pvr_tf *tf) { return tf ? tf->nalpha : 0; }
 
+pvr_status pvr_tf_rgb_point(const pvr_tf *tf, int i, double xrgb[4])
+{
+    if (!tf || !xrgb) return PVR_EINVAL;
+    if (i < 0 || i >= tf->nrgb) return PVR_ERANGE;
+    xrgb[0] = tf->rgb[i].x;
+    memcpy(xrgb + 1, tf->rgb[i].v, 3 * sizeof(double));
+    return PVR_OK;
+}
+
+pvr_status pvr_tf_alpha_point(const pvr_tf *tf, int i, double xa[2])
+{
+    if (!tf || !xa) return PVR_EINVAL;
+    if (i < 0 || i >= tf->nalpha) return PVR_ERANGE;
+    xa[0] = tf->alpha[i].x;
+    xa[1] = tf->alpha[i].v[0];
+    return PVR_OK;
+}
+
 pvr_status pvr_tf_copy(const pvr_tf *tf, pvr_tf **out)
 {
     pvr_tf *c;

@@ -4,7 +4,7 @@
 set -e
 PKGS="gcc g++ make pkg-config libopenmpi-dev openmpi-bin libzmq3-dev libsodium-dev
 libcriterion-dev libopenimageio-dev libteem-dev libcjson-dev zlib1g-dev iproute2
-procps clang valgrind python3-matplotlib tcpdump"
+procps clang valgrind python3-matplotlib tcpdump libmicrohttpd-dev chromium"
 missing=""
 for p in $PKGS; do
     st=$(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true)

@@ -59,6 +59,10 @@ pvr_status pvr_tf_add_rgb_points(pvr_tf *tf, const double *xrgb, int n, int *bad
 pvr_status pvr_tf_add_alpha_points(pvr_tf *tf, const double *xa, int n, int *bad);
 int pvr_tf_rgb_count(const pvr_tf *tf);
 int pvr_tf_alpha_count(const pvr_tf *tf);
+/* Point i in sorted order: xrgb = x, r, g, b; xa = x, a. PVR_ERANGE for i
+ * out of range. */
+pvr_status pvr_tf_rgb_point(const pvr_tf *tf, int i, double xrgb[4]);
+pvr_status pvr_tf_alpha_point(const pvr_tf *tf, int i, double xa[2]);
 
 /* Evaluates the TF at data value x for a volume whose value range is range
  * (used only for relative TFs): rgba[0..2] colour, rgba[3] opacity. A TF
