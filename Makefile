@@ -82,7 +82,7 @@ LIBSO := $(BUILD)/lib/libpvr.so.$(VERSION)
 
 TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspath .)"'
 
-.PHONY: all deps demo test test-loaded mutate bench sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
+.PHONY: all deps demo test gallery test-loaded mutate bench sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
 all: lib apps tests
 lib: $(LIBA) $(LIBSO)
 apps: $(APP_BINS)
@@ -172,6 +172,11 @@ test-loaded: deps
 # MUTATE_SAMPLE mutants per file, MUTATE_FILES to choose the files.
 mutate: deps
 	@sh scripts/mutate.sh $(MUTATE_FILES)
+
+# The README's pictures (docs/gallery/), each with the command that made it.
+gallery: deps
+	@$(MAKE) --no-print-directory -j$(JOBS) lib apps
+	@sh scripts/gallery.sh $(BUILD)
 
 bench: deps
 	@$(MAKE) --no-print-directory all

@@ -309,6 +309,9 @@ static enum MHD_Result do_info(server *sv, struct MHD_Connection *c)
     cJSON_AddNumberToObject(j, "height", sv->height);
     cJSON_AddNumberToObject(j, "ranks", sv->ranks);
     cJSON_AddStringToObject(j, "transport", sv->transport ? sv->transport : "none");
+    cJSON_AddNumberToObject(j, "az", sv->initial.az);
+    cJSON_AddNumberToObject(j, "el", sv->initial.el);
+    cJSON_AddNumberToObject(j, "zoom", sv->initial.zoom);
     cJSON_AddNumberToObject(j, "range_lo", sv->range[0]);
     cJSON_AddNumberToObject(j, "range_hi", sv->range[1]);
     return reply_json(c, j);
@@ -728,6 +731,8 @@ static void usage(FILE *f)
             "                       than loopback needs the token printed in the URL\n"
             "      --token T        the token to require (default: none on loopback, else random)\n"
             "  -s, --size WxH       full frame size (default 512x512); half of it while moving\n"
+            "      --azimuth DEG --elevation DEG --zoom Z\n"
+            "                       the view to start with (as pvr-render's; default 0 0 1)\n"
             "  -t, --tf NAME        the preset to start with (default ct-skin-bone for CT-like\n"
             "                       data, else opaque)\n"
             "  -q, --quality Q      JPEG quality 1..100 (default 85)\n"
@@ -772,11 +777,14 @@ int main(int argc, char **argv)
         {"tf", required_argument, 0, 't'},       {"quality", required_argument, 0, 'q'},
         {"transport", required_argument, 0, 'T'}, {"compositor", required_argument, 0, 'c'},
         {"threads", required_argument, 0, 'j'},  {"data-root", required_argument, 0, 'R'},
-        {"help", no_argument, 0, 'h'},           {0, 0, 0, 0}};
+        {"azimuth", required_argument, 0, 'A'},  {"elevation", required_argument, 0, 'E'},
+        {"zoom", required_argument, 0, 'Z'},     {"help", no_argument, 0, 'h'},
+        {0, 0, 0, 0}};
     const char *bind_addr = "127.0.0.1", *token = NULL, *transport = getenv("PVR_TRANSPORT"), *compositor = "binary-swap",
                *tfname = NULL, *data_root = NULL;
     char tokbuf[40];
     int port = 8080, threads = 0, rank = 0, p = 1, rc = 1, o;
+    double az0 = 0, el0 = 0, zoom0 = 1;
     struct sockaddr_in sa;
     server sv;
     pvr_transport *t = NULL;
@@ -839,6 +847,15 @@ int main(int argc, char **argv)
             threads = (int)v;
             break;
         case 'R': data_root = optarg; break;
+        case 'A':
+            if (num(optarg, -1e6, 1e6, &az0)) return fail("--azimuth: expected degrees, got", optarg);
+            break;
+        case 'E':
+            if (num(optarg, -90, 90, &el0)) return fail("--elevation: expected degrees in [-90, 90], got", optarg);
+            break;
+        case 'Z':
+            if (num(optarg, 0.05, 20, &zoom0)) return fail("--zoom: expected 0.05..20, got", optarg);
+            break;
         case 'h': usage(stdout); return 0;
         case ':': return fail("this option needs a value:", argv[optind - 1]);
         default: return fail("unknown option", argv[optind - 1]);
@@ -907,7 +924,9 @@ int main(int argc, char **argv)
         goto out;
     }
     /* rank 0: the first view, the page, the server */
-    sv.initial.zoom = 1;
+    sv.initial.az = az0;
+    sv.initial.el = el0;
+    sv.initial.zoom = zoom0;
     sv.initial.rate = 1;
     sv.initial.shading = PVR_SHADE_PHONG;
     sv.initial.w = sv.width;

@@ -105,6 +105,7 @@ const char *const pvrv_page[] = {
     "  .then(j=>{pts=j.alpha;cols=j.colors;draw();}).catch(e=>showErr(e.message));}\n"
     "fetch('/info?'+q({})).then(r=>r.ok?r.json():r.text().then(t=>{throw new Error(r.status+': '+t);})).then(j=>{\n"
     "  P.info=j;W=j.width;H=j.height;img.style.width=W+'px';img.style.height=H+'px';\n"
+    "  for(const k of ['az','el','zoom'])if(!Q.has(k))S[k]=j[k];\n"
     "  if(!S.tf)S.tf=j.tf;for(const n of j.presets){const o=document.createElement('option');o.textContent=n;\n"
     "    if(n===S.tf)o.selected=true;$('tf').appendChild(o);}\n"
     "  $('sh').value=S.shading;$('fmt').value=S.fmt;$('rate').value=S.rate;$('ratev').textContent=S.rate;\n"
