@@ -60,7 +60,7 @@ enum { CMD_IDLE = 1, CMD_FRAME = 2, CMD_QUIT = 3 };
 /* A view as a request asks for it. */
 typedef struct view {
     double az, el, zoom, rate;
-    int w, h, png;
+    int w, h, png, bricks;
     pvr_shading shading;
     char tf[32];
     int nramp;                   /* opacity points given (0: the preset's) */
@@ -217,6 +217,10 @@ static int parse_view(struct MHD_Connection *c, const server *sv, view *v, enum 
         if (strcmp(s, "png") == 0) v->png = 1;
         else if (strcmp(s, "jpeg") == 0 || strcmp(s, "jpg") == 0) v->png = 0;
         else BAD("fmt", s, "jpeg or png");
+    }
+    if ((s = ARG("bricks"))) {
+        if (strcmp(s, "0") && strcmp(s, "1")) BAD("bricks", s, "0 or 1");
+        v->bricks = s[0] == '1';
     }
     if ((s = ARG("tf")) && *s) {
         if (strlen(s) >= sizeof v->tf || !is_preset(s)) BAD("tf", s, "a preset name (see /info)");
@@ -621,6 +625,7 @@ static int serve_loop(server *sv, pvr_ctx *ctx, pvr_transport *t, int p, int thr
         pvr_render_params_default(&rp);
         rp.rate = cur.rate;
         rp.shading = cur.shading;
+        pvr_ctx_set_show_bricks(ctx, cur.bricks); /* broadcast with the frame */
         if (bcast_cmd(t, p, CMD_FRAME)) {
             fprintf(stderr, "%s: the other ranks are gone: %s\n", prog, pvr_transport_errmsg(t));
             rc = 1;
@@ -661,9 +666,9 @@ static int serve_loop(server *sv, pvr_ctx *ctx, pvr_transport *t, int p, int thr
                 n += (size_t)snprintf(ramp + n, sizeof ramp - n, "%s%.4f", i ? "," : "", cur.ramp[i]);
             snprintf(sv->sh.frame_view, sizeof sv->sh.frame_view,
                      "{\"seq\":%llu,\"az\":%.3f,\"el\":%.3f,\"zoom\":%.4f,\"tf\":\"%s\",\"rate\":%g,\"shading\":\"%s\","
-                     "\"w\":%d,\"h\":%d,\"fmt\":\"%s\",\"ramp\":[%s]}",
+                     "\"w\":%d,\"h\":%d,\"fmt\":\"%s\",\"bricks\":%d,\"ramp\":[%s]}",
                      (unsigned long long)seq, cur.az, cur.el, cur.zoom, cur.tf, cur.rate, pvr_shading_name(cur.shading),
-                     cur.w, cur.h, cur.png ? "png" : "jpeg", ramp);
+                     cur.w, cur.h, cur.png ? "png" : "jpeg", cur.bricks, ramp);
         }
         snprintf(sv->sh.frame_timing, sizeof sv->sh.frame_timing,
                  "{\"update\":%.3f,\"render\":%.3f,\"composite\":%.3f,\"gather\":%.3f,\"encode\":%.3f,\"total\":%.3f,"

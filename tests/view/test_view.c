@@ -370,6 +370,7 @@ Test(view, bad_requests_get_4xx_with_a_reason)
         {"/render?rate=-1", 400, "rate"},
         {"/render?shading=toon", 400, "shading"},
         {"/render?fmt=tiff", 400, "fmt"},
+        {"/render?bricks=2", 400, "bricks"},
         {"/render?tf=%25s%25n", 400, "tf='%s%n'"},
         {"/render?ramp=0,0,1", 400, "ramp"},
         {"/render?ramp=0,0,2,1", 400, "ramp"},
@@ -523,6 +524,31 @@ Test(view, distributed_job_serves_the_same_image)
     cr_assert(f);
     cr_assert_eq(fwrite(r.body, 1, r.len, f), r.len);
     fclose(f);
+    {
+        /* the same view with each rank's tint: rank 1's green shows */
+        resp rb;
+        char pb[400];
+        pvr_image *a, *b;
+        const float *pa, *pq;
+        int i, greener = 0;
+        http_get(s.port, "/render?az=40&el=15&tf=ct-skin&fmt=png&bricks=1", &rb);
+        cr_assert_eq(rb.code, 200);
+        snprintf(pb, sizeof pb, "%s/bricks.png", dir);
+        f = fopen(pb, "wb");
+        cr_assert(f);
+        cr_assert_eq(fwrite(rb.body, 1, rb.len, f), rb.len);
+        fclose(f);
+        resp_free(&rb);
+        a = load(p);
+        b = load(pb);
+        pa = pvr_image_cpixels(a);
+        pq = pvr_image_cpixels(b);
+        for (i = 0; i < 96 * 80; i++)
+            greener += pq[4 * i + 1] > pq[4 * i] + 0.05f && pa[4 * i + 1] < pa[4 * i];
+        cr_expect_gt(greener, 20, "rank 1's green tint on %d pixels only", greener);
+        pvr_image_destroy(a);
+        pvr_image_destroy(b);
+    }
     resp_free(&r);
     {
         /* pvr-run says 128 + 15 for the signal it got; the ranks must have
