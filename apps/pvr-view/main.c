@@ -77,7 +77,7 @@ typedef struct shared {
     unsigned char *frame;        /* encoded */
     size_t frame_len;
     int frame_png;
-    char frame_view[512], frame_timing[384];
+    char frame_view[2048], frame_timing[384]; /* X-Pvr-View holds the ramp: 64 numbers at most */
     char frame_err[PVR_ERR_MAX];  /* the last frame failed: why */
     struct MHD_Connection *waiting[VIEW_MAX_WAITING];
     int nwaiting;

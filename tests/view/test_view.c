@@ -480,7 +480,7 @@ Test(view, slow_and_vanished_clients_do_not_stall_the_job)
     }
     /* the good client: every frame, each within 10 s, the view it asked */
     for (i = 0; i < 8; i++) {
-        char path[128], v[600];
+        char path[128], v[2100];
         double t1 = now_ms();
         snprintf(path, sizeof path, "/render?az=%d&w=96&h=96", 10 * i);
         http_get(s.port, path, &r);
@@ -504,7 +504,7 @@ Test(view, distributed_job_serves_the_same_image)
 {
     char *argv[] = {RUN, "-n", "2", "-t", "shm", "--", VIEW, "--transport", "shm", "--port", "0", "--size", "96x80",
                     "builtin:head", NULL};
-    char p[400], v[600];
+    char p[400], v[2100];
     srv s;
     resp r;
     pvr_image *got, *ref;
