@@ -6,8 +6,9 @@
  *   distribute: a header of 12 doubles from rank 0 (status, dims, spacing,
  *     origin, range), then each rank's stored box as float32 voxels in data
  *     units, sent point to point by rank 0;
- *   update: a header of 32 doubles (status, compositor, camera, render
- *     settings, TF point counts), then the TF points as doubles.
+ *   update: a header of 40 doubles (status, compositor, camera, render
+ *     settings, TF point counts, the TF's unit distance, show-bricks), then
+ *     the TF points as doubles.
  * Receivers validate every count and value they get.
  */
 #include <math.h>
