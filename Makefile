@@ -38,6 +38,7 @@ ZMQ_LIBS   := $(call PKG,--libs libzmq)
 OIIO_CFLAGS := $(call PKG,--cflags OpenImageIO)
 OIIO_LIBS   := $(call PKG,--libs OpenImageIO)
 CJSON_CFLAGS := $(call PKG,--cflags libcjson)
+MHD_LIBS    := $(or $(call PKG,--libs libmicrohttpd),-lmicrohttpd)
 CRIT_LIBS   := $(call PKG,--libs criterion)
 
 # --- sources -----------------------------------------------------------------
@@ -83,7 +84,7 @@ LIBSO := $(BUILD)/lib/libpvr.so.$(VERSION)
 
 TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspath .)"'
 
-.PHONY: all deps demo test test-loaded mutate bench bench-peers sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
+.PHONY: all deps demo test gallery test-loaded mutate bench bench-peers sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
 all: lib apps tests
 lib: $(LIBA) $(LIBSO)
 apps: $(APP_BINS)
@@ -142,6 +143,8 @@ suite_objs = $(patsubst %.c,$(BUILD)/obj/%.o,$(wildcard tests/$(1)/*.c))
 $(BUILD)/bin/%: $$(call app_objs,$$*) $(LIBA)
 	@mkdir -p $(@D)
 	$(CC) $(SAN) -o $@ $(filter %.o,$^) $(LIBA) $(EXT_LIBS)
+# the viewer alone serves HTTP (libmicrohttpd)
+$(BUILD)/bin/pvr-view: EXT_LIBS += $(MHD_LIBS)
 $(BUILD)/tests/test-%: $$(call suite_objs,$$*) $(SUPPORT_O) $(LIBA)
 	@mkdir -p $(@D)
 	$(CC) $(SAN) -o $@ $(filter %.o,$^) $(LIBA) $(CRIT_LIBS) $(EXT_LIBS)
@@ -171,6 +174,11 @@ test-loaded: deps
 # MUTATE_SAMPLE mutants per file, MUTATE_FILES to choose the files.
 mutate: deps
 	@sh scripts/mutate.sh $(MUTATE_FILES)
+
+# The README's pictures (docs/gallery/), each with the command that made it.
+gallery: deps
+	@$(MAKE) --no-print-directory -j$(JOBS) lib apps
+	@sh scripts/gallery.sh $(BUILD)
 
 bench: deps
 	@$(MAKE) --no-print-directory all

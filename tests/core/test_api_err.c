@@ -365,7 +365,7 @@ Test(tf_err, each_refusal_names_the_point_and_the_value)
     EXPECT_ERR(tf_bulk_rgb, PVR_EINVAL, "colour point 1 at x 0.5: b 7 out of [0, 1]");
     EXPECT_ERR(tf_bulk_alpha, PVR_EINVAL, "opacity point 2: x inf is not finite");
     EXPECT_ERR(tf_bulk_neg, PVR_EINVAL, "count is negative");
-    EXPECT_ERR(tf_preset_bad, PVR_EINVAL, "unknown preset 'glowing' (have: opaque, transparent)");
+    EXPECT_ERR(tf_preset_bad, PVR_EINVAL, "no preset 'glowing' (have opaque, transparent, ct-skin");
     cr_expect_eq(pvr_tf_rgb_count(g_tf), 0, "a refused point was added");
     cr_expect_eq(pvr_tf_alpha_count(g_tf), 0, "a refused point was added");
     /* the old forms: same codes */
