@@ -332,6 +332,13 @@ static int flood_rank(pvr_transport *t, void *arg)
     static unsigned char buf[2u << 20];
     int mode = *(int *)arg;
     if (pvr_transport_rank(t) == 1) {
+        /* Flood only once rank 0's open is over (it says so): a flood
+         * that arrives while rank 0 is still in open fails the open, not
+         * the receive this test is about (seen under ASan on a loaded
+         * machine: "open: PVR_EPROTO ... 1 MiB limit"). */
+        char go;
+        size_t glen;
+        if (pvr_recv(t, 0, 9, &go, 1, &glen)) return 8;
         if (mode == FLOOD_ONE_BIG) {
             if (pvr_send(t, 0, 5, buf, sizeof buf)) return 1;
         } else if (mode == FLOOD_JUST_UNDER) {
@@ -344,9 +351,11 @@ static int flood_rank(pvr_transport *t, void *arg)
         return wait_for_rank0_gone(t);
     } else {
         size_t len = 0;
+        pvr_status s;
+        if (pvr_send(t, 1, 9, "g", 1)) return 9;
         /* the flood on another tag; the big message on its own tag, into a
          * buffer that would hold it */
-        pvr_status s = pvr_recv(t, 1, mode == FLOOD_MANY ? 6 : 5, buf, sizeof buf, &len);
+        s = pvr_recv(t, 1, mode == FLOOD_MANY ? 6 : 5, buf, sizeof buf, &len);
         if (mode == FLOOD_JUST_UNDER) {
             if (s != PVR_OK) return fprintf(stderr, "just under: %s\n", pvr_transport_errmsg(t)), 6;
             if (len != FLOOD_UNDER || zt_check(buf, len, 31) != len) return fprintf(stderr, "just under: wrong bytes\n"), 7;
