@@ -40,15 +40,18 @@ FILES=${*:-"lib/render.c lib/composite.c lib/composite/bswap.c lib/composite/dir
 lib/decomp.c lib/io/nrrd.c lib/io/raw.c lib/io/tf_json.c lib/io/image_io.c lib/io/io_common.c
 transports/zmq/zmq.c transports/shm/shm.c transports/mpi/mpi.c"}
 
+# The suites that cover a file (MUTATE_SUITES overrides): the ones that
+# exercise it directly, not the whole tree, so a mutant costs minutes.
 suites_for() {
+    if [ -n "${MUTATE_SUITES:-}" ]; then echo "$MUTATE_SUITES"; return; fi
     case "$1" in
-    lib/render.c) echo "core skip accuracy stress" ;;
-    lib/composite*) echo "sparse dist core inproc" ;;
-    lib/decomp.c) echo "core dist" ;;
-    lib/io/*) echo "io cli hostile core" ;;
+    lib/render*) echo "core skip" ;;
+    lib/composite*) echo "inproc sparse" ;;
+    lib/decomp.c) echo "core inproc" ;;
+    lib/io/*) echo "io cli" ;;
     transports/zmq/*) echo "zmq" ;;
-    transports/shm/*) echo "transport faults" ;;
-    transports/mpi/*) echo "mpi transport" ;;
+    transports/shm/*) echo "transport" ;;
+    transports/mpi/*) echo "mpi" ;;
     *) echo "core" ;;
     esac
 }
