@@ -37,6 +37,7 @@ typedef struct opts {
     int dense;
     int copy; /* --no-in-place */
     double budget;
+    int verify; /* --verify: check the frame against a converged reference */
     double eye[3], focus[3], up[3];
     float bg[3];
     /* -o as a frame pattern (only with --frames > 1): the one %d field */
@@ -87,10 +88,17 @@ static void usage(FILE *f)
             "  -n, --frames N         render N frames with the data resident (default 1)\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
+            );
+    fprintf(f, /* two strings: C99 promises 4095 characters a literal */
             "      --error-budget E   choose rate, pre-integration, supersampling and early\n"
-            "                         termination: the fastest setting whose RMSE against a fine\n"
-            "                         double-precision reference stays under E, calibrated at low\n"
-            "                         resolution (at most 96 pixels); prints what it chose\n"
+            "                         termination: the setting with the fewest samples whose RMSE\n"
+            "                         against a converged double-precision reference stays under E,\n"
+            "                         calibrated at the frame's resolution (on a few tiles where the\n"
+            "                         image has content); prints what it chose, or that nothing met E\n"
+            "                         and the best it found\n"
+            "      --verify           with --error-budget: check the frame against a converged\n"
+            "                         reference on sampled tiles; print the RMSE, the largest error\n"
+            "                         and SSIM; exit status 3 when the RMSE exceeds E\n"
             "      --no-empty-skip    sample empty space too (no macrocell skipping, full footprints)\n"
             "      --no-sparse        send partial images dense (no run-length encoding)\n"
             "      --no-in-place      shm: send pieces through the transport instead of letting\n"
@@ -234,7 +242,7 @@ static int parse_pattern(opts *o)
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
     OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE,
-    OPT_DATAROOT
+    OPT_DATAROOT, OPT_VERIFY
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -257,6 +265,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"preint", no_argument, 0, OPT_PREINT}, {"error-budget", required_argument, 0, OPT_BUDGET},
         {"no-sparse", no_argument, 0, OPT_NOSPARSE}, {"light", required_argument, 0, OPT_LIGHT},
         {"no-in-place", no_argument, 0, OPT_NOINPLACE}, {"data-root", required_argument, 0, OPT_DATAROOT},
+        {"verify", no_argument, 0, OPT_VERIFY},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -364,6 +373,7 @@ static int parse_args(int argc, char **argv, opts *o)
             if (parse_double(optarg, 0, 1, 1, &o->budget))
                 return fail("--error-budget '%s': expected an RMSE in (0, 1]%s", optarg, "");
             break;
+        case OPT_VERIFY: o->verify = 1; break;
         case OPT_ORBIT:
             if (parse_double(optarg, -360, 360, 0, &o->orbit))
                 return fail("--orbit '%s': expected degrees in [-360, 360]%s", optarg, "");
@@ -394,6 +404,8 @@ static int parse_args(int argc, char **argv, opts *o)
                     o->output, "");
     if (o->have_eye != o->have_focus)
         return fail("--eye and --focus go together%s%s", "", "");
+    if (o->verify && !(o->budget > 0))
+        return fail("--verify checks an error budget: give --error-budget E too%s%s", "", "");
     if (!o->have_orbit) o->orbit = o->frames > 1 ? 360.0 / o->frames : 0;
     if (o->no_ert) o->rp.ert = 1;
     {
@@ -645,23 +657,32 @@ int main(int argc, char **argv)
         goto out;
     }
     if (rank == 0 && o.budget > 0) {
-        double ce, ct;
-        int met;
-        if (make_camera(&o, ctx, 0, &cam) ||
-            (s = pvr_choose_settings(vol, tf, &cam, &o.rp, o.budget, 96, &o.rp, &ce, &ct, &met, &err))) {
+        pvr_calib_result cr;
+        if (make_camera(&o, ctx, 0, &cam) || (s = pvr_calibrate(vol, tf, &cam, &o.rp, o.budget, NULL, &cr, &err))) {
             fprintf(stderr, "%s: --error-budget: %s\n", prog, err.msg);
             if (p > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
             goto out;
         }
-        fprintf(o.json ? stderr : stdout,
-                "%s: error budget %g: %s rate %g, %s, %dx%d rays per pixel, early termination %s;"
-                " calibration RMSE %.5f in %.4f s at low resolution\n",
-                prog, o.budget, met ? "chose" : "no setting meets it; the most accurate is", o.rp.rate,
-                o.rp.preintegrate ? "pre-integrated" : "point sampled", o.rp.supersample, o.rp.supersample,
-                o.rp.ert >= 1 ? "off" : "0.99", ce, ct);
+        o.rp = cr.rp;
+        {
+            char where[96];
+            if (cr.ntiles == 1 && cr.tile == 0) snprintf(where, sizeof where, "the whole %dx%d frame", o.width, o.height);
+            else snprintf(where, sizeof where, "%d tiles of %dx%d standing for %.0f%% of the frame", cr.ntiles, cr.tile,
+                          cr.tile, 100 * cr.coverage);
+            fprintf(o.json ? stderr : stdout,
+                    "%s: error budget %g: %s rate %g, %s, %dx%d rays per pixel, early termination %s;"
+                    " estimated RMSE %.5f at %dx%d (%s; %d settings tried, %.3g samples a frame;"
+                    " reference error %.2g%s) in %.2f s\n",
+                    prog, o.budget, cr.met ? "chose" : "nothing tried meets it; the best achieved is", o.rp.rate,
+                    o.rp.preintegrate ? "pre-integrated" : "point sampled", o.rp.supersample, o.rp.supersample,
+                    o.rp.ert >= 1 ? "off" : "0.99", cr.rmse, o.width, o.height, where, cr.tried, cr.cost,
+                    cr.ref.estimate, cr.ref.converged ? "" : ", NOT converged", cr.seconds);
+        }
     }
-    pvr_volume_destroy(vol); /* every rank now holds its brick */
-    vol = NULL;
+    if (!o.verify) { /* every rank now holds its brick; --verify's reference needs the volume */
+        pvr_volume_destroy(vol);
+        vol = NULL;
+    }
     if (rank == 0 && (s = pvr_image_create(o.width, o.height, &img))) {
         fprintf(stderr, "%s: cannot allocate a %dx%d image\n", prog, o.width, o.height);
         if (p > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err); /* abort the frame */
@@ -751,6 +772,24 @@ int main(int argc, char **argv)
         if (o.frames > 1) printf("  %d frames in %.3f s: %.2f frames/s\n", o.frames, t_all, o.frames / t_all);
     }
     rc = 0;
+    if (rank == 0 && o.verify) { /* the last frame, against a converged reference */
+        pvr_verify_result vr;
+        char where[96];
+        if ((s = pvr_verify_frame(vol, tf, &cam, &o.rp, img, o.budget, NULL, &vr, &err))) {
+            fprintf(stderr, "%s: --verify: %s\n", prog, err.msg);
+            rc = 1;
+            goto out;
+        }
+        if (vr.ntiles == 1 && vr.tile == 0) snprintf(where, sizeof where, "the whole %dx%d frame", o.width, o.height);
+        else snprintf(where, sizeof where, "%d tiles of %dx%d standing for %.0f%% of the frame", vr.ntiles, vr.tile,
+                      vr.tile, 100 * vr.coverage);
+        fprintf(o.json ? stderr : stdout,
+                "%s: verify: RMSE %.5f %s budget %g (%s), max error %.4f, SSIM %.5f, on %s;"
+                " reference error %.2g%s; %.2f s\n",
+                prog, vr.rmse, vr.met ? "<=" : ">", o.budget, vr.met ? "met" : "MISSED", vr.max_abs, vr.ssim, where,
+                vr.ref.estimate, vr.ref.converged ? "" : " (NOT converged)", vr.seconds);
+        if (!vr.met) rc = 3;
+    }
 out:
     for (k = 0; k < 4; k++) free(ph[k]);
     pvr_image_destroy(img);
