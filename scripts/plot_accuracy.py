@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """Pareto plot of pvr-bench accuracy: time against RMSE, one panel per scene,
-one front per shading mode (each mode is measured against its own reference).
+one front per shading mode (each mode is measured against its own converged
+reference; the dotted line per mode is ten times that reference's own error
+estimate, below which a point's RMSE is not resolved).
 
 usage: plot_accuracy.py ACCURACY.csv OUT.png
 """
@@ -34,6 +36,11 @@ for ax, sc in zip(axes[0], scenes):
             ax.annotate(f"r{r['rate']} ss{r['supersample']}{' pi' if r['preint'] == '1' else ''}",
                         (float(r["time_s"]) * 1e3, float(r["rmse"])), fontsize=6, xytext=(3, 3),
                         textcoords="offset points", color=col)
+    if pts and "ref_est" in pts[0]:
+        for sh, col in colors.items():
+            est = [float(r["ref_est"]) for r in pts if r["shading"] == sh]
+            if est:
+                ax.axhline(10 * max(est), color=col, ls=":", lw=0.9, alpha=0.8)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("render time (ms, median of 3)")
