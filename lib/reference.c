@@ -1025,28 +1025,36 @@ static pvr_status cal_search(cal_ctx *k, int max_ss, int sel[5], int *met, pvr_e
         /* nothing at this many rays (or more) can be cheaper than the best */
         if (have && unit * cal_rates[0] * ss2 >= best) break;
         for (ij = 0; ij < CAL_NJ; ij++) {
-            /* the gate: the most accurate setting of each pre-integration choice */
+            /* the gate of each pre-integration choice: without termination,
+             * at the highest rate expected to cost less than the best found
+             * (rate 8 before one is found); when it misses, no rate that could
+             * be cheaper meets the budget (error falls with the rate) */
+            int g[2];
             for (ip = 0; ip < 2; ip++) {
+                int lo = ip ? 1 : 0;
                 gate[ip] = 0;
-                if (have && unit * cal_rates[ip ? 1 : 0] * ss2 >= best) continue;
-                if ((s = cal_eval(k, CAL_NR - 1, ip, is, 1, ij, &r, err))) return s;
+                g[ip] = CAL_NR - 1;
+                if (have)
+                    while (g[ip] >= lo && unit * cal_rates[g[ip]] * ss2 * (ip ? CAL_W_PREINT : 1) >= best) g[ip]--;
+                if (g[ip] < lo) continue;
+                if ((s = cal_eval(k, g[ip], ip, is, 1, ij, &r, err))) return s;
                 gate[ip] = r->rmse <= k->budget;
                 if (r->rmse < acc) {
                     acc = r->rmse;
-                    if (!have) sel[0] = CAL_NR - 1, sel[1] = ip, sel[2] = is, sel[3] = 1, sel[4] = ij;
+                    if (!have) sel[0] = g[ip], sel[1] = ip, sel[2] = is, sel[3] = 1, sel[4] = ij;
                 }
-                if (r->cost / (8 * ss2) < unit) unit = r->cost / (8 * ss2);
+                if (r->cost / (cal_rates[g[ip]] * ss2) < unit) unit = r->cost / (cal_rates[g[ip]] * ss2);
             }
             for (ip = 0; ip < 2; ip++) {
                 if (!gate[ip]) continue;
                 for (ie = 0; ie < 2; ie++) {
                     cal_res *top;
-                    int lo = ip ? 1 : 0, hi = CAL_NR - 1, m;
-                    if ((s = cal_eval(k, CAL_NR - 1, ip, is, ie, ij, &top, err))) return s;
+                    int lo = ip ? 1 : 0, hi = g[ip], m;
+                    if ((s = cal_eval(k, hi, ip, is, ie, ij, &top, err))) return s;
                     if (top->rmse > k->budget) continue;
                     /* rates whose expected cost (linear in the rate) is below the best */
                     m = hi;
-                    while (m >= lo && top->samples_w * cal_rates[m] / 8 + CAL_W_RAY * top->rays >= best) m--;
+                    while (m >= lo && top->samples_w * cal_rates[m] / cal_rates[hi] + CAL_W_RAY * top->rays >= best) m--;
                     if (m < lo) continue;
                     if (m < hi) {
                         if ((s = cal_eval(k, m, ip, is, ie, ij, &r, err))) return s;

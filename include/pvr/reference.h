@@ -149,11 +149,14 @@ double pvr_image_ssim(const pvr_image *img, const pvr_image *ref, pvr_rect rect)
  * has jitter). Cost: the samples they take on the tiles (pre-integrated
  * ones weighted 1.25, plus 4 per ray), scaled to the frame: counted, not
  * timed, so the same inputs give the same choice. Search, per rays-per-
- * pixel in increasing order and per (pre-integration, termination): the
- * rate-8 setting first; if it misses, no rate of that pair can meet the
- * budget (error falls with the rate); else the lowest rate that meets it,
- * by bisection over the rates whose expected cost (linear in the rate)
- * is below the best found. The cheapest that meets the budget is chosen;
+ * pixel in increasing order and per pre-integration choice: a gate without
+ * termination at rate 8, or, once a setting meets the budget, at the
+ * highest rate expected to cost less than it (expected cost: linear in
+ * rate x rays from the cheapest seen); when the gate misses, no cheaper
+ * rate can meet the budget (error falls with the rate); else, per
+ * termination choice, the lowest rate that meets it, by bisection over the
+ * rates whose expected cost is below the best found. Rays per pixel stop
+ * when even rate 0.25 there is expected to cost more than the best. The cheapest that meets the budget is chosen;
  * when none does, met = 0 and rp is the most accurate one tried.
  */
 typedef struct pvr_calib_params {

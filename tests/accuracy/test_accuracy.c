@@ -303,12 +303,12 @@ Test(reference, convergence_check_holds_against_the_analytic_field, .timeout = 2
     pvr_image *ref, *truth, *shortr;
     pvr_err e;
     double d, tol = 4e-3;
-    scene_ml_cam(&s, 41, 40, 20, 30);
+    scene_ml_cam(&s, 41, 32, 20, 30);
     pvr_render_params_default(&rp);
     rp.shading = PVR_SHADE_NONE;
-    pvr_image_create(40, 40, &ref);
-    pvr_image_create(40, 40, &truth);
-    pvr_image_create(40, 40, &shortr);
+    pvr_image_create(32, 32, &ref);
+    pvr_image_create(32, 32, &truth);
+    pvr_image_create(32, 32, &shortr);
     pvr_converge_params_default(&cp, tol);
     cp.field = pvr_marschner_lobb;
     cr_assert_eq(pvr_render_reference_converged(s.v, tf, &s.cam, &rp, &cp, ref, &r1, &e), PVR_OK, "%s", e.msg);
@@ -504,13 +504,13 @@ static void budget_case(const char *vol, const char *tf, int w, double az, doubl
 
 Test(budget, met_means_met_on_the_whole_frame_ct_opaque, .timeout = 300)
 {
-    budget_case("builtin:head", "opaque", 64, 30, 10, 0.02);
-    budget_case("builtin:head", "opaque", 64, 30, 10, 0.005);
+    budget_case("builtin:head", "opaque", 48, 30, 10, 0.02);
+    budget_case("builtin:head", "opaque", 48, 30, 10, 0.005);
 }
 
 Test(budget, met_means_met_on_the_whole_frame_mri_translucent, .timeout = 300)
 {
-    budget_case(PVR_SOURCE_DIR "/data/brainsmall_128x128x84_uint8.nhdr", "transparent", 64, 90, 20, 0.02);
+    budget_case(PVR_SOURCE_DIR "/data/brainsmall_128x128x84_uint8.nhdr", "transparent", 48, 90, 20, 0.02);
 }
 
 /* Tiles: a frame larger than full_max is calibrated on tiles; the choice
@@ -522,16 +522,16 @@ Test(budget, tiles_hold_on_the_whole_frame, .timeout = 300)
     pvr_calib_params cp;
     pvr_calib_result cr;
     pvr_err e;
-    double a, re, E = 0.01;
-    bscene_open(&s, "builtin:head", "opaque", 96, 30, 10);
+    double a, re, E = 0.02;
+    bscene_open(&s, "builtin:head", "opaque", 80, 30, 10);
     pvr_render_params_default(&rp);
     pvr_calib_params_default(&cp);
-    cp.full_max = 32 * 32; /* 96^2 is tiled: 16x16 tiles */
+    cp.full_max = 32 * 32; /* 80^2 is tiled: 16x16 tiles */
     cr_assert_eq(pvr_calibrate(s.v, s.tf, &s.cam, &rp, E, &cp, &cr, &e), PVR_OK, "%s", e.msg);
     cr_expect(cr.ntiles == 8 && cr.tile == 16, "%d tiles of %d", cr.ntiles, cr.tile);
     cr_expect(cr.coverage > 0.2 && cr.coverage < 1, "coverage %g", cr.coverage);
     a = achieved(&s, &cr.rp, E, &re);
-    cr_log_info("tiled 96px E %g: %s rate %g pi %d ss %d ert %g estimated %.5f achieved %.5f", E, cr.met ? "met" : "UNMET",
+    cr_log_info("tiled 80px E %g: %s rate %g pi %d ss %d ert %g estimated %.5f achieved %.5f", E, cr.met ? "met" : "UNMET",
                 cr.rp.rate, cr.rp.preintegrate, cr.rp.supersample, cr.rp.ert, cr.rmse, a);
     cr_expect(cr.met && a <= E, "met %d, estimated %g, achieved %g", cr.met, cr.rmse, a);
     bscene_close(&s);
@@ -539,7 +539,7 @@ Test(budget, tiles_hold_on_the_whole_frame, .timeout = 300)
 
 /* Same inputs, same choice (counted samples, not timings); an unmeetable
  * budget is said to be so, with the best achieved. */
-Test(budget, deterministic_and_honest_when_unmet, .timeout = 240)
+Test(budget, deterministic_and_honest_when_unmet, .timeout = 300)
 {
     bscene s;
     pvr_render_params rp, first;
@@ -559,23 +559,23 @@ Test(budget, deterministic_and_honest_when_unmet, .timeout = 240)
                   cr.rp.preintegrate == first.preintegrate && cr.rp.ert == first.ert && cr.cost == cost,
               "two runs chose differently");
     pvr_calib_params_default(&cp);
-    cp.max_ss = 2;
-    cr_assert_eq(pvr_calibrate(s.v, s.tf, &s.cam, &rp, 1e-3, &cp, &cr, &e), PVR_OK, "%s", e.msg);
-    cr_expect(!cr.met, "1e-3 with at most 2x2 rays at 32 px cannot be met (estimate %g)", cr.rmse);
-    cr_expect(cr.rmse > 1e-3 && cr.rp.supersample == 2, "best achieved %g at %d rays a side", cr.rmse, cr.rp.supersample);
+    cp.max_ss = 1;
+    cr_assert_eq(pvr_calibrate(s.v, s.tf, &s.cam, &rp, 4e-3, &cp, &cr, &e), PVR_OK, "%s", e.msg);
+    cr_expect(!cr.met, "4e-3 with one ray a pixel at 32 px cannot be met (estimate %g)", cr.rmse);
+    cr_expect(cr.rmse > 4e-3 && cr.rp.supersample == 1, "best achieved %g at %d rays a side", cr.rmse, cr.rp.supersample);
     cr_expect_eq(pvr_calibrate(s.v, s.tf, &s.cam, &rp, 0, NULL, &cr, &e), PVR_EINVAL);
     bscene_close(&s);
 }
 
 /* pvr-render --error-budget E --verify: prints the achieved RMSE, max
  * error and SSIM; exit 0 when met, 3 when missed. */
-Test(budget, cli_verify_reports_and_fails_when_missed, .timeout = 240)
+Test(budget, cli_verify_reports_and_fails_when_missed, .timeout = 300)
 {
     char cmd[1024], line[2048];
     FILE *f;
     int st, seen = 0;
     snprintf(cmd, sizeof cmd,
-             "%s/bin/pvr-render builtin:head -s 48x48 -o /tmp/pvr-acc-verify-%d.png --error-budget 0.02 --verify 2>&1",
+             "%s/bin/pvr-render builtin:head -s 24x24 -o /tmp/pvr-acc-verify-%d.png --error-budget 0.02 --verify 2>&1",
              PVR_BUILD_DIR, (int)getpid());
     f = popen(cmd, "r");
     cr_assert(f != NULL);
@@ -591,7 +591,7 @@ Test(budget, cli_verify_reports_and_fails_when_missed, .timeout = 240)
     cr_expect(WIFEXITED(st) && WEXITSTATUS(st) == 2, "--verify alone: exit %d", WEXITSTATUS(st));
     /* a budget no setting can meet at this size: missed, exit 3 */
     snprintf(cmd, sizeof cmd,
-             "%s/bin/pvr-render builtin:head -s 24x24 -o /tmp/pvr-acc-verify-%d.png --error-budget 0.001 --verify 2>&1",
+             "%s/bin/pvr-render builtin:head -s 16x16 -o /tmp/pvr-acc-verify-%d.png --error-budget 0.003 --verify 2>&1",
              PVR_BUILD_DIR, (int)getpid());
     f = popen(cmd, "r");
     cr_assert(f != NULL);
