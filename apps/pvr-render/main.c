@@ -671,7 +671,7 @@ int main(int argc, char **argv)
                           cr.tile, 100 * cr.coverage);
             fprintf(o.json ? stderr : stdout,
                     "%s: error budget %g: %s rate %g, %s, %dx%d rays per pixel, early termination %s;"
-                    " estimated RMSE %.5f at %dx%d (%s; %d settings tried, %.3g samples a frame;"
+                    " calibration RMSE %.5f, estimated for the %dx%d frame (%s; %d settings tried, %.3g samples a frame;"
                     " reference error %.2g%s) in %.2f s\n",
                     prog, o.budget, cr.met ? "chose" : "nothing tried meets it; the best achieved is", o.rp.rate,
                     o.rp.preintegrate ? "pre-integrated" : "point sampled", o.rp.supersample, o.rp.supersample,
