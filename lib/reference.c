@@ -935,6 +935,7 @@ static pvr_status tile_camera(const pvr_camera *cam, pvr_rect r, pvr_camera *out
 
 #define CAL_W_PREINT 1.25 /* a pre-integrated sample against a point sample */
 #define CAL_W_RAY 4.0     /* a ray's set-up, in samples */
+#define CAL_TILE_MARGIN 0.85
 
 static const double cal_rates[] = {0.25, 0.5, 1, 2, 4, 8};
 #define CAL_NR 6
@@ -1133,7 +1134,7 @@ pvr_status pvr_calibrate(const pvr_volume *v, const pvr_tf *tf, const pvr_camera
     k->base.light[0] = L[0]; /* the frame's light, also on tiles aimed elsewhere */
     k->base.light[1] = L[1];
     k->base.light[2] = L[2];
-    k->budget = budget;
+    k->budget = budget; /* tiled frames: CAL_TILE_MARGIN of it, below */
     k->frame_px = (double)cam->width * cam->height;
     hi[0] = v->dims[0] - 1; hi[1] = v->dims[1] - 1; hi[2] = v->dims[2] - 1;
     if ((s = pvr_brick_create(v, lo, hi, NULL, &k->b, err))) goto out;
@@ -1185,6 +1186,10 @@ pvr_status pvr_calibrate(const pvr_volume *v, const pvr_tf *tf, const pvr_camera
             goto out;
         }
     }
+    /* a handful of tiles estimates the frame's error with a sampling error
+     * of its own (seen: 10% against other tiles of the same frame), so a
+     * tiled calibration must meet a margin below the budget */
+    if (T) k->budget = CAL_TILE_MARGIN * budget;
     k->nt = nt;
     k->cams = calloc((size_t)nt, sizeof *k->cams);
     k->w = calloc((size_t)nt, sizeof *k->w);

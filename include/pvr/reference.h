@@ -156,7 +156,9 @@ double pvr_image_ssim(const pvr_image *img, const pvr_image *ref, pvr_rect rect)
  * rate can meet the budget (error falls with the rate); else, per
  * termination choice, the lowest rate that meets it, by bisection over the
  * rates whose expected cost is below the best found. Rays per pixel stop
- * when even rate 0.25 there is expected to cost more than the best. The cheapest that meets the budget is chosen;
+ * when even rate 0.25 there is expected to cost more than the best.
+ * On tiles the estimate must be at most 0.85 budget (met means that): the
+ * tiles' own sampling error, seen at 10% against other tiles of a frame. The cheapest that meets the budget is chosen;
  * when none does, met = 0 and rp is the most accurate one tried.
  */
 typedef struct pvr_calib_params {
