@@ -42,7 +42,7 @@ struct pvr_image {
 /* Checked size arithmetic: returns 0 on overflow. */
 int pvri_mul_size(size_t a, size_t b, size_t *out);
 
-/* At most this many samples along one ray (render.c): a step set by a tiny
+/* At most this many samples along one ray (raycast.c): a step set by a tiny
  * spacing on one axis (1, 1, 1e-9) or an extreme rate would otherwise take
  * ~1e11 samples per ray and run for hours. */
 #define PVRI_MAX_RAY_SAMPLES (1 << 24)

@@ -1,7 +1,7 @@
 /*
  * tf.c - piecewise-linear transfer functions: points, evaluation, presets.
  * The ParaView JSON importer is in lib/io/tf_json.c; baking into a lookup
- * table for the renderer is in render.c.
+ * table for the renderer is in render_params.c.
  */
 #include <math.h>
 #include <stdlib.h>

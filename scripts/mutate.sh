@@ -36,13 +36,13 @@ if ! command -v mutate >/dev/null 2>&1; then
     }
 fi
 
-FILES=${*:-"lib/render.c lib/composite.c lib/composite/bswap.c lib/composite/direct.c lib/composite/serial.c
+FILES=${*:-"lib/brick.c lib/emptyspace.c lib/raycast.c lib/render_params.c lib/composite.c lib/composite/bswap.c lib/composite/direct.c lib/composite/serial.c
 lib/decomp.c lib/io/nrrd.c lib/io/raw.c lib/io/tf_json.c lib/io/image_io.c lib/io/io_common.c
 transports/zmq/zmq.c transports/shm/shm.c transports/mpi/mpi.c"}
 
 suites_for() {
     case "$1" in
-    lib/render.c) echo "core skip accuracy stress" ;;
+    lib/brick.c|lib/emptyspace.c|lib/raycast.c|lib/render_params.c) echo "core skip accuracy stress" ;;
     lib/composite*) echo "sparse dist core inproc" ;;
     lib/decomp.c) echo "core dist" ;;
     lib/io/*) echo "io cli hostile core" ;;

@@ -269,6 +269,6 @@ Test(bounds, gouraud_brightest_lighting_is_clamped)
 {
     static const pvr_shading g[] = {PVR_SHADE_GOURAUD};
     cr_expect_eq(render_bounds(g, 1, 1, 1), 0,
-                 "gouraud with ambient + diffuse > 1 gives colours above 1 and above alpha: lib/render.c "
+                 "gouraud with ambient + diffuse > 1 gives colours above 1 and above alpha: lib/raycast.c "
                  "cast_ray multiplies the TF colour by the shade without clamping (phong clamps)");
 }

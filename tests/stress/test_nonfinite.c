@@ -1,6 +1,6 @@
 /*
  * test_nonfinite.c - stress case (d): volumes with NaN, +-Inf and denormal
- * voxels. The documented policy (volume.h, render.c): non-finite voxels
+ * voxels. The documented policy (volume.h, raycast.c): non-finite voxels
  * render fully transparent and the value range ignores them. So:
  *   - pvr_volume_range = [min, max] of the finite voxels;
  *   - a sample whose trilinear cell touches a non-finite voxel contributes
