@@ -1,27 +1,36 @@
 /*
- * brick.c - brick storage: a brick's voxels (owned box plus ghosts) and the
- * per-mode caches built from them (see renderi.h for the other parts).
+ * brick.c - brick storage: a brick's voxels in the volume's own type over
+ * its storage box (renderi.h says what that is and why), created from a
+ * volume, from float32 or typed voxels received from elsewhere, or row by
+ * row from a caller's reader; the gouraud preshade; pvr_brick_sample.
+ *
+ * Memory per voxel of the storage box: the voxel itself (1, 2 or 4 bytes)
+ * and, for gouraud only, a 2-byte preshaded value. There is no float copy
+ * of an integer volume and no per-voxel gradient: gradients are computed
+ * from the voxels when a sample needs them (raycast.c).
  */
 #define _DEFAULT_SOURCE /* madvise */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 #include "renderi.h"
 
-/* --- bricks --------------------------------------------------------------- */
-
-/* Large voxel arrays are 2 MiB aligned and asked to live on huge pages: a
- * ray steps through z-slices megabytes apart, and with 4 KiB pages nearly
- * every sample missed the TLB. */
+/* Large voxel arrays are 2 MiB aligned and asked to live on huge pages (the
+ * whole huge pages they hold; the tail keeps small pages, so a brick costs
+ * what it stores): a ray steps through z-slices megabytes apart, and with
+ * 4 KiB pages nearly every sample missed the TLB. */
 void *pvri_brick_malloc(size_t bytes)
 {
     void *p = NULL;
     const size_t huge = (size_t)2 << 20;
     if (bytes < huge) return malloc(bytes ? bytes : 1);
-    if (posix_memalign(&p, huge, (bytes + huge - 1) / huge * huge)) return NULL;
+    if (posix_memalign(&p, huge, bytes)) return NULL;
 #ifdef MADV_HUGEPAGE
-    madvise(p, (bytes + huge - 1) / huge * huge, MADV_HUGEPAGE);
+    madvise(p, bytes / huge * huge, MADV_HUGEPAGE);
 #endif
     return p;
 }
@@ -42,21 +51,32 @@ static float brick_norm(double v, double r0, double inv)
     return (float)((v - r0) * inv);
 }
 
-static pvr_status brick_alloc(const int gdims[3], const double spacing[3], const double origin[3],
-                              const double range[2], const int lo[3], const int hi[3], pvr_brick **out,
-                              pvr_err *err)
+static pvr_status brick_check_box(const int gdims[3], const int lo[3], const int hi[3], pvr_err *err)
 {
-    pvr_brick *b;
-    size_t n = 1;
     int a;
-    *out = NULL;
-    if (!isfinite(range[0]) || !isfinite(range[1]) || !(range[0] < range[1]))
-        return pvr_err_set(err, PVR_EINVAL, "brick: value range [%g, %g] is empty or not finite", range[0],
-                           range[1]);
-    for (a = 0; a < 3; a++) {
+    for (a = 0; a < 3; a++)
         if (gdims[a] < 2 || lo[a] < 0 || hi[a] > gdims[a] - 1 || lo[a] >= hi[a])
             return pvr_err_set(err, PVR_EINVAL, "brick: owned box %c [%d, %d] not inside 0..%d or empty",
                                "xyz"[a], lo[a], hi[a], gdims[a] - 1);
+    return PVR_OK;
+}
+
+static pvr_status brick_alloc(const int gdims[3], const double spacing[3], const double origin[3],
+                              const double range[2], const int lo[3], const int hi[3], pvr_voxel_type type,
+                              pvr_brick **out, pvr_err *err)
+{
+    pvr_brick *b;
+    size_t n = 1, es = pvr_voxel_size(type), bytes;
+    double inv;
+    int a;
+    *out = NULL;
+    if (!es) return pvr_err_set(err, PVR_EINVAL, "brick: unknown voxel type %d", (int)type);
+    if (!isfinite(range[0]) || !isfinite(range[1]) || !(range[0] < range[1]))
+        return pvr_err_set(err, PVR_EINVAL, "brick: value range [%g, %g] is empty or not finite", range[0],
+                           range[1]);
+    pvr_status s;
+    if ((s = brick_check_box(gdims, lo, hi, err))) return s;
+    for (a = 0; a < 3; a++) {
         if (!(spacing[a] > 0) || !isfinite(spacing[a]) || !isfinite(origin[a]))
             return pvr_err_set(err, PVR_EINVAL, "brick: bad spacing or origin on axis %c", "xyz"[a]);
     }
@@ -69,90 +89,219 @@ static pvr_status brick_alloc(const int gdims[3], const double spacing[3], const
     memcpy(b->hi, hi, sizeof b->hi);
     b->range[0] = range[0];
     b->range[1] = range[1];
+    b->type = type;
+    b->esize = es;
     pvr_brick_stored_box(lo, hi, gdims, b->slo, b->shi);
     for (a = 0; a < 3; a++) {
-        b->sd[a] = b->shi[a] - b->slo[a] + 1;
-        if (!pvri_mul_size(n, (size_t)b->sd[a], &n)) {
+        b->plo[a] = b->slo[a] == 0 ? -1 : b->slo[a];
+        b->phi[a] = b->shi[a] == gdims[a] - 1 ? gdims[a] : b->shi[a];
+        b->pd[a] = b->phi[a] - b->plo[a] + 1;
+        if (!pvri_mul_size(n, (size_t)b->pd[a], &n)) {
             free(b);
             return pvr_err_set(err, PVR_EOVERFLOW, "brick: size overflows");
         }
     }
+    b->sy = b->pd[0];
+    b->sz = (ptrdiff_t)b->pd[0] * b->pd[1];
     b->nvox = n;
-    if (n > (size_t)-1 / (4 * sizeof(float)) || !(b->val = pvri_brick_malloc(n * sizeof(float)))) {
+    if (!pvri_mul_size(n, es, &bytes) || bytes > (size_t)-1 / 2 - PVRI_VOX_PAD ||
+        !(b->vox = pvri_brick_malloc(bytes + PVRI_VOX_PAD))) {
         free(b);
         return pvr_err_set(err, PVR_ENOMEM, "brick: cannot allocate %zu voxels", n);
+    }
+    memset((char *)b->vox + bytes, 0, PVRI_VOX_PAD);
+    inv = 1.0 / (range[1] - range[0]);
+    if (type == PVR_FLOAT32) {
+        b->vscale = 1.0f;
+        b->voff = 0.0f;
+    } else {
+        b->vscale = (float)inv;
+        b->voff = (float)(-range[0] * inv);
+    }
+    for (a = 0; a < 3; a++) {
+        b->gsc[a] = (float)((double)b->vscale / (2.0 * spacing[a]));
+        b->gsf[a] = (float)((double)b->vscale / spacing[a]);
     }
     *out = b;
     return PVR_OK;
 }
 
-pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3], const double range_in[2],
-                            pvr_brick **out, pvr_err *err)
+/* Storage address of voxel (i, j, k) (global indices). */
+static char *brick_at(const pvr_brick *b, int i, int j, int k)
 {
-    double range[2], inv;
+    return (char *)b->vox + (size_t)pvri_vidx(b, i, j, k) * b->esize;
+}
+
+/*
+ * After the stored box is filled (raw values; float32 in data units):
+ * float32 is normalised in place, the replicated face layers are written
+ * (x, then y over whole rows, then z over whole planes, so edges and
+ * corners replicate too), and the macrocells are built.
+ */
+static pvr_status brick_finish(pvr_brick *b)
+{
+    const size_t es = b->esize;
+    const size_t row = (size_t)b->pd[0] * es;
+    int j, k;
+    if (b->type == PVR_FLOAT32) {
+        const double r0 = b->range[0], inv = 1.0 / (b->range[1] - b->range[0]);
+#pragma omp parallel for schedule(static) private(j)
+        for (k = b->slo[2]; k <= b->shi[2]; k++)
+            for (j = b->slo[1]; j <= b->shi[1]; j++) {
+                float *p = (float *)(void *)brick_at(b, b->slo[0], j, k);
+                int i, n = b->shi[0] - b->slo[0] + 1;
+                for (i = 0; i < n; i++) p[i] = brick_norm((double)p[i], r0, inv);
+            }
+    }
+    for (k = b->slo[2]; k <= b->shi[2]; k++)
+        for (j = b->slo[1]; j <= b->shi[1]; j++) {
+            if (b->plo[0] < b->slo[0]) memcpy(brick_at(b, b->plo[0], j, k), brick_at(b, b->slo[0], j, k), es);
+            if (b->phi[0] > b->shi[0]) memcpy(brick_at(b, b->phi[0], j, k), brick_at(b, b->shi[0], j, k), es);
+        }
+    for (k = b->slo[2]; k <= b->shi[2]; k++) {
+        if (b->plo[1] < b->slo[1])
+            memcpy(brick_at(b, b->plo[0], b->plo[1], k), brick_at(b, b->plo[0], b->slo[1], k), row);
+        if (b->phi[1] > b->shi[1])
+            memcpy(brick_at(b, b->plo[0], b->phi[1], k), brick_at(b, b->plo[0], b->shi[1], k), row);
+    }
+    if (b->plo[2] < b->slo[2])
+        memcpy(brick_at(b, b->plo[0], b->plo[1], b->plo[2]), brick_at(b, b->plo[0], b->plo[1], b->slo[2]),
+               row * (size_t)b->pd[1]);
+    if (b->phi[2] > b->shi[2])
+        memcpy(brick_at(b, b->plo[0], b->plo[1], b->phi[2]), brick_at(b, b->plo[0], b->plo[1], b->shi[2]),
+               row * (size_t)b->pd[1]);
+    return pvri_brick_build_macrocells(b);
+}
+
+pvr_status pvr_brick_create_from_rows(const int gdims[3], const double spacing[3], const double origin[3],
+                                      const double range[2], const int lo[3], const int hi[3], pvr_voxel_type type,
+                                      pvr_brick_row_fn fill, void *user, pvr_brick **out, pvr_err *err)
+{
     pvr_brick *b;
     pvr_status s;
-    int i, j, k;
+    int j, k;
     if (!out) return pvr_err_set(err, PVR_EINVAL, "brick: no output pointer");
     *out = NULL;
-    if (!v || !lo || !hi) return pvr_err_set(err, PVR_EINVAL, "brick: no volume or box");
-    if (range_in) { range[0] = range_in[0]; range[1] = range_in[1]; }
-    else pvr_volume_range(v, range);
-    if ((s = brick_alloc(v->dims, v->spacing, v->origin, range, lo, hi, &b, err))) return s;
-    inv = 1.0 / (range[1] - range[0]);
-#pragma omp parallel for schedule(static) private(i, j)
-    for (k = 0; k < b->sd[2]; k++)
-        for (j = 0; j < b->sd[1]; j++)
-            for (i = 0; i < b->sd[0]; i++)
-                b->val[(size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k)] =
-                    brick_norm(pvr_volume_get(v, b->slo[0] + i, b->slo[1] + j, b->slo[2] + k), range[0], inv);
-    if (pvri_brick_build_macrocells(b)) {
+    if (!gdims || !spacing || !origin || !range || !lo || !hi || !fill)
+        return pvr_err_set(err, PVR_EINVAL, "brick: missing argument");
+    if ((s = brick_alloc(gdims, spacing, origin, range, lo, hi, type, &b, err))) return s;
+    for (k = b->slo[2]; k <= b->shi[2]; k++)
+        for (j = b->slo[1]; j <= b->shi[1]; j++)
+            if ((s = fill(user, j, k, brick_at(b, b->slo[0], j, k)))) {
+                pvr_brick_destroy(b);
+                return pvr_err_set(err, s, "brick: reading row y %d z %d failed: %s", j, k, pvr_strerror(s));
+            }
+    if (brick_finish(b)) {
         pvr_brick_destroy(b);
         return pvr_err_set(err, PVR_ENOMEM, "brick: cannot allocate macrocells");
     }
     *out = b;
     return PVR_OK;
+}
+
+/* Rows out of a dense box of voxels (x fastest) starting at voxel lo. */
+typedef struct dense_rows {
+    const char *data;
+    size_t row, ny; /* bytes per row, rows per plane */
+    int lo[3];      /* global index of the first voxel */
+} dense_rows;
+
+static pvr_status dense_row(void *user, int j, int k, void *dst)
+{
+    const dense_rows *d = user;
+    memcpy(dst, d->data + ((size_t)(j - d->lo[1]) + d->ny * (size_t)(k - d->lo[2])) * d->row, d->row);
+    return PVR_OK;
+}
+
+pvr_status pvr_brick_create_from_typed(const int gdims[3], const double spacing[3], const double origin[3],
+                                       const double range[2], const int lo[3], const int hi[3], pvr_voxel_type type,
+                                       const void *data, pvr_brick **out, pvr_err *err)
+{
+    dense_rows d;
+    int slo[3], shi[3];
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "brick: no output pointer");
+    *out = NULL;
+    if (!gdims || !lo || !hi || !data) return pvr_err_set(err, PVR_EINVAL, "brick: missing argument");
+    pvr_brick_stored_box(lo, hi, gdims, slo, shi);
+    d.data = data;
+    d.row = (size_t)(shi[0] - slo[0] + 1) * pvr_voxel_size(type);
+    d.ny = (size_t)(shi[1] - slo[1] + 1);
+    memcpy(d.lo, slo, sizeof d.lo);
+    return pvr_brick_create_from_rows(gdims, spacing, origin, range, lo, hi, type, dense_row, &d, out, err);
 }
 
 pvr_status pvr_brick_create_from(const int gdims[3], const double spacing[3], const double origin[3],
                                  const double range[2], const int lo[3], const int hi[3], const float *data,
                                  pvr_brick **out, pvr_err *err)
 {
-    pvr_brick *b;
+    return pvr_brick_create_from_typed(gdims, spacing, origin, range, lo, hi, PVR_FLOAT32, data, out, err);
+}
+
+/* Rows of a volume's stored box: the row's part of the volume's row. */
+typedef struct volume_rows {
+    const char *data;
+    size_t es, nx, ny, x0, n;
+} volume_rows;
+
+static pvr_status volume_row(void *user, int j, int k, void *dst)
+{
+    const volume_rows *d = user;
+    memcpy(dst, d->data + (d->x0 + d->nx * ((size_t)j + d->ny * (size_t)k)) * d->es, d->n * d->es);
+    return PVR_OK;
+}
+
+pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3], const double range_in[2],
+                            pvr_brick **out, pvr_err *err)
+{
+    double range[2];
+    volume_rows d;
     pvr_status s;
-    double inv;
-    size_t n;
+    int slo[3], shi[3];
     if (!out) return pvr_err_set(err, PVR_EINVAL, "brick: no output pointer");
     *out = NULL;
-    if (!gdims || !spacing || !origin || !range || !lo || !hi || !data)
-        return pvr_err_set(err, PVR_EINVAL, "brick: missing argument");
-    if ((s = brick_alloc(gdims, spacing, origin, range, lo, hi, &b, err))) return s;
-    inv = 1.0 / (range[1] - range[0]);
-    for (n = 0; n < b->nvox; n++) b->val[n] = brick_norm((double)data[n], range[0], inv);
-    if (pvri_brick_build_macrocells(b)) {
-        pvr_brick_destroy(b);
-        return pvr_err_set(err, PVR_ENOMEM, "brick: cannot allocate macrocells");
-    }
-    *out = b;
-    return PVR_OK;
+    if (!v || !lo || !hi) return pvr_err_set(err, PVR_EINVAL, "brick: no volume or box");
+    if (range_in) { range[0] = range_in[0]; range[1] = range_in[1]; }
+    else pvr_volume_range(v, range);
+    if ((s = brick_check_box(v->dims, lo, hi, err))) return s;
+    pvr_brick_stored_box(lo, hi, v->dims, slo, shi);
+    d.data = v->data;
+    d.es = pvr_voxel_size(v->type);
+    d.nx = (size_t)v->dims[0];
+    d.ny = (size_t)v->dims[1];
+    d.x0 = (size_t)slo[0];
+    d.n = (size_t)(shi[0] - slo[0] + 1);
+    return pvr_brick_create_from_rows(v->dims, v->spacing, v->origin, range, lo, hi, v->type, volume_row, &d, out,
+                                      err);
 }
 
 void pvr_brick_destroy(pvr_brick *b)
 {
     if (!b) return;
-    free(b->val);
-    free(b->grad4);
-    free(b->shade2);
-    free(b->nrm3);
+    free(b->vox);
+    free(b->shade);
     free(b->pit);
     free(b->pit_key);
-    free(b->vis);
     free(b->mc_min);
     free(b->mc_max);
     free(b->mc_empty);
     free(b->class_key);
     free(b);
 }
+
+size_t pvr_brick_bytes(const pvr_brick *b)
+{
+    size_t n, m;
+    if (!b) return 0;
+    m = (size_t)b->mcd[0] * (size_t)b->mcd[1] * (size_t)b->mcd[2];
+    n = sizeof *b + b->nvox * b->esize + PVRI_VOX_PAD;
+    if (b->shade) n += b->nvox * sizeof(uint16_t);
+    if (b->pit) n += (size_t)b->pit_n * (size_t)b->pit_n * 4 * sizeof(float) + (size_t)b->pit_keyn * sizeof(float);
+    if (b->mc_min) n += m * (2 * sizeof(float) + 1) + PVRI_VOX_PAD;
+    if (b->class_key) n += (size_t)b->class_n * sizeof(float);
+    return n;
+}
+
+pvr_voxel_type pvr_brick_type(const pvr_brick *b) { return b ? b->type : PVR_FLOAT32; }
 
 /* NULL bricks: boxes come back zeroed, the footprint empty. */
 void pvr_brick_owned(const pvr_brick *b, int lo[3], int hi[3])
@@ -195,117 +344,122 @@ void pvr_brick_volume_box(const pvr_brick *b, double lo[3], double hi[3])
     }
 }
 
-/* Central differences in world units, one-sided on the volume's faces.
- * Only voxels of the owned box are ever sampled; others get 0. */
-static void brick_gradient(const pvr_brick *b, int i, int j, int k, float g[3])
+/* --- gouraud: the preshade ------------------------------------------------ */
+
+/* One voxel's ambient + diffuse: its central-difference gradient (one-sided
+ * on faces: the replicated layer and the face factor), normalised; a
+ * vanishing or non-finite gradient counts as facing the light. */
+static inline float voxel_shade(const pvr_brick *b, const int type, ptrdiff_t idx, const float s[3], const float L[3],
+                                float ka, float kd)
 {
-    const int c[3] = {i, j, k};
-    const size_t st[3] = {1, (size_t)b->sd[0], (size_t)b->sd[0] * (size_t)b->sd[1]};
-    size_t idx = (size_t)i + st[1] * (size_t)j + st[2] * (size_t)k;
-    int a;
-    for (a = 0; a < 3; a++) {
-        int gi = b->slo[a] + c[a];
-        double d;
-        if (gi == 0) d = ((double)b->val[idx + st[a]] - b->val[idx]) / b->spacing[a];
-        else if (gi == b->gdims[a] - 1) d = ((double)b->val[idx] - b->val[idx - st[a]]) / b->spacing[a];
-        else d = ((double)b->val[idx + st[a]] - b->val[idx - st[a]]) / (2.0 * b->spacing[a]);
-        g[a] = (float)d;
+    const void *v = b->vox;
+    float g[3], nx, ny, nz, d;
+    g[0] = (pvri_vox(v, type, idx + 1) - pvri_vox(v, type, idx - 1)) * s[0];
+    g[1] = (pvri_vox(v, type, idx + b->sy) - pvri_vox(v, type, idx - b->sy)) * s[1];
+    g[2] = (pvri_vox(v, type, idx + b->sz) - pvri_vox(v, type, idx - b->sz)) * s[2];
+    if (!(g[0] == g[0] && g[1] == g[1] && g[2] == g[2])) g[0] = g[1] = g[2] = 0;
+    d = pvri_shade_diffuse(g[0], g[1], g[2], L, &nx, &ny, &nz);
+    return ka + kd * d;
+}
+
+/* Shades row (j, k) between global x i0 and i1 where rowvis allows. */
+static inline uint64_t shade_row(pvr_brick *b, const int type, int i0, int i1, int j, int k, const float sj_k[2],
+                                 const unsigned char *rowvis, const int *mx, const float L[3], float ka, float kd,
+                                 float qs)
+{
+    uint64_t n = 0;
+    int i;
+    ptrdiff_t idx = pvri_vidx(b, i0, j, k);
+    for (i = i0; i <= i1; i++, idx++) {
+        float s[3], sh;
+        if (rowvis && !rowvis[mx[2 * (i - i0)]] && !rowvis[mx[2 * (i - i0) + 1]]) continue;
+        s[0] = i == 0 || i == b->gdims[0] - 1 ? b->gsf[0] : b->gsc[0];
+        s[1] = sj_k[0];
+        s[2] = sj_k[1];
+        sh = voxel_shade(b, type, idx, s, L, ka, kd) * qs + 0.5f;
+        b->shade[idx] = sh < 65535.0f ? (uint16_t)sh : (uint16_t)65535;
+        n++;
     }
+    return n;
 }
 
-/* Voxels whose value, gradient or shade a sample can read: the owned box
+/*
+ * Preshades (ambient + diffuse) the voxels a sample can read: the owned box
  * and one voxel around it (pre-integrated segment ends reach half a step
- * past the box), within the volume. Their central differences need the
- * second ghost voxel. */
-int pvri_brick_sampled(const pvr_brick *b, int i, int j, int k)
-{
-    int gi = b->slo[0] + i, gj = b->slo[1] + j, gk = b->slo[2] + k;
-    return gi >= b->lo[0] - 1 && gi <= b->hi[0] + 1 && gj >= b->lo[1] - 1 && gj <= b->hi[1] + 1 &&
-           gk >= b->lo[2] - 1 && gk <= b->hi[2] + 1;
-}
-
-pvr_status pvri_brick_build_grad4(pvr_brick *b)
-{
-    int i, j, k;
-    if (b->grad4) return PVR_OK;
-    b->grad4 = pvri_brick_malloc(b->nvox * 4 * sizeof(float));
-    if (!b->grad4) return PVR_ENOMEM;
-#pragma omp parallel for schedule(static) private(i, j)
-    for (k = 0; k < b->sd[2]; k++)
-        for (j = 0; j < b->sd[1]; j++)
-            for (i = 0; i < b->sd[0]; i++) {
-                size_t idx = (size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k);
-                float *o = b->grad4 + 4 * idx, g[3] = {0, 0, 0};
-                if (pvri_brick_sampled(b, i, j, k)) brick_gradient(b, i, j, k, g);
-                o[0] = b->val[idx];
-                o[1] = g[0];
-                o[2] = g[1];
-                o[3] = g[2];
-            }
-    return PVR_OK;
-}
-
-/* Unit normals of the sampled voxels (zero where the gradient vanishes or
- * is not finite), built once per brick: a view change then costs one dot
- * product per voxel. */
-static pvr_status brick_build_normals(pvr_brick *b)
-{
-    int i, j, k;
-    if (b->nrm3) return PVR_OK;
-    if (!(b->nrm3 = pvri_brick_malloc(b->nvox * 3 * sizeof(float)))) return PVR_ENOMEM;
-#pragma omp parallel for schedule(static) private(i, j)
-    for (k = 0; k < b->sd[2]; k++)
-        for (j = 0; j < b->sd[1]; j++)
-            for (i = 0; i < b->sd[0]; i++) {
-                size_t idx = (size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k);
-                float g[3] = {0, 0, 0}, *n = b->nrm3 + 3 * idx, nx = 0, ny = 0, nz = 0;
-                static const float L0[3] = {0, 0, 0};
-                if (pvri_brick_sampled(b, i, j, k)) {
-                    brick_gradient(b, i, j, k, g);
-                    if (g[0] == g[0] && g[1] == g[1] && g[2] == g[2]) pvri_shade_diffuse(g[0], g[1], g[2], L0, &nx, &ny, &nz);
-                }
-                n[0] = nx;
-                n[1] = ny;
-                n[2] = nz;
-            }
-    return PVR_OK;
-}
-
-/* Preshades (value, ambient + diffuse) per voxel for gouraud: only voxels
- * that a sample can read, and with skipping only those of non-empty
- * macrocells. Rebuilt when the light, the lighting or the classification
- * changes. A vanishing gradient counts as facing the light, as in phong. */
-pvr_status pvri_brick_build_shade2(pvr_brick *b, const float L[3], double ka, double kd, int only_visible,
-                                     uint64_t *shaded)
+ * past the box), within the volume; with skipping only those a non-empty
+ * macrocell reads. Stored in 16 bits over [0, ka + kd] (a step of at most
+ * 2 / 65535, below float rounding of the colour it scales). Rebuilt when
+ * the light, the lighting or the classification changes. Voxels not
+ * preshaded are never read: a sample reads the voxels of its cell, all
+ * preshaded when the cell's macrocell is non-empty.
+ */
+pvr_status pvri_brick_build_shade(pvr_brick *b, const float L[3], double ka, double kd, int only_visible,
+                                  uint64_t *shaded)
 {
     double key[7] = {L[0], L[1], L[2], ka, kd, only_visible, only_visible ? (double)b->class_gen : 0};
     const float fka = (float)ka, fkd = (float)kd;
-    long n = 0, idx, nv = (long)b->nvox;
-    if (b->shade2 && b->shade_valid && memcmp(key, b->shade_key, sizeof key) == 0) return PVR_OK;
-    if (brick_build_normals(b) || pvri_brick_build_vis(b, only_visible)) return PVR_ENOMEM;
-    if (!b->shade2 && !(b->shade2 = pvri_brick_malloc(b->nvox * 2 * sizeof(float)))) return PVR_ENOMEM;
-#pragma omp parallel for schedule(static) reduction(+ : n)
-    for (idx = 0; idx < nv; idx++) {
-        const float *q = b->nrm3 + 3 * idx;
-        float sh = 0;
-        if (b->vis[idx]) {
-            if (q[0] != 0 || q[1] != 0 || q[2] != 0) sh = fka + fkd * fabsf(q[0] * L[0] + q[1] * L[1] + q[2] * L[2]);
-            else sh = fka + fkd;
-            n++;
-        }
-        b->shade2[2 * idx] = b->val[idx];
-        b->shade2[2 * idx + 1] = sh;
+    float smax = (float)(ka + kd), qs;
+    int v0[3], v1[3], a, i, k, nmc = b->mcd[0], *mx = NULL;
+    unsigned char *vis = NULL;
+    uint64_t n = 0;
+    if (b->shade && b->shade_valid && memcmp(key, b->shade_key, sizeof key) == 0) return PVR_OK;
+    for (a = 0; a < 3; a++) {
+        v0[a] = b->lo[a] > 0 ? b->lo[a] - 1 : 0;
+        v1[a] = b->hi[a] < b->gdims[a] - 1 ? b->hi[a] + 1 : b->gdims[a] - 1;
     }
+    if (only_visible) {
+        vis = malloc((size_t)nmc * (size_t)(v1[2] - v0[2] + 1));
+        mx = malloc(2 * sizeof(int) * (size_t)(v1[0] - v0[0] + 1));
+        if (!vis || !mx) {
+            free(vis);
+            free(mx);
+            return PVR_ENOMEM;
+        }
+        for (i = v0[0]; i <= v1[0]; i++) pvri_visible_x(b, i, &mx[2 * (i - v0[0])], &mx[2 * (i - v0[0]) + 1]);
+    }
+    if (!b->shade) {
+        if (!(b->shade = pvri_brick_malloc(b->nvox * sizeof(uint16_t)))) {
+            free(vis);
+            free(mx);
+            return PVR_ENOMEM;
+        }
+        memset(b->shade, 0, b->nvox * sizeof(uint16_t));
+    }
+    if (!(smax > 0)) smax = 1;
+    b->shade_unit = smax / 65535.0f;
+    qs = 65535.0f / smax;
+#pragma omp parallel for schedule(static) reduction(+ : n)
+    for (k = v0[2]; k <= v1[2]; k++) {
+        unsigned char *rowvis = vis ? vis + (size_t)nmc * (size_t)(k - v0[2]) : NULL;
+        float sk = k == 0 || k == b->gdims[2] - 1 ? b->gsf[2] : b->gsc[2];
+        int j;
+        for (j = v0[1]; j <= v1[1]; j++) {
+            float s2[2];
+            s2[0] = j == 0 || j == b->gdims[1] - 1 ? b->gsf[1] : b->gsc[1];
+            s2[1] = sk;
+            if (rowvis) pvri_visible_row(b, j, k, rowvis);
+            switch (b->type) {
+            case PVR_UINT8: n += shade_row(b, PVR_UINT8, v0[0], v1[0], j, k, s2, rowvis, mx, L, fka, fkd, qs); break;
+            case PVR_INT16: n += shade_row(b, PVR_INT16, v0[0], v1[0], j, k, s2, rowvis, mx, L, fka, fkd, qs); break;
+            case PVR_UINT16: n += shade_row(b, PVR_UINT16, v0[0], v1[0], j, k, s2, rowvis, mx, L, fka, fkd, qs); break;
+            default: n += shade_row(b, PVR_FLOAT32, v0[0], v1[0], j, k, s2, rowvis, mx, L, fka, fkd, qs); break;
+            }
+        }
+    }
+    free(vis);
+    free(mx);
     memcpy(b->shade_key, key, sizeof key);
     b->shade_valid = 1;
-    *shaded += (uint64_t)n;
+    *shaded += n;
     return PVR_OK;
 }
+
+/* --- sampling ------------------------------------------------------------- */
 
 pvr_status pvr_brick_sample(pvr_brick *b, const double p[3], double *value, double grad[3])
 {
     int c[3], a;
-    float f[3], r[4];
+    float f[3], u, s[3][2], g[3];
     ptrdiff_t base;
     if (!b || !p || !value) return PVR_EINVAL;
     for (a = 0; a < 3; a++) {
@@ -314,13 +468,14 @@ pvr_status pvr_brick_sample(pvr_brick *b, const double p[3], double *value, doub
         c[a] = (int)p[a];
         if (c[a] > b->gdims[a] - 2) c[a] = b->gdims[a] - 2;
         f[a] = (float)(p[a] - c[a]);
+        pvri_grad_factors(b, a, c[a], s[a]);
     }
-    if (pvri_brick_build_grad4(b)) return PVR_ENOMEM;
-    base = (ptrdiff_t)(c[0] - b->slo[0]) + (ptrdiff_t)b->sd[0] * (c[1] - b->slo[1]) +
-           (ptrdiff_t)b->sd[0] * b->sd[1] * (c[2] - b->slo[2]);
-    pvri_trilerp(b->grad4, 4, base, b->sd[0], (ptrdiff_t)b->sd[0] * b->sd[1], f[0], f[1], f[2], r);
-    *value = b->range[0] + (double)r[0] * (b->range[1] - b->range[0]);
-    if (grad)
-        for (a = 0; a < 3; a++) grad[a] = (double)r[1 + a] * (b->range[1] - b->range[0]);
+    base = pvri_vidx(b, c[0], c[1], c[2]);
+    u = pvri_value(b->vox, b->type, base, b->sy, b->sz, b->vscale, b->voff, f[0], f[1], f[2]);
+    *value = b->range[0] + (double)u * (b->range[1] - b->range[0]);
+    if (grad) {
+        pvri_gradient(b->vox, b->type, base, b->sy, b->sz, f[0], f[1], f[2], (const float(*)[2])s, g);
+        for (a = 0; a < 3; a++) grad[a] = (double)g[a] * (b->range[1] - b->range[0]);
+    }
     return PVR_OK;
 }

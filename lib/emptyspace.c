@@ -1,12 +1,48 @@
 /*
  * emptyspace.c - empty-space skipping: per-macrocell value ranges, their
  * classification for a baked TF table, the voxels a non-empty macrocell
- * reads (gouraud preshades only those), and footprints.
+ * can read (gouraud preshades only those), and footprints.
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include "renderi.h"
+
+/* The voxel range [v0, v1] on axis a whose values macrocell m's samples
+ * can interpolate: its cells, grown by one voxel so that pre-integrated
+ * segments, whose ends lie up to one voxel outside the cell (rate >= 0.5),
+ * are covered too. Clamped to the stored box by the callers that read. */
+static void mc_voxels(const pvr_brick *b, int a, int m, int *v0, int *v1)
+{
+    int g = (b->mlo[a] + m) * PVRI_MC;
+    *v0 = (g > b->lo[a] ? g : b->lo[a]) - 1;
+    *v1 = (g + PVRI_MC < b->hi[a] ? g + PVRI_MC : b->hi[a]) + 1;
+}
+
+/* Value range of the voxels [v0, v1] of the storage, normalised. Integer
+ * types: the raw range, normalised like a float32 voxel would be (the
+ * normalisation is monotone, so this is the range of normalised values). */
+static inline void mc_range(const pvr_brick *b, const int type, const int v0[3], const int v1[3], float *lo, float *hi)
+{
+    float mn = INFINITY, mx = -INFINITY;
+    int i, j, k;
+    for (k = v0[2]; k <= v1[2]; k++)
+        for (j = v0[1]; j <= v1[1]; j++) {
+            ptrdiff_t idx = pvri_vidx(b, v0[0], j, k);
+            for (i = v0[0]; i <= v1[0]; i++, idx++) {
+                float v = pvri_vox(b->vox, type, idx);
+                if (v < mn) mn = v;
+                if (v > mx) mx = v;
+            }
+        }
+    if (type != PVR_FLOAT32 && mn <= mx) {
+        double inv = 1.0 / (b->range[1] - b->range[0]);
+        mn = (float)(((double)mn - b->range[0]) * inv);
+        mx = (float)(((double)mx - b->range[0]) * inv);
+    }
+    *lo = mn;
+    *hi = mx;
+}
 
 pvr_status pvri_brick_build_macrocells(pvr_brick *b)
 {
@@ -19,33 +55,22 @@ pvr_status pvri_brick_build_macrocells(pvr_brick *b)
     n = (size_t)b->mcd[0] * (size_t)b->mcd[1] * (size_t)b->mcd[2];
     b->mc_min = malloc(n * sizeof(float));
     b->mc_max = malloc(n * sizeof(float));
-    b->mc_empty = malloc(n);
+    b->mc_empty = calloc(n + PVRI_VOX_PAD, 1);
     if (!b->mc_min || !b->mc_max || !b->mc_empty) return PVR_ENOMEM;
 #pragma omp parallel for schedule(static)
     for (m = 0; m < (int)n; m++) {
-        int mi = m % b->mcd[0], mj = (m / b->mcd[0]) % b->mcd[1], mk = m / (b->mcd[0] * b->mcd[1]);
-        int v0[3], v1[3], c[3] = {mi, mj, mk}, i, j, k, ax;
-        float lo = INFINITY, hi = -INFINITY;
-        /* voxels the cell's samples interpolate, grown by one voxel (within
-         * the stored box) so that pre-integrated segments, whose ends lie up
-         * to half a step outside the cell, are covered too */
+        int c[3] = {m % b->mcd[0], (m / b->mcd[0]) % b->mcd[1], m / (b->mcd[0] * b->mcd[1])}, v0[3], v1[3], ax;
         for (ax = 0; ax < 3; ax++) {
-            int g = (b->mlo[ax] + c[ax]) * PVRI_MC;
-            v0[ax] = (g > b->lo[ax] ? g : b->lo[ax]) - 1;
-            v1[ax] = (g + PVRI_MC < b->hi[ax] ? g + PVRI_MC : b->hi[ax]) + 1;
+            mc_voxels(b, ax, c[ax], &v0[ax], &v1[ax]);
             if (v0[ax] < b->slo[ax]) v0[ax] = b->slo[ax];
             if (v1[ax] > b->shi[ax]) v1[ax] = b->shi[ax];
         }
-        for (k = v0[2]; k <= v1[2]; k++)
-            for (j = v0[1]; j <= v1[1]; j++)
-                for (i = v0[0]; i <= v1[0]; i++) {
-                    float v = b->val[(size_t)(i - b->slo[0]) +
-                                     (size_t)b->sd[0] * ((size_t)(j - b->slo[1]) + (size_t)b->sd[1] * (size_t)(k - b->slo[2]))];
-                    if (v < lo) lo = v;
-                    if (v > hi) hi = v;
-                }
-        b->mc_min[m] = lo;
-        b->mc_max[m] = hi;
+        switch (b->type) {
+        case PVR_UINT8: mc_range(b, PVR_UINT8, v0, v1, &b->mc_min[m], &b->mc_max[m]); break;
+        case PVR_INT16: mc_range(b, PVR_INT16, v0, v1, &b->mc_min[m], &b->mc_max[m]); break;
+        case PVR_UINT16: mc_range(b, PVR_UINT16, v0, v1, &b->mc_min[m], &b->mc_max[m]); break;
+        default: mc_range(b, PVR_FLOAT32, v0, v1, &b->mc_min[m], &b->mc_max[m]); break;
+        }
     }
     return PVR_OK;
 }
@@ -112,42 +137,36 @@ pvr_status pvri_brick_classify(pvr_brick *b, const float *tab, int ntab)
     return PVR_OK;
 }
 
-/* 1 when voxel (global g) along axis a is read by a non-empty macrocell:
- * voxel g is interpolated by cells g-1 and g. */
-static int voxel_visible(const pvr_brick *b, int gi, int gj, int gk)
+/* The macrocells m0 .. m1 (local indices) whose voxel ranges (mc_voxels)
+ * hold voxel g on axis a: those whose samples can read it. g must lie in
+ * the sampled region, lo - 1 .. hi + 1. */
+static void visible_axis(const pvr_brick *b, int a, int g, int *m0, int *m1)
 {
-    int m0[3], m1[3], g[3] = {gi, gj, gk}, a, i, j, k;
-    for (a = 0; a < 3; a++) {
-        int c0 = g[a] - 1 < b->lo[a] ? b->lo[a] : g[a] - 1, c1 = g[a] > b->hi[a] - 1 ? b->hi[a] - 1 : g[a];
-        m0[a] = c0 / PVRI_MC - b->mlo[a];
-        m1[a] = c1 / PVRI_MC - b->mlo[a];
+    int q = g / PVRI_MC - b->mlo[a], m, v0, v1, lo = q - 1 < 0 ? 0 : q - 1, hi = q + 1 > b->mcd[a] - 1 ? b->mcd[a] - 1 : q + 1;
+    *m0 = hi;
+    *m1 = lo;
+    for (m = lo; m <= hi; m++) {
+        mc_voxels(b, a, m, &v0, &v1);
+        if (v0 <= g && g <= v1) {
+            if (m < *m0) *m0 = m;
+            if (m > *m1) *m1 = m;
+        }
     }
-    for (k = m0[2]; k <= m1[2]; k++)
-        for (j = m0[1]; j <= m1[1]; j++)
-            for (i = m0[0]; i <= m1[0]; i++)
-                if (!b->mc_empty[i + b->mcd[0] * (j + b->mcd[1] * k)]) return 1;
-    return 0;
 }
 
-/* Which voxels to preshade: those a sample can read, and with skipping
- * only those a non-empty macrocell reads (per classification). */
-pvr_status pvri_brick_build_vis(pvr_brick *b, int only_visible)
+void pvri_visible_x(const pvr_brick *b, int gi, int *m0, int *m1) { visible_axis(b, 0, gi, m0, m1); }
+
+void pvri_visible_row(const pvr_brick *b, int gj, int gk, unsigned char *rowvis)
 {
-    unsigned gen = only_visible ? b->class_gen * 2u + 1u : 0u;
-    int i, j, k;
-    if (b->vis && b->vis_valid && b->vis_gen == gen) return PVR_OK;
-    if (!b->vis && !(b->vis = pvri_brick_malloc(b->nvox))) return PVR_ENOMEM;
-#pragma omp parallel for schedule(static) private(i, j)
-    for (k = 0; k < b->sd[2]; k++)
-        for (j = 0; j < b->sd[1]; j++)
-            for (i = 0; i < b->sd[0]; i++) {
-                size_t idx = (size_t)i + (size_t)b->sd[0] * ((size_t)j + (size_t)b->sd[1] * (size_t)k);
-                b->vis[idx] = pvri_brick_sampled(b, i, j, k) &&
-                              (!only_visible || voxel_visible(b, b->slo[0] + i, b->slo[1] + j, b->slo[2] + k));
-            }
-    b->vis_gen = gen;
-    b->vis_valid = 1;
-    return PVR_OK;
+    int j0, j1, k0, k1, i, j, k;
+    visible_axis(b, 1, gj, &j0, &j1);
+    visible_axis(b, 2, gk, &k0, &k1);
+    for (i = 0; i < b->mcd[0]; i++) {
+        unsigned char v = 0;
+        for (k = k0; k <= k1 && !v; k++)
+            for (j = j0; j <= j1 && !v; j++) v = !b->mc_empty[i + b->mcd[0] * (j + b->mcd[1] * k)];
+        rowvis[i] = v;
+    }
 }
 
 /* --- footprint ------------------------------------------------------------- */

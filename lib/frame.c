@@ -3,9 +3,11 @@
  * render / composite / gather per frame.
  *
  * Wire formats (all broadcast or sent through the transport wrappers):
- *   distribute: a header of 12 doubles from rank 0 (status, dims, spacing,
- *     origin, range), then each rank's stored box as float32 voxels in data
- *     units, sent point to point by rank 0;
+ *   distribute: a header of 13 doubles from rank 0 (status, dims, spacing,
+ *     origin, range, voxel type), then each rank's stored box in the
+ *     volume's own voxel type (host byte order), sent point to point by
+ *     rank 0, which extracts and frees one box at a time and makes its own
+ *     brick straight from the volume;
  *   update: a header of 32 doubles (status, compositor, camera, render
  *     settings, TF point counts), then the TF points as doubles.
  * Receivers validate every count and value they get.
@@ -14,6 +16,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <sys/resource.h>
 #include "pvri.h"
 #include "pvr/frame.h"
 
@@ -130,26 +133,30 @@ static pvr_status ctx_bcast(pvr_ctx *c, void *buf, size_t len, pvr_err *err, con
     return PVR_OK;
 }
 
-/* Copies the stored box of an owned box out of a volume as float32. */
-static float *ctx_extract(const pvr_volume *v, const int lo[3], const int hi[3], size_t *n)
+/* Copies the stored box of an owned box out of a volume, in its type. */
+static void *ctx_extract(const pvr_volume *v, const int lo[3], const int hi[3], size_t *bytes)
 {
-    int slo[3], shi[3], i, j, k;
-    float *d;
-    size_t m = 0;
+    int slo[3], shi[3], j, k;
+    size_t es = pvr_voxel_size(v->type), row, m = 0;
+    char *d;
     pvr_brick_stored_box(lo, hi, v->dims, slo, shi);
-    *n = (size_t)(shi[0] - slo[0] + 1) * (size_t)(shi[1] - slo[1] + 1) * (size_t)(shi[2] - slo[2] + 1);
-    d = malloc(*n * sizeof(float));
+    row = (size_t)(shi[0] - slo[0] + 1) * es;
+    *bytes = row * (size_t)(shi[1] - slo[1] + 1) * (size_t)(shi[2] - slo[2] + 1);
+    d = malloc(*bytes);
     if (!d) return NULL;
     for (k = slo[2]; k <= shi[2]; k++)
-        for (j = slo[1]; j <= shi[1]; j++)
-            for (i = slo[0]; i <= shi[0]; i++) d[m++] = (float)pvr_volume_get(v, i, j, k);
+        for (j = slo[1]; j <= shi[1]; j++, m += row)
+            memcpy(d + m,
+                   (const char *)v->data + ((size_t)slo[0] + (size_t)v->dims[0] * ((size_t)j + (size_t)v->dims[1] * (size_t)k)) * es,
+                   row);
     return d;
 }
 
 pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double range_in[2], pvr_err *err)
 {
-    double hdr[12];
+    double hdr[13];
     pvr_status s;
+    pvr_voxel_type type;
     int a, r, lo[3], hi[3];
     if (!c) return pvr_err_set(err, PVR_EINVAL, "distribute: no context");
     memset(hdr, 0, sizeof hdr);
@@ -165,6 +172,7 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
         }
         hdr[10] = range[0];
         hdr[11] = range[1];
+        hdr[12] = (double)vol->type;
     }
     if ((s = ctx_bcast(c, hdr, sizeof hdr, err, "distribute"))) return s;
     if (hdr[0] != 1) return pvr_err_set(err, PVR_ECANCELED, "distribute: rank 0 had no volume; job aborted");
@@ -180,6 +188,9 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
     c->range[1] = hdr[11];
     if (!isfinite(c->range[0]) || !isfinite(c->range[1]) || !(c->range[0] < c->range[1]))
         return pvr_err_set(err, PVR_EPROTO, "distribute: bad value range from rank 0");
+    if (!(hdr[12] >= 0 && hdr[12] <= 3) || hdr[12] != floor(hdr[12]))
+        return pvr_err_set(err, PVR_EPROTO, "distribute: bad voxel type from rank 0");
+    type = (pvr_voxel_type)(int)hdr[12];
     pvr_decomp_destroy(c->decomp);
     c->decomp = NULL;
     pvr_brick_destroy(c->brick);
@@ -188,35 +199,36 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
     if (c->rank == 0) {
         for (r = c->p - 1; r >= 0; r--) { /* rank 0's own brick last */
             size_t n;
-            float *d;
+            void *d;
             pvr_decomp_brick(c->decomp, r, lo, hi);
+            if (r == 0) {
+                if ((s = pvr_brick_create(vol, lo, hi, c->range, &c->brick, err))) return s;
+                continue;
+            }
             d = ctx_extract(vol, lo, hi, &n);
             if (!d) return pvr_err_set(err, PVR_ENOMEM, "distribute: out of memory");
-            if (r == 0) {
-                s = pvr_brick_create_from(c->gdims, c->spacing, c->origin, c->range, lo, hi, d, &c->brick, err);
-            } else {
-                s = pvr_send(c->t, r, FRAME_TAG_BRICK, d, n * sizeof(float));
-                if (s)
-                    pvr_err_set(err, s, "distribute: sending rank %d its brick: %s", r, pvr_transport_errmsg(c->t));
-            }
+            s = pvr_send(c->t, r, FRAME_TAG_BRICK, d, n);
+            if (s) pvr_err_set(err, s, "distribute: sending rank %d its brick: %s", r, pvr_transport_errmsg(c->t));
             free(d);
             if (s) return s;
         }
     } else {
         int slo[3], shi[3];
         size_t n, len;
-        float *d;
+        void *d;
         pvr_decomp_brick(c->decomp, c->rank, lo, hi);
         pvr_brick_stored_box(lo, hi, c->gdims, slo, shi);
-        n = (size_t)(shi[0] - slo[0] + 1) * (size_t)(shi[1] - slo[1] + 1) * (size_t)(shi[2] - slo[2] + 1);
-        d = malloc(n * sizeof(float));
+        n = (size_t)(shi[0] - slo[0] + 1) * (size_t)(shi[1] - slo[1] + 1) * (size_t)(shi[2] - slo[2] + 1) *
+            pvr_voxel_size(type);
+        d = malloc(n);
         if (!d) return pvr_err_set(err, PVR_ENOMEM, "distribute: out of memory");
-        s = pvr_recv(c->t, 0, FRAME_TAG_BRICK, d, n * sizeof(float), &len);
-        if (!s && len != n * sizeof(float))
-            s = pvr_err_set(err, PVR_EPROTO, "distribute: brick of %zu bytes, expected %zu", len, n * sizeof(float));
+        s = pvr_recv(c->t, 0, FRAME_TAG_BRICK, d, n, &len);
+        if (!s && len != n)
+            s = pvr_err_set(err, PVR_EPROTO, "distribute: brick of %zu bytes, expected %zu", len, n);
         else if (s)
             pvr_err_set(err, s, "distribute: receiving the brick: %s", pvr_transport_errmsg(c->t));
-        if (!s) s = pvr_brick_create_from(c->gdims, c->spacing, c->origin, c->range, lo, hi, d, &c->brick, err);
+        if (!s)
+            s = pvr_brick_create_from_typed(c->gdims, c->spacing, c->origin, c->range, lo, hi, type, d, &c->brick, err);
         free(d);
         if (s) return s;
     }
@@ -323,10 +335,19 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     return PVR_OK;
 }
 
+/* The process's peak resident set size in bytes (Linux: ru_maxrss is in
+ * kilobytes), 0 when unknown. */
+static uint64_t ctx_peak_rss(void)
+{
+    struct rusage ru;
+    if (getrusage(RUSAGE_SELF, &ru) != 0 || ru.ru_maxrss < 0) return 0;
+    return (uint64_t)ru.ru_maxrss * 1024u;
+}
+
 /* Per-rank stats to rank 0 (max of times, sums and max of counts). */
 static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
 {
-    double mine[9], *all = NULL;
+    double mine[11], *all = NULL;
     size_t *lens = NULL;
     pvr_status s;
     int r;
@@ -334,6 +355,9 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
     mine[4] = (double)st->counters.rays; mine[5] = (double)st->counters.samples;
     mine[6] = (double)st->comp.bytes_sent; mine[7] = (double)st->counters.pixels_active;
     mine[8] = (double)st->comp.bytes_in_place;
+    st->brick_bytes = pvr_brick_bytes(c->brick);
+    st->peak_rss = ctx_peak_rss();
+    mine[9] = (double)st->brick_bytes; mine[10] = (double)st->peak_rss;
     st->ranks = c->p;
     if (c->p == 1) {
         st->max_update = st->update; st->max_render = st->render;
@@ -342,6 +366,8 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
         st->max_bytes_sent = st->total_bytes_sent = st->comp.bytes_sent;
         st->total_bytes_in_place = st->comp.bytes_in_place;
         st->ranks_idle = st->counters.pixels_active == 0;
+        st->total_brick_bytes = st->max_brick_bytes = st->brick_bytes;
+        st->max_peak_rss = st->peak_rss;
         return PVR_OK;
     }
     if (c->rank == 0 && !(lens = calloc((size_t)c->p, sizeof *lens))) return PVR_ENOMEM;
@@ -350,7 +376,7 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
         for (r = 0; r < c->p; r++)
             if (lens[r] != sizeof mine) s = PVR_EPROTO;
         for (r = 0; r < c->p && !s; r++) {
-            const double *x = all + 9 * r;
+            const double *x = all + 11 * r;
             if (x[0] > st->max_update) st->max_update = x[0];
             if (x[1] > st->max_render) st->max_render = x[1];
             if (x[2] > st->max_composite) st->max_composite = x[2];
@@ -361,6 +387,9 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
             if ((uint64_t)x[6] > st->max_bytes_sent) st->max_bytes_sent = (uint64_t)x[6];
             if (x[7] == 0) st->ranks_idle++;
             st->total_bytes_in_place += (uint64_t)x[8];
+            st->total_brick_bytes += (uint64_t)x[9];
+            if ((uint64_t)x[9] > st->max_brick_bytes) st->max_brick_bytes = (uint64_t)x[9];
+            if ((uint64_t)x[10] > st->max_peak_rss) st->max_peak_rss = (uint64_t)x[10];
         }
     }
     free(all);

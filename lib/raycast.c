@@ -1,10 +1,12 @@
 /*
- * raycast.c - the ray loop and pvr_render_brick.
+ * raycast.c - the scalar ray loop and pvr_render_brick.
  *
  * cast_ray (point sampling) and cast_ray_pi (pre-integrated segments) take
- * the shading mode as a compile-time constant of thin wrappers, so each
- * mode gets its own specialised loop: none interpolates 1 channel, gouraud
- * 2 (value, shade), phong 4 (value, gradient) per sample.
+ * the shading mode and the voxel type as compile-time constants of thin
+ * wrappers, so each (mode, type) gets its own specialised loop: none
+ * interpolates the value, gouraud the value and the preshade, phong the
+ * value and, where the sample is not transparent, the central-difference
+ * gradient from the voxels around the cell (renderi.h).
  *
  * Sample positions are computed from the sample index (t = t_entry +
  * (k + 1/2) dt), never accumulated, so no position drifts along long rays,
@@ -17,190 +19,57 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
-#include "renderi.h"
+#include "raycast.h"
 
-/* x^n by squaring for a whole-number exponent (the usual shininess); the
- * general case goes through powf. */
-static inline float spec_pow(float x, float n, int ni)
-{
-    float r = 1.0f;
-    if (ni <= 0) return powf(x, n);
-    while (ni) {
-        if (ni & 1) r *= x;
-        x *= x;
-        ni >>= 1;
-    }
-    return r;
-}
-
-/* --- the ray loop ---------------------------------------------------------- */
-
-typedef struct ray_ctx {
-    const pvr_brick *b;
-    const float *tab; /* (r, g, b, a') x (ntab + 1), opacity-corrected */
-    float tabmax;     /* ntab - 1 */
-    double dt, ert;
-    float ka, kd, ks, shin;
-    int shin_int;      /* shininess as a whole number, 0 when it is not one */
-    float L[3];
-    const float *vol; /* val, shade2 or grad4 by mode */
-    ptrdiff_t sy, sz; /* strides in voxels */
-    double vlo[3], vhi[3]; /* volume box in index space: 0 .. N-1 */
-    double blo[3], bhi[3]; /* owned box */
-    int closed[3];         /* owned box's upper face is the volume's */
-    int cmax[3];           /* largest cell index: N-2 */
-    const unsigned char *mc_empty; /* NULL: no empty-space skipping */
-    const float *pit;      /* pre-integration table (NULL: off) */
-    int pin;               /* its entries per axis */
-    int mlo[3], mcd[3];
-} ray_ctx;
-
-static int ray_owned(const ray_ctx *c, const double p[3])
+/* The sample at index-space p (within the volume box): its cell (clamped
+ * to the last cell, N-2), fractions, storage index and gradient factors. */
+static inline ptrdiff_t cell_at(const ray_ctx *c, const double p[3], float f[3], int ci[3])
 {
     int a;
     for (a = 0; a < 3; a++) {
-        if (!(p[a] >= c->blo[a])) return 0;
-        if (c->closed[a] ? !(p[a] <= c->bhi[a]) : !(p[a] < c->bhi[a])) return 0;
+        ci[a] = (int)p[a];
+        if (ci[a] > c->cmax[a]) ci[a] = c->cmax[a];
+        f[a] = (float)(p[a] - ci[a]);
     }
-    return 1;
+    return (ptrdiff_t)(ci[0] - c->plo[0]) + c->sy * (ci[1] - c->plo[1]) + c->sz * (ci[2] - c->plo[2]);
 }
 
-/* Ray-box slab intersection in index space; returns 0 on a miss. */
-static int ray_slab(const double po[3], const double pd[3], const double lo[3], const double hi[3], double *t0,
-                    double *t1)
+static inline void grad_factors(const ray_ctx *c, const int ci[3], float s[3][2])
 {
-    double a0 = -INFINITY, a1 = INFINITY;
     int a;
     for (a = 0; a < 3; a++) {
-        if (pd[a] == 0.0) {
-            if (po[a] < lo[a] || po[a] > hi[a]) return 0;
-        } else {
-            double ta = (lo[a] - po[a]) / pd[a], tb = (hi[a] - po[a]) / pd[a];
-            if (ta > tb) { double t = ta; ta = tb; tb = t; }
-            if (ta > a0) a0 = ta;
-            if (tb < a1) a1 = tb;
-        }
+        s[a][0] = ci[a] == 0 ? c->gsf[a] : c->gsc[a];
+        s[a][1] = ci[a] + 1 == c->last[a] ? c->gsf[a] : c->gsc[a];
     }
-    *t0 = a0;
-    *t1 = a1;
-    return a0 <= a1;
 }
 
-static inline void sample_pos(const double po[3], const double pd[3], double te, double dt, long k, double p[3])
+/* Phong's colour: ambient + diffuse scale the TF colour, specular adds
+ * white; clamped to 1. */
+static inline void phong(const ray_ctx *c, const float g[3], const float H[3], float rgba[4])
 {
-    double t = te + ((double)k + 0.5) * dt;
-    p[0] = po[0] + t * pd[0];
-    p[1] = po[1] + t * pd[1];
-    p[2] = po[2] + t * pd[2];
-}
-
-static inline void tf_lookup(const ray_ctx *c, float u, float out[4])
-{
-    float f = u * c->tabmax;
-    int j;
-    float w;
-    const float *e;
-    if (!(f > 0)) f = 0;
-    if (f > c->tabmax) f = c->tabmax;
-    j = (int)f;
-    w = f - (float)j;
-    e = c->tab + 4 * j;
-    out[0] = e[0] + w * (e[4] - e[0]);
-    out[1] = e[1] + w * (e[5] - e[1]);
-    out[2] = e[2] + w * (e[6] - e[2]);
-    out[3] = e[3] + w * (e[7] - e[3]);
+    float nx, ny, nz, gx = g[0], gy = g[1], gz = g[2], d, s, sp = 0;
+    if (!(gx == gx && gy == gy && gz == gz)) gx = gy = gz = 0;
+    d = pvri_shade_diffuse(gx, gy, gz, c->L, &nx, &ny, &nz);
+    s = c->ka + c->kd * d;
+    if (nx != 0 || ny != 0 || nz != 0) {
+        float nh = fabsf(nx * H[0] + ny * H[1] + nz * H[2]);
+        sp = c->ks * spec_pow(nh, c->shin, c->shin_int);
+    }
+    rgba[0] = rgba[0] * s + sp;
+    rgba[1] = rgba[1] * s + sp;
+    rgba[2] = rgba[2] * s + sp;
+    if (rgba[0] > 1) rgba[0] = 1;
+    if (rgba[1] > 1) rgba[1] = 1;
+    if (rgba[2] > 1) rgba[2] = 1;
 }
 
 /*
- * The samples of the global lattice this brick owns along a ray: index-space
- * origin and direction, where the ray enters the whole volume (t_entry; an
- * eye inside the volume starts the ray at the eye), and the sample range
- * k0..k1. A slab on a slightly grown box finds the range, then the exact
- * ownership test trims both ends, so rounding never double-counts a sample.
- * Returns 0 when the brick takes no sample of this ray.
+ * One ray through the brick. mode and type are constants in each caller so
+ * the compiler specialises the loop. out = premultiplied (r,g,b,a).
  */
-static inline int ray_span(const ray_ctx *c, const double org[3], const double dir[3], double po[3], double pd[3],
-                           double *te_out, long *k0_out, long *k1_out)
+static inline void cast_ray(const ray_ctx *c, const int mode, const int type, const double org[3],
+                            const double dir[3], float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
 {
-    const pvr_brick *b = c->b;
-    double t0, t1, te, tb0, tb1, p[3], blo[3], bhi[3];
-    long k0, k1;
-    int a;
-    for (a = 0; a < 3; a++) {
-        po[a] = (org[a] - b->origin[a]) / b->spacing[a];
-        pd[a] = dir[a] / b->spacing[a];
-    }
-    if (!ray_slab(po, pd, c->vlo, c->vhi, &t0, &t1)) return 0;
-    te = t0 > 0 ? t0 : 0;
-    if (t1 < te) return 0;
-    for (a = 0; a < 3; a++) {
-        double g = 1e-7 * (1.0 + b->gdims[a]);
-        blo[a] = c->blo[a] - g;
-        bhi[a] = c->bhi[a] + g;
-    }
-    if (!ray_slab(po, pd, blo, bhi, &tb0, &tb1)) return 0;
-    {
-        double f0 = ceil((tb0 - te) / c->dt - 0.5), f1 = floor((tb1 - te) / c->dt - 0.5);
-        if (f1 < 0) return 0;
-        if (f0 < 0) f0 = 0;
-        if (f0 > 4e18 || f1 > 4e18) return 0;
-        k0 = (long)f0;
-        k1 = (long)f1;
-    }
-    while (k0 > 0 && (sample_pos(po, pd, te, c->dt, k0 - 1, p), ray_owned(c, p))) k0--;
-    while (k0 <= k1 && (sample_pos(po, pd, te, c->dt, k0, p), !ray_owned(c, p))) k0++;
-    while (k1 >= k0 && (sample_pos(po, pd, te, c->dt, k1, p), !ray_owned(c, p))) k1--;
-    while ((sample_pos(po, pd, te, c->dt, k1 + 1, p), ray_owned(c, p))) k1++;
-    if (k1 < k0) return 0;
-    *te_out = te;
-    *k0_out = k0;
-    *k1_out = k1;
-    return 1;
-}
-
-/* Blinn halfway vector: the light and the eye along the ray. */
-static inline void ray_halfway(const ray_ctx *c, const double dir[3], float H[3])
-{
-    double h[3], n;
-    int a;
-    for (a = 0; a < 3; a++) h[a] = c->L[a] - dir[a];
-    n = sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2]);
-    for (a = 0; a < 3; a++) H[a] = n > 0 ? (float)(h[a] / n) : 0.0f;
-}
-
-/*
- * The sample at k lies in an empty macrocell (cell i0, j0, l0): moves k to
- * the last sample before the ray leaves that macrocell, one short for
- * rounding, so every sample skipped lies inside the cell, whose opacity is
- * zero. The caller's loop then steps to k + 1. Returns 0 when the ray's
- * owned samples end inside the cell (stop the ray).
- */
-static inline int skip_cell(const ray_ctx *c, const double po[3], const double pd[3], double te, int i0, int j0,
-                            int l0, long *k, long k1)
-{
-    const int cell[3] = {i0 >> 3, j0 >> 3, l0 >> 3};
-    double tx = INFINITY, f;
-    int a;
-    for (a = 0; a < 3; a++) {
-        double tb = INFINITY;
-        if (pd[a] > 0) tb = ((cell[a] + 1) * PVRI_MC - po[a]) / pd[a];
-        else if (pd[a] < 0) tb = (cell[a] * PVRI_MC - po[a]) / pd[a];
-        if (tb < tx) tx = tb;
-    }
-    f = ceil((tx - te) / c->dt - 0.5) - 2;
-    if (f >= (double)k1) return 0;
-    if (f > (double)*k) *k = (long)f;
-    return 1;
-}
-
-/*
- * One ray through the brick. mode is a constant in each caller so the
- * compiler specialises the loop. out = premultiplied (r,g,b,a).
- */
-static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3], const double dir[3],
-                            float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
-{
-    const pvr_brick *b = c->b;
     double po[3], pd[3], te, p[3];
     float C0 = 0, C1 = 0, C2 = 0, A = 0, H[3] = {0, 0, 0};
     long k0, k1, k;
@@ -208,65 +77,38 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
     if (!ray_span(c, org, dir, po, pd, &te, &k0, &k1)) return;
     if (mode == PVR_SHADE_PHONG) ray_halfway(c, dir, H);
     for (k = k0; k <= k1; k++) {
-        int i0, j0, l0;
-        float fx, fy, fz, gx, gy, gz, u, rgba[4], s, a_;
+        int ci[3];
+        float f[3], u, rgba[4], a_;
         ptrdiff_t base;
         sample_pos(po, pd, te, c->dt, k, p);
-        i0 = (int)p[0]; j0 = (int)p[1]; l0 = (int)p[2];
-        if (i0 > c->cmax[0]) i0 = c->cmax[0];
-        if (j0 > c->cmax[1]) j0 = c->cmax[1];
-        if (l0 > c->cmax[2]) l0 = c->cmax[2];
-        fx = (float)(p[0] - i0); fy = (float)(p[1] - j0); fz = (float)(p[2] - l0);
+        base = cell_at(c, p, f, ci);
         if (c->mc_empty) {
-            int mi = (i0 >> 3) - c->mlo[0], mj = (j0 >> 3) - c->mlo[1], mk = (l0 >> 3) - c->mlo[2];
+            int mi = (ci[0] >> 3) - c->mlo[0], mj = (ci[1] >> 3) - c->mlo[1], mk = (ci[2] >> 3) - c->mlo[2];
             if (c->mc_empty[mi + c->mcd[0] * (mj + c->mcd[1] * mk)]) {
                 (*nskip)++;
-                if (!skip_cell(c, po, pd, te, i0, j0, l0, &k, k1)) break;
+                if (!skip_cell(c, po, pd, te, ci[0], ci[1], ci[2], &k, k1)) break;
                 continue;
             }
         }
         (*nsamp)++;
-        base = (ptrdiff_t)(i0 - b->slo[0]) + c->sy * (j0 - b->slo[1]) + c->sz * (l0 - b->slo[2]);
-        if (mode == PVR_SHADE_NONE) {
-            pvri_trilerp(c->vol, 1, base, c->sy, c->sz, fx, fy, fz, &u);
-            if (u != u) continue; /* a non-finite voxel nearby: transparent */
-            tf_lookup(c, u, rgba);
-        } else if (mode == PVR_SHADE_GOURAUD) {
-            float r[2];
-            pvri_trilerp(c->vol, 2, base, c->sy, c->sz, fx, fy, fz, r);
-            u = r[0];
-            if (u != u) continue;
-            tf_lookup(c, u, rgba);
-            if (rgba[3] <= 0) continue;
-            s = r[1];
+        u = pvri_value(c->vox, type, base, c->sy, c->sz, c->vscale, c->voff, f[0], f[1], f[2]);
+        if (u != u) continue; /* a non-finite voxel nearby: transparent */
+        tf_lookup(c, u, rgba);
+        if (rgba[3] <= 0) continue;
+        if (mode == PVR_SHADE_GOURAUD) {
+            float s = pvri_shade_at(c->shade, base, c->sy, c->sz, f[0], f[1], f[2]) * c->shade_unit;
             rgba[0] *= s; rgba[1] *= s; rgba[2] *= s;
             /* ambient + diffuse may exceed 1: clamp as phong does */
             if (rgba[0] > 1) rgba[0] = 1;
             if (rgba[1] > 1) rgba[1] = 1;
             if (rgba[2] > 1) rgba[2] = 1;
-        } else {
-            float r[4], nx, ny, nz, d, sp;
-            pvri_trilerp(c->vol, 4, base, c->sy, c->sz, fx, fy, fz, r);
-            u = r[0];
-            if (u != u) continue;
-            tf_lookup(c, u, rgba);
-            if (rgba[3] <= 0) continue;
-            gx = r[1]; gy = r[2]; gz = r[3];
-            if (!(gx == gx && gy == gy && gz == gz)) gx = gy = gz = 0;
-            d = pvri_shade_diffuse(gx, gy, gz, c->L, &nx, &ny, &nz);
-            s = c->ka + c->kd * d;
-            sp = 0;
-            if (nx != 0 || ny != 0 || nz != 0) {
-                float nh = fabsf(nx * H[0] + ny * H[1] + nz * H[2]);
-                sp = c->ks * spec_pow(nh, c->shin, c->shin_int);
-            }
-            rgba[0] = rgba[0] * s + sp; rgba[1] = rgba[1] * s + sp; rgba[2] = rgba[2] * s + sp;
-            if (rgba[0] > 1) rgba[0] = 1;
-            if (rgba[1] > 1) rgba[1] = 1;
-            if (rgba[2] > 1) rgba[2] = 1;
+        } else if (mode == PVR_SHADE_PHONG) {
+            float g[3], s[3][2];
+            grad_factors(c, ci, s);
+            pvri_gradient(c->vox, type, base, c->sy, c->sz, f[0], f[1], f[2], (const float(*)[2])s, g);
+            phong(c, g, H, rgba);
         }
         a_ = rgba[3];
-        if (a_ <= 0) continue;
         {
             float w = (1.0f - A) * a_;
             C0 += w * rgba[0];
@@ -285,24 +127,34 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const double org[3
     out[3] = A;
 }
 
-/* The n channels of the volume at index-space point q (any point of the
- * volume box within the stored box), clamped as the sample loop clamps. */
-static inline void interp_at(const ray_ctx *c, const int n, const double q[3], float *out)
+/* The channels of the volume at index-space point q (any point of the
+ * volume box within a voxel of the owned box), clamped as the sample loop
+ * clamps: out[0] = u; gouraud out[1] = shade; phong out[1..3] = gradient.
+ * The cell is kept where its stencil is stored. */
+static inline void interp_at(const ray_ctx *c, const int mode, const int type, const double q[3], float *out)
 {
     const pvr_brick *b = c->b;
     double p[3];
     int ci[3], a;
     float f[3];
+    ptrdiff_t base;
     for (a = 0; a < 3; a++) {
         p[a] = q[a] < 0 ? 0 : q[a] > c->vhi[a] ? c->vhi[a] : q[a];
         ci[a] = (int)p[a];
         if (ci[a] > c->cmax[a]) ci[a] = c->cmax[a];
-        if (ci[a] > b->shi[a] - 1) ci[a] = b->shi[a] - 1;
-        if (ci[a] < b->slo[a]) ci[a] = b->slo[a];
+        if (ci[a] > b->phi[a] - 2) ci[a] = b->phi[a] - 2;
+        if (ci[a] < b->plo[a] + 1) ci[a] = b->plo[a] + 1;
         f[a] = (float)(p[a] - ci[a]);
     }
-    pvri_trilerp(c->vol, n, (ptrdiff_t)(ci[0] - b->slo[0]) + c->sy * (ci[1] - b->slo[1]) + c->sz * (ci[2] - b->slo[2]), c->sy,
-            c->sz, f[0], f[1], f[2], out);
+    base = (ptrdiff_t)(ci[0] - c->plo[0]) + c->sy * (ci[1] - c->plo[1]) + c->sz * (ci[2] - c->plo[2]);
+    out[0] = pvri_value(c->vox, type, base, c->sy, c->sz, c->vscale, c->voff, f[0], f[1], f[2]);
+    if (mode == PVR_SHADE_GOURAUD) {
+        out[1] = pvri_shade_at(c->shade, base, c->sy, c->sz, f[0], f[1], f[2]) * c->shade_unit;
+    } else if (mode == PVR_SHADE_PHONG) {
+        float s[3][2];
+        grad_factors(c, ci, s);
+        pvri_gradient(c->vox, type, base, c->sy, c->sz, f[0], f[1], f[2], (const float(*)[2])s, out + 1);
+    }
 }
 
 /* Bilinear lookup of the segment table at (front, back). */
@@ -338,8 +190,8 @@ static inline void preint_lookup(const ray_ctx *c, float uf, float ub, float out
  * k + 1; adjacent segments share their end point, so one interpolation per
  * segment.
  */
-static inline void cast_ray_pi(const ray_ctx *c, const int mode, const double org[3], const double dir[3],
-                               float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
+static inline void cast_ray_pi(const ray_ctx *c, const int mode, const int type, const double org[3],
+                               const double dir[3], float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
 {
     const int nch = mode == PVR_SHADE_NONE ? 1 : mode == PVR_SHADE_GOURAUD ? 2 : 4;
     double po[3], pd[3], te, p[3];
@@ -372,12 +224,12 @@ static inline void cast_ray_pi(const ray_ctx *c, const int mode, const double or
         if (!have_front) {
             double t = te + (double)k * c->dt;
             for (a = 0; a < 3; a++) e[a] = po[a] + t * pd[a];
-            interp_at(c, nch, e, fr);
+            interp_at(c, mode, type, e, fr);
         }
         {
             double t = te + (double)(k + 1) * c->dt;
             for (a = 0; a < 3; a++) e[a] = po[a] + t * pd[a];
-            interp_at(c, nch, e, bk);
+            interp_at(c, mode, type, e, bk);
         }
         have_front = 1;
         if (fr[0] != fr[0] || bk[0] != bk[0]) { /* a non-finite voxel nearby: transparent */
@@ -418,40 +270,55 @@ static inline void cast_ray_pi(const ray_ctx *c, const int mode, const double or
     out[3] = A;
 }
 
-static void castpi_none(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, uint64_t *t,
-                        uint64_t *s)
-{
-    cast_ray_pi(c, PVR_SHADE_NONE, o, d, out, n, t, s);
-}
-static void castpi_gouraud(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
-                           uint64_t *t, uint64_t *s)
-{
-    cast_ray_pi(c, PVR_SHADE_GOURAUD, o, d, out, n, t, s);
-}
-static void castpi_phong(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
-                         uint64_t *t, uint64_t *s)
-{
-    cast_ray_pi(c, PVR_SHADE_PHONG, o, d, out, n, t, s);
-}
-
 typedef void (*cast_fn)(const ray_ctx *, const double[3], const double[3], float[4], uint64_t *, uint64_t *,
                         uint64_t *);
-static void cast_none(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, uint64_t *t,
-                      uint64_t *s)
-{
-    cast_ray(c, PVR_SHADE_NONE, o, d, out, n, t, s);
-}
-static void cast_gouraud(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
-                         uint64_t *t, uint64_t *s)
-{
-    cast_ray(c, PVR_SHADE_GOURAUD, o, d, out, n, t, s);
-}
-static void cast_phong(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,
-                       uint64_t *t, uint64_t *s)
-{
-    cast_ray(c, PVR_SHADE_PHONG, o, d, out, n, t, s);
-}
 
+#define CASTERS(TY, NAME)                                                                                             \
+    static void cast_none_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,   \
+                                 uint64_t *t, uint64_t *s)                                                            \
+    {                                                                                                                 \
+        cast_ray(c, PVR_SHADE_NONE, TY, o, d, out, n, t, s);                                                          \
+    }                                                                                                                 \
+    static void cast_gouraud_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4],             \
+                                    uint64_t *n, uint64_t *t, uint64_t *s)                                            \
+    {                                                                                                                 \
+        cast_ray(c, PVR_SHADE_GOURAUD, TY, o, d, out, n, t, s);                                                       \
+    }                                                                                                                 \
+    static void cast_phong_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,  \
+                                  uint64_t *t, uint64_t *s)                                                           \
+    {                                                                                                                 \
+        cast_ray(c, PVR_SHADE_PHONG, TY, o, d, out, n, t, s);                                                         \
+    }                                                                                                                 \
+    static void castpi_none_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, \
+                                   uint64_t *t, uint64_t *s)                                                          \
+    {                                                                                                                 \
+        cast_ray_pi(c, PVR_SHADE_NONE, TY, o, d, out, n, t, s);                                                       \
+    }                                                                                                                 \
+    static void castpi_gouraud_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4],           \
+                                      uint64_t *n, uint64_t *t, uint64_t *s)                                          \
+    {                                                                                                                 \
+        cast_ray_pi(c, PVR_SHADE_GOURAUD, TY, o, d, out, n, t, s);                                                    \
+    }                                                                                                                 \
+    static void castpi_phong_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4],             \
+                                    uint64_t *n, uint64_t *t, uint64_t *s)                                            \
+    {                                                                                                                 \
+        cast_ray_pi(c, PVR_SHADE_PHONG, TY, o, d, out, n, t, s);                                                      \
+    }
+
+CASTERS(PVR_UINT8, u8)
+CASTERS(PVR_INT16, i16)
+CASTERS(PVR_UINT16, u16)
+CASTERS(PVR_FLOAT32, f32)
+
+/* [pre-integration][shading][voxel type] */
+static const cast_fn casters[2][3][4] = {
+    {{cast_none_u8, cast_none_i16, cast_none_u16, cast_none_f32},
+     {cast_gouraud_u8, cast_gouraud_i16, cast_gouraud_u16, cast_gouraud_f32},
+     {cast_phong_u8, cast_phong_i16, cast_phong_u16, cast_phong_f32}},
+    {{castpi_none_u8, castpi_none_i16, castpi_none_u16, castpi_none_f32},
+     {castpi_gouraud_u8, castpi_gouraud_i16, castpi_gouraud_u16, castpi_gouraud_f32},
+     {castpi_phong_u8, castpi_phong_i16, castpi_phong_u16, castpi_phong_f32}},
+};
 
 pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *cam, const pvr_render_params *rp,
                             pvr_image *img, pvr_counters *cnt, pvr_err *err)
@@ -488,9 +355,17 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
         pvr_light_dir(rp, cam, L);
         for (a = 0; a < 3; a++) c.L[a] = (float)L[a];
     }
-    c.sy = b->sd[0];
-    c.sz = (ptrdiff_t)b->sd[0] * b->sd[1];
+    c.type = (int)b->type;
+    c.vox = b->vox;
+    c.sy = b->sy;
+    c.sz = b->sz;
+    c.vscale = b->vscale;
+    c.voff = b->voff;
     for (a = 0; a < 3; a++) {
+        c.plo[a] = b->plo[a];
+        c.gsc[a] = b->gsc[a];
+        c.gsf[a] = b->gsf[a];
+        c.last[a] = b->gdims[a] - 1;
         c.vlo[a] = 0;
         c.vhi[a] = b->gdims[a] - 1;
         c.blo[a] = b->lo[a];
@@ -505,34 +380,21 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
         free((void *)c.tab);
         return pvr_err_set(err, PVR_ENOMEM, "render: cannot classify macrocells");
     }
-
-    switch (rp->shading) {
-    case PVR_SHADE_NONE:
-        c.vol = b->val;
-        cast = cast_none;
-        break;
-    case PVR_SHADE_GOURAUD:
-        if (pvri_brick_build_shade2(b, c.L, rp->ambient, rp->diffuse, rp->skip_empty, &nshaded))
-            s = PVR_ENOMEM;
-        c.vol = b->shade2;
-        cast = cast_gouraud;
-        break;
-    default:
-        if (pvri_brick_build_grad4(b)) s = PVR_ENOMEM;
-        c.vol = b->grad4;
-        cast = cast_phong;
-        break;
+    if (rp->shading == PVR_SHADE_GOURAUD) {
+        if (pvri_brick_build_shade(b, c.L, rp->ambient, rp->diffuse, rp->skip_empty, &nshaded)) s = PVR_ENOMEM;
+        c.shade = b->shade;
+        c.shade_unit = b->shade_unit;
     }
     if (!s && rp->preintegrate) {
         s = pvri_brick_build_preint(b, c.tab, rp->tf_table_size, rp->preint_size);
         c.pit = b->pit;
         c.pin = rp->preint_size;
-        cast = rp->shading == PVR_SHADE_NONE ? castpi_none : rp->shading == PVR_SHADE_GOURAUD ? castpi_gouraud : castpi_phong;
     }
     if (s) {
         free((void *)c.tab);
         return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate shading data");
     }
+    cast = casters[rp->preintegrate ? 1 : 0][(int)rp->shading][c.type];
     if (rp->skip_empty) {
         c.mc_empty = b->mc_empty;
         for (a = 0; a < 3; a++) {

@@ -2,15 +2,32 @@
  * renderi.h - what the parts of the local ray caster share (not installed).
  *
  * The ray caster is split along its parts:
- *   brick.c         brick storage: creation from a volume or from received
- *                   voxels, the per-mode caches (gradients for phong,
- *                   preshaded voxels for gouraud), pvr_brick_sample;
+ *   brick.c         brick storage: voxels in the volume's own type, created
+ *                   from a volume, from received voxels or row by row; the
+ *                   gouraud preshade; pvr_brick_sample;
  *   emptyspace.c    macrocells, their classification for a TF, which voxels
  *                   a non-empty macrocell reads, footprints;
  *   render_params.c render settings, the baked TF table and the
  *                   pre-integration table;
  *   raycast.c       the ray loop and pvr_render_brick (one file, so the
- *                   per-mode loops inline their helpers).
+ *                   per-mode, per-type loops inline their helpers).
+ *
+ * Storage. A brick keeps its voxels in the volume's type (uint8, int16,
+ * uint16 as they are; float32 normalised to the TF's scale, u = (v - r0) /
+ * (r1 - r0), NaN for a non-finite voxel), x fastest, over its storage box:
+ * the stored box (owned box plus 2 ghost voxels, clamped to the volume)
+ * grown by one replicated voxel layer where it touches a volume face. So
+ * every sample's central-difference stencil (cell corners -1 .. +2 on each
+ * axis) lies in memory at constant offsets from the cell's first corner,
+ * with no test; at a face the replicated layer makes v[1] - v[-1] equal
+ * the one-sided difference v[1] - v[0], and the face's factor 1/h instead
+ * of 1/(2h) finishes it. Integer types reach the TF's scale with one
+ * multiply-add after interpolation (u = raw * vscale + voff); gradients
+ * are interpolated from the corners' central differences, as the old
+ * per-voxel gradient array stored them, but computed on the fly. The
+ * layout is the plain x-fastest one on huge pages: a sample's 32 stencil
+ * voxels are then 4 runs of 4 and 8 pairs along x, which the packet code
+ * reads with a few wide loads per ray.
  */
 #ifndef PVR_RENDERI_H
 #define PVR_RENDERI_H
@@ -23,55 +40,65 @@
 /* Macrocell edge in cells: macrocells are aligned to multiples of PVRI_MC
  * in global voxel indices. */
 #define PVRI_MC 8
+/* Bytes allocated past the last storage voxel: the packet code reads 4
+ * bytes where it needs 2 (a pair of uint8 voxels). */
+#define PVRI_VOX_PAD 16
 
 struct pvr_brick {
     int gdims[3];
     double spacing[3], origin[3], range[2];
-    int lo[3], hi[3];   /* owned box, voxel indices (inclusive) */
-    int slo[3], shi[3]; /* stored box, inclusive */
-    int sd[3];          /* stored dims */
-    size_t nvox;
-    float *val;         /* normalised value u = (v - r0) / (r1 - r0); NaN = non-finite voxel */
-    float *grad4;       /* phong: (u, gx, gy, gz) per voxel, built once */
-    float *shade2;      /* gouraud: (u, shade) per voxel, rebuilt when the light changes */
-    float *nrm3;        /* gouraud: unit normal per sampled voxel (0 = none), built once */
-    unsigned char *vis; /* gouraud: voxel read by a non-empty macrocell, per classification */
-    unsigned vis_gen;   /* what the mask was made for: 2 class_gen + 1, or 0 (all sampled) */
-    int vis_valid;
-    float *pit;            /* pre-integration table, pit_n^2 x (r,g,b,a) premultiplied */
-    int pit_n;
-    float *pit_key;        /* the 1-D table (4 x (ntab + 1)) it was built from */
-    int pit_keyn;
+    int lo[3], hi[3];     /* owned box, voxel indices (inclusive) */
+    int slo[3], shi[3];   /* stored box, inclusive */
+    int plo[3], phi[3];   /* storage box: the stored box plus a replicated layer on volume faces */
+    int pd[3];            /* storage dims */
+    ptrdiff_t sy, sz;     /* storage strides, voxels */
+    size_t nvox;          /* storage voxels */
+    pvr_voxel_type type;
+    size_t esize;         /* bytes per voxel */
+    void *vox;            /* storage voxels (see above) */
+    float vscale, voff;   /* u = raw * vscale + voff; 1 and 0 for float32 (stored as u) */
+    float gsc[3], gsf[3]; /* gradient factor per axis: vscale / (2 h) inside, vscale / h on a face */
+    uint16_t *shade;      /* gouraud: ambient + diffuse per storage voxel, in units of shade_unit */
+    float shade_unit;
     double shade_key[7];
     int shade_valid;
+    float *pit;           /* pre-integration table, pit_n^2 x (r,g,b,a) premultiplied */
+    int pit_n;
+    float *pit_key;       /* the 1-D table (4 x (ntab + 1)) it was built from */
+    int pit_keyn;
     /* empty-space skipping: macrocells of MC^3 cells, aligned globally */
-    int mlo[3], mcd[3];    /* first global macrocell index, macrocell counts */
-    float *mc_min, *mc_max;
-    unsigned char *mc_empty;
-    float *class_key;      /* the opacity column the classification was made for */
+    int mlo[3], mcd[3];   /* first global macrocell index, macrocell counts */
+    float *mc_min, *mc_max; /* normalised value range a cell's samples interpolate */
+    unsigned char *mc_empty; /* per cell; PVRI_VOX_PAD bytes of padding after the last */
+    float *class_key;     /* the opacity column the classification was made for */
     int class_n, nonempty;
-    unsigned class_gen;    /* bumped by every reclassification */
-    int nelo[3], nehi[3];  /* voxel box of the non-empty macrocells (owned part) */
+    unsigned class_gen;   /* bumped by every reclassification */
+    int nelo[3], nehi[3]; /* voxel box of the non-empty macrocells (owned part) */
 };
 
 /* brick.c */
 void *pvri_brick_malloc(size_t bytes);
-int pvri_brick_sampled(const pvr_brick *b, int i, int j, int k);
-pvr_status pvri_brick_build_grad4(pvr_brick *b);
-pvr_status pvri_brick_build_shade2(pvr_brick *b, const float L[3], double ka, double kd, int only_visible,
-                                   uint64_t *shaded);
+pvr_status pvri_brick_build_shade(pvr_brick *b, const float L[3], double ka, double kd, int only_visible,
+                                  uint64_t *shaded);
 
 /* emptyspace.c */
 pvr_status pvri_brick_build_macrocells(pvr_brick *b);
 pvr_status pvri_brick_classify(pvr_brick *b, const float *tab, int ntab);
-pvr_status pvri_brick_build_vis(pvr_brick *b, int only_visible);
+/* Which voxels a non-empty macrocell's samples can read: pvri_visible_row
+ * fills rowvis (b->mcd[0] entries) for row (gj, gk): entry i is 1 when a
+ * non-empty macrocell of column i reads that row; voxel gi of the row is
+ * read when rowvis[m0] or rowvis[m1] is, for pvri_visible_x's m0, m1 (one
+ * or two macrocell columns). Every index lies in the sampled region, the
+ * owned box and one voxel around it. */
+void pvri_visible_row(const pvr_brick *b, int gj, int gk, unsigned char *rowvis);
+void pvri_visible_x(const pvr_brick *b, int gi, int *m0, int *m1);
 pvr_rect pvri_footprint_of(const pvr_brick *b, const int vlo[3], const int vhi[3], const pvr_camera *cam);
 
 /* render_params.c */
 float *pvri_tf_bake(const pvr_tf *tf, const double range[2], int ntab, double r);
 pvr_status pvri_brick_build_preint(pvr_brick *b, const float *tab, int ntab, int n);
 
-/* Lambert term of the headlight: two-sided; a vanishing gradient counts as
+/* Lambert term of the light: two-sided; a vanishing gradient counts as
  * facing the light (unshaded). Shared by gouraud and phong. */
 static inline float pvri_shade_diffuse(float gx, float gy, float gz, const float L[3], float *nx, float *ny, float *nz)
 {
@@ -89,24 +116,96 @@ static inline float pvri_shade_diffuse(float gx, float gy, float gz, const float
     }
 }
 
-/* Trilinear interpolation of n interleaved channels at local cell base
- * with fractions (fx, fy, fz); sy, sz are voxel strides. One routine for
- * the ray loop and pvr_brick_sample, so tests check what rendering uses. */
-static inline void pvri_trilerp(const float *vol, const int n, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz, float fx,
-                           float fy, float fz, float *out)
+/* --- scalar sampling: one routine for the ray loops, pvr_brick_sample and
+ * the reference the packet code is tested against ------------------------- */
+
+/* Storage voxel idx as float: the raw value (integer types) or u. */
+static inline float pvri_vox(const void *vox, const int type, ptrdiff_t idx)
 {
-    const float *v = vol + n * base;
-    int ch;
-    sy *= n;
-    sz *= n;
-    for (ch = 0; ch < n; ch++) {
-        float c00 = v[ch] + fx * (v[n + ch] - v[ch]);
-        float c10 = v[sy + ch] + fx * (v[sy + n + ch] - v[sy + ch]);
-        float c01 = v[sz + ch] + fx * (v[sz + n + ch] - v[sz + ch]);
-        float c11 = v[sy + sz + ch] + fx * (v[sy + sz + n + ch] - v[sy + sz + ch]);
-        float c0 = c00 + fy * (c10 - c00), c1 = c01 + fy * (c11 - c01);
-        out[ch] = c0 + fz * (c1 - c0);
+    switch (type) {
+    case PVR_UINT8: return (float)((const uint8_t *)vox)[idx];
+    case PVR_INT16: return (float)((const int16_t *)vox)[idx];
+    case PVR_UINT16: return (float)((const uint16_t *)vox)[idx];
+    default: return ((const float *)vox)[idx];
     }
+}
+
+static inline float pvri_lerp(float a, float b, float f) { return a + f * (b - a); }
+
+/* Storage index of voxel (i, j, k) (global indices). */
+static inline ptrdiff_t pvri_vidx(const pvr_brick *b, int i, int j, int k)
+{
+    return (ptrdiff_t)(i - b->plo[0]) + b->sy * (ptrdiff_t)(j - b->plo[1]) + b->sz * (ptrdiff_t)(k - b->plo[2]);
+}
+
+/* The normalised value u at fractions (fx, fy, fz) of the cell whose first
+ * corner is storage voxel base: x, then y, then z. */
+static inline float pvri_value(const void *vox, const int type, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz, float vscale,
+                               float voff, float fx, float fy, float fz)
+{
+    float c00 = pvri_lerp(pvri_vox(vox, type, base), pvri_vox(vox, type, base + 1), fx);
+    float c10 = pvri_lerp(pvri_vox(vox, type, base + sy), pvri_vox(vox, type, base + sy + 1), fx);
+    float c01 = pvri_lerp(pvri_vox(vox, type, base + sz), pvri_vox(vox, type, base + sz + 1), fx);
+    float c11 = pvri_lerp(pvri_vox(vox, type, base + sy + sz), pvri_vox(vox, type, base + sy + sz + 1), fx);
+    float r = pvri_lerp(pvri_lerp(c00, c10, fy), pvri_lerp(c01, c11, fy), fz);
+    return type == PVR_FLOAT32 ? r : r * vscale + voff;
+}
+
+/*
+ * The interpolated central-difference gradient (u per world unit) at the
+ * same point. s[a][c] is the factor of corner c (0: the cell's first
+ * corner, 1: the next) on axis a: gsc inside the volume, gsf on a face.
+ * Per axis the differences are interpolated over the other two axes first,
+ * scaled, then interpolated along the axis itself (2 products per axis, not
+ * 8), so a face's one-sided factor applies to its corner only.
+ */
+static inline void pvri_gradient(const void *vox, const int type, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz,
+                                 float fx, float fy, float fz, const float s[3][2], float g[3])
+{
+#define PVRI_V(o) pvri_vox(vox, type, base + (o))
+    float e[2];
+    int c;
+    for (c = 0; c < 2; c++) { /* x: at corner x = c */
+        ptrdiff_t o = c;
+        float d00 = PVRI_V(o + 1) - PVRI_V(o - 1), d10 = PVRI_V(o + sy + 1) - PVRI_V(o + sy - 1);
+        float d01 = PVRI_V(o + sz + 1) - PVRI_V(o + sz - 1), d11 = PVRI_V(o + sy + sz + 1) - PVRI_V(o + sy + sz - 1);
+        e[c] = s[0][c] * pvri_lerp(pvri_lerp(d00, d10, fy), pvri_lerp(d01, d11, fy), fz);
+    }
+    g[0] = pvri_lerp(e[0], e[1], fx);
+    for (c = 0; c < 2; c++) { /* y */
+        ptrdiff_t o = c * sy;
+        float d00 = PVRI_V(o + sy) - PVRI_V(o - sy), d10 = PVRI_V(o + 1 + sy) - PVRI_V(o + 1 - sy);
+        float d01 = PVRI_V(o + sz + sy) - PVRI_V(o + sz - sy), d11 = PVRI_V(o + 1 + sz + sy) - PVRI_V(o + 1 + sz - sy);
+        e[c] = s[1][c] * pvri_lerp(pvri_lerp(d00, d10, fx), pvri_lerp(d01, d11, fx), fz);
+    }
+    g[1] = pvri_lerp(e[0], e[1], fy);
+    for (c = 0; c < 2; c++) { /* z */
+        ptrdiff_t o = c * sz;
+        float d00 = PVRI_V(o + sz) - PVRI_V(o - sz), d10 = PVRI_V(o + 1 + sz) - PVRI_V(o + 1 - sz);
+        float d01 = PVRI_V(o + sy + sz) - PVRI_V(o + sy - sz), d11 = PVRI_V(o + 1 + sy + sz) - PVRI_V(o + 1 + sy - sz);
+        e[c] = s[2][c] * pvri_lerp(pvri_lerp(d00, d10, fx), pvri_lerp(d01, d11, fx), fy);
+    }
+    g[2] = pvri_lerp(e[0], e[1], fz);
+#undef PVRI_V
+}
+
+/* The gradient factors of cell c (global index of its first corner) on axis
+ * a: corner c and c + 1, one-sided on the volume's faces. */
+static inline void pvri_grad_factors(const pvr_brick *b, int a, int c, float s[2])
+{
+    s[0] = c == 0 ? b->gsf[a] : b->gsc[a];
+    s[1] = c + 1 == b->gdims[a] - 1 ? b->gsf[a] : b->gsc[a];
+}
+
+/* The preshaded value at the same point (gouraud), in shade units. */
+static inline float pvri_shade_at(const uint16_t *sh, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz, float fx, float fy,
+                                  float fz)
+{
+    float c00 = pvri_lerp((float)sh[base], (float)sh[base + 1], fx);
+    float c10 = pvri_lerp((float)sh[base + sy], (float)sh[base + sy + 1], fx);
+    float c01 = pvri_lerp((float)sh[base + sz], (float)sh[base + sz + 1], fx);
+    float c11 = pvri_lerp((float)sh[base + sy + sz], (float)sh[base + sy + sz + 1], fx);
+    return pvri_lerp(pvri_lerp(c00, c10, fy), pvri_lerp(c01, c11, fy), fz);
 }
 
 #endif

@@ -47,6 +47,11 @@ typedef struct pvr_frame_stats {
     int ranks;
     int ranks_idle;      /* ranks whose brick covered no pixel */
     uint64_t total_bytes_in_place; /* pixel bytes read from peers' shared images */
+    /* memory after the frame: this rank's brick (pvr_brick_bytes) and the
+     * process's peak resident set size (bytes; 0 where unknown); on rank 0
+     * also the sum and maximum over the ranks */
+    uint64_t brick_bytes, peak_rss;
+    uint64_t total_brick_bytes, max_brick_bytes, max_peak_rss;
 } pvr_frame_stats;
 
 /* compositor: "serial", "direct-send", "binary-swap" (NULL: binary-swap). */

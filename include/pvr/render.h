@@ -108,8 +108,9 @@ typedef struct pvr_brick pvr_brick;
 /*
  * Makes the brick owning the index box [lo, hi] of volume v (lo < hi,
  * 0 <= lo, hi <= dims-1, integers, on each axis), copying the owned voxels
- * plus the ghosts out of v. The brick keeps its own normalised float copy;
- * v may be destroyed afterwards. range is the global value range (NULL: v's).
+ * plus the ghosts out of v. The brick keeps them in v's voxel type (float32
+ * normalised to the range); v may be destroyed afterwards. range is the
+ * global value range (NULL: v's).
  */
 pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3],
                             const double range[2], pvr_brick **out, pvr_err *err);
@@ -119,18 +120,44 @@ pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3
  * gdims/spacing/origin/range describe the whole volume; lo/hi the owned box;
  * slo/shi the stored box (inclusive voxel indices, ghosts included, which
  * must equal pvr_brick_stored_box(lo, hi, gdims)); data holds the stored
- * box's voxels as float32 in data units, x fastest. The data is copied.
+ * box's voxels as float32 in data units, x fastest. The data is copied and
+ * the brick is a float32 one.
  */
 pvr_status pvr_brick_create_from(const int gdims[3], const double spacing[3],
                                  const double origin[3], const double range[2],
                                  const int lo[3], const int hi[3],
                                  const float *data, pvr_brick **out, pvr_err *err);
+/* The same for voxels of any type (host byte order): the brick keeps that
+ * type, at its size per voxel. */
+pvr_status pvr_brick_create_from_typed(const int gdims[3], const double spacing[3],
+                                       const double origin[3], const double range[2],
+                                       const int lo[3], const int hi[3], pvr_voxel_type type,
+                                       const void *data, pvr_brick **out, pvr_err *err);
+/*
+ * The same, the stored box read row by row into the brick's own memory (no
+ * second copy of the data): fill(user, y, z, dst) writes the row of the
+ * stored box at global y, z (x from slo[0] to shi[0], type's voxels, host
+ * byte order) to dst and returns PVR_OK, or an error that aborts the
+ * creation. Rows come in order, z outer, y inner, each exactly once, so a
+ * reader may pread them from a file in sequence.
+ */
+typedef pvr_status (*pvr_brick_row_fn)(void *user, int y, int z, void *dst);
+pvr_status pvr_brick_create_from_rows(const int gdims[3], const double spacing[3],
+                                      const double origin[3], const double range[2],
+                                      const int lo[3], const int hi[3], pvr_voxel_type type,
+                                      pvr_brick_row_fn fill, void *user, pvr_brick **out,
+                                      pvr_err *err);
 /* The stored box (inclusive voxel indices) for an owned box: lo-2 .. hi+2
  * clamped to the volume. */
 void pvr_brick_stored_box(const int lo[3], const int hi[3], const int gdims[3],
                           int slo[3], int shi[3]);
 void pvr_brick_destroy(pvr_brick *b);
 void pvr_brick_owned(const pvr_brick *b, int lo[3], int hi[3]);
+/* The voxel type the brick stores (PVR_FLOAT32 for NULL). */
+pvr_voxel_type pvr_brick_type(const pvr_brick *b);
+/* Bytes the brick holds now: its voxels, the gouraud preshade once built,
+ * macrocells and tables (0 for NULL). */
+size_t pvr_brick_bytes(const pvr_brick *b);
 /* World-space box of the whole volume and of the brick's owned region. */
 void pvr_brick_world_box(const pvr_brick *b, double lo[3], double hi[3]);
 void pvr_brick_volume_box(const pvr_brick *b, double lo[3], double hi[3]);

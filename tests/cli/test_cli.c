@@ -10,6 +10,7 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <cjson/cJSON.h>
 #include "pvr/pvr.h"
 
 #define RENDER PVR_BUILD_DIR "/bin/pvr-render"
@@ -127,6 +128,32 @@ Test(cli, renders_builtin_head_to_png)
                          corner.max[c]);
     }
     pvr_image_destroy(img);
+}
+
+/* --json reports the memory: bytes per voxel of the bricks (the int16 head
+ * keeps 2 bytes per voxel, plus its ghost and face layers and macrocells),
+ * the largest brick, and the peak resident set size of the process. */
+Test(cli, json_reports_memory)
+{
+    char out[8192];
+    const char *brace;
+    cJSON *j, *m, *bpv, *bb, *rss;
+    int rc = run("builtin:head --size 32x32 -o out.png --json", out, sizeof out);
+    cr_assert_eq(rc, 0, "%s", out);
+    brace = strchr(out, '{');
+    cr_assert(brace, "%s", out);
+    j = cJSON_Parse(brace);
+    cr_assert(j, "not JSON: %s", out);
+    m = cJSON_GetObjectItemCaseSensitive(j, "memory");
+    bpv = m ? cJSON_GetObjectItemCaseSensitive(m, "brick_bytes_per_voxel") : NULL;
+    bb = m ? cJSON_GetObjectItemCaseSensitive(m, "brick_bytes_max_rank") : NULL;
+    rss = m ? cJSON_GetObjectItemCaseSensitive(m, "peak_rss_max_rank") : NULL;
+    cr_assert(cJSON_IsNumber(bpv) && cJSON_IsNumber(bb) && cJSON_IsNumber(rss), "no memory object: %s", out);
+    cr_expect(bpv->valuedouble >= 2 && bpv->valuedouble <= 2.5, "int16 head: %g bytes per voxel", bpv->valuedouble);
+    cr_expect(bb->valuedouble >= 2.0 * 64 * 64 * 93, "brick bytes %g", bb->valuedouble);
+    cr_expect(rss->valuedouble > bb->valuedouble, "peak RSS %g below the brick's %g bytes", rss->valuedouble,
+              bb->valuedouble);
+    cJSON_Delete(j);
 }
 
 Test(cli, help_and_version)

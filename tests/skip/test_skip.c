@@ -348,3 +348,62 @@ Test(skip, cells_at_the_tf_edge)
     }
     pvr_volume_destroy(v);
 }
+
+/*
+ * Gouraud with pre-integration at the edge between a non-empty macrocell
+ * and an empty one. x <= 14 holds 1 (opaque), x >= 15 holds 0 (below the
+ * TF's zero threshold), so macrocell column 1 (cells 8..15, values of
+ * voxels 7..17) is non-empty and column 2 (voxels 15..25) empty. A segment
+ * whose midpoint lies in cell 15 ends up to one voxel further, in cell 16,
+ * and reads voxel 17's preshade: voxel 17 is read by a non-empty macrocell
+ * although the cells next to it (16, 17) are empty, so it must be
+ * preshaded with skipping too (a preshade that keeps only the voxels next
+ * to non-empty cells leaves it 0 and darkens the edge). Rays along x at
+ * rates whose segment ends fall inside cell 16, and oblique views.
+ */
+Test(skip, gouraud_preint_reads_past_the_macrocell_edge)
+{
+    int dims[3] = {32, 16, 16}, i, j, k, ir, iv;
+    const double rates[] = {0.5, 0.55, 0.6, 0.7};
+    const double views[][3] = {{-90, 0, 1}, {-70, 15, 1.2}, {-110, -20, 1.5}};
+    pvr_volume *v;
+    pvr_brick *b;
+    pvr_tf *tf;
+    pvr_err e;
+    double lo[3], hi[3];
+    float *d;
+    int shaded_more = 0;
+    cr_assert_eq(pvr_volume_create(PVR_FLOAT32, dims, NULL, NULL, &v, &e), PVR_OK);
+    d = pvr_volume_data(v);
+    for (k = 0; k < dims[2]; k++)
+        for (j = 0; j < dims[1]; j++)
+            for (i = 0; i < dims[0]; i++) d[i + dims[0] * (j + dims[1] * k)] = i <= 14 ? 1.0f : 0.0f;
+    pvr_volume_touch(v);
+    b = whole(v);
+    pvr_tf_create(1, &tf);
+    pvr_tf_add_alpha(tf, 0.0, 0.0);
+    pvr_tf_add_alpha(tf, 0.3, 0.0);
+    pvr_tf_add_alpha(tf, 1.0, 0.9);
+    pvr_brick_volume_box(b, lo, hi);
+    for (ir = 0; ir < 4; ir++)
+        for (iv = 0; iv < 3; iv++) {
+            pvr_camera cam;
+            pvr_render_params rp;
+            pvr_counters on, off;
+            double dd;
+            pvr_camera_orbit(&cam, lo, hi, views[iv][0], views[iv][1], views[iv][2], 30, 1, 40, 40);
+            pvr_render_params_default(&rp);
+            rp.shading = PVR_SHADE_GOURAUD;
+            rp.preintegrate = 1;
+            rp.rate = rates[ir];
+            rp.ert = 1;
+            dd = on_off(b, tf, &cam, rp, &on, &off, NULL);
+            cr_expect(dd == 0, "rate %g view %d: skipping changed the image by %g", rates[ir], iv, dd);
+            cr_expect(on.cells_skipped > 0, "rate %g view %d: the empty half should be skipped", rates[ir], iv);
+            if (on.voxels_shaded < off.voxels_shaded) shaded_more = 1;
+        }
+    cr_expect(shaded_more, "with skipping, fewer voxels are preshaded than without");
+    pvr_tf_destroy(tf);
+    pvr_brick_destroy(b);
+    pvr_volume_destroy(v);
+}
