@@ -12,6 +12,11 @@
  * (k + 1/2) dt), never accumulated, so no position drifts along long rays,
  * and a brick's samples are exactly those of the global lattice that fall in
  * its owned region (see render.h).
+ *
+ * Point-sampled renders cast each tile's rays in packets where the CPU
+ * has SIMD (raycast_simd.c: the same samples and arithmetic, lane by lane);
+ * cast_ray is the path without, the reference the packets are tested
+ * against, and serves pre-integration.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -320,6 +325,8 @@ static const cast_fn casters[2][3][4] = {
      {castpi_phong_u8, castpi_phong_i16, castpi_phong_u16, castpi_phong_f32}},
 };
 
+const char *pvr_render_simd(void) { return pvri_simd_name(pvri_simd_path()); }
+
 pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *cam, const pvr_render_params *rp,
                             pvr_image *img, pvr_counters *cnt, pvr_err *err)
 {
@@ -330,7 +337,7 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
     double minsp;
     uint64_t nrays = 0, nsamp = 0, nterm = 0, nshaded = 0, nskip = 0;
     pvr_rect tight = {0, 0, 0, 0};
-    int ntx, nty, ntiles, tile, nthreads, ss, a, ti;
+    int ntx, nty, ntiles, tile, nthreads, ss, a, ti, path, packets;
     if (!b || !tf || !cam || !rp || !img) return pvr_err_set(err, PVR_EINVAL, "render: missing argument");
     if ((s = pvr_render_params_check(rp, err))) return s;
     if (img->width != cam->width || img->height != cam->height)
@@ -395,6 +402,9 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
         return pvr_err_set(err, PVR_ENOMEM, "render: cannot allocate shading data");
     }
     cast = casters[rp->preintegrate ? 1 : 0][(int)rp->shading][c.type];
+    /* point sampling goes in ray packets where the CPU has them (raycast_simd.c) */
+    path = pvri_simd_path();
+    packets = path != PVRI_SIMD_SCALAR && !rp->preintegrate;
     if (rp->skip_empty) {
         c.mc_empty = b->mc_empty;
         for (a = 0; a < 3; a++) {
@@ -423,19 +433,45 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
     for (ti = 0; ti < ntiles; ti++) {
         int x0 = fp.x0 + (ti % ntx) * tile, y0 = fp.y0 + (ti / ntx) * tile;
         int x1 = x0 + tile < fp.x1 ? x0 + tile : fp.x1, y1 = y0 + tile < fp.y1 ? y0 + tile : fp.y1;
-        int x, y, sx, sy;
+        int x, y, sx, sy, nr = (x1 - x0) * (y1 - y0) * ss * ss, n = 0;
         pvr_rect lit = {x1, y1, x0, y0}; /* pixels this tile made non-zero */
+        double *rd = packets ? malloc((size_t)nr * 6 * sizeof(double)) : NULL;
+        float *ro = rd ? malloc((size_t)nr * 4 * sizeof(float)) : NULL;
+        if (ro) { /* the tile's rays, pixel by pixel, cast in packets */
+            pvri_rays rays;
+            for (y = y0; y < y1; y++)
+                for (x = x0; x < x1; x++)
+                    for (sy = 0; sy < ss; sy++)
+                        for (sx = 0; sx < ss; sx++, n++)
+                            pvr_camera_ray(cam, x + (sx + 0.5) / ss, y + (sy + 0.5) / ss, rd + 3 * (size_t)n,
+                                           rd + 3 * ((size_t)nr + (size_t)n));
+            rays.org = rd;
+            rays.dir = rd + 3 * (size_t)nr;
+            rays.out = ro;
+            rays.n = nr;
+            if (!pvri_cast_packets(path, &c, (int)rp->shading, &rays, &nsamp, &nterm, &nskip))
+                for (n = 0; n < nr; n++)
+                    cast(&c, rays.org + 3 * (size_t)n, rays.dir + 3 * (size_t)n, ro + 4 * (size_t)n, &nsamp, &nterm,
+                         &nskip);
+            nrays += (uint64_t)nr;
+            n = 0;
+        }
         for (y = y0; y < y1; y++)
             for (x = x0; x < x1; x++) {
                 float acc[4] = {0, 0, 0, 0}, o4[4];
                 float *px = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)x);
                 for (sy = 0; sy < ss; sy++)
                     for (sx = 0; sx < ss; sx++) {
-                        double org[3], dir[3];
-                        pvr_camera_ray(cam, x + (sx + 0.5) / ss, y + (sy + 0.5) / ss, org, dir);
-                        cast(&c, org, dir, o4, &nsamp, &nterm, &nskip);
-                        acc[0] += o4[0]; acc[1] += o4[1]; acc[2] += o4[2]; acc[3] += o4[3];
-                        nrays++;
+                        const float *o = o4;
+                        if (ro) {
+                            o = ro + 4 * (size_t)n++;
+                        } else {
+                            double org[3], dir[3];
+                            pvr_camera_ray(cam, x + (sx + 0.5) / ss, y + (sy + 0.5) / ss, org, dir);
+                            cast(&c, org, dir, o4, &nsamp, &nterm, &nskip);
+                            nrays++;
+                        }
+                        acc[0] += o[0]; acc[1] += o[1]; acc[2] += o[2]; acc[3] += o[3];
                     }
                 if (ss > 1) {
                     float inv = 1.0f / (float)(ss * ss);
@@ -449,6 +485,8 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
                     if (y + 1 > lit.y1) lit.y1 = y + 1;
                 }
             }
+        free(rd);
+        free(ro);
         if (!pvr_rect_empty(lit)) {
 #pragma omp critical(pvr_render_tight)
             tight = pvr_rect_union(tight, lit);

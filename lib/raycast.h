@@ -193,5 +193,37 @@ static inline int skip_cell(const ray_ctx *c, const double po[3], const double p
     return 1;
 }
 
+/* --- ray packets (raycast_simd.c) ------------------------------------------ */
+
+/* The paths a render can take: one ray at a time in C, or packets of 4
+ * (SSE2) or 8 (AVX2) rays. */
+enum { PVRI_SIMD_SCALAR = 0, PVRI_SIMD_SSE2 = 1, PVRI_SIMD_AVX2 = 2 };
+
+/* The path for this process: the best the CPU has (__builtin_cpu_supports),
+ * or PVR_SIMD=scalar|sse2|avx2 from the environment, lowered to what the
+ * CPU has. */
+int pvri_simd_path(void);
+const char *pvri_simd_name(int path);
+
+/* Rays to cast: origins and directions (3 doubles each) in, premultiplied
+ * (r, g, b, a) per ray out, in the order given. */
+typedef struct pvri_rays {
+    const double *org, *dir;
+    float *out;
+    int n;
+} pvri_rays;
+
+/*
+ * Casts the rays in packets on path (not scalar) for point sampling in
+ * shading mode `mode`, adding to the counters exactly what cast_ray would
+ * for each ray: every lane takes the same samples (lattice, ownership,
+ * skips, termination) and computes each with the same float operations in
+ * the same order, so the pixels equal the scalar ones. Returns 0 when the
+ * path cannot serve this brick (the caller then casts the rays one by one):
+ * storage of 2^31 bytes or more, whose byte offsets do not fit the 32-bit
+ * gather indices.
+ */
+int pvri_cast_packets(int path, const ray_ctx *c, int mode, const pvri_rays *r, uint64_t *nsamp, uint64_t *nterm,
+                      uint64_t *nskip);
 
 #endif
