@@ -17,7 +17,7 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
-#include "renderi.h"
+#include "raycast.h"
 
 /* Large voxel arrays are 2 MiB aligned and asked to live on huge pages (the
  * whole huge pages they hold; the tail keeps small pages, so a brick costs
@@ -346,41 +346,30 @@ void pvr_brick_volume_box(const pvr_brick *b, double lo[3], double hi[3])
 
 /* --- gouraud: the preshade ------------------------------------------------ */
 
-/* One voxel's ambient + diffuse: its central-difference gradient (one-sided
- * on faces: the replicated layer and the face factor), normalised; a
- * vanishing or non-finite gradient counts as facing the light. */
-static inline float voxel_shade(const pvr_brick *b, const int type, ptrdiff_t idx, const float s[3], const float L[3],
-                                float ka, float kd)
+/* Preshades the voxels i0 .. i1 of row (j, k): the x faces (one-sided
+ * factor) one by one, the rest as one run. */
+static void shade_span(pvr_brick *b, int path, int i0, int i1, int j, int k, const float s2[2], const float L[3],
+                       float ka, float kd, float qs)
 {
-    const void *v = b->vox;
-    float g[3], nx, ny, nz, d;
-    g[0] = (pvri_vox(v, type, idx + 1) - pvri_vox(v, type, idx - 1)) * s[0];
-    g[1] = (pvri_vox(v, type, idx + b->sy) - pvri_vox(v, type, idx - b->sy)) * s[1];
-    g[2] = (pvri_vox(v, type, idx + b->sz) - pvri_vox(v, type, idx - b->sz)) * s[2];
-    if (!(g[0] == g[0] && g[1] == g[1] && g[2] == g[2])) g[0] = g[1] = g[2] = 0;
-    d = pvri_shade_diffuse(g[0], g[1], g[2], L, &nx, &ny, &nz);
-    return ka + kd * d;
-}
-
-/* Shades row (j, k) between global x i0 and i1 where rowvis allows. */
-static inline uint64_t shade_row(pvr_brick *b, const int type, int i0, int i1, int j, int k, const float sj_k[2],
-                                 const unsigned char *rowvis, const int *mx, const float L[3], float ka, float kd,
-                                 float qs)
-{
-    uint64_t n = 0;
-    int i;
-    ptrdiff_t idx = pvri_vidx(b, i0, j, k);
-    for (i = i0; i <= i1; i++, idx++) {
-        float s[3], sh;
-        if (rowvis && !rowvis[mx[2 * (i - i0)]] && !rowvis[mx[2 * (i - i0) + 1]]) continue;
-        s[0] = i == 0 || i == b->gdims[0] - 1 ? b->gsf[0] : b->gsc[0];
-        s[1] = sj_k[0];
-        s[2] = sj_k[1];
-        sh = voxel_shade(b, type, idx, s, L, ka, kd) * qs + 0.5f;
-        b->shade[idx] = sh < 65535.0f ? (uint16_t)sh : (uint16_t)65535;
-        n++;
+    float s[3];
+    s[1] = s2[0];
+    s[2] = s2[1];
+    while (i0 <= i1 && (i0 == 0 || i0 == b->gdims[0] - 1)) {
+        ptrdiff_t idx = pvri_vidx(b, i0, j, k);
+        s[0] = b->gsf[0];
+        b->shade[idx] = pvri_shade_voxel(b->vox, (int)b->type, idx, b->sy, b->sz, s, L, ka, kd, qs);
+        i0++;
     }
-    return n;
+    while (i1 >= i0 && i1 == b->gdims[0] - 1) {
+        ptrdiff_t idx = pvri_vidx(b, i1, j, k);
+        s[0] = b->gsf[0];
+        b->shade[idx] = pvri_shade_voxel(b->vox, (int)b->type, idx, b->sy, b->sz, s, L, ka, kd, qs);
+        i1--;
+    }
+    s[0] = b->gsc[0];
+    if (i1 >= i0)
+        pvri_shade_run(path, b->vox, (int)b->type, pvri_vidx(b, i0, j, k), i1 - i0 + 1, b->sy, b->sz, s, L, ka, kd, qs,
+                       b->shade);
 }
 
 /*
@@ -399,7 +388,7 @@ pvr_status pvri_brick_build_shade(pvr_brick *b, const float L[3], double ka, dou
     double key[7] = {L[0], L[1], L[2], ka, kd, only_visible, only_visible ? (double)b->class_gen : 0};
     const float fka = (float)ka, fkd = (float)kd;
     float smax = (float)(ka + kd), qs;
-    int v0[3], v1[3], a, i, k, nmc = b->mcd[0], *mx = NULL;
+    int v0[3], v1[3], a, k, nmc = b->mcd[0], *mx = NULL, path = pvri_simd_path();
     unsigned char *vis = NULL;
     uint64_t n = 0;
     if (b->shade && b->shade_valid && memcmp(key, b->shade_key, sizeof key) == 0) return PVR_OK;
@@ -408,14 +397,15 @@ pvr_status pvri_brick_build_shade(pvr_brick *b, const float L[3], double ka, dou
         v1[a] = b->hi[a] < b->gdims[a] - 1 ? b->hi[a] + 1 : b->gdims[a] - 1;
     }
     if (only_visible) {
+        /* per macrocell column, the voxels of a row it reads */
         vis = malloc((size_t)nmc * (size_t)(v1[2] - v0[2] + 1));
-        mx = malloc(2 * sizeof(int) * (size_t)(v1[0] - v0[0] + 1));
+        mx = malloc(2 * sizeof(int) * (size_t)nmc);
         if (!vis || !mx) {
             free(vis);
             free(mx);
             return PVR_ENOMEM;
         }
-        for (i = v0[0]; i <= v1[0]; i++) pvri_visible_x(b, i, &mx[2 * (i - v0[0])], &mx[2 * (i - v0[0]) + 1]);
+        for (a = 0; a < nmc; a++) pvri_macrocell_voxels(b, 0, a, &mx[2 * a], &mx[2 * a + 1]);
     }
     if (!b->shade) {
         if (!(b->shade = pvri_brick_malloc(b->nvox * sizeof(uint16_t)))) {
@@ -432,17 +422,30 @@ pvr_status pvri_brick_build_shade(pvr_brick *b, const float L[3], double ka, dou
     for (k = v0[2]; k <= v1[2]; k++) {
         unsigned char *rowvis = vis ? vis + (size_t)nmc * (size_t)(k - v0[2]) : NULL;
         float sk = k == 0 || k == b->gdims[2] - 1 ? b->gsf[2] : b->gsc[2];
-        int j;
+        int j, m;
         for (j = v0[1]; j <= v1[1]; j++) {
             float s2[2];
             s2[0] = j == 0 || j == b->gdims[1] - 1 ? b->gsf[1] : b->gsc[1];
             s2[1] = sk;
-            if (rowvis) pvri_visible_row(b, j, k, rowvis);
-            switch (b->type) {
-            case PVR_UINT8: n += shade_row(b, PVR_UINT8, v0[0], v1[0], j, k, s2, rowvis, mx, L, fka, fkd, qs); break;
-            case PVR_INT16: n += shade_row(b, PVR_INT16, v0[0], v1[0], j, k, s2, rowvis, mx, L, fka, fkd, qs); break;
-            case PVR_UINT16: n += shade_row(b, PVR_UINT16, v0[0], v1[0], j, k, s2, rowvis, mx, L, fka, fkd, qs); break;
-            default: n += shade_row(b, PVR_FLOAT32, v0[0], v1[0], j, k, s2, rowvis, mx, L, fka, fkd, qs); break;
+            if (!rowvis) {
+                shade_span(b, path, v0[0], v1[0], j, k, s2, L, fka, fkd, qs);
+                n += (uint64_t)(v1[0] - v0[0] + 1);
+                continue;
+            }
+            /* the union of the visible columns' voxel ranges, run by run
+             * (adjacent ranges overlap, so runs merge) */
+            pvri_visible_row(b, j, k, rowvis);
+            for (m = 0; m < nmc; m++) {
+                int r0, r1;
+                if (!rowvis[m]) continue;
+                r0 = mx[2 * m];
+                r1 = mx[2 * m + 1];
+                while (m + 1 < nmc && rowvis[m + 1] && mx[2 * (m + 1)] <= r1 + 1) r1 = mx[2 * ++m + 1];
+                if (r0 < v0[0]) r0 = v0[0];
+                if (r1 > v1[0]) r1 = v1[0];
+                if (r0 > r1) continue;
+                shade_span(b, path, r0, r1, j, k, s2, L, fka, fkd, qs);
+                n += (uint64_t)(r1 - r0 + 1);
             }
         }
     }

@@ -12,7 +12,7 @@
  * can interpolate: its cells, grown by one voxel so that pre-integrated
  * segments, whose ends lie up to one voxel outside the cell (rate >= 0.5),
  * are covered too. Clamped to the stored box by the callers that read. */
-static void mc_voxels(const pvr_brick *b, int a, int m, int *v0, int *v1)
+void pvri_macrocell_voxels(const pvr_brick *b, int a, int m, int *v0, int *v1)
 {
     int g = (b->mlo[a] + m) * PVRI_MC;
     *v0 = (g > b->lo[a] ? g : b->lo[a]) - 1;
@@ -61,7 +61,7 @@ pvr_status pvri_brick_build_macrocells(pvr_brick *b)
     for (m = 0; m < (int)n; m++) {
         int c[3] = {m % b->mcd[0], (m / b->mcd[0]) % b->mcd[1], m / (b->mcd[0] * b->mcd[1])}, v0[3], v1[3], ax;
         for (ax = 0; ax < 3; ax++) {
-            mc_voxels(b, ax, c[ax], &v0[ax], &v1[ax]);
+            pvri_macrocell_voxels(b, ax, c[ax], &v0[ax], &v1[ax]);
             if (v0[ax] < b->slo[ax]) v0[ax] = b->slo[ax];
             if (v1[ax] > b->shi[ax]) v1[ax] = b->shi[ax];
         }
@@ -78,7 +78,7 @@ pvr_status pvri_brick_build_macrocells(pvr_brick *b)
 /* Classifies the macrocells for a baked TF table (opacity in column 3),
  * unless the table's opacities are those of the last classification. A
  * prefix count of non-zero entries answers "any opacity in [j0, j1]" in
- * O(1). Returns the number of non-empty macrocells. */
+ * O(1). Sets mc_empty, nonempty (their number) and the box nelo..nehi. */
 pvr_status pvri_brick_classify(pvr_brick *b, const float *tab, int ntab)
 {
     int *cnt, j, m, n = b->mcd[0] * b->mcd[1] * b->mcd[2], a;
@@ -137,7 +137,7 @@ pvr_status pvri_brick_classify(pvr_brick *b, const float *tab, int ntab)
     return PVR_OK;
 }
 
-/* The macrocells m0 .. m1 (local indices) whose voxel ranges (mc_voxels)
+/* The macrocells m0 .. m1 (local indices) whose voxel ranges (pvri_macrocell_voxels)
  * hold voxel g on axis a: those whose samples can read it. g must lie in
  * the sampled region, lo - 1 .. hi + 1. */
 static void visible_axis(const pvr_brick *b, int a, int g, int *m0, int *m1)
@@ -146,15 +146,13 @@ static void visible_axis(const pvr_brick *b, int a, int g, int *m0, int *m1)
     *m0 = hi;
     *m1 = lo;
     for (m = lo; m <= hi; m++) {
-        mc_voxels(b, a, m, &v0, &v1);
+        pvri_macrocell_voxels(b, a, m, &v0, &v1);
         if (v0 <= g && g <= v1) {
             if (m < *m0) *m0 = m;
             if (m > *m1) *m1 = m;
         }
     }
 }
-
-void pvri_visible_x(const pvr_brick *b, int gi, int *m0, int *m1) { visible_axis(b, 0, gi, m0, m1); }
 
 void pvri_visible_row(const pvr_brick *b, int gj, int gk, unsigned char *rowvis)
 {
@@ -167,6 +165,40 @@ void pvri_visible_row(const pvr_brick *b, int gj, int gk, unsigned char *rowvis)
             for (j = j0; j <= j1 && !v; j++) v = !b->mc_empty[i + b->mcd[0] * (j + b->mcd[1] * k)];
         rowvis[i] = v;
     }
+}
+
+/* --- the cost of a brick, per macrocell ----------------------------------- */
+
+void pvr_brick_macrocell_grid(const pvr_brick *b, int mlo[3], int mcd[3])
+{
+    if (!mlo || !mcd) return;
+    if (!b) {
+        memset(mlo, 0, 3 * sizeof(int));
+        memset(mcd, 0, 3 * sizeof(int));
+        return;
+    }
+    memcpy(mlo, b->mlo, sizeof b->mlo);
+    memcpy(mcd, b->mcd, sizeof b->mcd);
+}
+
+pvr_status pvr_brick_nonempty_cells(pvr_brick *b, const pvr_tf *tf, const pvr_render_params *rp,
+                                    unsigned char *nonempty, uint64_t *count, pvr_err *err)
+{
+    float *tab;
+    pvr_status s;
+    size_t n, m;
+    if (!b || !tf || !rp) return pvr_err_set(err, PVR_EINVAL, "macrocells: missing argument");
+    if ((s = pvr_render_params_check(rp, err))) return s;
+    if (!(tab = pvri_tf_bake(tf, b->range, rp->tf_table_size, 1.0 / rp->rate)))
+        return pvr_err_set(err, PVR_ENOMEM, "macrocells: cannot allocate the TF table");
+    s = pvri_brick_classify(b, tab, rp->tf_table_size);
+    free(tab);
+    if (s) return pvr_err_set(err, s, "macrocells: cannot classify");
+    n = (size_t)b->mcd[0] * (size_t)b->mcd[1] * (size_t)b->mcd[2];
+    if (nonempty)
+        for (m = 0; m < n; m++) nonempty[m] = !b->mc_empty[m];
+    if (count) *count = (uint64_t)b->nonempty;
+    return PVR_OK;
 }
 
 /* --- footprint ------------------------------------------------------------- */

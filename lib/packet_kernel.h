@@ -112,7 +112,8 @@ PK_FN void PK(cast)(const ray_ctx *c, const int mode, const int type, const pvri
         if (att)
             for (l = 0; l < W; l++)
                 if (att >> l & 1) lane_advance(&L, l, c, r, &q, mode, &nk);
-        for (l = 0; l < W; l++) live |= (L.ray[l] >= 0) << l;
+        ok = VLIVE(&L);
+        live = VMASK(ok);
         if (!live) break;
         ns += (uint64_t)popcount8(live);
         f[0] = VLOAD(L.f[0]);
@@ -120,7 +121,6 @@ PK_FN void PK(cast)(const ray_ctx *c, const int mode, const int type, const pvri
         f[2] = VLOAD(L.f[2]);
         bv = ILOAD(L.bv);
         ib = ISLL(bv, lg);
-        ok = VLIVE(&L);
         if (mode == PVR_SHADE_PHONG) {
             VF R00[4], R10[4], R01[4], R11[4];
             PK(row4)(type, vox, ib, 0, R00);
@@ -244,15 +244,12 @@ PK_FN void PK(cast)(const ray_ctx *c, const int mode, const int type, const pvri
             VSTORE(L.C[3], A);
         }
         {
-            int term = VMASK(VAND(ok, VGE(A, ert)));
-            for (l = 0; l < W; l++) {
-                if (!(live >> l & 1)) continue;
-                if (term >> l & 1) {
-                    nt++;
-                    PK(finish)(&L, l, r);
-                } else if (++L.k[l] > L.k1[l]) {
-                    PK(finish)(&L, l, r);
-                }
+            /* lanes that terminated, and those past their last sample */
+            int term = VMASK(VAND(ok, VGE(A, ert))), fin = term | PK(step)(&L, live & ~term);
+            nt += (uint64_t)popcount8(term);
+            for (; fin; fin &= fin - 1) {
+                for (l = 0; !(fin >> l & 1); l++) continue;
+                PK(finish)(&L, l, r);
             }
         }
     }
@@ -262,3 +259,23 @@ PK_FN void PK(cast)(const ray_ctx *c, const int mode, const int type, const pvri
 }
 
 #undef VLERP
+
+/* The instance's entry points, one per (shading, voxel type). */
+#define PK_ENTRY1(NAME, MODE, TYPE)                                                                                \
+    PK_ENTRY void PK(NAME)(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)           \
+    {                                                                                                              \
+        PK(cast)(c, MODE, TYPE, r, n, t, s);                                                                       \
+    }
+PK_ENTRY1(none_u8, PVR_SHADE_NONE, PVR_UINT8)
+PK_ENTRY1(none_i16, PVR_SHADE_NONE, PVR_INT16)
+PK_ENTRY1(none_u16, PVR_SHADE_NONE, PVR_UINT16)
+PK_ENTRY1(none_f32, PVR_SHADE_NONE, PVR_FLOAT32)
+PK_ENTRY1(gouraud_u8, PVR_SHADE_GOURAUD, PVR_UINT8)
+PK_ENTRY1(gouraud_i16, PVR_SHADE_GOURAUD, PVR_INT16)
+PK_ENTRY1(gouraud_u16, PVR_SHADE_GOURAUD, PVR_UINT16)
+PK_ENTRY1(gouraud_f32, PVR_SHADE_GOURAUD, PVR_FLOAT32)
+PK_ENTRY1(phong_u8, PVR_SHADE_PHONG, PVR_UINT8)
+PK_ENTRY1(phong_i16, PVR_SHADE_PHONG, PVR_INT16)
+PK_ENTRY1(phong_u16, PVR_SHADE_PHONG, PVR_UINT16)
+PK_ENTRY1(phong_f32, PVR_SHADE_PHONG, PVR_FLOAT32)
+#undef PK_ENTRY1

@@ -28,7 +28,7 @@
 
 /* The sample at index-space p (within the volume box): its cell (clamped
  * to the last cell, N-2), fractions, storage index and gradient factors. */
-static inline ptrdiff_t cell_at(const ray_ctx *c, const double p[3], float f[3], int ci[3])
+PVRI_INLINE ptrdiff_t cell_at(const ray_ctx *c, const double p[3], float f[3], int ci[3])
 {
     int a;
     for (a = 0; a < 3; a++) {
@@ -39,7 +39,7 @@ static inline ptrdiff_t cell_at(const ray_ctx *c, const double p[3], float f[3],
     return (ptrdiff_t)(ci[0] - c->plo[0]) + c->sy * (ci[1] - c->plo[1]) + c->sz * (ci[2] - c->plo[2]);
 }
 
-static inline void grad_factors(const ray_ctx *c, const int ci[3], float s[3][2])
+PVRI_INLINE void grad_factors(const ray_ctx *c, const int ci[3], float s[3][2])
 {
     int a;
     for (a = 0; a < 3; a++) {
@@ -50,7 +50,7 @@ static inline void grad_factors(const ray_ctx *c, const int ci[3], float s[3][2]
 
 /* Phong's colour: ambient + diffuse scale the TF colour, specular adds
  * white; clamped to 1. */
-static inline void phong(const ray_ctx *c, const float g[3], const float H[3], float rgba[4])
+PVRI_INLINE void phong(const ray_ctx *c, const float g[3], const float H[3], float rgba[4])
 {
     float nx, ny, nz, gx = g[0], gy = g[1], gz = g[2], d, s, sp = 0;
     if (!(gx == gx && gy == gy && gz == gz)) gx = gy = gz = 0;
@@ -72,7 +72,7 @@ static inline void phong(const ray_ctx *c, const float g[3], const float H[3], f
  * One ray through the brick. mode and type are constants in each caller so
  * the compiler specialises the loop. out = premultiplied (r,g,b,a).
  */
-static inline void cast_ray(const ray_ctx *c, const int mode, const int type, const double org[3],
+PVRI_INLINE void cast_ray(const ray_ctx *c, const int mode, const int type, const double org[3],
                             const double dir[3], float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
 {
     double po[3], pd[3], te, p[3];
@@ -136,7 +136,7 @@ static inline void cast_ray(const ray_ctx *c, const int mode, const int type, co
  * volume box within a voxel of the owned box), clamped as the sample loop
  * clamps: out[0] = u; gouraud out[1] = shade; phong out[1..3] = gradient.
  * The cell is kept where its stencil is stored. */
-static inline void interp_at(const ray_ctx *c, const int mode, const int type, const double q[3], float *out)
+PVRI_INLINE void interp_at(const ray_ctx *c, const int mode, const int type, const double q[3], float *out)
 {
     const pvr_brick *b = c->b;
     double p[3];
@@ -163,7 +163,7 @@ static inline void interp_at(const ray_ctx *c, const int mode, const int type, c
 }
 
 /* Bilinear lookup of the segment table at (front, back). */
-static inline void preint_lookup(const ray_ctx *c, float uf, float ub, float out[4])
+PVRI_INLINE void preint_lookup(const ray_ctx *c, float uf, float ub, float out[4])
 {
     const float mx = (float)(c->pin - 1);
     float x = uf * mx, y = ub * mx, wx, wy;
@@ -195,7 +195,7 @@ static inline void preint_lookup(const ray_ctx *c, float uf, float ub, float out
  * k + 1; adjacent segments share their end point, so one interpolation per
  * segment.
  */
-static inline void cast_ray_pi(const ray_ctx *c, const int mode, const int type, const double org[3],
+PVRI_INLINE void cast_ray_pi(const ray_ctx *c, const int mode, const int type, const double org[3],
                                const double dir[3], float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
 {
     const int nch = mode == PVR_SHADE_NONE ? 1 : mode == PVR_SHADE_GOURAUD ? 2 : 4;

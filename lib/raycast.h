@@ -14,7 +14,7 @@
 
 /* x^n by squaring for a whole-number exponent (the usual shininess); the
  * general case goes through powf. */
-static inline float spec_pow(float x, float n, int ni)
+PVRI_INLINE float spec_pow(float x, float n, int ni)
 {
     float r = 1.0f;
     if (ni <= 0) return powf(x, n);
@@ -86,7 +86,7 @@ static inline int ray_slab(const double po[3], const double pd[3], const double 
     return a0 <= a1;
 }
 
-static inline void sample_pos(const double po[3], const double pd[3], double te, double dt, long k, double p[3])
+PVRI_INLINE void sample_pos(const double po[3], const double pd[3], double te, double dt, long k, double p[3])
 {
     double t = te + ((double)k + 0.5) * dt;
     p[0] = po[0] + t * pd[0];
@@ -94,7 +94,7 @@ static inline void sample_pos(const double po[3], const double pd[3], double te,
     p[2] = po[2] + t * pd[2];
 }
 
-static inline void tf_lookup(const ray_ctx *c, float u, float out[4])
+PVRI_INLINE void tf_lookup(const ray_ctx *c, float u, float out[4])
 {
     float f = u * c->tabmax;
     int j;
@@ -225,5 +225,13 @@ typedef struct pvri_rays {
  */
 int pvri_cast_packets(int path, const ray_ctx *c, int mode, const pvri_rays *r, uint64_t *nsamp, uint64_t *nterm,
                       uint64_t *nskip);
+
+/*
+ * Preshades n voxels of a row, storage indices idx .. idx + n - 1, all with
+ * the same axis factors s (none on an x face), into shade: as
+ * pvri_shade_voxel does one by one, 8 at a time with AVX2.
+ */
+void pvri_shade_run(int path, const void *vox, int type, ptrdiff_t idx, int n, ptrdiff_t sy, ptrdiff_t sz,
+                    const float s[3], const float L[3], float ka, float kd, float qs, uint16_t *shade);
 
 #endif

@@ -61,6 +61,14 @@ int pvri_simd_path(void)
     return want < best ? want : best;
 }
 
+/* The preshade run one voxel at a time (the reference, and the tails). */
+static void shade_run_scalar(const void *vox, const int type, ptrdiff_t idx, int n, ptrdiff_t sy, ptrdiff_t sz,
+                             const float s[3], const float L[3], float ka, float kd, float qs, uint16_t *shade)
+{
+    int i;
+    for (i = 0; i < n; i++) shade[idx + i] = pvri_shade_voxel(vox, type, idx + i, sy, sz, s, L, ka, kd, qs);
+}
+
 #ifdef PVR_X86_SIMD
 
 /* --- what the instances share: lanes, the ray list, per-lane C ------------ */
@@ -221,8 +229,9 @@ static float float_at_least(double x)
 #define W 8
 #define VF __m256
 #define VI __m256i
-#define PK_FN static __attribute__((target("avx2")))
-#define PK_INL static inline __attribute__((target("avx2")))
+#define PK_FN static inline __attribute__((target("avx2"), always_inline))
+#define PK_INL static inline __attribute__((target("avx2"), always_inline))
+#define PK_ENTRY static __attribute__((target("avx2")))
 #define PK(n) n##_avx2
 #define VSET1(x) _mm256_set1_ps(x)
 #define VZERO _mm256_setzero_ps()
@@ -318,12 +327,28 @@ PK_FN int positions_avx2(const ray_ctx *c, pk_lanes *L)
     return att;
 }
 
+/* k += 1 for the lanes in mask; returns those now past their last sample. */
+PK_FN int step_avx2(pk_lanes *L, int mask)
+{
+    const __m256i bit = _mm256_set_epi64x(8, 4, 2, 1);
+    const __m256d one = _mm256_set1_pd(1.0);
+    int h, over = 0;
+    for (h = 0; h < 2; h++) {
+        __m256d m = _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(mask >> (4 * h)), bit), bit));
+        __m256d k = _mm256_add_pd(_mm256_loadu_pd(L->k + 4 * h), _mm256_and_pd(one, m));
+        _mm256_storeu_pd(L->k + 4 * h, k);
+        over |= _mm256_movemask_pd(_mm256_and_pd(m, _mm256_cmp_pd(k, _mm256_loadu_pd(L->k1 + 4 * h), _CMP_GT_OQ))) << (4 * h);
+    }
+    return over;
+}
+
 #include "packet_kernel.h"
 
 #undef W
 #undef VF
 #undef VI
 #undef PK_FN
+#undef PK_ENTRY
 #undef PK_INL
 #undef PK
 #undef VSET1
@@ -364,8 +389,9 @@ PK_FN int positions_avx2(const ray_ctx *c, pk_lanes *L)
 #define W 4
 #define VF __m128
 #define VI __m128i
-#define PK_FN static __attribute__((target("sse2")))
-#define PK_INL static inline __attribute__((target("sse2")))
+#define PK_FN static inline __attribute__((target("sse2"), always_inline))
+#define PK_INL static inline __attribute__((target("sse2"), always_inline))
+#define PK_ENTRY static __attribute__((target("sse2")))
 #define PK(n) n##_sse2
 #define VSET1(x) _mm_set1_ps(x)
 #define VZERO _mm_setzero_ps()
@@ -435,6 +461,14 @@ PK_INL void fpair_sse2(const char *base, __m128i i, __m128 *a, __m128 *b)
     *b = _mm_loadu_ps(vb);
 }
 
+PK_FN int step_sse2(pk_lanes *L, int mask)
+{
+    int l, over = 0;
+    for (l = 0; l < W; l++)
+        if (mask >> l & 1 && ++L->k[l] > L->k1[l]) over |= 1 << l;
+    return over;
+}
+
 PK_FN int positions_sse2(const ray_ctx *c, pk_lanes *L)
 {
     int l, att = 0;
@@ -447,60 +481,80 @@ PK_FN int positions_sse2(const ray_ctx *c, pk_lanes *L)
 
 #include "packet_kernel.h"
 
+/* --- gouraud's preshade, 8 voxels of a row at a time (AVX2) ----------------- */
+
+/* 8 consecutive voxels from storage index i as floats. */
+__attribute__((target("avx2"))) static inline __m256 load8_avx2(const void *vox, const int type, ptrdiff_t i)
+{
+    switch (type) {
+    case PVR_UINT8:
+        return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64((const __m128i *)(const void *)((const uint8_t *)vox + i))));
+    case PVR_INT16:
+        return _mm256_cvtepi32_ps(_mm256_cvtepi16_epi32(_mm_loadu_si128((const __m128i *)(const void *)((const int16_t *)vox + i))));
+    case PVR_UINT16:
+        return _mm256_cvtepi32_ps(_mm256_cvtepu16_epi32(_mm_loadu_si128((const __m128i *)(const void *)((const uint16_t *)vox + i))));
+    default: return _mm256_loadu_ps((const float *)vox + i);
+    }
+}
+
+/* pvri_shade_voxel for 8 voxels, operation for operation. */
+__attribute__((target("avx2"))) static inline void shade_run_avx2(const void *vox, const int type, ptrdiff_t idx, int n,
+                                                                 ptrdiff_t sy, ptrdiff_t sz, const float s[3],
+                                                                 const float L[3], float ka, float kd, float qs,
+                                                                 uint16_t *shade)
+{
+    const __m256 s0 = _mm256_set1_ps(s[0]), s1 = _mm256_set1_ps(s[1]), s2 = _mm256_set1_ps(s[2]);
+    const __m256 L0 = _mm256_set1_ps(L[0]), L1 = _mm256_set1_ps(L[1]), L2 = _mm256_set1_ps(L[2]);
+    const __m256 one = _mm256_set1_ps(1.0f), vka = _mm256_set1_ps(ka), vkd = _mm256_set1_ps(kd);
+    const __m256 vqs = _mm256_set1_ps(qs), half = _mm256_set1_ps(0.5f), top = _mm256_set1_ps(65535.0f);
+    const __m256 eps = _mm256_set1_ps(1e-20f), sign = _mm256_set1_ps(-0.0f);
+    int i = 0;
+    for (; i + 8 <= n; i += 8) {
+        ptrdiff_t x = idx + i;
+        __m256 gx = _mm256_mul_ps(_mm256_sub_ps(load8_avx2(vox, type, x + 1), load8_avx2(vox, type, x - 1)), s0);
+        __m256 gy = _mm256_mul_ps(_mm256_sub_ps(load8_avx2(vox, type, x + sy), load8_avx2(vox, type, x - sy)), s1);
+        __m256 gz = _mm256_mul_ps(_mm256_sub_ps(load8_avx2(vox, type, x + sz), load8_avx2(vox, type, x - sz)), s2);
+        __m256 nm = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(gx, gx, _CMP_EQ_OQ), _mm256_cmp_ps(gy, gy, _CMP_EQ_OQ)),
+                                  _mm256_cmp_ps(gz, gz, _CMP_EQ_OQ));
+        __m256 n2, lit, inv, d, sh;
+        __m128i q;
+        gx = _mm256_and_ps(gx, nm);
+        gy = _mm256_and_ps(gy, nm);
+        gz = _mm256_and_ps(gz, nm);
+        n2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(gx, gx), _mm256_mul_ps(gy, gy)), _mm256_mul_ps(gz, gz));
+        lit = _mm256_cmp_ps(n2, eps, _CMP_GT_OQ);
+        inv = _mm256_div_ps(one, _mm256_sqrt_ps(n2));
+        d = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_mul_ps(gx, inv), L0), _mm256_mul_ps(_mm256_mul_ps(gy, inv), L1)),
+                          _mm256_mul_ps(_mm256_mul_ps(gz, inv), L2));
+        d = _mm256_blendv_ps(one, _mm256_andnot_ps(sign, d), lit);
+        sh = _mm256_add_ps(_mm256_mul_ps(_mm256_add_ps(vka, _mm256_mul_ps(vkd, d)), vqs), half);
+        sh = _mm256_min_ps(sh, top); /* NaN -> 65535, as the scalar test */
+        {
+            __m256i qi = _mm256_cvttps_epi32(sh);
+            q = _mm_packus_epi32(_mm256_castsi256_si128(qi), _mm256_extracti128_si256(qi, 1));
+        }
+        _mm_storeu_si128((__m128i *)(void *)(shade + x), q);
+    }
+    shade_run_scalar(vox, type, idx + i, n - i, sy, sz, s, L, ka, kd, qs, shade);
+}
+
+void pvri_shade_run(int path, const void *vox, int type, ptrdiff_t idx, int n, ptrdiff_t sy, ptrdiff_t sz,
+                    const float s[3], const float L[3], float ka, float kd, float qs, uint16_t *shade)
+{
+    if (path != PVRI_SIMD_AVX2) {
+        shade_run_scalar(vox, type, idx, n, sy, sz, s, L, ka, kd, qs, shade);
+        return;
+    }
+    switch (type) {
+    case PVR_UINT8: shade_run_avx2(vox, PVR_UINT8, idx, n, sy, sz, s, L, ka, kd, qs, shade); break;
+    case PVR_INT16: shade_run_avx2(vox, PVR_INT16, idx, n, sy, sz, s, L, ka, kd, qs, shade); break;
+    case PVR_UINT16: shade_run_avx2(vox, PVR_UINT16, idx, n, sy, sz, s, L, ka, kd, qs, shade); break;
+    default: shade_run_avx2(vox, PVR_FLOAT32, idx, n, sy, sz, s, L, ka, kd, qs, shade); break;
+    }
+}
+
 /* --- dispatch ---------------------------------------------------------------- */
 
-#define PK_ENTRIES(ISA)                                                                                              \
-    static void none_u8_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)          \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_NONE, PVR_UINT8, r, n, t, s);                                                        \
-    }                                                                                                                \
-    static void none_i16_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)         \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_NONE, PVR_INT16, r, n, t, s);                                                        \
-    }                                                                                                                \
-    static void none_u16_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)         \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_NONE, PVR_UINT16, r, n, t, s);                                                       \
-    }                                                                                                                \
-    static void none_f32_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)         \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_NONE, PVR_FLOAT32, r, n, t, s);                                                      \
-    }                                                                                                                \
-    static void gouraud_u8_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)       \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_GOURAUD, PVR_UINT8, r, n, t, s);                                                     \
-    }                                                                                                                \
-    static void gouraud_i16_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)      \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_GOURAUD, PVR_INT16, r, n, t, s);                                                     \
-    }                                                                                                                \
-    static void gouraud_u16_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)      \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_GOURAUD, PVR_UINT16, r, n, t, s);                                                    \
-    }                                                                                                                \
-    static void gouraud_f32_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)      \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_GOURAUD, PVR_FLOAT32, r, n, t, s);                                                   \
-    }                                                                                                                \
-    static void phong_u8_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)         \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_PHONG, PVR_UINT8, r, n, t, s);                                                       \
-    }                                                                                                                \
-    static void phong_i16_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)        \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_PHONG, PVR_INT16, r, n, t, s);                                                       \
-    }                                                                                                                \
-    static void phong_u16_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)        \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_PHONG, PVR_UINT16, r, n, t, s);                                                      \
-    }                                                                                                                \
-    static void phong_f32_##ISA(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)        \
-    {                                                                                                                \
-        cast_##ISA(c, PVR_SHADE_PHONG, PVR_FLOAT32, r, n, t, s);                                                     \
-    }
-
-PK_ENTRIES(avx2)
-PK_ENTRIES(sse2)
 
 typedef void (*pk_fn)(const ray_ctx *, const pvri_rays *, uint64_t *, uint64_t *, uint64_t *);
 
@@ -527,6 +581,13 @@ int pvri_cast_packets(int path, const ray_ctx *c, int mode, const pvri_rays *r, 
 }
 
 #else /* no x86 SIMD: the scalar path only */
+
+void pvri_shade_run(int path, const void *vox, int type, ptrdiff_t idx, int n, ptrdiff_t sy, ptrdiff_t sz,
+                    const float s[3], const float L[3], float ka, float kd, float qs, uint16_t *shade)
+{
+    (void)path;
+    shade_run_scalar(vox, type, idx, n, sy, sz, s, L, ka, kd, qs, shade);
+}
 
 int pvri_cast_packets(int path, const ray_ctx *c, int mode, const pvri_rays *r, uint64_t *nsamp, uint64_t *nterm,
                       uint64_t *nskip)

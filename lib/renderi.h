@@ -37,6 +37,14 @@
 #include <stdint.h>
 #include "pvri.h"
 
+/* Inlined into each caller even when it has many (the per-mode, per-type
+ * loops are made by constant arguments of one routine). */
+#if defined(__GNUC__)
+#define PVRI_INLINE static inline __attribute__((always_inline))
+#else
+#define PVRI_INLINE static inline
+#endif
+
 /* Macrocell edge in cells: macrocells are aligned to multiples of PVRI_MC
  * in global voxel indices. */
 #define PVRI_MC 8
@@ -86,12 +94,15 @@ pvr_status pvri_brick_build_macrocells(pvr_brick *b);
 pvr_status pvri_brick_classify(pvr_brick *b, const float *tab, int ntab);
 /* Which voxels a non-empty macrocell's samples can read: pvri_visible_row
  * fills rowvis (b->mcd[0] entries) for row (gj, gk): entry i is 1 when a
- * non-empty macrocell of column i reads that row; voxel gi of the row is
- * read when rowvis[m0] or rowvis[m1] is, for pvri_visible_x's m0, m1 (one
- * or two macrocell columns). Every index lies in the sampled region, the
- * owned box and one voxel around it. */
+ * non-empty macrocell of column i reads that row; the row's voxels read
+ * are then those of the visible columns' ranges (pvri_macrocell_voxels on
+ * axis 0). gj, gk lie in the sampled region, the owned box and one voxel
+ * around it. */
 void pvri_visible_row(const pvr_brick *b, int gj, int gk, unsigned char *rowvis);
-void pvri_visible_x(const pvr_brick *b, int gi, int *m0, int *m1);
+/* The voxels v0 .. v1 on axis a whose values macrocell m (local index) can
+ * interpolate: its cells and one voxel around (pre-integrated segment
+ * ends); its min/max cover them, and so does the gouraud preshade. */
+void pvri_macrocell_voxels(const pvr_brick *b, int a, int m, int *v0, int *v1);
 pvr_rect pvri_footprint_of(const pvr_brick *b, const int vlo[3], const int vhi[3], const pvr_camera *cam);
 
 /* render_params.c */
@@ -100,7 +111,7 @@ pvr_status pvri_brick_build_preint(pvr_brick *b, const float *tab, int ntab, int
 
 /* Lambert term of the light: two-sided; a vanishing gradient counts as
  * facing the light (unshaded). Shared by gouraud and phong. */
-static inline float pvri_shade_diffuse(float gx, float gy, float gz, const float L[3], float *nx, float *ny, float *nz)
+PVRI_INLINE float pvri_shade_diffuse(float gx, float gy, float gz, const float L[3], float *nx, float *ny, float *nz)
 {
     float n2 = gx * gx + gy * gy + gz * gz;
     if (!(n2 > 1e-20f)) {
@@ -120,7 +131,7 @@ static inline float pvri_shade_diffuse(float gx, float gy, float gz, const float
  * the reference the packet code is tested against ------------------------- */
 
 /* Storage voxel idx as float: the raw value (integer types) or u. */
-static inline float pvri_vox(const void *vox, const int type, ptrdiff_t idx)
+PVRI_INLINE float pvri_vox(const void *vox, const int type, ptrdiff_t idx)
 {
     switch (type) {
     case PVR_UINT8: return (float)((const uint8_t *)vox)[idx];
@@ -130,17 +141,17 @@ static inline float pvri_vox(const void *vox, const int type, ptrdiff_t idx)
     }
 }
 
-static inline float pvri_lerp(float a, float b, float f) { return a + f * (b - a); }
+PVRI_INLINE float pvri_lerp(float a, float b, float f) { return a + f * (b - a); }
 
 /* Storage index of voxel (i, j, k) (global indices). */
-static inline ptrdiff_t pvri_vidx(const pvr_brick *b, int i, int j, int k)
+PVRI_INLINE ptrdiff_t pvri_vidx(const pvr_brick *b, int i, int j, int k)
 {
     return (ptrdiff_t)(i - b->plo[0]) + b->sy * (ptrdiff_t)(j - b->plo[1]) + b->sz * (ptrdiff_t)(k - b->plo[2]);
 }
 
 /* The normalised value u at fractions (fx, fy, fz) of the cell whose first
  * corner is storage voxel base: x, then y, then z. */
-static inline float pvri_value(const void *vox, const int type, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz, float vscale,
+PVRI_INLINE float pvri_value(const void *vox, const int type, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz, float vscale,
                                float voff, float fx, float fy, float fz)
 {
     float c00 = pvri_lerp(pvri_vox(vox, type, base), pvri_vox(vox, type, base + 1), fx);
@@ -159,7 +170,7 @@ static inline float pvri_value(const void *vox, const int type, ptrdiff_t base, 
  * scaled, then interpolated along the axis itself (2 products per axis, not
  * 8), so a face's one-sided factor applies to its corner only.
  */
-static inline void pvri_gradient(const void *vox, const int type, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz,
+PVRI_INLINE void pvri_gradient(const void *vox, const int type, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz,
                                  float fx, float fy, float fz, const float s[3][2], float g[3])
 {
 #define PVRI_V(o) pvri_vox(vox, type, base + (o))
@@ -197,8 +208,25 @@ static inline void pvri_grad_factors(const pvr_brick *b, int a, int c, float s[2
     s[1] = c + 1 == b->gdims[a] - 1 ? b->gsf[a] : b->gsc[a];
 }
 
+/* Gouraud's preshade of one voxel: ambient + diffuse from its central-
+ * difference gradient (s: the axis factors, one-sided on faces through the
+ * replicated layer), normalised, a vanishing or non-finite gradient
+ * counting as facing the light; quantised to shade units (qs per unit of
+ * shade, rounded, at most 65535). */
+PVRI_INLINE uint16_t pvri_shade_voxel(const void *vox, const int type, ptrdiff_t idx, ptrdiff_t sy, ptrdiff_t sz,
+                                        const float s[3], const float L[3], float ka, float kd, float qs)
+{
+    float g[3], nx, ny, nz, sh;
+    g[0] = (pvri_vox(vox, type, idx + 1) - pvri_vox(vox, type, idx - 1)) * s[0];
+    g[1] = (pvri_vox(vox, type, idx + sy) - pvri_vox(vox, type, idx - sy)) * s[1];
+    g[2] = (pvri_vox(vox, type, idx + sz) - pvri_vox(vox, type, idx - sz)) * s[2];
+    if (!(g[0] == g[0] && g[1] == g[1] && g[2] == g[2])) g[0] = g[1] = g[2] = 0;
+    sh = (ka + kd * pvri_shade_diffuse(g[0], g[1], g[2], L, &nx, &ny, &nz)) * qs + 0.5f;
+    return sh < 65535.0f ? (uint16_t)sh : (uint16_t)65535;
+}
+
 /* The preshaded value at the same point (gouraud), in shade units. */
-static inline float pvri_shade_at(const uint16_t *sh, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz, float fx, float fy,
+PVRI_INLINE float pvri_shade_at(const uint16_t *sh, ptrdiff_t base, ptrdiff_t sy, ptrdiff_t sz, float fx, float fy,
                                   float fz)
 {
     float c00 = pvri_lerp((float)sh[base], (float)sh[base + 1], fx);

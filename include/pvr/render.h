@@ -178,6 +178,22 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
                             pvr_counters *cnt, pvr_err *err);
 
 /*
+ * The brick's cost for empty-space skipping, per macrocell, for a k-d split
+ * that balances work rather than voxels. Macrocells are 8^3 cells aligned
+ * to multiples of 8 in global voxel indices; the brick's grid starts at
+ * macrocell mlo and holds mcd of them per axis (those with cells in its
+ * owned box). pvr_brick_nonempty_cells classifies them for tf with rp's
+ * table size and rate exactly as pvr_render_brick does (the classification
+ * is cached and shared with it), writes 1 per non-empty macrocell to
+ * nonempty (mcd[0] * mcd[1] * mcd[2] bytes, x fastest; may be NULL) and
+ * their number to *count (may be NULL). A non-empty macrocell is one some
+ * ray may take samples in; an empty one costs a ray a skip.
+ */
+void pvr_brick_macrocell_grid(const pvr_brick *b, int mlo[3], int mcd[3]);
+pvr_status pvr_brick_nonempty_cells(pvr_brick *b, const pvr_tf *tf, const pvr_render_params *rp,
+                                    unsigned char *nonempty, uint64_t *count, pvr_err *err);
+
+/*
  * Samples the brick at index-space position p (inside its owned region,
  * else PVR_ERANGE) exactly as the ray caster does: the value trilinearly
  * interpolated (in data units) and, when grad is not NULL, the trilinearly

@@ -407,3 +407,60 @@ Test(skip, gouraud_preint_reads_past_the_macrocell_edge)
     pvr_brick_destroy(b);
     pvr_volume_destroy(v);
 }
+
+/* The per-macrocell cost query against a brute-force count: for each
+ * macrocell of the slab volume (values > 0 only in z 26..30, TF zero up to
+ * 0.1), it is non-empty exactly when its voxels, grown by one (mc_voxels),
+ * reach a value the TF makes visible. A whole brick and two halves (the
+ * seam's macrocells belong to both: each counts its own part). */
+Test(skip, nonempty_cells_match_a_brute_force_count)
+{
+    int dims[3] = {64, 64, 64}, i, j, k, ib;
+    const int boxes[3][2][3] = {{{0, 0, 0}, {63, 63, 63}}, {{0, 0, 0}, {63, 63, 28}}, {{0, 0, 28}, {63, 63, 63}}};
+    pvr_volume *v;
+    pvr_tf *tf;
+    pvr_render_params rp;
+    pvr_err e;
+    float *d;
+    cr_assert_eq(pvr_volume_create(PVR_FLOAT32, dims, NULL, NULL, &v, &e), PVR_OK);
+    d = pvr_volume_data(v);
+    for (k = 0; k < 64; k++)
+        for (j = 0; j < 64; j++)
+            for (i = 0; i < 64; i++)
+                d[i + 64 * (j + 64 * k)] = (k >= 26 && k <= 30) ? (float)(0.6 + 0.4 * sin(0.3 * i) * cos(0.2 * j)) : 0.0f;
+    pvr_volume_touch(v);
+    pvr_tf_create(1, &tf);
+    pvr_tf_add_alpha(tf, 0.0, 0.0);
+    pvr_tf_add_alpha(tf, 0.1, 0.0);
+    pvr_tf_add_alpha(tf, 1.0, 0.3);
+    pvr_render_params_default(&rp);
+    for (ib = 0; ib < 3; ib++) {
+        pvr_brick *b;
+        int mlo[3], mcd[3], m[3], want = 0, mism = 0;
+        uint64_t count = 0;
+        unsigned char *ne;
+        cr_assert_eq(pvr_brick_create(v, boxes[ib][0], boxes[ib][1], NULL, &b, &e), PVR_OK);
+        pvr_brick_macrocell_grid(b, mlo, mcd);
+        ne = malloc((size_t)(mcd[0] * mcd[1] * mcd[2]));
+        cr_assert_eq(pvr_brick_nonempty_cells(b, tf, &rp, ne, &count, &e), PVR_OK, "%s", e.msg);
+        for (m[2] = 0; m[2] < mcd[2]; m[2]++)
+            for (m[1] = 0; m[1] < mcd[1]; m[1]++)
+                for (m[0] = 0; m[0] < mcd[0]; m[0]++) {
+                    /* the cell's voxels, clamped to the owned box's cells, grown by one */
+                    int z0 = (mlo[2] + m[2]) * 8, z1 = z0 + 8, vis;
+                    if (z0 < boxes[ib][0][2]) z0 = boxes[ib][0][2];
+                    if (z1 > boxes[ib][1][2]) z1 = boxes[ib][1][2];
+                    vis = z1 + 1 >= 26 && z0 - 1 <= 30;
+                    want += vis;
+                    mism += vis != ne[m[0] + mcd[0] * (m[1] + mcd[1] * m[2])];
+                }
+        cr_expect_eq(mism, 0, "box %d: %d macrocells classified unlike the brute force", ib, mism);
+        cr_expect_eq(count, (uint64_t)want, "box %d: %llu non-empty, brute force %d", ib, (unsigned long long)count,
+                     want);
+        cr_expect(count > 0 && count < (uint64_t)(mcd[0] * mcd[1] * mcd[2]), "box %d: some but not all", ib);
+        free(ne);
+        pvr_brick_destroy(b);
+    }
+    pvr_tf_destroy(tf);
+    pvr_volume_destroy(v);
+}
