@@ -16,7 +16,8 @@
 #define VLERP(a, b, f) VADD((a), VMUL((f), VSUB((b), (a))))
 
 /* The voxels at storage byte index ib + off voxels and the next along x,
- * as floats (raw for integer types, u for float32). */
+ * as floats (raw for integer types, u for float32; float32 indices in
+ * IPAIRORDER). */
 PK_INL void PK(pair)(const int type, const char *vox, VI ib, ptrdiff_t off, VF *a, VF *b)
 {
     const int es = type == PVR_UINT8 ? 1 : type == PVR_FLOAT32 ? 4 : 2;
@@ -121,6 +122,7 @@ PK_FN void PK(cast)(const ray_ctx *c, const int mode, const int type, const pvri
         f[2] = VLOAD(L.f[2]);
         bv = ILOAD(L.bv);
         ib = ISLL(bv, lg);
+        if (type == PVR_FLOAT32) ib = IPAIRORDER(ib); /* float pairs are read in pair order (FPAIR) */
         if (mode == PVR_SHADE_PHONG) {
             VF R00[4], R10[4], R01[4], R11[4];
             PK(row4)(type, vox, ib, 0, R00);

@@ -406,7 +406,8 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
     path = pvri_simd_path();
     packets = path != PVRI_SIMD_SCALAR && !rp->preintegrate;
     if (rp->skip_empty) {
-        c.mc_empty = b->mc_empty;
+        /* with no empty macrocell there is nothing to skip: rays need not look */
+        if (b->nonempty < b->mcd[0] * b->mcd[1] * b->mcd[2]) c.mc_empty = b->mc_empty;
         for (a = 0; a < 3; a++) {
             c.mlo[a] = b->mlo[a];
             c.mcd[a] = b->mcd[a];

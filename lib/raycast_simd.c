@@ -264,20 +264,21 @@ static float float_at_least(double x)
 #define IGATHER(base, i) _mm256_i32gather_epi32((const int *)(const void *)(base), (i), 1)
 #define FGATHER(base, i) _mm256_i32gather_ps((base), (i), 1)
 #define FPAIR(base, i, a, b) fpair_avx2((base), (i), (a), (b))
+#define IPAIRORDER(i) _mm256_permutevar8x32_epi32((i), _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7))
 #define VLIVE(L) IASF(_mm256_cmpgt_epi32(ILOAD((L)->ray), _mm256_set1_epi32(-1)))
 
-/* Two adjacent floats per lane: one 64-bit load each, then split. */
+/* Two adjacent floats per lane: one 64-bit load each, then split. The
+ * indices come in pair order (IPAIRORDER: lanes 0 1 4 5 | 2 3 6 7), so the
+ * split of the two 4-lane loads lands in lane order with one shuffle each:
+ * lo = a0 b0 a1 b1 | a4 b4 a5 b5, hi = a2 b2 a3 b3 | a6 b6 a7 b7. */
 PK_INL void fpair_avx2(const char *base, __m256i i, __m256 *a, __m256 *b)
 {
     __m256 lo = _mm256_castsi256_ps(_mm256_i32gather_epi64((const long long *)(const void *)base,
                                                            _mm256_castsi256_si128(i), 1));
     __m256 hi = _mm256_castsi256_ps(_mm256_i32gather_epi64((const long long *)(const void *)base,
                                                            _mm256_extracti128_si256(i, 1), 1));
-    /* lo = a0 b0 a1 b1 | a2 b2 a3 b3, hi = a4 b4 a5 b5 | a6 b6 a7 b7 */
-    __m256 ev = _mm256_shuffle_ps(lo, hi, 0x88), od = _mm256_shuffle_ps(lo, hi, 0xDD);
-    /* ev = a0 a1 a4 a5 | a2 a3 a6 a7 */
-    *a = _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(ev), 0xD8));
-    *b = _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(od), 0xD8));
+    *a = _mm256_shuffle_ps(lo, hi, 0x88);
+    *b = _mm256_shuffle_ps(lo, hi, 0xDD);
 }
 
 /* Step 1 for all lanes at once; returns the lanes needing step 2. */
@@ -382,6 +383,7 @@ PK_FN int step_avx2(pk_lanes *L, int mask)
 #undef IGATHER
 #undef FGATHER
 #undef FPAIR
+#undef IPAIRORDER
 #undef VLIVE
 
 /* --- SSE2: 4 lanes; no gathers, so per-lane loads; positions per lane ----- */
@@ -424,6 +426,7 @@ PK_FN int step_avx2(pk_lanes *L, int mask)
 #define IGATHER(base, i) igather_sse2((base), (i))
 #define FGATHER(base, i) fgather_sse2((base), (i))
 #define FPAIR(base, i, a, b) fpair_sse2((base), (i), (a), (b))
+#define IPAIRORDER(i) (i)
 #define VLIVE(L) IASF(_mm_cmpgt_epi32(ILOAD((L)->ray), _mm_set1_epi32(-1)))
 
 PK_INL __m128 blend_sse2(__m128 a, __m128 b, __m128 m) { return _mm_or_ps(_mm_and_ps(m, b), _mm_andnot_ps(m, a)); }
