@@ -24,10 +24,19 @@
  * of 1/(2h) finishes it. Integer types reach the TF's scale with one
  * multiply-add after interpolation (u = raw * vscale + voff); gradients
  * are interpolated from the corners' central differences, as the old
- * per-voxel gradient array stored them, but computed on the fly. The
- * layout is the plain x-fastest one on huge pages: a sample's 32 stencil
- * voxels are then 4 runs of 4 and 8 pairs along x, which the packet code
- * reads with a few wide loads per ray.
+ * per-voxel gradient array stored them, but computed on the fly.
+ *
+ * Layout: plain x-fastest on huge pages, not sub-bricks or Morton order.
+ * A sample's 32 stencil voxels are 4 runs of 4 and 8 pairs along x at
+ * offsets that are the same for every sample, so a packet reads them with
+ * one 32/64-bit gather per run or pair and no address arithmetic per
+ * voxel (tiled or Morton addressing needs it per corner). Measured on ML
+ * 256^3 float32 -> 256^2, phong, cachegrind with a 2 MiB last level (this
+ * machine's L2), volume setup subtracted: 0.23 / 0.24 / 0.34 / 0.37 L2
+ * misses and 1.2 / 1.4 / 1.6 / 4.5 L1 misses per sample for rays along x,
+ * y, z and a diagonal, so rays in any direction stay in cache; sub-bricks with an apron would cost 1.3 - 1.7x the voxels (16^3 -
+ * 32^3 with 1 + 2 apron voxels), which gouraud's 2-byte preshade cannot
+ * afford within 3.5 bytes per uint8 voxel.
  */
 #ifndef PVR_RENDERI_H
 #define PVR_RENDERI_H
