@@ -36,7 +36,7 @@ if ! command -v mutate >/dev/null 2>&1; then
     }
 fi
 
-FILES=${*:-"lib/render.c lib/composite.c lib/composite/bswap.c lib/composite/direct.c lib/composite/serial.c
+FILES=${*:-"lib/brick.c lib/emptyspace.c lib/raycast.c lib/render_params.c lib/composite.c lib/composite/bswap.c lib/composite/direct.c lib/composite/serial.c
 lib/decomp.c lib/io/nrrd.c lib/io/raw.c lib/io/tf_json.c lib/io/image_io.c lib/io/io_common.c
 transports/zmq/zmq.c transports/shm/shm.c transports/mpi/mpi.c"}
 
@@ -45,7 +45,7 @@ transports/zmq/zmq.c transports/shm/shm.c transports/mpi/mpi.c"}
 suites_for() {
     if [ -n "${MUTATE_SUITES:-}" ]; then echo "$MUTATE_SUITES"; return; fi
     case "$1" in
-    lib/render*) echo "core skip" ;;
+    lib/brick.c|lib/emptyspace.c|lib/raycast*.c|lib/render_params.c) echo "core skip" ;;
     lib/composite*) echo "inproc sparse" ;;
     lib/decomp.c) echo "core inproc" ;;
     lib/io/*) echo "io cli" ;;

@@ -108,8 +108,9 @@ typedef struct pvr_brick pvr_brick;
 /*
  * Makes the brick owning the index box [lo, hi] of volume v (lo < hi,
  * 0 <= lo, hi <= dims-1, integers, on each axis), copying the owned voxels
- * plus the ghosts out of v. The brick keeps its own normalised float copy;
- * v may be destroyed afterwards. range is the global value range (NULL: v's).
+ * plus the ghosts out of v. The brick keeps them in v's voxel type (float32
+ * normalised to the range); v may be destroyed afterwards. range is the
+ * global value range (NULL: v's).
  */
 pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3],
                             const double range[2], pvr_brick **out, pvr_err *err);
@@ -119,18 +120,44 @@ pvr_status pvr_brick_create(const pvr_volume *v, const int lo[3], const int hi[3
  * gdims/spacing/origin/range describe the whole volume; lo/hi the owned box;
  * slo/shi the stored box (inclusive voxel indices, ghosts included, which
  * must equal pvr_brick_stored_box(lo, hi, gdims)); data holds the stored
- * box's voxels as float32 in data units, x fastest. The data is copied.
+ * box's voxels as float32 in data units, x fastest. The data is copied and
+ * the brick is a float32 one.
  */
 pvr_status pvr_brick_create_from(const int gdims[3], const double spacing[3],
                                  const double origin[3], const double range[2],
                                  const int lo[3], const int hi[3],
                                  const float *data, pvr_brick **out, pvr_err *err);
+/* The same for voxels of any type (host byte order): the brick keeps that
+ * type, at its size per voxel. */
+pvr_status pvr_brick_create_from_typed(const int gdims[3], const double spacing[3],
+                                       const double origin[3], const double range[2],
+                                       const int lo[3], const int hi[3], pvr_voxel_type type,
+                                       const void *data, pvr_brick **out, pvr_err *err);
+/*
+ * The same, the stored box read row by row into the brick's own memory (no
+ * second copy of the data): fill(user, y, z, dst) writes the row of the
+ * stored box at global y, z (x from slo[0] to shi[0], type's voxels, host
+ * byte order) to dst and returns PVR_OK, or an error that aborts the
+ * creation. Rows come in order, z outer, y inner, each exactly once, so a
+ * reader may pread them from a file in sequence.
+ */
+typedef pvr_status (*pvr_brick_row_fn)(void *user, int y, int z, void *dst);
+pvr_status pvr_brick_create_from_rows(const int gdims[3], const double spacing[3],
+                                      const double origin[3], const double range[2],
+                                      const int lo[3], const int hi[3], pvr_voxel_type type,
+                                      pvr_brick_row_fn fill, void *user, pvr_brick **out,
+                                      pvr_err *err);
 /* The stored box (inclusive voxel indices) for an owned box: lo-2 .. hi+2
  * clamped to the volume. */
 void pvr_brick_stored_box(const int lo[3], const int hi[3], const int gdims[3],
                           int slo[3], int shi[3]);
 void pvr_brick_destroy(pvr_brick *b);
 void pvr_brick_owned(const pvr_brick *b, int lo[3], int hi[3]);
+/* The voxel type the brick stores (PVR_FLOAT32 for NULL). */
+pvr_voxel_type pvr_brick_type(const pvr_brick *b);
+/* Bytes the brick holds now: its voxels, the gouraud preshade once built,
+ * macrocells and tables (0 for NULL). */
+size_t pvr_brick_bytes(const pvr_brick *b);
 /* World-space box of the whole volume and of the brick's owned region. */
 void pvr_brick_world_box(const pvr_brick *b, double lo[3], double hi[3]);
 void pvr_brick_volume_box(const pvr_brick *b, double lo[3], double hi[3]);
@@ -151,12 +178,35 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
                             pvr_counters *cnt, pvr_err *err);
 
 /*
+ * The brick's cost for empty-space skipping, per macrocell, for a k-d split
+ * that balances work rather than voxels. Macrocells are 8^3 cells aligned
+ * to multiples of 8 in global voxel indices; the brick's grid starts at
+ * macrocell mlo and holds mcd of them per axis (those with cells in its
+ * owned box). pvr_brick_nonempty_cells classifies them for tf with rp's
+ * table size and rate exactly as pvr_render_brick does (the classification
+ * is cached and shared with it), writes 1 per non-empty macrocell to
+ * nonempty (mcd[0] * mcd[1] * mcd[2] bytes, x fastest; may be NULL) and
+ * their number to *count (may be NULL). A non-empty macrocell is one some
+ * ray may take samples in; an empty one costs a ray a skip.
+ */
+void pvr_brick_macrocell_grid(const pvr_brick *b, int mlo[3], int mcd[3]);
+pvr_status pvr_brick_nonempty_cells(pvr_brick *b, const pvr_tf *tf, const pvr_render_params *rp,
+                                    unsigned char *nonempty, uint64_t *count, pvr_err *err);
+
+/*
  * Samples the brick at index-space position p (inside its owned region,
  * else PVR_ERANGE) exactly as the ray caster does: the value trilinearly
  * interpolated (in data units) and, when grad is not NULL, the trilinearly
  * interpolated central-difference gradient (data units per world unit).
  */
 pvr_status pvr_brick_sample(pvr_brick *b, const double p[3], double *value, double grad[3]);
+
+/* The instruction set pvr_render_brick casts point-sampled rays with, in
+ * packets: "avx2" (8 rays), "sse2" (4) or "scalar" (one at a time; also
+ * pre-integration, always). The best the CPU has, or a lower one named by
+ * the environment variable PVR_SIMD=scalar|sse2|avx2; every path gives
+ * the same image and counters. */
+const char *pvr_render_simd(void);
 
 /* Opacity correction a' = 1 - (1 - a)^r for step ratio r = dt/dt_ref,
  * computed as -expm1(r * log1p(-a)): accurate for tiny a and r, exact at
