@@ -7,17 +7,34 @@
 #include "composite/composite.h"
 
 static const pvri_compositor_ops *const comp_table[] = {&pvri_serial_ops, &pvri_direct_ops, &pvri_bswap_ops,
-                                                        NULL};
-static const char *const comp_names[] = {"serial", "direct-send", "binary-swap", NULL};
+                                                        &pvri_radixk_ops, NULL};
+static const char *const comp_names[] = {"serial", "direct-send", "binary-swap", "radix-k", NULL};
 
 const char *const *pvr_compositor_names(void) { return comp_names; }
 
-static const pvri_compositor_ops *comp_find(const char *name)
+/* "name" or, for radix-k, "name:PARAM" with a well-formed PARAM (*param
+ * gets it, else NULL). */
+static const pvri_compositor_ops *comp_find_param(const char *name, const char **param)
 {
     int i;
-    for (i = 0; name && comp_table[i]; i++)
+    *param = NULL;
+    for (i = 0; name && comp_table[i]; i++) {
+        size_t n = strlen(comp_table[i]->name);
         if (strcmp(comp_table[i]->name, name) == 0) return comp_table[i];
+        if (comp_table[i] == &pvri_radixk_ops && strncmp(name, comp_table[i]->name, n) == 0 && name[n] == ':') {
+            int target, k[32], m;
+            if (pvri_radixk_parse(name + n + 1, &target, k, &m)) return NULL;
+            *param = name + n + 1;
+            return comp_table[i];
+        }
+    }
     return NULL;
+}
+
+static const pvri_compositor_ops *comp_find(const char *name)
+{
+    const char *param;
+    return comp_find_param(name, &param);
 }
 
 int pvr_compositor_available(const char *name) { return comp_find(name) != NULL; }
@@ -46,9 +63,9 @@ static int geti32(const unsigned char *b)
  * empty pixels is one 16-byte load and test each. */
 static int piece_empty(const float *p)
 {
-    uint32_t u[4];
+    uint64_t u[2];
     memcpy(u, p, sizeof u);
-    return ((u[0] | u[1] | u[2] | u[3]) & 0x7fffffffu) == 0;
+    return ((u[0] | u[1]) & UINT64_C(0x7fffffff7fffffff)) == 0;
 }
 #define PIECE_EMPTY(p) piece_empty(p)
 
@@ -179,8 +196,9 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
         return pvr_err_set(err, PVR_EPROTO, "composite: %zu-byte piece from rank %d is shorter than its header",
                            len, peer);
     fmt = get32(buf);
-    kind = fmt & 0xffffu;
-    if ((fmt & 0xffff0000u) != PVRI_PIECE_MAGIC || (kind != PVRI_PIECE_DENSE && kind != PVRI_PIECE_SPARSE))
+    kind = fmt & 0xffu;
+    if ((fmt & 0xffff0000u) != PVRI_PIECE_MAGIC || (kind != PVRI_PIECE_DENSE && kind != PVRI_PIECE_SPARSE) ||
+        (fmt & 0xff00u & ~PVRI_PIECE_MORE))
         return pvr_err_set(err, PVR_EPROTO, "composite: piece from rank %d has an unknown format word 0x%08lx", peer,
                            (unsigned long)fmt);
     r = piece_rect(buf);
@@ -302,14 +320,25 @@ static void piece_blend_px(float *d, const float *s, int n, int front)
     }
 }
 
-/* Rectangle r of img from src: src holds r's first pixel, its rows
- * src_row floats apart (a dense piece: 4 (x1 - x0); a peer's image of the
- * same size read in place: 4 width). Blended ("front": src over img) or
- * copied. */
-static void rect_blend(pvr_image *img, pvr_rect r, const float *src, size_t src_row, int front)
+void pvri_dst_of_image(pvr_image *img, pvri_dst *d)
 {
-    for (int y = r.y0; y < r.y1; y++, src += src_row)
-        piece_blend_px(img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0), src, r.x1 - r.x0, front);
+    d->px = img->px;
+    d->width = img->width;
+    d->y0 = 0;
+    d->active = &img->active;
+}
+
+static float *dst_at(const pvri_dst *d, int x, int y)
+{
+    return d->px + 4 * ((size_t)(y - d->y0) * (size_t)d->width + (size_t)x);
+}
+
+/* Rectangle r of d from src: src holds r's first pixel, its rows src_row
+ * floats apart (a dense piece: 4 (x1 - x0); a peer's image of the same
+ * size read in place: 4 width). Blended ("front": src over d). */
+static void rect_blend(const pvri_dst *d, pvr_rect r, const float *src, size_t src_row, int front)
+{
+    for (int y = r.y0; y < r.y1; y++, src += src_row) piece_blend_px(dst_at(d, r.x0, y), src, r.x1 - r.x0, front);
 }
 
 static void rect_copy(pvr_image *img, pvr_rect r, const float *src, size_t src_row)
@@ -325,43 +354,60 @@ static const float *rect_start(const pvr_image *img, pvr_rect r, const float *px
     return px + 4 * ((size_t)r.y0 * (size_t)img->width + (size_t)r.x0);
 }
 
-uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, int front)
+static uint64_t piece_blend_dst(const pvri_dst *d, pvr_rect r, const unsigned char *buf, int front)
 {
     const unsigned char *p = buf + PVRI_PIECE_HDR;
     uint64_t n = 0;
     int y;
     if (pvr_rect_empty(r)) return 0;
-    if ((get32(buf) & 0xffffu) == PVRI_PIECE_DENSE) {
-        rect_blend(img, r, (const float *)(const void *)p, 4 * (size_t)(r.x1 - r.x0), front);
+    if ((get32(buf) & 0xffu) == PVRI_PIECE_DENSE) {
+        rect_blend(d, r, (const float *)(const void *)p, 4 * (size_t)(r.x1 - r.x0), front);
         n = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
     } else {
         for (y = r.y0; y < r.y1; y++) {
-            float *d = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
+            float *row = dst_at(d, r.x0, y);
             uint32_t nr = get32(p), i;
             p += 4;
             for (i = 0; i < nr; i++) {
                 uint32_t s = get32(p), l = get32(p + 4);
-                piece_blend_px(d + 4 * (size_t)s, (const float *)(const void *)(p + 8), (int)l, front);
+                piece_blend_px(row + 4 * (size_t)s, (const float *)(const void *)(p + 8), (int)l, front);
                 p += 8 + (size_t)l * 4 * sizeof(float);
                 n += l;
             }
         }
     }
-    img->active = pvr_rect_union(img->active, r);
+    if (d->active) *d->active = pvr_rect_union(*d->active, r);
     return n;
 }
 
-uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, int front)
+uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, int front)
+{
+    pvri_dst d;
+    pvri_dst_of_image(img, &d);
+    return piece_blend_dst(&d, r, buf, front);
+}
+
+uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, const pvri_dst *d, int front)
 {
     pvr_image *img = c->img;
     uint64_t n;
-    if (pvr_rect_empty(r) || !piece_in_place(buf)) return pvri_piece_blend(img, r, buf, front);
+    if (pvr_rect_empty(r) || !piece_in_place(buf)) return piece_blend_dst(d, r, buf, front);
     /* the peer's pixels: checked mapped by pvri_piece_check */
-    rect_blend(img, r, rect_start(img, r, pvri_comp_peer_pixels(c, peer)), 4 * (size_t)img->width, front);
-    img->active = pvr_rect_union(img->active, r);
+    rect_blend(d, r, rect_start(img, r, pvri_comp_peer_pixels(c, peer)), 4 * (size_t)img->width, front);
+    if (d->active) *d->active = pvr_rect_union(*d->active, r);
     n = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
     c->st.bytes_in_place += n * 4 * sizeof(float);
     return n;
+}
+
+uint64_t pvri_acc_over(pvr_image *img, const pvri_dst *acc, pvr_rect r)
+{
+    pvri_dst d;
+    if (pvr_rect_empty(r)) return 0;
+    pvri_dst_of_image(img, &d);
+    rect_blend(&d, r, dst_at(acc, r.x0, r.y0), 4 * (size_t)acc->width, 1);
+    img->active = pvr_rect_union(img->active, r);
+    return (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
 }
 
 void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf)
@@ -370,7 +416,7 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf)
     const size_t row = (size_t)(r.x1 - r.x0) * 4 * sizeof(float);
     int y;
     if (pvr_rect_empty(r)) return;
-    if ((get32(buf) & 0xffffu) == PVRI_PIECE_DENSE) {
+    if ((get32(buf) & 0xffu) == PVRI_PIECE_DENSE) {
         rect_copy(img, r, (const float *)(const void *)p, 4 * (size_t)(r.x1 - r.x0));
         return;
     }
@@ -431,39 +477,145 @@ static int comp_offers_in_place(pvri_comp *c, pvr_rect r)
            pvr_transport_peer_window(c->t, c->rank) == (void *)img->px;
 }
 
-/* The piece of r to send: its rectangle alone when it goes in place, else
- * packed (sparse when allowed and smaller). Returns the bytes in buf;
- * *in_place, *px and *sparse say which and what it carries. */
-static size_t comp_piece_out(pvri_comp *c, pvr_rect r, unsigned char *buf, int *in_place, uint64_t *px, int *sparse)
+/* --- streams ----------------------------------------------------------------
+ * The chunked form of a piece on the copy path (composite/composite.h). */
+
+size_t pvri_row_worst(int w)
 {
-    *in_place = comp_offers_in_place(c, r);
-    if (*in_place) {
-        piece_header(buf, PVRI_PIECE_WINDOW, r);
-        *px = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
-        *sparse = 0;
-        return PVRI_PIECE_HDR;
-    }
-    return pvri_piece_pack(c->img, r, !(c->flags & PVR_COMPOSITE_DENSE), buf, px, sparse);
+    return 4 + 8 * (((size_t)w + 1) / 2) + 16 * (size_t)w;
 }
 
-pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, int tag, unsigned char *sbuf,
-                              unsigned char *rbuf, size_t rcap, size_t *rlen)
+int pvri_band_rows(int w)
 {
-    size_t slen = 0;
-    pvr_status s;
-    if (dst >= 0) {
-        uint64_t px;
-        int sparse, in_place;
-        slen = comp_piece_out(c, send_r, sbuf, &in_place, &px, &sparse);
-        if (in_place && c->done_from) c->done_from[dst] = 1;
-        c->st.bytes_sent += slen;
-        c->st.pixels_sent += px;
-        c->st.sparse_pieces += (uint64_t)sparse;
-        c->st.messages_sent++;
+    size_t rows = (PVRI_CHUNK_BYTES - PVRI_PIECE_HDR) / pvri_row_worst(w < 1 ? 1 : w);
+    return rows < 1 ? 1 : rows > 65536 ? 65536 : (int)rows;
+}
+
+size_t pvri_chunk_cap(int width)
+{
+    size_t one = PVRI_PIECE_HDR + pvri_row_worst(width < 1 ? 1 : width);
+    return one > PVRI_CHUNK_BYTES ? one : PVRI_CHUNK_BYTES;
+}
+
+int pvri_stream_chunks(pvr_rect r)
+{
+    int rows;
+    if (pvr_rect_empty(r)) return 1;
+    rows = pvri_band_rows(r.x1 - r.x0);
+    return (r.y1 - r.y0 + rows - 1) / rows;
+}
+
+static pvr_rect rect_norm(pvr_rect r)
+{
+    if (pvr_rect_empty(r)) r.x0 = r.y0 = r.x1 = r.y1 = 0;
+    return r;
+}
+
+size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse, unsigned char *buf,
+                       uint64_t *pixels, int *sparse)
+{
+    pvr_rect band;
+    int rows, n, last;
+    size_t len;
+    uint64_t px = 0;
+    if (sparse) *sparse = 0;
+    if (pixels) *pixels = 0;
+    if (pvr_rect_empty(r)) return pvri_piece_pack(img, r, 0, buf, pixels, sparse);
+    rows = pvri_band_rows(r.x1 - r.x0);
+    n = pvri_stream_chunks(r);
+    band = r;
+    band.y0 = r.y0 + k * rows;
+    band.y1 = band.y0 + rows < r.y1 ? band.y0 + rows : r.y1;
+    last = k >= n - 1;
+    if (allow_sparse && (len = piece_pack_sparse(img, band, buf, pvri_piece_bytes(band), &px)) != 0) {
+        if (sparse) *sparse = 1;
+    } else {
+        len = pvri_piece_pack(img, band, 0, buf, &px, NULL);
     }
-    s = pvr_sendrecv(c->t, dst, tag, sbuf, slen, src, tag, rbuf, rcap, rlen);
-    if (s) return pvri_comp_fail(c, s, "exchange");
-    if (src >= 0) c->st.bytes_recv += *rlen;
+    if (!last) put32(buf, get32(buf) | PVRI_PIECE_MORE);
+    if (pixels) *pixels = px;
+    return len;
+}
+
+void pvri_stream_begin(pvri_stream_in *in, pvr_rect region)
+{
+    in->region = region;
+    in->next_y = region.y0;
+    in->first = 1;
+    in->done = 0;
+}
+
+pvr_status pvri_stream_accept(pvri_comp *c, pvri_stream_in *in, int peer, const unsigned char *buf, size_t len,
+                              pvr_rect *r)
+{
+    uint32_t fmt = len >= 4 ? get32(buf) : 0;
+    int more = (fmt & 0xffff0000u) == PVRI_PIECE_MAGIC && (fmt & PVRI_PIECE_MORE);
+    pvr_status s = pvri_piece_check(c, peer, buf, len, in->region, r);
+    if (s) return s;
+    if ((!in->first && (pvr_rect_empty(*r) || piece_in_place(buf) || r->y0 < in->next_y)) ||
+        (more && pvr_rect_empty(*r)))
+        return pvr_err_set(c ? c->err : NULL, PVR_EPROTO,
+                           "composite: chunk [%d,%d)x[%d,%d) from rank %d does not continue its piece (rows from %d on, "
+                           "non-empty, not in place)",
+                           r->x0, r->x1, r->y0, r->y1, peer, in->next_y);
+    in->first = 0;
+    in->next_y = r->y1;
+    in->done = !more;
+    return PVR_OK;
+}
+
+pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, pvr_rect region, int tag,
+                              const pvri_dst *into, int front)
+{
+    const size_t cap = pvri_chunk_cap(c->img->width);
+    unsigned char *sbuf = NULL, *rbuf = NULL;
+    int nsend = 0, k = 0, in_place = 0, allow_sparse = 0;
+    pvri_stream_in in;
+    pvr_status s;
+    in.done = 1;
+    if (dst >= 0) {
+        send_r = rect_norm(send_r);
+        if (!(sbuf = pvri_scratch_get(c->scratch, PVRI_SLOT_SEND, cap)))
+            return pvr_err_set(c->err, PVR_ENOMEM, "composite: out of memory");
+        in_place = comp_offers_in_place(c, send_r);
+        nsend = in_place ? 1 : pvri_stream_chunks(send_r);
+        allow_sparse = !in_place && !(c->flags & PVR_COMPOSITE_DENSE) && !pvr_rect_empty(send_r) &&
+                       piece_sparse_pays(c->img, send_r);
+        if (in_place && c->done_from) c->done_from[dst] = 1;
+    }
+    if (src >= 0) {
+        if (!(rbuf = pvri_scratch_get(c->scratch, PVRI_SLOT_RECV, cap)))
+            return pvr_err_set(c->err, PVR_ENOMEM, "composite: out of memory");
+        pvri_stream_begin(&in, region);
+    }
+    while (k < nsend || !in.done) {
+        size_t slen = 0, rlen = 0;
+        int sd = k < nsend ? dst : -1, rs = in.done ? -1 : src;
+        if (sd >= 0) {
+            uint64_t px;
+            int sparse = 0;
+            if (in_place) {
+                piece_header(sbuf, PVRI_PIECE_WINDOW, send_r);
+                slen = PVRI_PIECE_HDR;
+                px = (uint64_t)(send_r.x1 - send_r.x0) * (uint64_t)(send_r.y1 - send_r.y0);
+            } else {
+                slen = pvri_chunk_pack(c->img, send_r, k, allow_sparse, sbuf, &px, &sparse);
+            }
+            c->st.bytes_sent += slen;
+            c->st.pixels_sent += px;
+            c->st.sparse_pieces += (uint64_t)sparse;
+            c->st.messages_sent++;
+            k++;
+        }
+        s = pvr_sendrecv(c->t, sd, tag, sbuf, slen, rs, tag, rbuf, rs >= 0 ? cap : 0, &rlen);
+        if (s) return pvri_comp_fail(c, s, "exchange");
+        if (rs >= 0) {
+            pvr_rect r;
+            c->st.bytes_recv += rlen;
+            if ((s = pvri_stream_accept(c, &in, src, rbuf, rlen, &r))) return s;
+            c->st.pixels_composited += pvri_comp_blend(c, src, r, rbuf, into, front);
+        }
+    }
     return PVR_OK;
 }
 
@@ -513,14 +665,17 @@ pvr_status pvr_image_create_shared(pvr_transport *t, int width, int height, pvr_
 pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_image *img, pvr_rect *piece,
                          pvr_composite_stats *stats, pvr_err *err)
 {
-    const pvri_compositor_ops *ops = comp_find(name);
+    const char *param = NULL;
+    const pvri_compositor_ops *ops = comp_find_param(name, &param);
     pvri_comp c;
     pvr_status s;
     int i;
     if (!piece) return pvr_err_set(err, PVR_EINVAL, "composite: no piece pointer");
     piece->x0 = piece->y0 = piece->x1 = piece->y1 = 0;
     if (!ops)
-        return pvr_err_set(err, PVR_EINVAL, "composite: unknown strategy '%s' (have serial, direct-send, binary-swap)",
+        return pvr_err_set(err, PVR_EINVAL,
+                           "composite: unknown strategy '%s' (have serial, direct-send, binary-swap, radix-k, radix-k:K, "
+                           "radix-k:AxB...)",
                            name ? name : "(null)");
     if (!job || !job->decomp || !job->cam || !img) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
     if (job->flags & ~PVR_COMPOSITE_FLAGS_ALL)
@@ -531,6 +686,7 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
     c.img = img;
     c.err = err;
     c.flags = job->flags;
+    c.param = param;
     c.p = pvr_decomp_size(job->decomp);
     c.rank = job->t ? pvr_transport_rank(job->t) : 0;
     if ((job->t ? pvr_transport_size(job->t) : 1) != c.p)
@@ -635,23 +791,42 @@ pvr_status pvr_gather_image_job(const pvr_composite_job *job, pvr_image *img, pv
     return s;
 }
 
+/*
+ * The gather. Three steps, each ending the same way on every rank:
+ *   1. Every rank but 0 announces its piece with one header (pvr_gatherv
+ *      up the binomial tree): PVRI_PIECE_WINDOW when rank 0 may read it in
+ *      place, else a dense header whose rectangle says which chunks follow
+ *      (pvri_stream_chunks). Rank 0 checks every announcement (inside the
+ *      image, no two rectangles overlapping) and broadcasts its answer, go
+ *      or stop: a bad announcement, or a failure on rank 0 alone, ends the
+ *      gather there on every rank, before any pixel travels.
+ *   2. On go, every rank with a copied piece sends its chunks to rank 0
+ *      (straight to it, not up the tree: nothing is relayed), and rank 0
+ *      takes them rank by rank, each checked against its announced band and
+ *      copied into out from the receive buffer while in cache; in-place
+ *      pieces are copied straight from the peer's shared image. A bad chunk
+ *      fails the gather, but rank 0 still takes every announced chunk, so
+ *      no sender is left waiting and nothing is left queued.
+ *   3. The verdict (see pvr_gather_image_ex): rank 0 says whether it holds
+ *      the complete image; it is also the release of in-place pieces.
+ */
 static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_scratch *scratch,
                                pvr_image *out, pvr_composite_stats *stats, pvr_err *err)
 {
     pvri_comp c;
-    unsigned char *sbuf, *all = NULL;
-    size_t slen, *lens = NULL, off = 0;
-    pvr_rect full;
+    unsigned char ann[PVRI_PIECE_HDR], *all = NULL, *buf = NULL;
+    size_t *lens = NULL, off = 0, cap;
+    pvr_rect full, *rs = NULL;
     pvr_status s, bad = PVR_OK;
-    uint64_t px = 0;
-    int p, rank, i, sparse = 0, in_place_piece;
+    int p, rank, i, in_place = 0, annlen = 0, *xs = NULL, stop;
+    unsigned char *inpl = NULL;
     if (!img) return pvr_err_set(err, PVR_EINVAL, "gather: no image");
     if (flags & ~PVR_COMPOSITE_FLAGS_ALL)
         return pvr_err_set(err, PVR_EINVAL, "gather: unknown flags 0x%x", flags & ~PVR_COMPOSITE_FLAGS_ALL);
     full.x0 = full.y0 = 0; full.x1 = img->width; full.y1 = img->height;
     p = t ? pvr_transport_size(t) : 1;
     rank = t ? pvr_transport_rank(t) : 0;
-    piece = pvr_rect_intersect(piece, full);
+    piece = rect_norm(pvr_rect_intersect(piece, full));
     if (p == 1) {
         if (out && (out->width != img->width || out->height != img->height))
             return pvr_err_set(err, PVR_EINVAL, "gather: the output image differs in size");
@@ -664,56 +839,62 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     }
     /* A failure of one rank alone (rank 0's output, memory) does not return
      * at once: the rank still takes part, so that the others hear of it
-     * from the verdict instead of waiting for this rank until their
+     * from rank 0's answer instead of waiting for this rank until their
      * timeout. */
     if (rank == 0 && (!out || out->width != img->width || out->height != img->height))
         bad = pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
     memset(&c, 0, sizeof c);
-    c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags;
-    if (rank == 0) {
-        /* Rank 0's own piece never travels: an empty block, its rectangle
-         * known here. */
-        slen = 0;
-        sbuf = NULL;
-    } else if (!(sbuf = pvri_scratch_get(scratch, 2, pvri_piece_bytes(piece)))) {
+    c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags; c.scratch = scratch;
+    cap = pvri_chunk_cap(img->width);
+    if (!(buf = pvri_scratch_get(scratch, rank == 0 ? PVRI_SLOT_RECV : PVRI_SLOT_SEND, cap)) && !bad)
         bad = pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
-        slen = 0; /* an empty block: rank 0 rejects it, and says so */
-    } else {
-        slen = comp_piece_out(&c, piece, sbuf, &in_place_piece, &px, &sparse);
+    if (rank != 0 && buf) { /* no memory: an empty block, which rank 0 rejects */
+        in_place = comp_offers_in_place(&c, piece);
+        piece_header(ann, in_place ? PVRI_PIECE_WINDOW : PVRI_PIECE_DENSE, piece);
+        annlen = PVRI_PIECE_HDR;
     }
-    if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
-    s = pvr_gatherv(t, 0, sbuf, slen, rank == 0 ? (void **)&all : NULL, lens);
+    if (rank == 0 && (!(lens = calloc((size_t)p, sizeof *lens)) || !(rs = calloc((size_t)p, sizeof *rs)) ||
+                      !(inpl = calloc((size_t)p, 1)) || !(xs = malloc(2 * (size_t)p * sizeof *xs)))) {
+        free(lens);
+        free(rs);
+        free(inpl);
+        return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
+    }
+    s = pvr_gatherv(t, 0, ann, (size_t)annlen, rank == 0 ? (void **)&all : NULL, lens);
     if (stats && rank != 0) {
-        stats->bytes_sent += slen;
+        stats->bytes_sent += (uint64_t)annlen;
         stats->messages_sent++;
-        stats->pixels_sent += px;
-        stats->sparse_pieces += (uint64_t)sparse;
     }
     if (s) {
         free(lens);
+        free(rs);
+        free(inpl);
+        free(xs);
         free(all);
         return pvri_comp_fail(&c, s, "gather");
     }
     s = bad;
     if (rank == 0 && !s) {
-        /* Every piece is checked (inside the image, format and length, and
-         * no two rectangles overlapping: strategies own disjoint pieces)
-         * before any pixel is copied. Then the pixels outside every piece
-         * are cleared and each piece copied in, rank 0's own straight from
-         * img (nothing when out is img) and in-place pieces straight from
-         * the peer's shared image: every final pixel is written once. */
-        pvr_rect *rs = malloc((size_t)p * sizeof *rs), act = {0, 0, 0, 0};
-        int *xs = malloc(2 * (size_t)p * sizeof *xs), j;
-        if (!rs || !xs) s = pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
+        /* step 1: every announcement checked, nothing drawn yet */
         for (i = 0; i < p && !s; i++) {
+            int j;
             if (i == 0) {
                 rs[0] = piece;
-            } else if (lens[i] % 4 || off % 4) { /* pixels are read in place as floats */
-                s = pvr_err_set(err, PVR_EPROTO, "gather: the %zu-byte piece of rank %d is not a whole number of words",
-                                lens[i], i);
-                break;
-            } else {
+            } else if (lens[i] != PVRI_PIECE_HDR) {
+                s = pvr_err_set(err, PVR_EPROTO, "gather: rank %d announced its piece in %zu bytes, not %d", i,
+                                lens[i], PVRI_PIECE_HDR);
+            } else if (piece_in_place(all + off)) {
                 s = pvri_piece_check(&c, i, all + off, lens[i], full, &rs[i]);
+                inpl[i] = 1;
+            } else if (get32(all + off) != (PVRI_PIECE_MAGIC | PVRI_PIECE_DENSE)) {
+                s = pvr_err_set(err, PVR_EPROTO, "gather: rank %d announced its piece with format word 0x%08lx", i,
+                                (unsigned long)get32(all + off));
+            } else {
+                rs[i] = rect_norm(piece_rect(all + off));
+                if (!pvr_rect_empty(rs[i]) &&
+                    (rs[i].x0 < 0 || rs[i].y0 < 0 || rs[i].x1 > full.x1 || rs[i].y1 > full.y1))
+                    s = pvr_err_set(err, PVR_EPROTO, "gather: piece [%d,%d)x[%d,%d) of rank %d lies outside the image",
+                                    rs[i].x0, rs[i].x1, rs[i].y0, rs[i].y1, i);
             }
             for (j = 0; j < i && !s; j++)
                 if (!pvr_rect_empty(rs[i]) && !pvr_rect_empty(rs[j]) && !pvr_rect_empty(pvr_rect_intersect(rs[i], rs[j])))
@@ -721,36 +902,104 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
                                     rs[i].x0, rs[i].x1, rs[i].y0, rs[i].y1, i, j);
             off += lens[i];
         }
-        if (!s) {
-            gather_clear_rest(out, rs, p, xs);
-            off = 0;
-            for (i = 0; i < p; i++) {
-                if (i == 0) {
-                    if (out != img) rect_copy(out, rs[0], rect_start(out, rs[0], img->px), 4 * (size_t)out->width);
-                } else if (lens[i] == PVRI_PIECE_HDR && piece_in_place(all + off)) {
-                    rect_copy(out, rs[i], rect_start(out, rs[i], pvri_comp_peer_pixels(&c, i)),
-                              4 * (size_t)out->width);
+    }
+    {
+        /* go = 0, stop = 1; anything else was damaged on the way: such a
+         * rank cannot know whether rank 0 goes on, so it sends its chunks
+         * (rank 0 may be waiting for them), fails, and still waits for the
+         * verdict (rank 0 may be reading its image in place) */
+        unsigned char go = s ? 1 : 0;
+        pvr_status bs = pvr_bcast(t, 0, &go, 1);
+        if (bs && !s) s = pvri_comp_fail(&c, bs, "gather");
+        if (!s && go == 1) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 refused the pieces (see its error)");
+        if (!s && go > 1) {
+            s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0's answer to the pieces arrived damaged (%u)", go);
+            stop = 0;
+        } else {
+            stop = s != PVR_OK;
+        }
+    }
+    free(all);
+    all = NULL;
+    if (stop) goto verdict;
+    /* step 2 */
+    if (rank != 0) {
+        if (!in_place) {
+            int n = pvri_stream_chunks(piece), k, allow = !(flags & PVR_COMPOSITE_DENSE) && !pvr_rect_empty(piece) &&
+                                                        piece_sparse_pays(img, piece);
+            for (k = 0; k < n; k++) {
+                uint64_t px;
+                int sparse;
+                size_t len = pvri_chunk_pack(img, piece, k, allow, buf, &px, &sparse);
+                pvr_status ss = pvr_send(t, 0, PVRI_TAG_GATHER, buf, len);
+                if (ss) {
+                    s = pvri_comp_fail(&c, ss, "gather");
+                    break;
+                }
+                if (stats) {
+                    stats->bytes_sent += len;
+                    stats->messages_sent++;
+                    stats->pixels_sent += px;
+                    stats->sparse_pieces += (uint64_t)sparse;
+                }
+            }
+        } else if (stats) {
+            stats->pixels_sent += (uint64_t)(piece.x1 - piece.x0) * (uint64_t)(piece.y1 - piece.y0);
+        }
+    } else {
+        pvr_rect act = {0, 0, 0, 0};
+        pvr_status bad_piece = PVR_OK;
+        gather_clear_rest(out, rs, p, xs);
+        if (out != img) rect_copy(out, rs[0], rect_start(out, rs[0], img->px), 4 * (size_t)out->width);
+        act = rs[0];
+        for (i = 1; i < p && !s; i++) {
+            int n, k, rows;
+            if (inpl[i]) {
+                if (!pvr_rect_empty(rs[i]) && !bad_piece) {
+                    rect_copy(out, rs[i], rect_start(out, rs[i], pvri_comp_peer_pixels(&c, i)), 4 * (size_t)out->width);
                     if (stats) stats->bytes_in_place += pvri_piece_bytes(rs[i]) - PVRI_PIECE_HDR;
-                } else {
-                    pvri_piece_copy(out, rs[i], all + off);
                 }
                 act = pvr_rect_union(act, rs[i]);
-                off += lens[i];
+                continue;
             }
-            out->active = act;
-            if (stats) stats->bytes_recv += off;
+            n = pvri_stream_chunks(rs[i]);
+            rows = pvr_rect_empty(rs[i]) ? 0 : pvri_band_rows(rs[i].x1 - rs[i].x0);
+            for (k = 0; k < n && !s; k++) {
+                size_t len = 0;
+                pvr_rect band = rs[i], got;
+                if ((s = pvr_recv(t, i, PVRI_TAG_GATHER, buf, cap, &len))) {
+                    s = pvri_comp_fail(&c, s, "gather");
+                    break;
+                }
+                if (stats) stats->bytes_recv += len;
+                if (bad_piece) continue; /* drained, not drawn */
+                if (!pvr_rect_empty(band)) {
+                    band.y0 = rs[i].y0 + k * rows;
+                    if (band.y1 > band.y0 + rows) band.y1 = band.y0 + rows;
+                }
+                bad_piece = pvri_piece_validate(buf, len, band, i, &got, err);
+                if (!bad_piece && (got.x0 != band.x0 || got.x1 != band.x1 || got.y0 != band.y0 || got.y1 != band.y1 ||
+                                   !(get32(buf) & PVRI_PIECE_MORE) != (k == n - 1)))
+                    bad_piece = pvr_err_set(err, PVR_EPROTO,
+                                            "gather: chunk %d of %d from rank %d is [%d,%d)x[%d,%d), not its band "
+                                            "[%d,%d)x[%d,%d)",
+                                            k, n, i, got.x0, got.x1, got.y0, got.y1, band.x0, band.x1, band.y0, band.y1);
+                if (!bad_piece) pvri_piece_copy(out, got, buf);
+            }
+            act = pvr_rect_union(act, rs[i]);
         }
-        free(rs);
-        free(xs);
+        if (!s) s = bad_piece;
+        if (!s) out->active = act;
     }
-    /* The verdict, on every path: rank 0 tells whether it accepted every
-     * piece and holds the final image, so no rank returns OK for a frame
-     * rank 0 could not finish (a sent piece alone proves nothing). It is
-     * also the release of the in-place pieces: nobody reads a shared image
-     * after it. A rank whose transport failed cannot hear it and keeps its
-     * own error; rank 0 with a failed transport cannot send it, and the
-     * others fail when its absence becomes known (the peer is lost, or the
-     * timeout). */
+verdict:
+    /* step 3, the verdict, on every path from here: rank 0 tells whether it
+     * accepted every piece and holds the final image, so no rank returns OK
+     * for a frame rank 0 could not finish (a sent piece alone proves
+     * nothing). It is also the release of the in-place pieces: nobody reads
+     * a shared image after it. A rank whose transport failed cannot hear it
+     * and keeps its own error; rank 0 with a failed transport cannot send
+     * it, and the others fail when its absence becomes known (the peer is
+     * lost, or the timeout). */
     {
         unsigned char ok = s ? 1 : 0;
         pvr_status bs = pvr_bcast(t, 0, &ok, 1);
@@ -758,6 +1007,8 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         if (!s && ok) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 could not complete the image (see its error)");
     }
     free(lens);
-    free(all);
+    free(rs);
+    free(inpl);
+    free(xs);
     return s;
 }

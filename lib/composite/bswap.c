@@ -19,7 +19,7 @@
  * After stage D - 1 every remaining rank owns 1/2^D of the image.
  * Every exchanged piece travels sparse when that is smaller (empty pixels
  * neither sent nor blended; see composite.h) unless the job says
- * PVR_COMPOSITE_DENSE; the receive buffers stay sized for the dense form.
+ * PVR_COMPOSITE_DENSE, streamed in chunks that are blended as they arrive.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -69,22 +69,16 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
 {
     const pvr_composite_job *job = c->job;
     pvr_image *img = c->img;
-    pvr_rect region = {0, 0, img->width, img->height}, r;
+    pvr_rect region = {0, 0, img->width, img->height}, none = {0, 0, 0, 0};
     bswap_tree bt = {0, 0, NULL, NULL};
     pvr_decomp_node nd;
-    unsigned char *sbuf = NULL, *rbuf = NULL;
-    size_t cap = pvri_piece_bytes(region), len;
+    pvri_dst d;
     pvr_status s;
     int e, node = -1, st;
 
+    pvri_dst_of_image(img, &d);
     if ((s = bswap_tree_build(job->decomp, c->p, &bt))) {
         s = pvr_err_set(c->err, s, "binary-swap: cannot build the swap tree");
-        goto out;
-    }
-    sbuf = pvri_scratch_get(c->scratch, 0, cap);
-    rbuf = pvri_scratch_get(c->scratch, 1, cap);
-    if (!sbuf || !rbuf) {
-        s = pvr_err_set(c->err, PVR_ENOMEM, "binary-swap: out of memory");
         goto out;
     }
     for (e = 0; e < bt.np2; e++) { /* my depth-D node */
@@ -102,19 +96,17 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
     if (nd.n == 2) {
         int low_first = pvr_decomp_low_first(job->decomp, node, job->cam, job->spacing, job->origin);
         if (c->rank == nd.r0 + 1) {
-            s = pvri_comp_sendrecv(c, nd.r0, img->active, -1, PVRI_TAG_FOLD, sbuf, NULL, 0, &len);
+            s = pvri_comp_exchange(c, nd.r0, img->active, -1, none, PVRI_TAG_FOLD, NULL, 0);
             goto out; /* folded away: no piece */
         }
-        s = pvri_comp_sendrecv(c, -1, region, nd.r0 + 1, PVRI_TAG_FOLD, NULL, rbuf, cap, &len);
-        if (!s) s = pvri_piece_check(c, nd.r0 + 1, rbuf, len, region, &r);
-        if (s) goto out;
         /* the sender is the high child: in front unless the low side is */
-        c->st.pixels_composited += pvri_comp_blend(c, nd.r0 + 1, r, rbuf, !low_first);
+        s = pvri_comp_exchange(c, -1, none, nd.r0 + 1, region, PVRI_TAG_FOLD, &d, !low_first);
+        if (s) goto out;
     }
     /* 2. swap */
     for (st = 0; st < bt.D; st++) {
         int anc = bt.leaf[e], k, iam_low = !((e >> st) & 1), pe = e ^ (1 << st), partner, low_first, front;
-        pvr_rect keep = region, give = region;
+        pvr_rect keep = region, give = region, send_r;
         for (k = 0; k <= st; k++) anc = bt.parent[anc];
         low_first = pvr_decomp_low_first(job->decomp, anc, job->cam, job->spacing, job->origin);
         pvr_decomp_node_get(job->decomp, bt.leaf[pe], &nd);
@@ -126,13 +118,13 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
             int mid = region.y0 + (region.y1 - region.y0) / 2;
             if (iam_low) { keep.y1 = mid; give.y0 = mid; } else { keep.y0 = mid; give.y1 = mid; }
         }
-        s = pvri_comp_sendrecv(c, partner, pvr_rect_intersect(img->active, give), partner, PVRI_TAG_COMPOSITE + 2 + st,
-                               sbuf, rbuf, pvri_piece_bytes(keep), &len);
-        if (!s) s = pvri_piece_check(c, partner, rbuf, len, keep, &r);
-        if (s) goto out;
+        /* the half I give is sent from where it is; the half I keep is what
+         * I hold from now on, and the received half blends into it */
+        send_r = pvr_rect_intersect(img->active, give);
         img->active = pvr_rect_intersect(img->active, keep);
         front = low_first ? !iam_low : iam_low; /* is the received half in front? */
-        c->st.pixels_composited += pvri_comp_blend(c, partner, r, rbuf, front);
+        s = pvri_comp_exchange(c, partner, send_r, partner, keep, PVRI_TAG_COMPOSITE + 2 + st, &d, front);
+        if (s) goto out;
         region = keep;
     }
     *piece = pvr_rect_intersect(img->active, region);

@@ -13,6 +13,7 @@
 #define PVRI_TAG_COMPOSITE 0x3f000000
 #define PVRI_TAG_FOLD (PVRI_TAG_COMPOSITE + 0x100)
 #define PVRI_TAG_DONE (PVRI_TAG_COMPOSITE + 0x101) /* "I have read your image" */
+#define PVRI_TAG_GATHER (PVRI_TAG_COMPOSITE + 0x102) /* the gather's chunks */
 
 typedef struct pvri_comp {
     const pvr_composite_job *job;
@@ -30,7 +31,16 @@ typedef struct pvri_comp {
      * image and owe it a DONE; done_from[r] = r may be reading ours. NULL
      * in the gather, which releases everyone with one broadcast. */
     unsigned char *done_to, *done_from;
+    const char *param; /* what follows "name:" in the strategy's name, or NULL */
 } pvri_comp;
+
+/* Where received pixels go: pixel (x, y) at px + 4 ((y - y0) width + x);
+ * active (may be NULL) grows by what is blended. */
+typedef struct pvri_dst {
+    float *px;
+    int width, y0;
+    pvr_rect *active;
+} pvri_dst;
 
 typedef struct pvri_compositor_ops {
     const char *name;
@@ -38,7 +48,15 @@ typedef struct pvri_compositor_ops {
     pvr_status (*composite)(pvri_comp *c, pvr_rect *piece);
 } pvri_compositor_ops;
 
-extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_ops;
+extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_ops, pvri_radixk_ops;
+
+/* radix-k (radixk.c): parses "K" or "AxBx..." (NULL or "": the default
+ * aim); -1 when malformed. With AxB.. *m gets the groups into k, else 0
+ * and *target the aim. */
+int pvri_radixk_parse(const char *param, int *target, int *k, int *m);
+/* p's groups for an aim of at most target per group; returns how many. */
+int pvri_radixk_factor(int p, int target, int *k);
+void pvri_radixk_split(pvr_rect region, int n, pvr_rect *parts);
 
 /* --- pieces: a rectangle of pixels on the wire ---------------------------
  * All fields are little-endian uint32/int32, every offset a multiple of 4.
@@ -75,6 +93,9 @@ extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_op
 #define PVRI_PIECE_DENSE 0u
 #define PVRI_PIECE_SPARSE 1u
 #define PVRI_PIECE_WINDOW 2u
+/* In the format word of a dense or sparse piece: a chunk of a streamed
+ * piece, another chunk of the same piece follows (see "Streams" below). */
+#define PVRI_PIECE_MORE 0x100u
 
 /* Bytes of the dense form of r: the most any piece of r takes. */
 size_t pvri_piece_bytes(pvr_rect r);
@@ -104,9 +125,9 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
  * must be mapped and hold an image of our size) and notes the DONE owed. */
 pvr_status pvri_piece_check(pvri_comp *c, int peer, const unsigned char *buf, size_t len, pvr_rect region,
                             pvr_rect *r);
-/* pvri_piece_blend for a checked piece from `peer`, in-place ones too;
- * counts bytes read in place. */
-uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, int front);
+/* pvri_piece_blend for a checked piece from `peer` into d, in-place ones
+ * too; counts bytes read in place. */
+uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, const pvri_dst *d, int front);
 /* Pixels of rank peer's shared image as mapped here, or NULL. */
 const float *pvri_comp_peer_pixels(pvri_comp *c, int peer);
 
@@ -122,16 +143,89 @@ uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, 
  * the runs of a sparse piece become 0). */
 void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf);
 
-/* Sends img's part inside send_r (may be empty) to dst (-1: none) and
- * receives a piece from src (-1: none) into rbuf; counts bytes, pixels and
- * messages. sbuf holds pvri_piece_bytes(send_r). A dense piece of a shared
- * image goes as a PVRI_PIECE_WINDOW header (dst then owes us a DONE). */
-pvr_status pvri_comp_sendrecv(pvri_comp *c, int dst, pvr_rect send_r, int src, int tag, unsigned char *sbuf,
-                              unsigned char *rbuf, size_t rcap, size_t *rlen);
+/* --- streams: pieces in chunks ---------------------------------------------
+ * A piece of rectangle r on the copy path travels as a stream of chunks:
+ * row bands of r of pvri_band_rows(r.x1 - r.x0) rows each (the last one
+ * shorter), each an ordinary piece (dense or sparse, chosen per band) whose
+ * format word carries PVRI_PIECE_MORE when another band follows. Bands are
+ * cut by the rectangle's width alone, never by content, so anyone who
+ * knows r knows how many chunks come (the gather relies on it). No chunk
+ * exceeds pvri_chunk_cap(image width) bytes: one zmq frame (256 KiB) for
+ * images up to ~12,000 pixels wide. The receiver blends each chunk as it
+ * arrives, straight from its receive buffer, while the chunk is still in
+ * cache, and the sender packs the next band only then: no image-sized
+ * send or receive buffer exists on either side. A chunk's rows must start
+ * at or below the previous chunk's end (pvri_stream_accept), so a stream
+ * ends after at most height chunks whatever a peer sends. An empty piece
+ * is one header-only dense chunk; an in-place piece one PVRI_PIECE_WINDOW
+ * header, never chunked.
+ */
+#define PVRI_CHUNK_BYTES ((size_t)256 << 10)
+/* The most bytes a sparse row of w pixels can take (the bound a band of it
+ * is sized with; its dense form is 16 w). */
+size_t pvri_row_worst(int w);
+/* Rows per band of a piece w pixels wide (>= 1). */
+int pvri_band_rows(int w);
+/* Receive buffer size for chunks of an image `width` pixels wide. */
+size_t pvri_chunk_cap(int width);
+/* Chunks that a piece of rectangle r travels in (1 for an empty one). */
+int pvri_stream_chunks(pvr_rect r);
+
+void pvri_dst_of_image(pvr_image *img, pvri_dst *d);
+
+/* Packs band k (0-based) of r from img into buf (pvri_chunk_cap bytes),
+ * sparse when allow_sparse and smaller, MORE set unless it is the last
+ * band; returns its length. *pixels gets the pixels carried, *sparse the
+ * form. r empty: the header-only empty piece. */
+size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse, unsigned char *buf,
+                       uint64_t *pixels, int *sparse);
+
+/* The receiving side of one stream. */
+typedef struct pvri_stream_in {
+    pvr_rect region; /* where the piece must lie */
+    int next_y;      /* the next chunk starts at or below this row */
+    int first, done;
+} pvri_stream_in;
+void pvri_stream_begin(pvri_stream_in *in, pvr_rect region);
+/* Checks one received chunk of the stream from `peer` (pvri_piece_check
+ * plus: in-place or empty only as the first and only chunk, rows in
+ * order) and sets in->done when it was the last. *r gets its rectangle. */
+pvr_status pvri_stream_accept(pvri_comp *c, pvri_stream_in *in, int peer, const unsigned char *buf, size_t len,
+                              pvr_rect *r);
+
+/*
+ * One exchange: streams img's part inside send_r (may be empty) to dst (-1:
+ * none) and receives a stream from src (-1: none) whose piece must lie in
+ * region, blending every chunk into `into` as it arrives (front != 0: the
+ * received piece is in front of what `into` holds) and counting bytes,
+ * pixels and messages. Each step is one pvr_sendrecv of the next chunk
+ * each way, so two ranks exchanging never deadlock, whatever the two
+ * pieces' chunk counts. A piece of a shared image that may be read in place
+ * goes as a PVRI_PIECE_WINDOW header (dst then owes us a DONE).
+ */
+pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, pvr_rect region, int tag,
+                              const pvri_dst *into, int front);
+/* Blends rectangle r of accumulator acc over img (img = acc over img);
+ * returns pixels blended. */
+uint64_t pvri_acc_over(pvr_image *img, const pvri_dst *acc, pvr_rect r);
+
+/* One direct-send round among k members (ranks, front to back) of which
+ * this rank is member g, over a region cut into parts[0 .. k-1] (group.c):
+ * afterwards this rank holds the composite of part g and img->active lies
+ * in it. */
+pvr_status pvri_group_round(pvri_comp *c, const int *members, int k, int g, const pvr_rect *parts, int tag);
+
 pvr_status pvri_comp_fail(pvri_comp *c, pvr_status s, const char *what);
 
-/* A buffer of at least n bytes in scratch slot `slot` (0 .. PVR_SCRATCH_SLOTS
- * - 1), kept across calls in the job's scratch, or in the call's own scratch
+/* Named scratch slots (pvr_scratch holds PVR_SCRATCH_SLOTS). */
+enum {
+    PVRI_SLOT_SEND = 0, /* the chunk being sent */
+    PVRI_SLOT_RECV = 1, /* the chunk being received */
+    PVRI_SLOT_ACC = 2,  /* an accumulator of the pieces in front (direct-send, radix-k) */
+    PVRI_SLOT_SPARE = 3
+};
+
+/* A buffer of at least n bytes in scratch slot `slot` (PVRI_SLOT_*), kept across calls in the job's scratch, or in the call's own scratch
  * freed when pvr_composite returns. NULL when out of memory. Contents are
  * undefined. */
 void *pvri_scratch_get(pvr_scratch *s, int slot, size_t n);

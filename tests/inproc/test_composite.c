@@ -27,7 +27,12 @@
 
 #define TOL 2e-5
 
-static const char *const strategies[] = {"serial", "direct-send", "binary-swap"};
+/* The fault sweeps run the first NSWEEP; the correctness test all NSTRAT
+ * (radix-k with its default groups, with pairs only, and with groups of at
+ * most 3, so that p = 9 runs 3x3 and p = 12 3x2x2). */
+static const char *const strategies[] = {"serial", "direct-send", "binary-swap", "radix-k", "radix-k:2", "radix-k:3"};
+#define NSTRAT 6
+#define NSWEEP 4
 
 /* --- (a) correctness ------------------------------------------------------------ */
 
@@ -38,9 +43,9 @@ struct comp_param {
 
 ParameterizedTestParameters(composite, equals_ray_order_reference)
 {
-    static struct comp_param params[3 * 16];
+    static struct comp_param params[NSTRAT * 16];
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSTRAT; s++)
         for (int p = 1; p <= 16; p++) {
             params[n].strategy = s;
             params[n].p = p;
@@ -181,10 +186,10 @@ struct sweep_param {
 
 ParameterizedTestParameters(faults, fail_every_call)
 {
-    static struct sweep_param params[3 * 8 * 2];
+    static struct sweep_param params[NSWEEP * 8 * 2];
     static const int ps[] = {2, 3, 4, 5, 8, 16};
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSWEEP; s++)
         for (int i = 0; i < 6; i++)
             for (int path = 0; path < 2; path++) {
                 params[n].strategy = s;
@@ -193,7 +198,7 @@ ParameterizedTestParameters(faults, fail_every_call)
                 params[n].sampled = ps[i] >= 8;
                 n++;
             }
-    for (int s = 0; s < 3; s++) { /* the mixed path at p = 4 */
+    for (int s = 0; s < NSWEEP; s++) { /* the mixed path at p = 4 */
         params[n].strategy = s;
         params[n].p = 4;
         params[n].path = PATH_MIXED;
@@ -256,9 +261,9 @@ struct drop_param {
 
 ParameterizedTestParameters(faults, drop_every_send)
 {
-    static struct drop_param params[3 * 2];
+    static struct drop_param params[NSWEEP * 2];
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSWEEP; s++)
         for (int path = 0; path < 2; path++) {
             params[n].strategy = s;
             params[n].path = path;
@@ -302,9 +307,9 @@ ParameterizedTest(struct drop_param *prm, faults, drop_every_send, .timeout = 30
  * beyond the timeout may fail the frame, but never with a wrong OK. */
 ParameterizedTestParameters(faults, delays)
 {
-    static struct drop_param params[3 * 2];
+    static struct drop_param params[NSWEEP * 2];
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSWEEP; s++)
         for (int path = 0; path < 2; path++) {
             params[n].strategy = s;
             params[n].path = path;
@@ -393,9 +398,9 @@ static void check_faulted(ip_frame *f, const char *what)
  * by their own timeouts, and must. */
 ParameterizedTestParameters(faults, failed_rank_stays_open)
 {
-    static struct drop_param params[3 * 2];
+    static struct drop_param params[NSWEEP * 2];
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSWEEP; s++)
         for (int path = 0; path < 2; path++) {
             params[n].strategy = s;
             params[n].path = path;
