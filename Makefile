@@ -83,7 +83,7 @@ LIBSO := $(BUILD)/lib/libpvr.so.$(VERSION)
 
 TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspath .)"'
 
-.PHONY: all deps demo test test-loaded mutate bench sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
+.PHONY: all deps demo test test-loaded mutate bench bench-peers-icet print-ext-libs sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
 all: lib apps tests
 lib: $(LIBA) $(LIBSO)
 apps: $(APP_BINS)
@@ -175,6 +175,16 @@ mutate: deps
 bench: deps
 	@$(MAKE) --no-print-directory all
 	@sh scripts/bench.sh $(BUILD)
+
+# pvr's compositors against IceT's (Debian's paraview-dev, installed by the
+# script when missing), same images, same run; optional, like bench-peers:
+# nothing else needs IceT. Writes $(BUILD)/peers/icet.csv.
+bench-peers-icet: deps
+	@$(MAKE) --no-print-directory -j$(JOBS) lib apps
+	@sh scripts/peers/icet.sh $(BUILD)
+
+print-ext-libs:
+	@echo $(EXT_LIBS)
 
 # ASan + UBSan over the whole suite, in its own build tree.
 sanitize: deps

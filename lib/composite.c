@@ -505,6 +505,34 @@ int pvri_stream_chunks(pvr_rect r)
     return (r.y1 - r.y0 + rows - 1) / rows;
 }
 
+/* Band k of r (r not empty). */
+static pvr_rect band_of(pvr_rect r, int k)
+{
+    int rows = pvri_band_rows(r.x1 - r.x0);
+    pvr_rect band = r;
+    band.y0 = r.y0 + k * rows;
+    band.y1 = band.y0 + rows < r.y1 ? band.y0 + rows : r.y1;
+    return band;
+}
+
+/*
+ * A dense band of full image rows is one contiguous block of the image,
+ * and the 20 bytes before it are pixels of the rows above: a chunk can be
+ * sent from (or received into) the image itself with its header written
+ * over those 20 bytes for the length of the call, which saves the copy
+ * into (or out of) the chunk buffer. Nobody else touches those bytes
+ * meanwhile: copied pieces are never read in place, and a rank works on
+ * one call at a time. The wire format is the same, so sender and receiver
+ * decide apart. Returns the header's place, or NULL when the band is not
+ * of that form.
+ */
+static unsigned char *band_in_place(pvr_image *img, pvr_rect band)
+{
+    if (band.x0 != 0 || band.x1 != img->width || (size_t)band.y0 * (size_t)img->width * 16 < PVRI_PIECE_HDR)
+        return NULL;
+    return (unsigned char *)(img->px + 4 * (size_t)band.y0 * (size_t)img->width) - PVRI_PIECE_HDR;
+}
+
 static pvr_rect rect_norm(pvr_rect r)
 {
     if (pvr_rect_empty(r)) r.x0 = r.y0 = r.x1 = r.y1 = 0;
@@ -515,17 +543,14 @@ size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse
                        uint64_t *pixels, int *sparse)
 {
     pvr_rect band;
-    int rows, n, last;
+    int n, last;
     size_t len;
     uint64_t px = 0;
     if (sparse) *sparse = 0;
     if (pixels) *pixels = 0;
     if (pvr_rect_empty(r)) return pvri_piece_pack(img, r, 0, buf, pixels, sparse);
-    rows = pvri_band_rows(r.x1 - r.x0);
     n = pvri_stream_chunks(r);
-    band = r;
-    band.y0 = r.y0 + k * rows;
-    band.y1 = band.y0 + rows < r.y1 ? band.y0 + rows : r.y1;
+    band = band_of(r, k);
     last = k >= n - 1;
     if (allow_sparse && (len = piece_pack_sparse(img, band, buf, pvri_piece_bytes(band), &px)) != 0) {
         if (sparse) *sparse = 1;
@@ -568,7 +593,7 @@ pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, p
                               const pvri_dst *into, int front)
 {
     const size_t cap = pvri_chunk_cap(c->img->width);
-    unsigned char *sbuf = NULL, *rbuf = NULL;
+    unsigned char *sbuf = NULL, *rbuf = NULL, *raw = NULL, saved[PVRI_PIECE_HDR];
     int nsend = 0, k = 0, in_place = 0, allow_sparse = 0;
     pvri_stream_in in;
     pvr_status s;
@@ -598,6 +623,12 @@ pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, p
                 piece_header(sbuf, PVRI_PIECE_WINDOW, send_r);
                 slen = PVRI_PIECE_HDR;
                 px = (uint64_t)(send_r.x1 - send_r.x0) * (uint64_t)(send_r.y1 - send_r.y0);
+            } else if (!allow_sparse && (raw = band_in_place(c->img, band_of(send_r, k))) != NULL) {
+                pvr_rect band = band_of(send_r, k);
+                memcpy(saved, raw, PVRI_PIECE_HDR);
+                piece_header(raw, PVRI_PIECE_DENSE | (k + 1 < nsend ? PVRI_PIECE_MORE : 0), band);
+                slen = pvri_piece_bytes(band);
+                px = (uint64_t)(band.x1 - band.x0) * (uint64_t)(band.y1 - band.y0);
             } else {
                 slen = pvri_chunk_pack(c->img, send_r, k, allow_sparse, sbuf, &px, &sparse);
             }
@@ -607,7 +638,11 @@ pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, p
             c->st.messages_sent++;
             k++;
         }
-        s = pvr_sendrecv(c->t, sd, tag, sbuf, slen, rs, tag, rbuf, rs >= 0 ? cap : 0, &rlen);
+        s = pvr_sendrecv(c->t, sd, tag, raw ? raw : sbuf, slen, rs, tag, rbuf, rs >= 0 ? cap : 0, &rlen);
+        if (raw) {
+            memcpy(raw, saved, PVRI_PIECE_HDR);
+            raw = NULL;
+        }
         if (s) return pvri_comp_fail(c, s, "exchange");
         if (rs >= 0) {
             pvr_rect r;
@@ -928,10 +963,22 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
             int n = pvri_stream_chunks(piece), k, allow = !(flags & PVR_COMPOSITE_DENSE) && !pvr_rect_empty(piece) &&
                                                         piece_sparse_pays(img, piece);
             for (k = 0; k < n; k++) {
-                uint64_t px;
-                int sparse;
-                size_t len = pvri_chunk_pack(img, piece, k, allow, buf, &px, &sparse);
-                pvr_status ss = pvr_send(t, 0, PVRI_TAG_GATHER, buf, len);
+                uint64_t px = 0;
+                int sparse = 0;
+                size_t len;
+                unsigned char *raw = NULL, saved[PVRI_PIECE_HDR];
+                pvr_status ss;
+                if (!allow && !pvr_rect_empty(piece) && (raw = band_in_place(img, band_of(piece, k))) != NULL) {
+                    pvr_rect band = band_of(piece, k);
+                    memcpy(saved, raw, PVRI_PIECE_HDR);
+                    piece_header(raw, PVRI_PIECE_DENSE | (k + 1 < n ? PVRI_PIECE_MORE : 0), band);
+                    len = pvri_piece_bytes(band);
+                    px = (uint64_t)(band.x1 - band.x0) * (uint64_t)(band.y1 - band.y0);
+                } else {
+                    len = pvri_chunk_pack(img, piece, k, allow, buf, &px, &sparse);
+                }
+                ss = pvr_send(t, 0, PVRI_TAG_GATHER, raw ? raw : buf, len);
+                if (raw) memcpy(raw, saved, PVRI_PIECE_HDR);
                 if (ss) {
                     s = pvri_comp_fail(&c, ss, "gather");
                     break;
@@ -953,7 +1000,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         if (out != img) rect_copy(out, rs[0], rect_start(out, rs[0], img->px), 4 * (size_t)out->width);
         act = rs[0];
         for (i = 1; i < p && !s; i++) {
-            int n, k, rows;
+            int n, k;
             if (inpl[i]) {
                 if (!pvr_rect_empty(rs[i]) && !bad_piece) {
                     rect_copy(out, rs[i], rect_start(out, rs[i], pvri_comp_peer_pixels(&c, i)), 4 * (size_t)out->width);
@@ -963,28 +1010,44 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
                 continue;
             }
             n = pvri_stream_chunks(rs[i]);
-            rows = pvr_rect_empty(rs[i]) ? 0 : pvri_band_rows(rs[i].x1 - rs[i].x0);
             for (k = 0; k < n && !s; k++) {
                 size_t len = 0;
-                pvr_rect band = rs[i], got;
-                if ((s = pvr_recv(t, i, PVRI_TAG_GATHER, buf, cap, &len))) {
+                pvr_rect band = pvr_rect_empty(rs[i]) ? rs[i] : band_of(rs[i], k), got;
+                unsigned char *into = bad_piece ? NULL : band_in_place(out, band), saved[PVRI_PIECE_HDR];
+                const unsigned char *chunk = buf;
+                /* a full-width band lands in out where it belongs (a dense
+                 * chunk of it fits exactly; a sparse one is smaller and is
+                 * moved to buf before it is drawn) */
+                if (into) memcpy(saved, into, PVRI_PIECE_HDR);
+                s = into ? pvr_recv(t, i, PVRI_TAG_GATHER, into, pvri_piece_bytes(band), &len)
+                         : pvr_recv(t, i, PVRI_TAG_GATHER, buf, cap, &len);
+                if (s) {
+                    if (into) memcpy(into, saved, PVRI_PIECE_HDR);
                     s = pvri_comp_fail(&c, s, "gather");
                     break;
                 }
                 if (stats) stats->bytes_recv += len;
-                if (bad_piece) continue; /* drained, not drawn */
-                if (!pvr_rect_empty(band)) {
-                    band.y0 = rs[i].y0 + k * rows;
-                    if (band.y1 > band.y0 + rows) band.y1 = band.y0 + rows;
+                if (into) {
+                    if (len == pvri_piece_bytes(band) && get32(into) == (PVRI_PIECE_MAGIC | PVRI_PIECE_DENSE | (k + 1 < n ? PVRI_PIECE_MORE : 0))) {
+                        bad_piece = pvri_piece_validate(into, len, band, i, &got, err);
+                        if (!bad_piece && (got.x0 != band.x0 || got.x1 != band.x1 || got.y0 != band.y0 || got.y1 != band.y1))
+                            bad_piece = pvr_err_set(err, PVR_EPROTO, "gather: chunk %d of %d from rank %d is not its band",
+                                                    k, n, i);
+                        memcpy(into, saved, PVRI_PIECE_HDR);
+                        continue; /* drawn already */
+                    }
+                    memmove(buf, into, len);
+                    memcpy(into, saved, PVRI_PIECE_HDR);
                 }
-                bad_piece = pvri_piece_validate(buf, len, band, i, &got, err);
+                if (bad_piece) continue; /* drained, not drawn */
+                bad_piece = pvri_piece_validate(chunk, len, band, i, &got, err);
                 if (!bad_piece && (got.x0 != band.x0 || got.x1 != band.x1 || got.y0 != band.y0 || got.y1 != band.y1 ||
-                                   !(get32(buf) & PVRI_PIECE_MORE) != (k == n - 1)))
+                                   !(get32(chunk) & PVRI_PIECE_MORE) != (k == n - 1)))
                     bad_piece = pvr_err_set(err, PVR_EPROTO,
                                             "gather: chunk %d of %d from rank %d is [%d,%d)x[%d,%d), not its band "
                                             "[%d,%d)x[%d,%d)",
                                             k, n, i, got.x0, got.x1, got.y0, got.y1, band.x0, band.x1, band.y0, band.y1);
-                if (!bad_piece) pvri_piece_copy(out, got, buf);
+                if (!bad_piece) pvri_piece_copy(out, got, chunk);
             }
             act = pvr_rect_union(act, rs[i]);
         }

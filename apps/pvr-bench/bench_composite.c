@@ -91,6 +91,7 @@
 #endif
 
 #define BC_DEFAULT_PROCS "2,4,8,16"
+#define BC_DEFAULT_STRATEGIES "serial,direct-send,binary-swap,radix-k"
 #define BC_DEFAULT_SIZES "256x256,512x512,1024x1024,1280x1024"
 #define BC_DEFAULT_EMPTY "0,50,75,90"
 #define BC_CSV_HEADER                                                                                      \
@@ -104,7 +105,7 @@
 #define BC_MAX_PIXELS ((size_t)64 << 20)
 
 typedef struct bc_opts {
-    const char *strategies, *backends, *procs, *sizes, *empty, *modes, *csv, *plot;
+    const char *strategies, *backends, *procs, *sizes, *empty, *modes, *csv, *plot, *peer;
     int frames, warmup;
     double budget_s, timeout_s;
     int worker, perturb;
@@ -141,7 +142,8 @@ static void bc_usage(FILE *f)
             "usage: pvr-bench composite [--strategies LIST] [--backends LIST] [--procs LIST]\n"
             "                           [--sizes WxH,...] [--empty PCT,...] [--modes LIST]\n"
             "                           [--frames N] [--warmup N] [--budget SECONDS]\n"
-            "                           [--csv FILE] [--plot DIR] [--timeout SECONDS]\n\n"
+            "                           [--csv FILE] [--plot DIR] [--timeout SECONDS]\n"
+            "                           [--peer icet]\n\n"
             "Times every compositing strategy (composite + gather to rank 0, the max over\n"
             "ranks, median of N frames after warm-ups) on ranks it launches itself per\n"
             "backend and process count (mpirun for mpi, pvr-run for shm and zmq; one job per\n"
@@ -150,7 +152,8 @@ static void bc_usage(FILE *f)
             "with a memory-bandwidth bound (bytes the busiest rank must touch over a memcpy\n"
             "bandwidth measured in the same run).\n\n"
             "options:\n"
-            "  --strategies LIST  serial,direct-send,binary-swap (default: all)\n"
+            "  --strategies LIST  serial,direct-send,binary-swap,radix-k (default: all);\n"
+            "                     radix-k:K aims at groups of K, radix-k:AxB.. gives them\n"
             "  --backends LIST    shm,zmq,mpi (default: all built in)\n"
             "  --procs LIST       process counts (default %s)\n"
             "  --sizes LIST       image sizes WxH (default %s)\n"
@@ -168,6 +171,11 @@ static void bc_usage(FILE *f)
             "  --plot DIR         draw PNGs into DIR with scripts/plot.py (needs python3 with\n"
             "                     matplotlib; the CSV goes to DIR/composite.csv without --csv)\n"
             "  --timeout S        bound on each launched job in seconds (default 3600)\n"
+            "  --peer icet        after each mpi job, the same configurations through IceT's\n"
+            "                     icetCompositeImage (every single-image strategy, ordered\n"
+            "                     float RGBA blend), rows named icet-NAME; needs the peer\n"
+            "                     program that make bench-peers-icet builds (BUILD/peers/\n"
+            "                     icet_peer, or PVR_ICET_PEER)\n"
             "  --perturb          test the check: change one input pixel after the reference\n"
             "                     is made, so every non-empty configuration must FAIL\n"
             "  -h, --help         this text\n"
@@ -714,8 +722,9 @@ static double bc_bound_bytes(const char *strategy, int p, double nin, double nou
     double blends = 0;
     if (strcmp(strategy, "serial") == 0) {
         blends = nin * (p - 1);
-    } else if (strcmp(strategy, "direct-send") == 0) {
-        blends = nin * (p - 1) / p;
+    } else if (strcmp(strategy, "direct-send") == 0 || strncmp(strategy, "radix-k", 7) == 0 ||
+               strncmp(strategy, "icet-", 5) == 0) {
+        blends = nin * (p - 1) / p; /* each rank blends 1/p of every other image (IceT's best case too) */
     } else if (strcmp(strategy, "binary-swap") == 0) {
         int q = 1;
         while (q * 2 <= p) q *= 2;
@@ -935,7 +944,7 @@ static int bc_parent(const bc_opts *o, const bc_lists *L)
             argv[a++] = "--backend";
             argv[a++] = (char *)be;
             argv[a++] = "--strategies";
-            argv[a++] = (char *)(o->strategies ? o->strategies : "serial,direct-send,binary-swap");
+            argv[a++] = (char *)(o->strategies ? o->strategies : BC_DEFAULT_STRATEGIES);
             argv[a++] = "--sizes";
             argv[a++] = (char *)o->sizes;
             argv[a++] = "--empty";
@@ -966,6 +975,49 @@ static int bc_parent(const bc_opts *o, const bc_lists *L)
                     else if (rc == -1) snprintf(st, left, "FAILED: could not start %s", argv[0]);
                     else if (bad) snprintf(st, left, "FAILED: %zu of %zu results did not match", bad, got);
                     else snprintf(st, left, "FAILED: exit status %d (%zu rows)", rc, got);
+                }
+            }
+            if (o->peer && strcmp(be, "mpi") == 0 && njob + 1 < 8 * BC_MAX_LIST) {
+                /* the same configurations through IceT, right after pvr's */
+                char peer[4200];
+                const char *env = getenv("PVR_ICET_PEER");
+                int pa;
+                njob++;
+                snprintf(peer, sizeof peer, "%s", env && *env ? env : dir);
+                if (!(env && *env)) snprintf(peer + strlen(peer), sizeof peer - strlen(peer), "/../peers/icet_peer");
+                snprintf(status[njob], sizeof status[njob], "icet p %-4d ", p);
+                if (access(peer, X_OK) != 0) {
+                    failed_jobs++;
+                    snprintf(status[njob] + strlen(status[njob]), sizeof status[njob] - strlen(status[njob]),
+                             "FAILED: %.120s not found (make bench-peers-icet builds it)", peer);
+                    continue;
+                }
+                pa = bench_launcher_argv(argv, "mpi", np, runner);
+                argv[pa++] = peer;
+                argv[pa++] = "--sizes";
+                argv[pa++] = (char *)o->sizes;
+                argv[pa++] = "--empty";
+                argv[pa++] = (char *)o->empty;
+                argv[pa++] = "--frames";
+                argv[pa++] = frames;
+                argv[pa++] = "--warmup";
+                argv[pa++] = warm;
+                argv[pa++] = "--budget";
+                argv[pa++] = budget;
+                argv[pa] = NULL;
+                snprintf(jobname, sizeof jobname, "icet p=%d", p);
+                fprintf(stderr, "pvr-bench composite: %s ...\n", jobname);
+                before = col.n;
+                t0 = bench_now();
+                rc = bench_run_child(argv, o->timeout_s, bc_on_line, &col);
+                {
+                    char *st = status[njob] + strlen(status[njob]);
+                    size_t left = sizeof status[njob] - strlen(status[njob]), got = col.n - before;
+                    if (rc == 0 && got > 0) snprintf(st, left, "ok (%zu rows, %.0f s)", got, bench_now() - t0);
+                    else {
+                        failed_jobs++;
+                        snprintf(st, left, "FAILED: exit status %d (%zu rows)", rc, got);
+                    }
                 }
             }
         }
@@ -1030,7 +1082,8 @@ int bench_composite_main(int argc, char **argv)
         {"timeout", required_argument, NULL, 'T'},    {"worker", no_argument, NULL, 'W'},
         {"budget", required_argument, NULL, 'G'},     {"perturb", no_argument, NULL, 'X'},
         {"backend", required_argument, NULL, 'B'},    {"help", no_argument, NULL, 'h'},
-        {"version", no_argument, NULL, 'V'},          {NULL, 0, NULL, 0},
+        {"version", no_argument, NULL, 'V'},          {"peer", required_argument, NULL, 'R'},
+        {NULL, 0, NULL, 0},
     };
     bc_opts o;
     bc_lists L;
@@ -1060,6 +1113,13 @@ int bench_composite_main(int argc, char **argv)
         case 'W': o.worker = 1; break;
         case 'X': o.perturb = 1; break;
         case 'B': o.backend = optarg; break;
+        case 'R':
+            if (strcmp(optarg, "icet") != 0) {
+                fprintf(stderr, "pvr-bench composite: --peer: unknown peer '%s' (icet)\n", optarg);
+                return 2;
+            }
+            o.peer = optarg;
+            break;
         case 'n':
             if (bc_parse_int(optarg, 1, 100000, &o.frames)) {
                 fprintf(stderr, "pvr-bench composite: --frames must be 1..100000, got '%s'\n", optarg);

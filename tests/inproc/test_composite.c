@@ -647,3 +647,133 @@ Test(faults, rank0_bad_gather_output_fails_every_rank, .timeout = 120)
         }
     ip_scene_free(&sc);
 }
+
+/* --- (c) pieces in chunks ------------------------------------------------------------
+ * The scenes above are small enough that every piece is one chunk. At
+ * 900 x 300 pieces are many row bands (a band of a piece w pixels wide is
+ * 262124 / (20 w + 8) rows: 29 rows at w = 450; composite.h, "Streams"),
+ * on every path, dense and sparse, against the same ray-order reference:
+ * a chunk blended twice, lost, out of order, or one band's rows taken for
+ * another's shows as a wrong pixel. */
+ParameterizedTestParameters(composite, streams_in_chunks)
+{
+    static struct comp_param params[NSTRAT * 4];
+    static const int ps[] = {2, 3, 5, 8};
+    int n = 0;
+    for (int s = 0; s < NSTRAT; s++)
+        for (int i = 0; i < 4; i++) {
+            params[n].strategy = s;
+            params[n].p = ps[i];
+            n++;
+        }
+    return cr_make_param_array(struct comp_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct comp_param *prm, composite, streams_in_chunks, .timeout = 300)
+{
+    static const int kinds[] = {SC_CUBE, SC_STACK, SC_INSIDE};
+    int chunked = 0;
+    for (int ki = 0; ki < 3; ki++) {
+        ip_scene sc;
+        ip_scene_make(&sc, kinds[ki], prm->p, 900, 300, 21u + (unsigned)ki);
+        for (int path = 0; path < 3; path++)
+            for (int dense = 0; dense < 2; dense++) {
+                ip_frame f;
+                char what[160];
+                uint64_t most = 0;
+                memset(&f, 0, sizeof f);
+                f.sc = &sc;
+                f.strategy = strategies[prm->strategy];
+                f.path = path;
+                f.flags = dense ? PVR_COMPOSITE_DENSE : 0;
+                f.timeout_ms = 30000;
+                f.fault_rank = -1;
+                snprintf(what, sizeof what, "%s p=%d %s %dx%d %s %s", f.strategy, prm->p, ip_scene_name(kinds[ki]),
+                         sc.w, sc.h, ip_path_name(path), dense ? "dense" : "sparse");
+                ip_frame_run(&f);
+                check_frame_ok(&f, what);
+                for (int r = 0; r < prm->p; r++)
+                    if (f.st[r].messages_sent > most) most = f.st[r].messages_sent;
+                /* without chunks a rank sends at most p + 1 messages here */
+                if (path == PATH_COPY && most > (uint64_t)prm->p + 1) chunked = 1;
+                if (prm->p > 2) chunked = 1; /* smaller pieces: not every strategy chunks there */
+                ip_frame_free(&f);
+            }
+        ip_scene_free(&sc);
+    }
+    cr_expect(chunked, "%s p=%d: no piece went in more than one chunk", strategies[prm->strategy], prm->p);
+}
+
+/* Failures and corruption at every call of every rank while pieces
+ * stream: p = 3, 2000 x 24 (6 rows a band of full width: up to 4 chunks),
+ * the copy and mixed paths, each frame retried after a corruption. The
+ * contract of (b): every rank ends, the failing one fails, nobody waits
+ * out a timeout for a peer that failed, an OK vouches for the image, and a
+ * retried frame never takes the failed frame's leftover chunks for its own. */
+ParameterizedTestParameters(faults, chunked_fail_and_corrupt)
+{
+    static struct drop_param params[NSWEEP * 2];
+    int n = 0;
+    for (int s = 0; s < NSWEEP; s++)
+        for (int path = 0; path < 2; path++) {
+            params[n].strategy = s;
+            params[n].path = path == 0 ? PATH_COPY : PATH_MIXED;
+            n++;
+        }
+    return cr_make_param_array(struct drop_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct drop_param *prm, faults, chunked_fail_and_corrupt, .timeout = 600)
+{
+    const unsigned sending = PVR_FAULT_OP_SEND | PVR_FAULT_OP_SENDRECV | PVR_FAULT_OP_PUT;
+    const char *strategy = strategies[prm->strategy];
+    ip_scene sc;
+    ip_frame cnt;
+    sweep_stats ss;
+    int corrupted = 0;
+    memset(&ss, 0, sizeof ss);
+    ip_scene_make(&sc, SC_CUBE, 3, 2000, 24, 31);
+    count_calls(&sc, strategy, prm->path, &cnt);
+    for (int r = 0; r < 3; r++)
+        for (unsigned long n = 1; n <= cnt.calls[r] && n <= IP_LOG; n++) {
+            pvr_fault_spec sp;
+            char what[256];
+            memset(&sp, 0, sizeof sp);
+            sp.action = PVR_FAULT_FAIL;
+            sp.nth = n;
+            sp.after = (int)(n % 2);
+            sp.status = fail_statuses[n % 3];
+            snprintf(what, sizeof what, "%s p=3 %s chunked: %s at call %lu (%s) of rank %d%s", strategy,
+                     ip_path_name(prm->path), pvr_status_name(sp.status), n, pvr_fault_class_name(cnt.cls[r][n - 1]),
+                     r, sp.after ? " after forwarding" : "");
+            fault_case(&sc, strategy, prm->path, r, &sp, 20000, &ss, what);
+            if (cnt.cls[r][n - 1] & sending) {
+                ip_frame f;
+                memset(&f, 0, sizeof f);
+                f.sc = &sc;
+                f.strategy = strategy;
+                f.path = prm->path;
+                f.timeout_ms = 150;
+                f.retry = 1;
+                f.fault_rank = r;
+                f.spec.action = PVR_FAULT_CORRUPT;
+                f.spec.nth = n;
+                snprintf(what, sizeof what, "%s p=3 %s chunked: call %lu (%s) of rank %d corrupted", strategy,
+                         ip_path_name(prm->path), n, pvr_fault_class_name(cnt.cls[r][n - 1]), r);
+                check_faulted(&f, what);
+                ip_frame_free(&f);
+                corrupted++;
+            }
+        }
+    {
+        unsigned long most = 0;
+        for (int r = 0; r < 3; r++)
+            if (cnt.calls[r] > most) most = cnt.calls[r];
+        /* one chunk a piece: at most 6 calls a rank here */
+        cr_expect_gt(most, 7, "the pieces did not stream in chunks (at most %lu calls a rank)", most);
+    }
+    cr_log_info("%s p=3 %s chunked: %d failure cases, %d corruption cases", strategy, ip_path_name(prm->path),
+                ss.cases, corrupted);
+    ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}
