@@ -21,7 +21,8 @@ static const pvri_compositor_ops *comp_find_param(const char *name, const char *
     for (i = 0; name && comp_table[i]; i++) {
         size_t n = strlen(comp_table[i]->name);
         if (strcmp(comp_table[i]->name, name) == 0) return comp_table[i];
-        if (comp_table[i] == &pvri_radixk_ops && strncmp(name, comp_table[i]->name, n) == 0 && name[n] == ':') {
+        if (comp_table[i] == &pvri_radixk_ops && strncmp(name, comp_table[i]->name, n) == 0 && name[n] == ':' &&
+            name[n + 1]) {
             int target, k[32], m;
             if (pvri_radixk_parse(name + n + 1, &target, k, &m)) return NULL;
             *param = name + n + 1;

@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include "frames.h"
+#include "composite/composite.h" /* radix-k's factorization */
 
 #define TOL 2e-5
 
@@ -775,5 +776,133 @@ ParameterizedTest(struct drop_param *prm, faults, chunked_fail_and_corrupt, .tim
     cr_log_info("%s p=3 %s chunked: %d failure cases, %d corruption cases", strategy, ip_path_name(prm->path),
                 ss.cases, corrupted);
     ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}
+
+/* --- (d) radix-k and its special cases -----------------------------------------------
+ * Groups of two pair the same k-d subtrees as binary-swap, stage by stage
+ * (siblings are adjacent in every visibility order), so for p = 2^n every
+ * pixel is composited by the same operations in the same order: the same
+ * bits, though the pieces are cut differently. One group of p is
+ * direct-send: the same image within float rounding (their exact byte
+ * counts on full images: tests/progs/comp_check --full). Each is also
+ * checked against the ray-order reference above. */
+static void run_strategy(ip_scene *sc, const char *strategy, int path, ip_frame *f)
+{
+    memset(f, 0, sizeof *f);
+    f->sc = sc;
+    f->strategy = strategy;
+    f->path = path;
+    f->timeout_ms = 30000;
+    f->fault_rank = -1;
+    ip_frame_run(f);
+    check_frame_ok(f, strategy);
+}
+
+Test(radixk, pairs_are_binary_swap_bitwise, .timeout = 300)
+{
+    static const int ps[] = {2, 4, 8, 16};
+    for (int i = 0; i < 4; i++)
+        for (int kind = 0; kind < SC_COUNT; kind++) {
+            ip_scene sc;
+            ip_frame a, b;
+            size_t n;
+            ip_scene_make(&sc, kind, ps[i], 64, 40, 41u + (unsigned)kind);
+            n = (size_t)sc.w * (size_t)sc.h * 4;
+            run_strategy(&sc, "binary-swap", PATH_COPY, &a);
+            run_strategy(&sc, "radix-k:2", PATH_COPY, &b);
+            cr_expect(memcmp(a.out, b.out, n * sizeof(float)) == 0,
+                      "p=%d %s: radix-k:2 and binary-swap differ (max %g)", ps[i], ip_scene_name(kind),
+                      ip_diff(a.out, b.out, n));
+            ip_frame_free(&a);
+            ip_frame_free(&b);
+            ip_scene_free(&sc);
+        }
+}
+
+Test(radixk, one_group_is_direct_send, .timeout = 300)
+{
+    static const int ps[] = {2, 3, 5, 7, 12};
+    for (int i = 0; i < 5; i++) {
+        ip_scene sc;
+        ip_frame a, b;
+        char name[32];
+        ip_scene_make(&sc, SC_INSIDE, ps[i], 60, 48, 51u);
+        snprintf(name, sizeof name, "radix-k:%d", ps[i]); /* groups of at most p: one group */
+        run_strategy(&sc, "direct-send", PATH_COPY, &a);
+        run_strategy(&sc, name, PATH_COPY, &b);
+        cr_expect_leq(ip_diff(a.out, b.out, (size_t)sc.w * (size_t)sc.h * 4), TOL, "p=%d: %s and direct-send differ",
+                      ps[i], name);
+        ip_frame_free(&a);
+        ip_frame_free(&b);
+        ip_scene_free(&sc);
+    }
+}
+
+Test(radixk, factorization)
+{
+    int k[32], m, target, p;
+    /* every p up to 4096, aims 2 .. 16: groups multiply to p, none above
+     * the aim unless it is a prime above it, largest first */
+    for (target = 2; target <= 16; target++)
+        for (p = 1; p <= 4096; p++) {
+            long long prod = 1;
+            m = pvri_radixk_factor(p, target, k);
+            for (int i = 0; i < m; i++) {
+                prod *= k[i];
+                cr_assert(k[i] >= 2, "p=%d aim %d: group %d of %d", p, target, i, k[i]);
+                if (k[i] > target) {
+                    int prime = 1;
+                    for (int f = 2; f * f <= k[i]; f++)
+                        if (k[i] % f == 0) prime = 0;
+                    cr_assert(prime, "p=%d aim %d: group of %d above the aim is not a prime", p, target, k[i]);
+                }
+                if (i > 0) cr_assert_geq(k[i - 1], k[i], "p=%d aim %d: groups not largest first", p, target);
+            }
+            cr_assert_eq(prod, p, "p=%d aim %d: groups multiply to %lld", p, target, prod);
+        }
+    m = pvri_radixk_factor(16, 2, k);
+    cr_expect_eq(m, 4, "16 in pairs: %d groups", m);
+    m = pvri_radixk_factor(8, 8, k);
+    cr_expect(m == 1 && k[0] == 8, "8 aimed at 8: one group");
+    m = pvri_radixk_factor(1024, 8, k);
+    cr_expect(m == 4 && k[0] == 8 && k[1] == 8 && k[2] == 8 && k[3] == 2, "1024 aimed at 8: 8x8x8x2");
+    cr_expect_eq(pvri_radixk_parse("4x2x2", &target, k, &m), 0);
+    cr_expect(m == 3 && k[0] == 4 && k[1] == 2 && k[2] == 2);
+    cr_expect_eq(pvri_radixk_parse("6", &target, k, &m), 0);
+    cr_expect(m == 0 && target == 6);
+    cr_expect_eq(pvri_radixk_parse("1", &target, k, &m), -1);
+    cr_expect_eq(pvri_radixk_parse("4x", &target, k, &m), -1);
+    cr_expect_eq(pvri_radixk_parse("x4", &target, k, &m), -1);
+    cr_expect_eq(pvri_radixk_parse("4x-2", &target, k, &m), -1);
+    cr_expect_eq(pvri_radixk_parse("abc", &target, k, &m), -1);
+    cr_expect(pvr_compositor_available("radix-k"));
+    cr_expect(pvr_compositor_available("radix-k:4"));
+    cr_expect(pvr_compositor_available("radix-k:4x2"));
+    cr_expect(!pvr_compositor_available("radix-k:"));
+    cr_expect(!pvr_compositor_available("radix-k:1"));
+    cr_expect(!pvr_compositor_available("binary-swap:2"));
+}
+
+/* Explicit groups that do not multiply to p: PVR_EINVAL on every rank
+ * before anything is sent, and it says why. */
+Test(radixk, groups_must_multiply_to_p, .timeout = 60)
+{
+    ip_scene sc;
+    ip_frame f;
+    ip_scene_make(&sc, SC_CUBE, 4, 24, 18, 3);
+    memset(&f, 0, sizeof f);
+    f.sc = &sc;
+    f.strategy = "radix-k:3x2";
+    f.path = PATH_COPY;
+    f.timeout_ms = 5000;
+    f.fault_rank = -1;
+    ip_frame_run(&f);
+    cr_assert(f.finished);
+    for (int r = 0; r < 4; r++) {
+        cr_expect_eq(f.comp[r], PVR_EINVAL, "rank %d: %s", r, pvr_status_name(f.comp[r]));
+        cr_expect(strstr(f.err[r], "multiply") != NULL, "rank %d: '%s'", r, f.err[r]);
+    }
+    ip_frame_free(&f);
     ip_scene_free(&sc);
 }

@@ -28,7 +28,9 @@
  * rank's ratio too.
  * With --full and p a power of two each rank checks that binary-swap sent
  * exactly N (1 - 1/p) pixels plus one header per stage (a full image is dense,
- * so this holds with sparse pieces allowed as well).
+ * so this holds with sparse pieces allowed as well); and for any p that
+ * radix-k sent exactly its regions less its kept parts (N (1 - 1/p) when
+ * the cuts are even) plus one header per piece.
  * --frames N: after W warm-up frames (default 3), times N composites per
  * strategy and mode, modes interleaved (barrier, then pvr_composite; max over ranks per frame)
  * and prints the median as "time: STRATEGY MODE p P median_ms M bytes B
@@ -278,6 +280,64 @@ static int check_bswap_bytes(int rank, int p, int w, int h, int shared, const pv
     return fails;
 }
 
+/* Exact radix-k byte count for a full-image footprint (any p): in round i
+ * the rank's region is cut into k_i parts (row bands, or columns when the
+ * region has fewer rows than k_i), it keeps part d_i (its position's digit)
+ * and sends the other k_i - 1 parts, one piece each (the test images are
+ * small enough for one chunk a piece). So it sends exactly its region's
+ * pixels less the part it keeps, per round: N (1 - 1/p) in all when the
+ * cuts are even. shared: headers only, and the k_i - 1 copies of the kept
+ * part are read in place. */
+static int check_radixk_bytes(const char *name, int rank, int pos, int p, int w, int h, int shared,
+                              const pvr_composite_stats *st)
+{
+    const char *param = strchr(name, ':');
+    unsigned long long n = (unsigned long long)w * (unsigned long long)h, want = 0, readin = 0, pieces = 0, unit = 1;
+    int k[32], m = 0, target, i, fails = 0;
+    pvr_rect reg = {0, 0, w, h};
+    if (pvri_radixk_parse(param ? param + 1 : NULL, &target, k, &m)) return 1;
+    if (m == 0) m = pvri_radixk_factor(p, target, k);
+    for (i = 0; i < m; i++) {
+        int d = (int)((unsigned long long)pos / unit % (unsigned long long)k[i]);
+        unsigned long long regpx = (unsigned long long)(reg.x1 - reg.x0) * (unsigned long long)(reg.y1 - reg.y0), keep;
+        pvr_rect part = reg;
+        /* part d, as documented in radixk.c */
+        if (reg.y1 - reg.y0 >= k[i] || reg.x1 - reg.x0 < k[i]) {
+            part.y0 = reg.y0 + (int)((long long)(reg.y1 - reg.y0) * d / k[i]);
+            part.y1 = reg.y0 + (int)((long long)(reg.y1 - reg.y0) * (d + 1) / k[i]);
+        } else {
+            part.x0 = reg.x0 + (int)((long long)(reg.x1 - reg.x0) * d / k[i]);
+            part.x1 = reg.x0 + (int)((long long)(reg.x1 - reg.x0) * (d + 1) / k[i]);
+        }
+        keep = (unsigned long long)(part.x1 - part.x0) * (unsigned long long)(part.y1 - part.y0);
+        want += regpx - keep;
+        readin += keep * (unsigned long long)(k[i] - 1);
+        pieces += (unsigned long long)(k[i] - 1);
+        reg = part;
+        unit *= (unsigned long long)k[i];
+    }
+    if (st->bytes_sent != (shared ? 0 : want * 16) + pieces * PVRI_PIECE_HDR) {
+        fprintf(stderr, "comp_check[%d]: %s sent %llu bytes, expected %llu\n", rank, name,
+                (unsigned long long)st->bytes_sent, (shared ? 0 : want * 16) + pieces * PVRI_PIECE_HDR);
+        fails++;
+    }
+    if (st->bytes_in_place != (shared ? readin * 16 : 0)) {
+        fprintf(stderr, "comp_check[%d]: %s read %llu bytes in place, expected %llu\n", rank, name,
+                (unsigned long long)st->bytes_in_place, shared ? readin * 16 : 0);
+        fails++;
+    }
+    if (st->pixels_sent != want) {
+        fprintf(stderr, "comp_check[%d]: %s sent %llu pixels, expected %llu\n", rank, name,
+                (unsigned long long)st->pixels_sent, want);
+        fails++;
+    }
+    if (h % p == 0 && want != n - n / (unsigned long long)p) {
+        fprintf(stderr, "comp_check[%d]: %s: %llu pixels is not N(1 - 1/p) = %llu\n", rank, name, want, n - n / p);
+        fails++;
+    }
+    return fails;
+}
+
 /*
  * The visibility order checked against geometry, not taken on trust: rays
  * through a grid of pixels are intersected with every rank's owned box
@@ -350,7 +410,7 @@ static int cc_check_order(const pvr_decomp *d, const pvr_camera *cam, const doub
 
 int main(int argc, char **argv)
 {
-    const char *tname = getenv("PVR_TRANSPORT"), *strategies = "serial,direct-send,binary-swap";
+    const char *tname = getenv("PVR_TRANSPORT"), *strategies = "serial,direct-send,binary-swap,radix-k,radix-k:2";
     int w = 67, h = 45, i, rank, p, fails = 0, dims[3] = {65, 65, 65}, dense = 0, compare = 0, frames = 0, warmup = 3,
         verbose = 0, shared = 0, mixed = 0;
     double max_ratio = -1, min_ratio = -1;
@@ -478,6 +538,29 @@ int main(int argc, char **argv)
             }
             if (!strcmp(tok, "binary-swap") && o.full && (p & (p - 1)) == 0)
                 if (!mixed) fails += check_bswap_bytes(rank, p, w, h, shared, &st[mode]);
+            if (!strcmp(tok, "direct-send") && o.full && !mixed) {
+                /* N less its own strip, in p - 1 pieces: what radix-k:P (one
+                 * group of p, checked below) sends too */
+                pvr_composite_stats one = st[mode];
+                {
+                    unsigned long long n = (unsigned long long)w * (unsigned long long)h;
+                    unsigned long long mine = (unsigned long long)w *
+                                              (unsigned long long)((long long)h * (rank + 1) / p - (long long)h * rank / p);
+                    if (one.pixels_sent != n - mine ||
+                        one.bytes_sent != (shared ? 0 : (n - mine) * 16) + (unsigned long long)(p - 1) * PVRI_PIECE_HDR) {
+                        fprintf(stderr, "comp_check[%d]: direct-send sent %llu pixels / %llu bytes, expected %llu / %llu\n",
+                                rank, (unsigned long long)one.pixels_sent, (unsigned long long)one.bytes_sent, n - mine,
+                                (shared ? 0 : (n - mine) * 16) + (unsigned long long)(p - 1) * PVRI_PIECE_HDR);
+                        fails++;
+                    }
+                }
+            }
+            if (!strncmp(tok, "radix-k", 7) && o.full && !mixed) {
+                int pos = 0;
+                for (i = 0; i < p; i++)
+                    if (order[i] == rank) pos = i;
+                fails += check_radixk_bytes(tok, rank, pos, p, w, h, shared, &st[mode]);
+            }
             if (rank == 0) {
                 double diff = pvr_image_max_abs_diff(ref, dst);
                 printf("comp: %s %s p %d maxdiff %.3g bytes %llu pixels %llu sparse_pieces %llu gather_bytes %llu\n",

@@ -46,8 +46,8 @@ static void sp_run(const char *backend, int p, const char *const *extra)
     cr_expect(!r.timed_out, "%s p=%d timed out:\n%s", backend, p, r.out);
     cr_expect_eq(r.exit_code, 0, "%s p=%d exited %d:\n%s", backend, p, r.exit_code, r.out);
     if (r.exit_code == 0 && r.out) {
-        static const char *const strat[] = {"serial", "direct-send", "binary-swap"};
-        for (i = 0; i < 3; i++) {
+        static const char *const strat[] = {"serial", "direct-send", "binary-swap", "radix-k", "radix-k:2"};
+        for (i = 0; i < 5; i++) {
             char want[64];
             snprintf(want, sizeof want, "compare: %s p %d identical yes", strat[i], p);
             cr_expect(strstr(r.out, want) != NULL, "%s p=%d: no '%s' in:\n%s", backend, p, want, r.out);
@@ -76,7 +76,10 @@ ParameterizedTest(struct sp_param *sp, sparse, same_image_fewer_bytes, .timeout 
                                        "--max-ratio", "1.01", NULL};
     static const char *const most[] = {"--empty-pct", "90", "--size", "160x72", "--max-ratio", "0.2", NULL};
     static const char *const rects[] = {"--empty", "--size", "61x43", "--seed", "5", NULL};
-    static const char *const full[] = {"--full", "--size", "64x48", NULL}; /* exact binary-swap byte count */
+    /* exact byte counts: binary-swap, direct-send, radix-k (its default
+     * groups, pairs, and one group of p, direct-send's special case) */
+    static const char *const full[] = {"--full", "--size", "64x48", "--strategies",
+                                       "serial,direct-send,binary-swap,radix-k,radix-k:2,radix-k:16", NULL};
     static const char *const head[] = {"--scene", "builtin:head", "--size", "96x80", NULL};
     static const char *const headop[] = {"--scene", "builtin:head", "--tf", "opaque", "--size", "80x96", "--seed", "3",
                                          NULL};
