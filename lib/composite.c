@@ -2,6 +2,7 @@
  * composite.c - the compositor registry, the wire format of image pieces,
  * and the final tree gather of pieces to rank 0.
  */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include "composite/composite.h"
@@ -30,6 +31,28 @@ static const pvri_compositor_ops *comp_find_param(const char *name, const char *
         }
     }
     return NULL;
+}
+
+int pvri_compositor_code(const char *name)
+{
+    const char *param;
+    const pvri_compositor_ops *ops = comp_find_param(name, &param);
+    int i, target, k[32], m;
+    if (!ops) return -1;
+    for (i = 0; comp_table[i] != ops; i++) continue;
+    if (!param) return i;
+    if (pvri_radixk_parse(param, &target, k, &m) || m) return -1; /* AxB..: not in a code */
+    return i + PVRI_COMP_CODE_PARAM * target;
+}
+
+const char *pvri_compositor_decode(int code, char *buf, size_t n)
+{
+    int i = code % PVRI_COMP_CODE_PARAM, k = code / PVRI_COMP_CODE_PARAM, nt;
+    for (nt = 0; comp_table[nt]; nt++) continue;
+    if (code < 0 || i >= nt || (k && comp_table[i] != &pvri_radixk_ops) || (k && k < 2) || k > (1 << 20)) return NULL;
+    if (!k) return comp_names[i];
+    snprintf(buf, n, "%s:%d", comp_names[i], k);
+    return buf;
 }
 
 static const pvri_compositor_ops *comp_find(const char *name)

@@ -16,6 +16,7 @@
 #include <time.h>
 #include "pvri.h"
 #include "pvr/frame.h"
+#include "composite/composite.h" /* pvri_compositor_code */
 
 #define FRAME_TAG_BRICK 0x3e000000
 #define FRAME_MAX_TF_POINTS PVR_TF_MAX_POINTS /* pvr/tf.h: a TF that parses always fits */
@@ -42,15 +43,7 @@ static double frame_now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static int comp_index(const char *name)
-{
-    const char *const *n = pvr_compositor_names();
-    int i;
-    if (!name) name = "binary-swap";
-    for (i = 0; n[i]; i++)
-        if (strcmp(n[i], name) == 0) return i;
-    return -1;
-}
+static int comp_index(const char *name) { return pvri_compositor_code(name ? name : "binary-swap"); }
 
 pvr_status pvr_ctx_create(pvr_transport *t, const char *compositor, pvr_ctx **out, pvr_err *err)
 {
@@ -59,7 +52,9 @@ pvr_status pvr_ctx_create(pvr_transport *t, const char *compositor, pvr_ctx **ou
     if (!out) return pvr_err_set(err, PVR_EINVAL, "ctx: no output pointer");
     *out = NULL;
     if (ci < 0)
-        return pvr_err_set(err, PVR_EINVAL, "unknown compositor '%s' (have serial, direct-send, binary-swap)", compositor);
+        return pvr_err_set(err, PVR_EINVAL,
+                           "unknown compositor '%s' (have serial, direct-send, binary-swap, radix-k, radix-k:K)",
+                           compositor);
     c = calloc(1, sizeof *c);
     if (!c) return pvr_err_set(err, PVR_ENOMEM, "ctx: out of memory");
     c->t = t;
@@ -235,6 +230,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     size_t npts;
     pvr_status s;
     int i, nrgb, nal;
+    char cname[32];
     memset(h, 0, sizeof h);
     if (c->rank == 0) {
         if (!cam_in || !tf_in || !rp_in) {
@@ -260,7 +256,8 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
     if (h[0] != 1) return pvr_err_set(err, PVR_ECANCELED, "update: rank 0 aborted the frame");
-    if (!(h[1] >= 0 && h[1] < 3) || !(h[26] >= 0 && h[26] <= FRAME_MAX_TF_POINTS) ||
+    if (!(h[1] >= 0 && h[1] < 1e9 && pvri_compositor_decode((int)h[1], cname, sizeof cname)) ||
+        !(h[26] >= 0 && h[26] <= FRAME_MAX_TF_POINTS) ||
         !(h[27] >= 0 && h[27] <= FRAME_MAX_TF_POINTS))
         return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0");
     c->compositor = (int)h[1];
@@ -380,6 +377,7 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     pvr_status s;
     double t0;
     int a;
+    char cname[32];
     if (!c) return pvr_err_set(err, PVR_EINVAL, "frame: no context");
     if (!c->distributed) return pvr_err_set(err, PVR_ESTATE, "frame: call pvr_ctx_distribute first");
     memset(&st, 0, sizeof st);
@@ -438,7 +436,9 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     }
     job.flags = c->comp_flags;
     job.scratch = &c->scratch;
-    if ((s = pvr_composite(pvr_compositor_names()[c->compositor], &job, c->img, &piece, &st.comp, err))) return s;
+    if ((s = pvr_composite(pvri_compositor_decode(c->compositor, cname, sizeof cname), &job, c->img, &piece, &st.comp,
+                           err)))
+        return s;
     st.composite = frame_now() - t0;
     t0 = frame_now();
     if ((s = pvr_gather_image_job(&job, c->img, piece, c->rank == 0 ? out : NULL, &st.comp, err))) return s;

@@ -50,6 +50,14 @@ typedef struct pvri_compositor_ops {
 
 extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_ops, pvri_radixk_ops;
 
+/* A strategy as one integer (the frame's update header carries it): its
+ * index in pvr_compositor_names(), plus PVRI_COMP_CODE_PARAM * K for
+ * "radix-k:K". -1 for an unknown name or one no code holds (radix-k:AxB..).
+ * decode gives the name back (in buf when it has a parameter), or NULL. */
+#define PVRI_COMP_CODE_PARAM 64
+int pvri_compositor_code(const char *name);
+const char *pvri_compositor_decode(int code, char *buf, size_t n);
+
 /* radix-k (radixk.c): parses "K" or "AxBx..." (NULL or "": the default
  * aim); -1 when malformed. With AxB.. *m gets the groups into k, else 0
  * and *target the aim. */

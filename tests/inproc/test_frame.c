@@ -210,14 +210,16 @@ struct frame_param {
     int copy;
 };
 
-static const char *const strategies[] = {"serial", "direct-send", "binary-swap"};
+/* radix-k:2 reaches the frame as a code with a parameter (composite.h) */
+static const char *const strategies[] = {"serial", "direct-send", "binary-swap", "radix-k", "radix-k:2"};
+#define NFSTRAT 5
 
 ParameterizedTestParameters(frame, fail_every_call)
 {
-    static struct frame_param params[3 * 3 * 2];
+    static struct frame_param params[NFSTRAT * 3 * 2];
     static const int ps[] = {2, 3, 4};
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NFSTRAT; s++)
         for (int i = 0; i < 3; i++)
             for (int copy = 0; copy < 2; copy++) {
                 params[n].strategy = s;
