@@ -93,6 +93,103 @@ static int piece_empty(const float *p)
 }
 #define PIECE_EMPTY(p) piece_empty(p)
 
+/* --- wire formats (composite/composite.h) ----------------------------------- */
+
+static unsigned wire_of_flags(unsigned flags)
+{
+    return flags & PVR_COMPOSITE_WIRE_F16 ? PVRI_PIECE_F16 : flags & PVR_COMPOSITE_WIRE_U8 ? PVRI_PIECE_U8 : 0;
+}
+
+size_t pvri_wire_px_bytes(unsigned wire)
+{
+    return wire == PVRI_PIECE_F16 ? 8 : wire == PVRI_PIECE_U8 ? 4 : 16;
+}
+
+/* float -> binary16, round to nearest even (overflow to infinity, NaN kept). */
+static uint16_t f32_to_f16(float f)
+{
+    uint32_t x, a, sign, h;
+    memcpy(&x, &f, sizeof x);
+    sign = (x >> 16) & 0x8000u;
+    a = x & 0x7fffffffu;
+    if (a >= 0x38800000u && a < 0x477ff000u) { /* a normal half: the common case */
+        uint32_t r = a + 0x0fffu + ((a >> 13) & 1u);
+        return (uint16_t)(sign | ((r >> 13) - (112u << 10)));
+    }
+    if (a >= 0x7f800000u) return (uint16_t)(sign | 0x7c00u | (a > 0x7f800000u ? 0x200u : 0u));
+    if (a >= 0x477ff000u) return (uint16_t)(sign | 0x7c00u);
+    if (a < 0x33000000u) return (uint16_t)sign; /* below half the smallest subnormal */
+    {                                           /* a subnormal half */
+        uint32_t m = (a & 0x7fffffu) | 0x800000u, shift = 126u - (a >> 23), rem, mid;
+        h = m >> shift;
+        rem = m & ((1u << shift) - 1u);
+        mid = 1u << (shift - 1u);
+        if (rem > mid || (rem == mid && (h & 1u))) h++;
+        return (uint16_t)(sign | h);
+    }
+}
+
+static float f16_to_f32(uint16_t h)
+{
+    uint32_t sign = (uint32_t)(h & 0x8000u) << 16, e = (h >> 10) & 0x1fu, m = h & 0x3ffu, x;
+    float f;
+    if (e == 0) {
+        f = (float)m * 5.9604644775390625e-8f; /* m 2^-24 */
+        return sign ? -f : f;
+    }
+    x = e == 31 ? sign | 0x7f800000u | (m << 13) : sign | ((e + 112u) << 23) | (m << 13);
+    memcpy(&f, &x, sizeof f);
+    return f;
+}
+
+static unsigned char f32_to_u8(float f)
+{
+    float v = f * 255.0f + 0.5f;
+    return !(v > 0.0f) ? 0 : v >= 255.0f ? 255 : (unsigned char)v;
+}
+
+/* n pixels (4 channels each) from float into the wire format at dst. */
+static void wire_encode(unsigned char *dst, const float *src, size_t n, unsigned wire)
+{
+    size_t i;
+    if (wire == PVRI_PIECE_F16) {
+        for (i = 0; i < 4 * n; i++) {
+            uint16_t h = f32_to_f16(src[i]);
+            dst[2 * i] = (unsigned char)h;
+            dst[2 * i + 1] = (unsigned char)(h >> 8);
+        }
+    } else if (wire == PVRI_PIECE_U8) {
+        for (i = 0; i < 4 * n; i++) dst[i] = f32_to_u8(src[i]);
+    } else {
+        memcpy(dst, src, n * 4 * sizeof(float));
+    }
+}
+
+/* n pixels from the wire format into floats. */
+static void wire_decode(float *dst, const unsigned char *src, size_t n, unsigned wire)
+{
+    size_t i;
+    if (wire == PVRI_PIECE_F16) {
+        for (i = 0; i < 4 * n; i++) dst[i] = f16_to_f32((uint16_t)(src[2 * i] | src[2 * i + 1] << 8));
+    } else if (wire == PVRI_PIECE_U8) {
+        for (i = 0; i < 4 * n; i++) dst[i] = (float)src[i] / 255.0f; /* level k decodes to k / 255 exactly */
+    } else {
+        memcpy(dst, src, n * 4 * sizeof(float));
+    }
+}
+
+void pvri_wire_round_trip(float *px, size_t n, unsigned wire)
+{
+    unsigned char tmp[64 * 16];
+    while (n) {
+        size_t k = n < 64 ? n : 64;
+        wire_encode(tmp, px, k, wire);
+        wire_decode(px, tmp, k, wire);
+        px += 4 * k;
+        n -= k;
+    }
+}
+
 size_t pvri_piece_bytes(pvr_rect r)
 {
     if (pvr_rect_empty(r)) return PVRI_PIECE_HDR;
@@ -145,13 +242,15 @@ static int piece_sparse_pays(const pvr_image *img, pvr_rect r)
 /* Sparse form of img inside r (non-empty) into buf; returns its length, or
  * 0 as soon as it would reach limit (the dense size). One pass: each run is
  * found by scanning and copied with one memcpy. */
-static size_t piece_pack_sparse(const pvr_image *img, pvr_rect r, unsigned char *buf, size_t limit, uint64_t *pixels)
+static size_t piece_pack_sparse(const pvr_image *img, pvr_rect r, unsigned char *buf, size_t limit, uint64_t *pixels,
+                                unsigned wire)
 {
     const int w = r.x1 - r.x0;
+    const size_t bpp = pvri_wire_px_bytes(wire);
     size_t n = PVRI_PIECE_HDR;
     uint64_t px = 0;
     int y;
-    piece_header(buf, PVRI_PIECE_SPARSE, r);
+    piece_header(buf, PVRI_PIECE_SPARSE | wire, r);
     for (y = r.y0; y < r.y1; y++) {
         const float *row = img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0);
         unsigned char *cnt = buf + n;
@@ -166,11 +265,11 @@ static size_t piece_pack_sparse(const pvr_image *img, pvr_rect r, unsigned char 
             if (x == w) break;
             s = x;
             while (x < w && !PIECE_EMPTY(row + 4 * x)) x++;
-            bytes = (size_t)(x - s) * 4 * sizeof(float);
+            bytes = (size_t)(x - s) * bpp;
             if (n + 8 + bytes >= limit) return 0;
             put32(buf + n, (uint32_t)s);
             put32(buf + n + 4, (uint32_t)(x - s));
-            memcpy(buf + n + 8, row + 4 * s, bytes);
+            wire_encode(buf + n + 8, row + 4 * s, (size_t)(x - s), wire);
             n += 8 + bytes;
             px += (uint64_t)(x - s);
             nr++;
@@ -194,7 +293,7 @@ size_t pvri_piece_pack(const pvr_image *img, pvr_rect r, int allow_sparse, unsig
         if (pixels) *pixels = 0;
         return PVRI_PIECE_HDR;
     }
-    if (allow_sparse && piece_sparse_pays(img, r) && (n = piece_pack_sparse(img, r, buf, dense, &px)) != 0) {
+    if (allow_sparse && piece_sparse_pays(img, r) && (n = piece_pack_sparse(img, r, buf, dense, &px, 0)) != 0) {
         if (pixels) *pixels = px;
         if (sparse) *sparse = 1;
         return n;
@@ -212,8 +311,8 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
                                pvr_err *err)
 {
     pvr_rect r;
-    uint32_t fmt, kind;
-    size_t pos, w;
+    uint32_t fmt, kind, wire;
+    size_t pos, w, bpp;
     int y;
     if (!buf && len) return pvr_err_set(err, PVR_EINVAL, "composite: no piece buffer");
     if (len < PVRI_PIECE_HDR)
@@ -221,8 +320,10 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
                            len, peer);
     fmt = get32(buf);
     kind = fmt & 0xffu;
+    wire = fmt & PVRI_PIECE_WIRE;
+    bpp = pvri_wire_px_bytes(wire);
     if ((fmt & 0xffff0000u) != PVRI_PIECE_MAGIC || (kind != PVRI_PIECE_DENSE && kind != PVRI_PIECE_SPARSE) ||
-        (fmt & 0xff00u & ~PVRI_PIECE_MORE))
+        (fmt & 0xff00u & ~(PVRI_PIECE_MORE | PVRI_PIECE_WIRE)) || wire == PVRI_PIECE_WIRE)
         return pvr_err_set(err, PVR_EPROTO, "composite: piece from rank %d has an unknown format word 0x%08lx", peer,
                            (unsigned long)fmt);
     r = piece_rect(buf);
@@ -232,10 +333,11 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
                            r.x0, r.x1, r.y0, r.y1, peer, region.x0, region.x1, region.y0, region.y1);
     if (pvr_rect_empty(r)) r.x0 = r.y0 = r.x1 = r.y1 = 0;
     if (kind == PVRI_PIECE_DENSE) {
-        if (len != pvri_piece_bytes(r))
+        size_t want = PVRI_PIECE_HDR + (pvri_piece_bytes(r) - PVRI_PIECE_HDR) / 16 * bpp;
+        if (len != want)
             return pvr_err_set(err, PVR_EPROTO,
                                "composite: dense piece from rank %d has %zu bytes, its header says %zu", peer, len,
-                               pvri_piece_bytes(r));
+                               want);
         *out = r;
         return PVR_OK;
     }
@@ -276,11 +378,11 @@ pvr_status pvri_piece_validate(const unsigned char *buf, size_t len, pvr_rect re
                                    "composite: sparse piece from rank %d: run %lu of row %d starts at %zu, not after the "
                                    "previous run's end %zu: runs must be sorted, apart and not overlap",
                                    peer, (unsigned long)i, y, s, end);
-            if ((len - pos) / (4 * sizeof(float)) < l)
+            if ((len - pos) / bpp < l)
                 return pvr_err_set(err, PVR_EPROTO,
                                    "composite: sparse piece from rank %d: run %lu of row %d needs %zu pixels, %zu bytes are left",
                                    peer, (unsigned long)i, y, l, len - pos);
-            pos += l * 4 * sizeof(float);
+            pos += l * bpp;
             end = s + l;
         }
     }
@@ -378,14 +480,41 @@ static const float *rect_start(const pvr_image *img, pvr_rect r, const float *px
     return px + 4 * ((size_t)r.y0 * (size_t)img->width + (size_t)r.x0);
 }
 
+/* Blends n pixels in wire format `wire` at src into d: float pixels
+ * straight from the buffer, others decoded 64 at a time (blended in float). */
+static void blend_wire(float *d, const unsigned char *src, size_t n, unsigned wire, int front)
+{
+    float tmp[64 * 4];
+    const size_t bpp = pvri_wire_px_bytes(wire);
+    if (!wire) {
+        piece_blend_px(d, (const float *)(const void *)src, (int)n, front);
+        return;
+    }
+    while (n) {
+        size_t k = n < 64 ? n : 64;
+        wire_decode(tmp, src, k, wire);
+        piece_blend_px(d, tmp, (int)k, front);
+        d += 4 * k;
+        src += k * bpp;
+        n -= k;
+    }
+}
+
 static uint64_t piece_blend_dst(const pvri_dst *d, pvr_rect r, const unsigned char *buf, int front)
 {
     const unsigned char *p = buf + PVRI_PIECE_HDR;
+    const unsigned wire = get32(buf) & PVRI_PIECE_WIRE;
+    const size_t bpp = pvri_wire_px_bytes(wire);
     uint64_t n = 0;
     int y;
     if (pvr_rect_empty(r)) return 0;
     if ((get32(buf) & 0xffu) == PVRI_PIECE_DENSE) {
-        rect_blend(d, r, (const float *)(const void *)p, 4 * (size_t)(r.x1 - r.x0), front);
+        const size_t w = (size_t)(r.x1 - r.x0);
+        if (!wire) {
+            rect_blend(d, r, (const float *)(const void *)p, 4 * w, front);
+        } else {
+            for (y = r.y0; y < r.y1; y++, p += w * bpp) blend_wire(dst_at(d, r.x0, y), p, w, wire, front);
+        }
         n = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
     } else {
         for (y = r.y0; y < r.y1; y++) {
@@ -394,8 +523,8 @@ static uint64_t piece_blend_dst(const pvri_dst *d, pvr_rect r, const unsigned ch
             p += 4;
             for (i = 0; i < nr; i++) {
                 uint32_t s = get32(p), l = get32(p + 4);
-                piece_blend_px(row + 4 * (size_t)s, (const float *)(const void *)(p + 8), (int)l, front);
-                p += 8 + (size_t)l * 4 * sizeof(float);
+                blend_wire(row + 4 * (size_t)s, p + 8, l, wire, front);
+                p += 8 + (size_t)l * bpp;
                 n += l;
             }
         }
@@ -438,10 +567,18 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf)
 {
     const unsigned char *p = buf + PVRI_PIECE_HDR;
     const size_t row = (size_t)(r.x1 - r.x0) * 4 * sizeof(float);
+    const unsigned wire = get32(buf) & PVRI_PIECE_WIRE;
+    const size_t bpp = pvri_wire_px_bytes(wire);
     int y;
     if (pvr_rect_empty(r)) return;
     if ((get32(buf) & 0xffu) == PVRI_PIECE_DENSE) {
-        rect_copy(img, r, (const float *)(const void *)p, 4 * (size_t)(r.x1 - r.x0));
+        if (!wire) {
+            rect_copy(img, r, (const float *)(const void *)p, 4 * (size_t)(r.x1 - r.x0));
+        } else {
+            for (y = r.y0; y < r.y1; y++, p += (size_t)(r.x1 - r.x0) * bpp)
+                wire_decode(img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)r.x0), p, (size_t)(r.x1 - r.x0),
+                            wire);
+        }
         return;
     }
     for (y = r.y0; y < r.y1; y++) { /* sparse: zeros between the runs */
@@ -451,8 +588,8 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf)
         for (i = 0; i < nr; i++) {
             uint32_t s = get32(p), l = get32(p + 4);
             memset(d + 4 * (size_t)x, 0, (size_t)(s - x) * 4 * sizeof(float));
-            memcpy(d + 4 * (size_t)s, p + 8, (size_t)l * 4 * sizeof(float));
-            p += 8 + (size_t)l * 4 * sizeof(float);
+            wire_decode(d + 4 * (size_t)s, p + 8, l, wire);
+            p += 8 + (size_t)l * bpp;
             x = s + l;
         }
         memset(d + 4 * (size_t)x, 0, row - (size_t)x * 4 * sizeof(float));
@@ -563,7 +700,7 @@ static pvr_rect rect_norm(pvr_rect r)
     return r;
 }
 
-size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse, unsigned char *buf,
+size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse, unsigned wire, unsigned char *buf,
                        uint64_t *pixels, int *sparse)
 {
     pvr_rect band;
@@ -576,10 +713,18 @@ size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse
     n = pvri_stream_chunks(r);
     band = band_of(r, k);
     last = k >= n - 1;
-    if (allow_sparse && (len = piece_pack_sparse(img, band, buf, pvri_piece_bytes(band), &px)) != 0) {
+    if (allow_sparse && (len = piece_pack_sparse(img, band, buf, PVRI_PIECE_HDR + (pvri_piece_bytes(band) - PVRI_PIECE_HDR) / 16 * pvri_wire_px_bytes(wire), &px, wire)) != 0) {
         if (sparse) *sparse = 1;
-    } else {
+    } else if (!wire) {
         len = pvri_piece_pack(img, band, 0, buf, &px, NULL);
+    } else {
+        const size_t w = (size_t)(band.x1 - band.x0), bpp = pvri_wire_px_bytes(wire);
+        int y;
+        piece_header(buf, PVRI_PIECE_DENSE | wire, band);
+        len = PVRI_PIECE_HDR;
+        for (y = band.y0; y < band.y1; y++, len += w * bpp)
+            wire_encode(buf + len, img->px + 4 * ((size_t)y * (size_t)img->width + (size_t)band.x0), w, wire);
+        px = (uint64_t)w * (uint64_t)(band.y1 - band.y0);
     }
     if (!last) put32(buf, get32(buf) | PVRI_PIECE_MORE);
     if (pixels) *pixels = px;
@@ -618,6 +763,7 @@ pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, p
 {
     const size_t cap = pvri_chunk_cap(c->img->width);
     unsigned char *sbuf = NULL, *rbuf = NULL, *raw = NULL, saved[PVRI_PIECE_HDR];
+    const unsigned wire = wire_of_flags(c->flags);
     int nsend = 0, k = 0, in_place = 0, allow_sparse = 0;
     pvri_stream_in in;
     pvr_status s;
@@ -647,14 +793,14 @@ pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, p
                 piece_header(sbuf, PVRI_PIECE_WINDOW, send_r);
                 slen = PVRI_PIECE_HDR;
                 px = (uint64_t)(send_r.x1 - send_r.x0) * (uint64_t)(send_r.y1 - send_r.y0);
-            } else if (!allow_sparse && (raw = band_in_place(c->img, band_of(send_r, k))) != NULL) {
+            } else if (!allow_sparse && !wire && (raw = band_in_place(c->img, band_of(send_r, k))) != NULL) {
                 pvr_rect band = band_of(send_r, k);
                 memcpy(saved, raw, PVRI_PIECE_HDR);
                 piece_header(raw, PVRI_PIECE_DENSE | (k + 1 < nsend ? PVRI_PIECE_MORE : 0), band);
                 slen = pvri_piece_bytes(band);
                 px = (uint64_t)(band.x1 - band.x0) * (uint64_t)(band.y1 - band.y0);
             } else {
-                slen = pvri_chunk_pack(c->img, send_r, k, allow_sparse, sbuf, &px, &sparse);
+                slen = pvri_chunk_pack(c->img, send_r, k, allow_sparse, wire, sbuf, &px, &sparse);
             }
             c->st.bytes_sent += slen;
             c->st.pixels_sent += px;
@@ -739,6 +885,8 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
     if (!job || !job->decomp || !job->cam || !img) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
     if (job->flags & ~PVR_COMPOSITE_FLAGS_ALL)
         return pvr_err_set(err, PVR_EINVAL, "composite: unknown flags 0x%x in the job", job->flags & ~PVR_COMPOSITE_FLAGS_ALL);
+    if ((job->flags & PVR_COMPOSITE_WIRE_F16) && (job->flags & PVR_COMPOSITE_WIRE_U8))
+        return pvr_err_set(err, PVR_EINVAL, "composite: two wire formats in the job's flags");
     memset(&c, 0, sizeof c);
     c.job = job;
     c.t = job->t;
@@ -878,10 +1026,13 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     pvr_rect full, *rs = NULL;
     pvr_status s, bad = PVR_OK;
     int p, rank, i, in_place = 0, annlen = 0, *xs = NULL, stop;
+    const unsigned wire = wire_of_flags(flags);
     unsigned char *inpl = NULL;
     if (!img) return pvr_err_set(err, PVR_EINVAL, "gather: no image");
     if (flags & ~PVR_COMPOSITE_FLAGS_ALL)
         return pvr_err_set(err, PVR_EINVAL, "gather: unknown flags 0x%x", flags & ~PVR_COMPOSITE_FLAGS_ALL);
+    if ((flags & PVR_COMPOSITE_WIRE_F16) && (flags & PVR_COMPOSITE_WIRE_U8))
+        return pvr_err_set(err, PVR_EINVAL, "gather: two wire formats in the flags");
     full.x0 = full.y0 = 0; full.x1 = img->width; full.y1 = img->height;
     p = t ? pvr_transport_size(t) : 1;
     rank = t ? pvr_transport_rank(t) : 0;
@@ -992,14 +1143,14 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
                 size_t len;
                 unsigned char *raw = NULL, saved[PVRI_PIECE_HDR];
                 pvr_status ss;
-                if (!allow && !pvr_rect_empty(piece) && (raw = band_in_place(img, band_of(piece, k))) != NULL) {
+                if (!allow && !wire && !pvr_rect_empty(piece) && (raw = band_in_place(img, band_of(piece, k))) != NULL) {
                     pvr_rect band = band_of(piece, k);
                     memcpy(saved, raw, PVRI_PIECE_HDR);
                     piece_header(raw, PVRI_PIECE_DENSE | (k + 1 < n ? PVRI_PIECE_MORE : 0), band);
                     len = pvri_piece_bytes(band);
                     px = (uint64_t)(band.x1 - band.x0) * (uint64_t)(band.y1 - band.y0);
                 } else {
-                    len = pvri_chunk_pack(img, piece, k, allow, buf, &px, &sparse);
+                    len = pvri_chunk_pack(img, piece, k, allow, wire, buf, &px, &sparse);
                 }
                 ss = pvr_send(t, 0, PVRI_TAG_GATHER, raw ? raw : buf, len);
                 if (raw) memcpy(raw, saved, PVRI_PIECE_HDR);

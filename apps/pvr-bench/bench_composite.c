@@ -73,6 +73,7 @@
  */
 #define _DEFAULT_SOURCE
 #include <errno.h>
+#include <math.h>
 #include <getopt.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -97,7 +98,7 @@
 #define BC_CSV_HEADER                                                                                      \
     "strategy,backend,p,width,height,empty_pct,mode,frames,composite_ms,composite_phase_ms,bytes_sent_max_rank," \
     "bytes_sent_total,sparse_pieces,bound_ms,memcpy_GBps,nonempty_in,nonempty_out,max_abs_err,check,"    \
-    "bytes_in_place_max_rank"
+    "bytes_in_place_max_rank,wire,rms_err"
 #define BC_TOL 1e-5
 #define BC_MIN_FRAMES 5
 #define BC_MAX_LIST 64
@@ -105,7 +106,7 @@
 #define BC_MAX_PIXELS ((size_t)64 << 20)
 
 typedef struct bc_opts {
-    const char *strategies, *backends, *procs, *sizes, *empty, *modes, *csv, *plot, *peer;
+    const char *strategies, *backends, *procs, *sizes, *empty, *modes, *csv, *plot, *peer, *wire;
     int frames, warmup;
     double budget_s, timeout_s;
     int worker, perturb;
@@ -123,17 +124,27 @@ typedef struct bc_lists {
     int nprocs;
     int auto_modes;       /* sparse, plus dense and copy at 0% empty */
     int mode_on[3];       /* [0] sparse, [1] dense, [2] copy (when not auto) */
+    int wire_on[3];       /* [0] f32, [1] f16, [2] u8 */
     char strat_buf[512];
 } bc_lists;
 
 static const char *const bc_mode_names[3] = {"sparse", "dense", "copy"};
+static const char *const bc_wire_names[3] = {"f32", "f16", "u8"};
+/* What a wire format may cost against float32, per value: (log2 p + 2)
+ * roundings at most (the stages, a fold, the gather) of at most half a
+ * step each (f16: 2^-12 below 1, u8: 1/510), with room; f32 is the usual
+ * 1e-5. */
+static const double bc_wire_tol[3] = {BC_TOL, 4e-3, 3e-2};
 
-/* The one place that maps a mode to pvr_composite_job flags. "copy" is
- * "sparse" without reading pixels in place (shm): every piece through the
- * transport, the path of the other backends. */
-static unsigned bc_mode_flags(int mode)
+/* A configuration's mode index m is mode + 3 * wire. The one place that
+ * maps it to pvr_composite_job flags. "copy" is "sparse" without reading
+ * pixels in place (shm): every piece through the transport, the path of
+ * the other backends. */
+static unsigned bc_mode_flags(int m)
 {
-    return mode == 1 ? PVR_COMPOSITE_DENSE : mode == 2 ? PVR_COMPOSITE_COPY : 0u;
+    int mode = m % 3, wire = m / 3;
+    return (mode == 1 ? PVR_COMPOSITE_DENSE : mode == 2 ? PVR_COMPOSITE_COPY : 0u) |
+           (wire == 1 ? PVR_COMPOSITE_WIRE_F16 : wire == 2 ? PVR_COMPOSITE_WIRE_U8 : 0u);
 }
 
 static void bc_usage(FILE *f)
@@ -143,7 +154,7 @@ static void bc_usage(FILE *f)
             "                           [--sizes WxH,...] [--empty PCT,...] [--modes LIST]\n"
             "                           [--frames N] [--warmup N] [--budget SECONDS]\n"
             "                           [--csv FILE] [--plot DIR] [--timeout SECONDS]\n"
-            "                           [--peer icet]\n\n"
+            "                           [--peer icet] [--wire f32,f16,u8]\n\n"
             "Times every compositing strategy (composite + gather to rank 0, the max over\n"
             "ranks, median of N frames after warm-ups) on ranks it launches itself per\n"
             "backend and process count (mpirun for mpi, pvr-run for shm and zmq; one job per\n"
@@ -171,6 +182,11 @@ static void bc_usage(FILE *f)
             "  --plot DIR         draw PNGs into DIR with scripts/plot.py (needs python3 with\n"
             "                     matplotlib; the CSV goes to DIR/composite.csv without --csv)\n"
             "  --timeout S        bound on each launched job in seconds (default 3600)\n"
+            "  --wire LIST        pixel formats on the wire, f32,f16,u8 (default f32): each\n"
+            "                     a configuration of its own (interleaved frame by frame\n"
+            "                     with the modes), blended in float; max_abs_err and rms_err\n"
+            "                     against the float32 serial composite, checked against\n"
+            "                     1e-5 (f32), 4e-3 (f16), 3e-2 (u8)\n"
             "  --peer icet        after each mpi job, the same configurations through IceT's\n"
             "                     icetCompositeImage (every single-image strategy, ordered\n"
             "                     float RGBA blend), rows named icet-NAME; needs the peer\n"
@@ -283,6 +299,17 @@ static int bc_parse_lists(const bc_opts *o, bc_lists *L)
             fprintf(stderr, "pvr-bench composite: --modes: empty list\n");
             return -1;
         }
+    }
+    snprintf(buf, sizeof buf, "%s", o->wire ? o->wire : "f32");
+    save = NULL;
+    for (tok = strtok_r(buf, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+        int k;
+        for (k = 0; k < 3 && strcmp(tok, bc_wire_names[k]); k++) continue;
+        if (k == 3) {
+            fprintf(stderr, "pvr-bench composite: --wire: '%s' is not f32, f16 or u8\n", tok);
+            return -1;
+        }
+        L->wire_on[k] = 1;
     }
     if (L->nsize == 0 || L->nempty == 0 || L->nprocs == 0) {
         fprintf(stderr, "pvr-bench composite: --sizes, --empty and --procs need at least one value each\n");
@@ -431,7 +458,7 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
                            int *fails)
 {
     const size_t nf = (size_t)o->frames, per = 2 * nf + BC_NCOUNT;
-    double *mine = calloc((size_t)nmodes * per, sizeof *mine), *all = NULL, maxerr[3] = {0, 0, 0};
+    double *mine = calloc((size_t)nmodes * per, sizeof *mine), *all = NULL, maxerr[9] = {0}, rmserr[9] = {0};
     int width = pvr_image_width(img), height = pvr_image_height(img), f, k, rc = 1, nrun = o->frames;
     double tstart = 0;
     pvr_err e = {{0}};
@@ -473,8 +500,13 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
             rec[2 * nf + 2] = (double)cst.bytes_sent;
             rec[2 * nf + 3] = (double)(cst.bytes_in_place + gst.bytes_in_place);
             if (w->rank == 0) { /* every frame, warm-ups too, untimed */
-                double d = pvr_image_max_abs_diff(ref, out);
+                double d = pvr_image_max_abs_diff(ref, out), ss = 0, rms;
+                const float *a = pvr_image_cpixels(ref), *b = pvr_image_cpixels(out);
+                size_t nv = (size_t)width * (size_t)height * 4, j;
+                for (j = 0; j < nv; j++) ss += ((double)a[j] - (double)b[j]) * ((double)a[j] - (double)b[j]);
+                rms = sqrt(ss / (double)nv);
                 if (!(d <= maxerr[m])) maxerr[m] = d; /* NaN sticks */
+                if (!(rms <= rmserr[m])) rmserr[m] = rms;
             }
         }
         /* --budget: stop after at least BC_MIN_FRAMES timed frames once the
@@ -492,7 +524,7 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
         if (!mx) { bc_tfail(w, "timing arrays", PVR_ENOMEM, NULL); goto done; }
         for (k = 0; k < nmodes; k++) {
             double bmax = 0, btot = 0, sp = 0, ipmax = 0;
-            int q, ok = maxerr[k] <= BC_TOL;
+            int q, ok = maxerr[k] <= bc_wire_tol[modes[k] / 3];
             for (f = 0; f < 2 * o->frames; f++) {
                 mx[f] = 0;
                 for (q = 0; q < w->p; q++) {
@@ -513,13 +545,15 @@ static int bc_run_strategy(bc_worker *w, const bc_opts *o, const char *strat, co
                 fprintf(stderr,
                         "pvr-bench composite: FAIL: %s %s p %d %dx%d %d%% empty %s: max abs difference %.3g from "
                         "the serial composite (tolerance %g)\n",
-                        strat, w->name, w->p, width, height, empty, bc_mode_names[modes[k]], maxerr[k], BC_TOL);
+                        strat, w->name, w->p, width, height, empty, bc_mode_names[modes[k] % 3], maxerr[k],
+                        bc_wire_tol[modes[k] / 3]);
             }
             /* row,strategy,backend,p,w,h,empty,mode,frames,frame_ms,composite_ms,bytes_max,bytes_total,sparse,
              * nin,nout,maxerr,check */
-            printf("row,%s,%s,%d,%d,%d,%d,%s,%d,%.4f,%.4f,%.0f,%.0f,%.0f,%llu,%llu,%.3g,%s,%.0f\n", strat, w->name,
-                   w->p, width, height, empty, bc_mode_names[modes[k]], nrun, bench_median(mx + nf, (size_t)nrun),
-                   bench_median(mx, (size_t)nrun), bmax, btot, sp, nin, nout, maxerr[k], ok ? "pass" : "FAIL", ipmax);
+            printf("row,%s,%s,%d,%d,%d,%d,%s,%d,%.4f,%.4f,%.0f,%.0f,%.0f,%llu,%llu,%.3g,%s,%.0f,%s,%.3g\n", strat,
+                   w->name, w->p, width, height, empty, bc_mode_names[modes[k] % 3], nrun,
+                   bench_median(mx + nf, (size_t)nrun), bench_median(mx, (size_t)nrun), bmax, btot, sp, nin, nout,
+                   maxerr[k], ok ? "pass" : "FAIL", ipmax, bc_wire_names[modes[k] / 3], rmserr[k]);
         }
         fflush(stdout);
         free(mx);
@@ -596,13 +630,14 @@ static int bc_worker_main(const bc_opts *o, const bc_lists *L)
             goto out;
         }
         for (ei = 0; ei < L->nempty && !bad; ei++) {
-            int empty = L->empty[ei], modes[3], nmodes = 0;
+            int empty = L->empty[ei], modes[9], nmodes = 0, wi;
             unsigned long long nin = (unsigned long long)bc_run_len(width, empty) * (unsigned long long)height,
                                nout = 0;
-            for (k = 0; k < 3; k++) /* auto: "copy" only where it differs from "sparse" */
-                if (bc_mode_used(L, empty, k) &&
-                    !(k == 2 && L->auto_modes && !(pvr_transport_caps(w.t) & PVR_CAP_LOADSTORE)))
-                    modes[nmodes++] = k;
+            for (wi = 0; wi < 3; wi++)
+                for (k = 0; k < 3; k++) /* auto: "copy" only where it differs from "sparse" */
+                    if (L->wire_on[wi] && bc_mode_used(L, empty, k) &&
+                        !(k == 2 && L->auto_modes && !(pvr_transport_caps(w.t) & PVR_CAP_LOADSTORE)))
+                        modes[nmodes++] = k + 3 * wi;
             bc_make_input(orig, w.rank, w.p, empty);
             if (w.rank == 0) { /* the reference: every rank's input, front to back, in one process */
                 bc_make_input(ref, order[w.p - 1], w.p, empty);
@@ -646,9 +681,9 @@ out:
 /* ---------------------------------------------------------------- parent */
 
 typedef struct bc_row {
-    char strategy[24], backend[8], mode[8], check[8];
+    char strategy[24], backend[8], mode[8], check[8], wire[8];
     int p, w, h, empty, frames;
-    double frame_ms, comp_ms, bytes_max, bytes_total, sparse, max_err, in_place_max;
+    double frame_ms, comp_ms, bytes_max, bytes_total, sparse, max_err, in_place_max, rms_err;
     unsigned long long nin, nout;
     double bound_ms, memcpy_gbps;
 } bc_row;
@@ -664,11 +699,15 @@ static void bc_on_line(const char *line, void *ctx)
 {
     bc_collect *c = ctx;
     bc_row r;
+    int got;
     memset(&r, 0, sizeof r);
+    strcpy(r.wire, "f32");
     if (strncmp(line, "row,", 4) == 0 &&
-        sscanf(line + 4, "%23[^,],%7[^,],%d,%d,%d,%d,%7[^,],%d,%lf,%lf,%lf,%lf,%lf,%llu,%llu,%lf,%7[^,],%lf", r.strategy,
-               r.backend, &r.p, &r.w, &r.h, &r.empty, r.mode, &r.frames, &r.frame_ms, &r.comp_ms, &r.bytes_max,
-               &r.bytes_total, &r.sparse, &r.nin, &r.nout, &r.max_err, r.check, &r.in_place_max) == 18) {
+        (got = sscanf(line + 4, "%23[^,],%7[^,],%d,%d,%d,%d,%7[^,],%d,%lf,%lf,%lf,%lf,%lf,%llu,%llu,%lf,%7[^,],%lf,%7[^,],%lf",
+                      r.strategy, r.backend, &r.p, &r.w, &r.h, &r.empty, r.mode, &r.frames, &r.frame_ms, &r.comp_ms,
+                      &r.bytes_max, &r.bytes_total, &r.sparse, &r.nin, &r.nout, &r.max_err, r.check,
+                      &r.in_place_max, r.wire, &r.rms_err)) >= 18) {
+        if (got < 20) r.rms_err = r.max_err; /* a peer without the two last fields */
         if (c->n == c->cap) {
             size_t nc = c->cap ? 2 * c->cap : 64;
             bc_row *nr = realloc(c->rows, nc * sizeof *nr);
@@ -680,8 +719,8 @@ static void bc_on_line(const char *line, void *ctx)
             c->cap = nc;
         }
         c->rows[c->n++] = r;
-        fprintf(stderr, "  %-12s %-4s p %-3d %5dx%-5d %3d%% %-6s %9.3f ms  %s\n", r.strategy, r.backend, r.p, r.w,
-                r.h, r.empty, r.mode, r.frame_ms, r.check);
+        fprintf(stderr, "  %-12s %-4s p %-3d %5dx%-5d %3d%% %-6s %-3s %9.3f ms  %s\n", r.strategy, r.backend, r.p, r.w,
+                r.h, r.empty, r.mode, r.wire, r.frame_ms, r.check);
         return;
     }
     if (*line) fprintf(stderr, "  [%s] %s\n", c->job, line);
@@ -780,7 +819,8 @@ static const bc_row *bc_find(const bc_collect *c, const bc_row *r, const char *m
     for (size_t i = 0; i < c->n; i++) {
         const bc_row *q = &c->rows[i];
         if (q->p == r->p && q->w == r->w && q->h == r->h && q->empty == r->empty &&
-            strcmp(q->strategy, r->strategy) == 0 && strcmp(q->backend, r->backend) == 0 && strcmp(q->mode, mode) == 0)
+            strcmp(q->strategy, r->strategy) == 0 && strcmp(q->backend, r->backend) == 0 && strcmp(q->mode, mode) == 0 &&
+            strcmp(q->wire, r->wire) == 0)
             return q;
     }
     return NULL;
@@ -790,13 +830,13 @@ static void bc_print_table(const bc_collect *col)
 {
     static const char *const head[] = {"strategy", "backend", "p",        "size",      "empty", "mode",
                                        "frame_ms", "comp_ms", "bound_ms", "x bound",   "MB max rank", "MB in place",
-                                       "check"};
+                                       "check",    "wire",    "max err",  "rms err"};
     bench_table tb;
-    bench_table_init(&tb, 13, head);
+    bench_table_init(&tb, 16, head);
     for (size_t i = 0; i < col->n; i++) {
         const bc_row *r = &col->rows[i];
-        char p[16], sz[32], em[16], fm[32], cm[32], bm[32], xb[32], mb[32], ip[32];
-        const char *cells[13];
+        char p[16], sz[32], em[16], fm[32], cm[32], bm[32], xb[32], mb[32], ip[32], me[32], re[32];
+        const char *cells[16];
         snprintf(p, sizeof p, "%d", r->p);
         snprintf(sz, sizeof sz, "%dx%d", r->w, r->h);
         snprintf(em, sizeof em, "%d%%", r->empty);
@@ -809,6 +849,9 @@ static void bc_print_table(const bc_collect *col)
         snprintf(ip, sizeof ip, "%.2f", r->in_place_max / 1e6);
         cells[0] = r->strategy; cells[1] = r->backend; cells[2] = p; cells[3] = sz; cells[4] = em; cells[5] = r->mode;
         cells[6] = fm; cells[7] = cm; cells[8] = bm; cells[9] = xb; cells[10] = mb; cells[11] = ip; cells[12] = r->check;
+        snprintf(me, sizeof me, "%.3g", r->max_err);
+        snprintf(re, sizeof re, "%.3g", r->rms_err);
+        cells[13] = r->wire; cells[14] = me; cells[15] = re;
         bench_table_row(&tb, cells);
     }
     bench_table_print(&tb, stdout);
@@ -957,6 +1000,8 @@ static int bc_parent(const bc_opts *o, const bc_lists *L)
             argv[a++] = warm;
             argv[a++] = "--budget";
             argv[a++] = budget;
+            argv[a++] = "--wire";
+            argv[a++] = (char *)(o->wire ? o->wire : "f32");
             if (o->perturb) argv[a++] = "--perturb";
             argv[a] = NULL;
             fprintf(stderr, "pvr-bench composite: %s ...\n", jobname);
@@ -1031,10 +1076,10 @@ static int bc_parent(const bc_opts *o, const bc_lists *L)
                           : 0;
         if (strcmp(r->check, "pass") != 0) check_fails++;
         if (csv)
-            fprintf(csv, "%s,%s,%d,%d,%d,%d,%s,%d,%.4f,%.4f,%.0f,%.0f,%.0f,%.4f,%.3f,%llu,%llu,%.3g,%s,%.0f\n",
+            fprintf(csv, "%s,%s,%d,%d,%d,%d,%s,%d,%.4f,%.4f,%.0f,%.0f,%.0f,%.4f,%.3f,%llu,%llu,%.3g,%s,%.0f,%s,%.3g\n",
                     r->strategy, r->backend, r->p, r->w, r->h, r->empty, r->mode, r->frames, r->frame_ms, r->comp_ms, r->bytes_max,
                     r->bytes_total, r->sparse, r->bound_ms, r->memcpy_gbps, r->nin, r->nout, r->max_err, r->check,
-                    r->in_place_max);
+                    r->in_place_max, r->wire, r->rms_err);
     }
     if (col.n) {
         printf("composite + gather per frame (frame_ms; comp_ms = pvr_composite alone), max over ranks, median of %d "
@@ -1083,6 +1128,7 @@ int bench_composite_main(int argc, char **argv)
         {"budget", required_argument, NULL, 'G'},     {"perturb", no_argument, NULL, 'X'},
         {"backend", required_argument, NULL, 'B'},    {"help", no_argument, NULL, 'h'},
         {"version", no_argument, NULL, 'V'},          {"peer", required_argument, NULL, 'R'},
+        {"wire", required_argument, NULL, 'F'},
         {NULL, 0, NULL, 0},
     };
     bc_opts o;
@@ -1113,6 +1159,7 @@ int bench_composite_main(int argc, char **argv)
         case 'W': o.worker = 1; break;
         case 'X': o.perturb = 1; break;
         case 'B': o.backend = optarg; break;
+        case 'F': o.wire = optarg; break;
         case 'R':
             if (strcmp(optarg, "icet") != 0) {
                 fprintf(stderr, "pvr-bench composite: --peer: unknown peer '%s' (icet)\n", optarg);

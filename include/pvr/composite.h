@@ -73,7 +73,14 @@ typedef struct pvr_composite_stats {
 #define PVR_COMPOSITE_DENSE 1u /* send every piece dense (no sparse encoding) */
 #define PVR_COMPOSITE_COPY 2u  /* never read pixels in place: pieces of shared
                                   images travel through the transport too */
-#define PVR_COMPOSITE_FLAGS_ALL (PVR_COMPOSITE_DENSE | PVR_COMPOSITE_COPY)
+/* The wire format of pixels sent through the transport (the default is
+ * float32, exact): float16 (half the bytes; each value rounded to nearest
+ * even) or 8-bit (a quarter; premultiplied values rounded to k/255,
+ * clamped to [0,1]). Blended in float either way; pixels read in place stay
+ * float32. At most one of the two; every rank of a job must set the same. */
+#define PVR_COMPOSITE_WIRE_F16 4u
+#define PVR_COMPOSITE_WIRE_U8 8u
+#define PVR_COMPOSITE_FLAGS_ALL (PVR_COMPOSITE_DENSE | PVR_COMPOSITE_COPY | PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8)
 
 /*
  * Reusable scratch memory for compositing and gathering: image-sized

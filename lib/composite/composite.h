@@ -104,6 +104,16 @@ void pvri_radixk_split(pvr_rect region, int n, pvr_rect *parts);
 /* In the format word of a dense or sparse piece: a chunk of a streamed
  * piece, another chunk of the same piece follows (see "Streams" below). */
 #define PVRI_PIECE_MORE 0x100u
+/* In the format word of a dense or sparse piece: its pixels' wire format
+ * (PVR_COMPOSITE_WIRE_*): 0 float32 (16 bytes a pixel), PVRI_PIECE_F16
+ * (binary16, little-endian, 8 bytes), PVRI_PIECE_U8 (4 bytes, k/255); a
+ * sparse run of l pixels carries l times that. */
+#define PVRI_PIECE_WIRE 0x600u
+#define PVRI_PIECE_F16 0x200u
+#define PVRI_PIECE_U8 0x400u
+size_t pvri_wire_px_bytes(unsigned wire);
+/* n pixels through the wire format and back (tests: the exact loss). */
+void pvri_wire_round_trip(float *px, size_t n, unsigned wire);
 
 /* Bytes of the dense form of r: the most any piece of r takes. */
 size_t pvri_piece_bytes(pvr_rect r);
@@ -181,11 +191,12 @@ int pvri_stream_chunks(pvr_rect r);
 
 void pvri_dst_of_image(pvr_image *img, pvri_dst *d);
 
-/* Packs band k (0-based) of r from img into buf (pvri_chunk_cap bytes),
- * sparse when allow_sparse and smaller, MORE set unless it is the last
+/* Packs band k (0-based) of r from img into buf (pvri_chunk_cap bytes) in
+ * wire format `wire` (PVRI_PIECE_F16, _U8 or 0), sparse when allow_sparse
+ * and smaller, MORE set unless it is the last
  * band; returns its length. *pixels gets the pixels carried, *sparse the
  * form. r empty: the header-only empty piece. */
-size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse, unsigned char *buf,
+size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse, unsigned wire, unsigned char *buf,
                        uint64_t *pixels, int *sparse);
 
 /* The receiving side of one stream. */

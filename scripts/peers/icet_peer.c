@@ -6,7 +6,7 @@
  * test` needs it).
  *
  * Run as mpirun -np P icet_peer --sizes WxH,... --empty PCT,... --frames N
- * --warmup N [--strategies LIST] [--budget S]. Every rank builds the same
+ * --warmup N [--strategies LIST] [--pvr LIST]. Every rank builds the same
  * input as pvr-bench composite's worker (bc_make_input, copied here
  * verbatim: premultiplied float RGBA, alpha 0.4..0.6, one run of non-empty
  * pixels per row whose start moves with the row and the rank) and the same
@@ -28,6 +28,12 @@
  * (size, empty, strategy) in pvr-bench composite's row format, strategy
  * "icet-NAME", backend "mpi", mode "sparse" (IceT always compresses),
  * bytes from ICET_BYTES_SENT, check pass/FAIL at the same 1e-5.
+ *
+ * --pvr LIST interleaves pvr's strategies with IceT's in the same job,
+ * frame by frame in alternating order (pvr_composite + pvr_gather_image_job
+ * over pvr's mpi transport on the same communicator; PVR_MPI_NO_SHARED=1
+ * for the copy path): on a loaded machine only such interleaved times make
+ * ratios worth reading. Their rows carry the strategy's own name.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <mpi.h>
@@ -137,9 +143,12 @@ static int parse_list(const char *s, int *a, int *b, int two)
 
 int main(int argc, char **argv)
 {
-    const char *sizes = "512x512", *empties = "0", *strats = NULL;
+    const char *sizes = "512x512", *empties = "0", *strats = NULL, *pvr_list = NULL;
+    pvr_transport *pt = NULL;
+    pvr_scratch scratch;
+    MPI_Comm world = MPI_COMM_WORLD;
     int frames = 20, warmup = 3, rank, p, i, nsize, nempty, w[IP_MAX], h[IP_MAX], em[IP_MAX], dummy[IP_MAX], fails = 0;
-    double budget = 1.0, sp[3] = {1, 1, 1}, org[3] = {0, 0, 0}, lo[3] = {0, 0, 0}, hi[3] = {64, 64, 64};
+    double sp[3] = {1, 1, 1}, org[3] = {0, 0, 0}, lo[3] = {0, 0, 0}, hi[3] = {64, 64, 64};
     int dims[3] = {65, 65, 65};
     IceTCommunicator icomm;
     IceTContext ctx;
@@ -156,7 +165,8 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--frames")) frames = atoi(v);
         else if (!strcmp(argv[i], "--warmup")) warmup = atoi(v);
         else if (!strcmp(argv[i], "--strategies")) strats = v;
-        else if (!strcmp(argv[i], "--budget")) budget = atof(v);
+        else if (!strcmp(argv[i], "--budget")) (void)0; /* every frame runs: the methods interleave */
+        else if (!strcmp(argv[i], "--pvr")) pvr_list = v;
         else continue;
         i++;
     }
@@ -168,12 +178,23 @@ int main(int argc, char **argv)
     }
     order = malloc((size_t)p * sizeof *order);
     if (!order || pvr_decomp_create(dims, p, &d, NULL)) MPI_Abort(MPI_COMM_WORLD, 1);
+    memset(&scratch, 0, sizeof scratch);
+    if (pvr_list) { /* pvr's own mpi transport on a dup of the same communicator */
+        pvr_transport_config cfg;
+        pvr_err e = {{0}};
+        pvr_transport_config_default(&cfg);
+        cfg.mpi_comm = &world;
+        if (pvr_transport_open("mpi", &cfg, &pt, &e)) {
+            fprintf(stderr, "icet_peer[%d]: pvr mpi transport: %s\n", rank, e.msg);
+            MPI_Abort(MPI_COMM_WORLD, 1);
+        }
+    }
     icomm = icetCreateMPICommunicator(MPI_COMM_WORLD);
     ctx = icetCreateContext(icomm);
     icetDiagnostics(ICET_DIAG_ERRORS);
     for (int si = 0; si < nsize; si++) {
         pvr_camera cam;
-        pvr_image *img = NULL, *ref = NULL, *tmp = NULL;
+        pvr_image *img = NULL, *ref = NULL, *tmp = NULL, *work = NULL, *out = NULL;
         IceTDouble ident[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
         IceTFloat bg[4] = {0, 0, 0, 0};
         IceTInt icet_order[4096];
@@ -181,7 +202,8 @@ int main(int argc, char **argv)
         pvr_decomp_order(d, &cam, sp, org, order);
         for (i = 0; i < p; i++) icet_order[i] = order[i];
         if (pvr_image_create(w[si], h[si], &img) || pvr_image_create(w[si], h[si], &ref) ||
-            pvr_image_create(w[si], h[si], &tmp))
+            pvr_image_create(w[si], h[si], &tmp) || pvr_image_create(w[si], h[si], &work) ||
+            pvr_image_create(w[si], h[si], &out))
             MPI_Abort(MPI_COMM_WORLD, 1);
         icetResetTiles();
         icetAddTile(0, 0, w[si], h[si], 0);
@@ -207,64 +229,107 @@ int main(int argc, char **argv)
                 }
                 nout = count_nonempty(ref);
             }
-            for (int k = 0; k < NSTRATEGIES; k++) {
-                double *ms = malloc((size_t)frames * sizeof *ms), maxerr = 0, tstart = 0;
-                int f, nrun = frames;
-                IceTInt bytes = 0;
-                double bmax = 0, btot = 0, bmine;
-                if (strats && !strstr(strats, strategies[k].name)) continue;
-                if (strats) { /* whole names only */
-                    const char *q = strstr(strats, strategies[k].name);
-                    size_t n = strlen(strategies[k].name);
-                    if ((q != strats && q[-1] != ',') || (q[n] && q[n] != ',')) continue;
+            /* the methods of this configuration: pvr's strategies (--pvr),
+             * then IceT's; frame by frame each runs once, in an order that
+             * alternates, so a drifting machine load hits all alike */
+            {
+                int nm = 0, mk[64], f, m;
+                const char *mname[64];
+                double *ms, maxerr[64], bytes[64];
+                char pbuf[512], *save = NULL, *tok;
+                if (pvr_list) {
+                    snprintf(pbuf, sizeof pbuf, "%s", pvr_list);
+                    for (tok = strtok_r(pbuf, ",", &save); tok && nm < 32; tok = strtok_r(NULL, ",", &save)) {
+                        mk[nm] = -1;
+                        mname[nm++] = tok;
+                    }
                 }
+                for (int k = 0; k < NSTRATEGIES && nm < 64; k++) {
+                    if (strats) { /* whole names only */
+                        const char *q = strstr(strats, strategies[k].name);
+                        size_t n = strlen(strategies[k].name);
+                        if (!q || (q != strats && q[-1] != ',') || (q[n] && q[n] != ',')) continue;
+                    }
+                    mk[nm] = k;
+                    mname[nm++] = strategies[k].name;
+                }
+                ms = malloc((size_t)frames * (size_t)(nm ? nm : 1) * sizeof *ms);
                 if (!ms) MPI_Abort(MPI_COMM_WORLD, 1);
-                icetSingleImageStrategy(strategies[k].e);
-                for (f = -warmup; f < nrun; f++) {
-                    double t0, t1, dt, dmax;
-                    IceTImage res;
-                    if (f == 0) tstart = ip_now();
-                    MPI_Barrier(MPI_COMM_WORLD);
-                    t0 = ip_now();
-                    res = icetCompositeImage(pvr_image_cpixels(img), NULL, vp, ident, ident, bg);
-                    t1 = ip_now();
-                    dt = (t1 - t0) * 1e3;
-                    MPI_Reduce(&dt, &dmax, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
-                    if (rank == 0) {
-                        const IceTFloat *c = icetImageGetColorcf(res);
-                        const float *rp = pvr_image_cpixels(ref);
-                        size_t n = (size_t)w[si] * (size_t)h[si] * 4, j;
-                        double e = 0;
-                        for (j = 0; j < n; j++) {
-                            double x = (double)c[j] - (double)rp[j];
-                            if (x < 0) x = -x;
-                            if (!(x <= e)) e = x;
+                for (m = 0; m < nm; m++) maxerr[m] = bytes[m] = 0;
+                for (f = -warmup; f < frames; f++)
+                    for (int j = 0; j < nm; j++) {
+                        double t0, t1, dt, dmax, e = 0;
+                        const float *c = NULL;
+                        m = (f & 1) ? nm - 1 - j : j;
+                        if (mk[m] < 0) { /* pvr: composite + gather to rank 0 */
+                            pvr_composite_job job;
+                            pvr_composite_stats cst, gst;
+                            pvr_rect piece;
+                            pvr_err e2 = {{0}};
+                            memset(&job, 0, sizeof job);
+                            memset(&cst, 0, sizeof cst);
+                            memset(&gst, 0, sizeof gst);
+                            job.t = pt;
+                            job.decomp = d;
+                            job.cam = &cam;
+                            job.scratch = &scratch;
+                            for (i = 0; i < 3; i++) { job.spacing[i] = sp[i]; job.origin[i] = org[i]; }
+                            memcpy(pvr_image_pixels(work), pvr_image_cpixels(img),
+                                   (size_t)w[si] * (size_t)h[si] * 16);
+                            pvr_image_set_active(work, pvr_image_active(img));
+                            MPI_Barrier(MPI_COMM_WORLD);
+                            t0 = ip_now();
+                            if (pvr_composite(mname[m], &job, work, &piece, &cst, &e2) ||
+                                pvr_gather_image_job(&job, work, piece, rank == 0 ? out : NULL, &gst, &e2)) {
+                                fprintf(stderr, "icet_peer[%d]: pvr %s: %s\n", rank, mname[m], e2.msg);
+                                MPI_Abort(MPI_COMM_WORLD, 1);
+                            }
+                            t1 = ip_now();
+                            bytes[m] = (double)(cst.bytes_sent + gst.bytes_sent);
+                            if (rank == 0) c = pvr_image_cpixels(out);
+                        } else {
+                            IceTImage res;
+                            IceTInt b = 0;
+                            icetSingleImageStrategy(strategies[mk[m]].e);
+                            MPI_Barrier(MPI_COMM_WORLD);
+                            t0 = ip_now();
+                            res = icetCompositeImage(pvr_image_cpixels(img), NULL, vp, ident, ident, bg);
+                            t1 = ip_now();
+                            icetGetIntegerv(ICET_BYTES_SENT, &b);
+                            bytes[m] = (double)b;
+                            if (rank == 0) c = icetImageGetColorcf(res);
                         }
-                        if (!(e <= maxerr)) maxerr = e;
-                        if (f >= 0) ms[f] = dmax;
+                        dt = (t1 - t0) * 1e3;
+                        MPI_Reduce(&dt, &dmax, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
+                        if (rank == 0) {
+                            const float *rp = pvr_image_cpixels(ref);
+                            size_t n = (size_t)w[si] * (size_t)h[si] * 4, q;
+                            for (q = 0; q < n; q++) {
+                                double x = (double)c[q] - (double)rp[q];
+                                if (x < 0) x = -x;
+                                if (!(x <= e)) e = x;
+                            }
+                            if (!(e <= maxerr[m])) maxerr[m] = e;
+                            if (f >= 0) ms[(size_t)m * (size_t)frames + (size_t)f] = dmax;
+                        }
                     }
-                    if (f >= 0 && budget > 0 && f + 1 < nrun) {
-                        int stop = rank == 0 && f + 1 >= 5 && ip_now() - tstart >= budget;
-                        MPI_Bcast(&stop, 1, MPI_INT, 0, MPI_COMM_WORLD);
-                        if (stop) nrun = f + 1;
+                for (m = 0; m < nm; m++) {
+                    double bmax = 0, btot = 0;
+                    MPI_Reduce(&bytes[m], &bmax, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
+                    MPI_Reduce(&bytes[m], &btot, 1, MPI_DOUBLE, MPI_SUM, 0, MPI_COMM_WORLD);
+                    if (rank == 0) {
+                        double med = median(ms + (size_t)m * (size_t)frames, frames);
+                        int ok = maxerr[m] <= IP_TOL;
+                        if (!ok) {
+                            fails++;
+                            fprintf(stderr, "icet_peer: FAIL: %s%s p %d %dx%d %d%% empty: max abs difference %.3g\n",
+                                    mk[m] < 0 ? "" : "icet-", mname[m], p, w[si], h[si], em[ei], maxerr[m]);
+                        }
+                        printf("row,%s%s,mpi,%d,%d,%d,%d,sparse,%d,%.4f,%.4f,%.0f,%.0f,0,%llu,%llu,%.3g,%s,0,f32,0\n",
+                               mk[m] < 0 ? "" : "icet-", mname[m], p, w[si], h[si], em[ei], frames, med, med, bmax,
+                               btot, nin, nout, maxerr[m], ok ? "pass" : "FAIL");
+                        fflush(stdout);
                     }
-                }
-                icetGetIntegerv(ICET_BYTES_SENT, &bytes);
-                bmine = (double)bytes;
-                MPI_Reduce(&bmine, &bmax, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
-                MPI_Reduce(&bmine, &btot, 1, MPI_DOUBLE, MPI_SUM, 0, MPI_COMM_WORLD);
-                if (rank == 0) {
-                    double med = median(ms, nrun);
-                    int ok = maxerr <= IP_TOL;
-                    if (!ok) {
-                        fails++;
-                        fprintf(stderr, "icet_peer: FAIL: icet-%s p %d %dx%d %d%% empty: max abs difference %.3g\n",
-                                strategies[k].name, p, w[si], h[si], em[ei], maxerr);
-                    }
-                    printf("row,icet-%s,mpi,%d,%d,%d,%d,sparse,%d,%.4f,%.4f,%.0f,%.0f,0,%llu,%llu,%.3g,%s,0\n",
-                           strategies[k].name, p, w[si], h[si], em[ei], nrun, med, med, bmax, btot, nin, nout, maxerr,
-                           ok ? "pass" : "FAIL");
-                    fflush(stdout);
                 }
                 free(ms);
             }
@@ -272,9 +337,13 @@ int main(int argc, char **argv)
         pvr_image_destroy(img);
         pvr_image_destroy(ref);
         pvr_image_destroy(tmp);
+        pvr_image_destroy(work);
+        pvr_image_destroy(out);
     }
     icetDestroyContext(ctx);
     icetDestroyMPICommunicator(icomm);
+    pvr_scratch_free(&scratch);
+    pvr_transport_close(pt);
     pvr_decomp_destroy(d);
     free(order);
     MPI_Finalize();

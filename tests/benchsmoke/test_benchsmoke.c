@@ -51,13 +51,20 @@ static void bs_run(const char *csv, const char *extra, pvrt_result *r)
     argv[n++] = "40";
     argv[n++] = "--csv";
     argv[n++] = (char *)csv;
+    if (!extra || strncmp(extra, "--wire", 6) != 0) { /* the three this test knows */
+        argv[n++] = "--strategies";
+        argv[n++] = "serial,direct-send,binary-swap";
+    } else { /* formats apply to pixels on the wire: through the shm rings */
+        argv[n++] = "--modes";
+        argv[n++] = "copy";
+    }
     if (extra) argv[n++] = (char *)extra;
     argv[n] = NULL;
     cr_assert_eq(pvrt_run(argv, NULL, RUN_BOUND_MS, r), 0, "could not start %s", bench);
     cr_assert(!r->timed_out, "pvr-bench composite timed out:\n%s", r->out);
 }
 
-/* Reads the CSV: the header line and the rows (each checked for 20 fields). */
+/* Reads the CSV: the header line and the rows (each checked for 22 fields). */
 static int bs_read_csv(const char *path, char *header, size_t hlen, char rows[][512], int maxrows)
 {
     FILE *f = fopen(path, "r");
@@ -71,7 +78,7 @@ static int bs_read_csv(const char *path, char *header, size_t hlen, char rows[][
         line[strcspn(line, "\n")] = '\0';
         if (!*line) continue;
         for (const char *c = line; *c; c++) commas += *c == ',';
-        cr_expect_eq(commas, 19, "row with %d fields: %s", commas + 1, line);
+        cr_expect_eq(commas, 21, "row with %d fields: %s", commas + 1, line);
         if (n < maxrows) snprintf(rows[n], 512, "%s", line);
         n++;
     }
@@ -147,8 +154,14 @@ Test(benchsmoke, tiny_sweep_passes_and_writes_csv, .timeout = 60)
         cr_expect_eq(fr, 2, "row: %s", rows[i]);
         cr_expect(ms > 0 && cms > 0 && cms <= ms * 1.0001 + 1e-3, "times in row: %s", rows[i]);
         if (strcmp(s, "binary-swap") == 0 && e == 0) {
-            const char *last = strrchr(rows[i], ',');
-            double in_place = last ? atof(last + 1) : -1;
+            /* bytes_in_place_max_rank: the 20th field (then wire, rms_err) */
+            const char *q = rows[i];
+            double in_place;
+            for (int k = 0; k < 19 && q; k++) {
+                q = strchr(q, ',');
+                if (q) q++;
+            }
+            in_place = q ? atof(q) : -1;
             cr_expect_geq(strcmp(m, "copy") == 0 ? bytes : in_place, 64.0 * 32 * 16, "row: %s", rows[i]);
             if (strcmp(m, "copy") == 0) cr_expect_eq(in_place, 0, "copy mode read in place: %s", rows[i]);
         }
@@ -197,4 +210,38 @@ Test(benchsmoke, bad_options_are_usage_errors, .timeout = 30)
                   bad[i][0], bad[i][1], bad[i][2], r.out);
         pvrt_result_free(&r);
     }
+}
+
+/* --wire: one row per format, each checked against its own tolerance, its
+ * max and RMS error against the float32 reference in the last columns: 0
+ * or nearly for f32, larger for f16 and larger still for u8, within
+ * 4e-3 and 3e-2. */
+Test(benchsmoke, wire_formats_report_their_error, .timeout = 60)
+{
+    char csv[256], header[1024], rows[32][512];
+    double err[3] = {-1, -1, -1};
+    pvrt_result r;
+    int n;
+    bs_skip_unless_shm();
+    bs_csv_path(csv, sizeof csv, "wire");
+    bs_run(csv, "--wire=f32,f16,u8", &r);
+    cr_expect_eq(r.exit_code, 0, "exit %d:\n%s", r.exit_code, r.out);
+    n = bs_read_csv(csv, header, sizeof header, rows, 32);
+    cr_expect(strstr(header, ",wire,rms_err"), "header: %s", header);
+    for (int i = 0; i < n && i < 32; i++) {
+        /* ...,max_abs_err,check,bytes_in_place_max_rank,wire,rms_err */
+        char *f[22], *save = NULL, *tok;
+        int k = 0;
+        for (tok = strtok_r(rows[i], ",", &save); tok && k < 22; tok = strtok_r(NULL, ",", &save)) f[k++] = tok;
+        cr_assert_eq(k, 22);
+        if (strcmp(f[0], "binary-swap") || strcmp(f[5], "50") || strcmp(f[6], "copy")) continue;
+        cr_expect_str_eq(f[18], "pass", "%s %s", f[20], f[18]);
+        err[!strcmp(f[20], "f16") ? 1 : !strcmp(f[20], "u8") ? 2 : 0] = atof(f[17]);
+        cr_expect_leq(atof(f[21]), atof(f[17]), "rms above max: %s %s", f[21], f[17]);
+    }
+    cr_expect(err[0] >= 0 && err[0] <= 1e-5, "f32 error %g:\n%s", err[0], r.out);
+    cr_expect(err[1] > err[0] && err[1] <= 4e-3, "f16 error %g (f32 %g)", err[1], err[0]);
+    cr_expect(err[2] > err[1] && err[2] <= 3e-2, "u8 error %g (f16 %g)", err[2], err[1]);
+    unlink(csv);
+    pvrt_result_free(&r);
 }

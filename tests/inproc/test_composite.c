@@ -906,3 +906,64 @@ Test(radixk, groups_must_multiply_to_p, .timeout = 60)
     ip_frame_free(&f);
     ip_scene_free(&sc);
 }
+
+/* --- (e) wire formats ----------------------------------------------------------------
+ * float16 and 8-bit pixels on the wire, every strategy, the copy and mixed
+ * paths, dense and sparse: the image within the format's bound of the
+ * ray-order reference (at most log2 p + 2 roundings of half a step each:
+ * 2^-12 for f16 below 1, 1/510 for u8, with room: 4e-3 and 3e-2), and
+ * fewer bytes on the wire than float32 sends for the same frame. */
+ParameterizedTestParameters(composite, wire_formats_within_their_bound)
+{
+    static struct comp_param params[NSTRAT * 3];
+    static const int ps[] = {2, 5, 8};
+    int n = 0;
+    for (int s = 0; s < NSTRAT; s++)
+        for (int i = 0; i < 3; i++) {
+            params[n].strategy = s;
+            params[n].p = ps[i];
+            n++;
+        }
+    return cr_make_param_array(struct comp_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct comp_param *prm, composite, wire_formats_within_their_bound, .timeout = 300)
+{
+    static const unsigned wires[] = {0, PVR_COMPOSITE_WIRE_F16, PVR_COMPOSITE_WIRE_U8};
+    static const double bound[] = {TOL, 4e-3, 3e-2};
+    static const char *const wname[] = {"f32", "f16", "u8"};
+    ip_scene sc;
+    ip_scene_make(&sc, SC_STACK, prm->p, 300, 200, 61u);
+    for (int path = PATH_COPY; path <= PATH_MIXED; path++)
+        for (int dense = 0; dense < 2; dense++) {
+            uint64_t bytes[3] = {0, 0, 0};
+            for (int wi = 0; wi < 3; wi++) {
+                ip_frame f;
+                char what[160];
+                double d;
+                memset(&f, 0, sizeof f);
+                f.sc = &sc;
+                f.strategy = strategies[prm->strategy];
+                f.path = path;
+                f.flags = (dense ? PVR_COMPOSITE_DENSE : 0) | wires[wi];
+                f.timeout_ms = 30000;
+                f.fault_rank = -1;
+                snprintf(what, sizeof what, "%s p=%d %s %s %s", f.strategy, prm->p, ip_path_name(path),
+                         dense ? "dense" : "sparse", wname[wi]);
+                ip_frame_run(&f);
+                cr_assert(f.finished, "%s: a rank did not end", what);
+                for (int r = 0; r < prm->p; r++) {
+                    cr_assert_eq(f.final[r], PVR_OK, "%s: rank %d: %s", what, r, f.err[r]);
+                    bytes[wi] += f.st[r].bytes_sent;
+                }
+                d = ip_diff(f.out, sc.ref, (size_t)sc.w * (size_t)sc.h * 4);
+                cr_expect_leq(d, bound[wi], "%s: %g from the reference, bound %g", what, d, bound[wi]);
+                ip_frame_free(&f);
+            }
+            if (path == PATH_COPY && prm->p > 1)
+                cr_expect(bytes[1] < bytes[0] && bytes[2] < bytes[1], "%s p=%d: bytes f32 %llu f16 %llu u8 %llu",
+                          strategies[prm->strategy], prm->p, (unsigned long long)bytes[0],
+                          (unsigned long long)bytes[1], (unsigned long long)bytes[2]);
+        }
+    ip_scene_free(&sc);
+}

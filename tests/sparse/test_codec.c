@@ -335,7 +335,12 @@ Test(codec, unknown_flags_rejected)
     cr_expect(strstr(e.msg, "flags") != NULL, "%s", e.msg);
     job.flags = PVR_COMPOSITE_DENSE;
     cr_expect_eq(pvr_composite("binary-swap", &job, img, &piece, NULL, &e), PVR_OK, "%s", e.msg);
-    cr_expect_eq(pvr_gather_image_ex(NULL, img, piece, 0x8, img, NULL, &e), PVR_EINVAL);
+    cr_expect_eq(pvr_gather_image_ex(NULL, img, piece, 0x10, img, NULL, &e), PVR_EINVAL);
+    cr_expect_eq(pvr_gather_image_ex(NULL, img, piece, PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8, img, NULL, &e),
+                 PVR_EINVAL, "two wire formats at once");
+    job.flags = PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8;
+    cr_expect_eq(pvr_composite("binary-swap", &job, img, &piece, NULL, &e), PVR_EINVAL);
+    job.flags = PVR_COMPOSITE_DENSE;
     cr_expect_eq(pvr_gather_image_ex(NULL, img, piece, PVR_COMPOSITE_DENSE, img, NULL, &e), PVR_OK, "%s", e.msg);
     pvr_decomp_destroy(d);
     pvr_image_destroy(img);
@@ -393,4 +398,152 @@ Test(codec, rectangle_region_exact_boundaries)
         free(b);
     }
     pvr_image_destroy(img);
+}
+
+/* --- wire formats ------------------------------------------------------------
+ * float16 against an independent decoder: every finite half decoded with
+ * ldexp, and each float's nearest (ties to the even pattern) found by
+ * bisection; 8-bit against round(255 v) clamped. A pixel's loss is
+ * pvri_wire_round_trip; a piece in a wire format must blend (and copy) to
+ * exactly what its float32 form of the round-tripped pixels blends to. */
+#include <math.h>
+
+static double tc_half_value(unsigned h)
+{
+    unsigned e = (h >> 10) & 31u, m = h & 1023u;
+    return e == 0 ? ldexp((double)m, -24) : ldexp((double)(m + 1024u), (int)e - 25);
+}
+
+static unsigned tc_nearest_half(double v) /* v >= 0, finite */
+{
+    unsigned lo = 0, hi = 0x7bffu; /* the largest finite half */
+    if (v >= 65520.0) return 0x7c00u; /* rounds to infinity */
+    if (v >= tc_half_value(hi)) return hi;
+    while (hi - lo > 1) {
+        unsigned mid = (lo + hi) / 2;
+        if (tc_half_value(mid) <= v) lo = mid;
+        else hi = mid;
+    }
+    {
+        double dl = v - tc_half_value(lo), dh = tc_half_value(hi) - v;
+        if (dl < dh) return lo;
+        if (dh < dl) return hi;
+        return (lo & 1u) ? hi : lo;
+    }
+}
+
+Test(codec, wire_f16_rounds_to_nearest_even)
+{
+    float px[4 * 64];
+    int it, i;
+    for (it = 0; it < 2000; it++) {
+        for (i = 0; i < 4 * 64; i++) {
+            unsigned r = tc_rand();
+            float v;
+            switch (r % 5) {
+            case 0: v = (float)(tc_rand() % 100000) / 99999.0f; break;        /* [0, 1] */
+            case 1: v = ldexpf((float)(tc_rand() % 4096), -(int)(tc_rand() % 40)); break; /* tiny, subnormal */
+            case 2: v = (float)tc_half_value(tc_rand() % 0x7c00u); break;     /* exact halves */
+            case 3: { /* exact ties between two halves */
+                unsigned h = tc_rand() % 0x7bffu;
+                v = (float)(0.5 * (tc_half_value(h) + tc_half_value(h + 1)));
+                break;
+            }
+            default: v = (float)(tc_rand() % 70000) + 0.25f; break;            /* up to overflow */
+            }
+            if (r & 0x100u) v = -v;
+            px[i] = v;
+        }
+        {
+            float in[4 * 64];
+            memcpy(in, px, sizeof in);
+            pvri_wire_round_trip(px, 64, PVRI_PIECE_F16);
+            for (i = 0; i < 4 * 64; i++) {
+                double a = fabs((double)in[i]);
+                unsigned h = tc_nearest_half(a);
+                double want = h == 0x7c00u ? INFINITY : tc_half_value(h);
+                if (in[i] < 0) want = -want;
+                cr_assert(px[i] == (float)want || (want == 0 && px[i] == 0),
+                          "f16 of %.9g gave %.9g, nearest-even %.9g", (double)in[i], (double)px[i], want);
+            }
+        }
+    }
+    px[0] = NAN; px[1] = INFINITY; px[2] = -INFINITY; px[3] = -0.0f;
+    pvri_wire_round_trip(px, 1, PVRI_PIECE_F16);
+    cr_expect(isnan(px[0]) && isinf(px[1]) && px[1] > 0 && isinf(px[2]) && px[2] < 0 && px[3] == 0 && signbit(px[3]));
+}
+
+Test(codec, wire_u8_rounds_and_clamps)
+{
+    float px[4] = {0.0f, 1.0f, 0.5f, 0.25f}, q[4] = {-0.3f, 1.7f, NAN, 0.998f};
+    pvri_wire_round_trip(px, 1, PVRI_PIECE_U8);
+    cr_expect(px[0] == 0.0f && px[1] == 1.0f);
+    cr_expect(px[2] == 128.0f / 255.0f && px[3] == 64.0f / 255.0f, "%g %g", (double)px[2], (double)px[3]);
+    pvri_wire_round_trip(q, 1, PVRI_PIECE_U8);
+    cr_expect(q[0] == 0.0f && q[1] == 1.0f && q[2] == 0.0f && q[3] == 254.0f / 255.0f, "%g %g %g %g", (double)q[0], (double)q[1],
+              (double)q[2], (double)q[3]);
+    for (int i = 0; i <= 255; i++) { /* every level comes back as itself */
+        float v = (float)i / 255.0f, w = v;
+        float a[4] = {v, v, v, w};
+        pvri_wire_round_trip(a, 1, PVRI_PIECE_U8);
+        cr_assert(a[0] == v, "level %d: %g", i, (double)a[0]);
+    }
+}
+
+Test(codec, wire_chunks_blend_as_their_round_trip)
+{
+    static const unsigned wires[] = {0, PVRI_PIECE_F16, PVRI_PIECE_U8};
+    int f, wi, it;
+    for (wi = 0; wi < 3; wi++)
+        for (f = 0; f < 3; f++)
+            for (it = 0; it < 3; it++) {
+                static const int fills[] = {20, 60, 100};
+                int w = 700 + (int)(tc_rand() % 300), h = 20 + (int)(tc_rand() % 30), front = (int)(tc_rand() % 2);
+                pvr_image *src = tc_image(w, h), *rt = tc_image(w, h), *d1 = tc_image(w, h), *d2 = tc_image(w, h),
+                          *c1 = tc_image(w, h);
+                pvr_rect full = {0, 0, w, h}, r = {3, 1, w - 2, h - 1};
+                size_t cap = pvri_chunk_cap(w);
+                unsigned char *buf = malloc(cap), *ref = malloc(pvri_piece_bytes(r));
+                int n = pvri_stream_chunks(r), k, sparse_any = 0;
+                cr_assert(buf && ref);
+                cr_assert_gt(n, 1, "%dx%d: want several chunks", w, h);
+                tc_fill(src, fills[f]);
+                tc_fill(d1, 70);
+                memcpy(pvr_image_pixels(d2), pvr_image_cpixels(d1), (size_t)w * (size_t)h * 16);
+                memcpy(pvr_image_pixels(rt), pvr_image_cpixels(src), (size_t)w * (size_t)h * 16);
+                pvri_wire_round_trip(pvr_image_pixels(rt), (size_t)w * (size_t)h, wires[wi]);
+                pvr_image_set_active(rt, full);
+                tc_fill(c1, 100);
+                for (k = 0; k < n; k++) {
+                    uint64_t px;
+                    int sparse;
+                    pvr_rect got;
+                    size_t len = pvri_chunk_pack(src, r, k, 1, wires[wi], buf, &px, &sparse);
+                    cr_assert_leq(len, cap);
+                    sparse_any |= sparse;
+                    cr_assert_eq(pvri_piece_validate(buf, len, full, 2, &got, NULL), PVR_OK, "wire %u chunk %d", wires[wi], k);
+                    cr_assert_eq(!!(buf[1] & 1), k < n - 1, "MORE flag of chunk %d of %d", k, n);
+                    pvri_piece_blend(d1, got, buf, front);
+                    pvri_piece_copy(c1, got, buf);
+                    /* every truncation is refused */
+                    if (k == 0)
+                        for (size_t cut = 0; cut < len; cut += 1 + len / 40)
+                            cr_assert_eq(pvri_piece_validate(buf, cut, full, 2, &got, NULL), PVR_EPROTO);
+                }
+                /* the truth: the round-tripped pixels as one float32 piece */
+                {
+                    size_t len = pvri_piece_pack(rt, r, 0, ref, NULL, NULL);
+                    pvr_rect got;
+                    cr_assert_eq(pvri_piece_validate(ref, len, full, 2, &got, NULL), PVR_OK);
+                    pvri_piece_blend(d2, got, ref, front);
+                }
+                cr_expect(memcmp(pvr_image_cpixels(d1), pvr_image_cpixels(d2), (size_t)w * (size_t)h * 16) == 0,
+                          "wire %u fill %d: chunks blend differently from their round trip", wires[wi], fills[f]);
+                cr_expect(tc_same_rect(c1, rt, r), "wire %u fill %d: chunks copy differently", wires[wi], fills[f]);
+                if (fills[f] < 50) cr_expect(sparse_any, "fill %d: no sparse chunk", fills[f]);
+                free(buf);
+                free(ref);
+                pvr_image_destroy(src); pvr_image_destroy(rt); pvr_image_destroy(d1); pvr_image_destroy(d2);
+                pvr_image_destroy(c1);
+            }
 }
