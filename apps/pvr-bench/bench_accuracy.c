@@ -13,6 +13,12 @@
  * all threads. Each point is (time, RMSE); the Pareto front (no other point
  * of the same scene and shading mode is both faster and more accurate) is
  * marked.
+ * Wire formats (pvr-bench composite --wire): every setting also as a point
+ * per format, its pixels rounded through float16 and 8-bit once, its time
+ * the render's plus that rounding's (encode + decode of the image, median
+ * of 3). Once is the least a format costs: a composite over p ranks rounds
+ * a pixel up to log2 p + 2 times, with blending between; pvr-bench
+ * composite --wire measures that.
  */
 #include <getopt.h>
 #include <math.h>
@@ -22,9 +28,10 @@
 #include <unistd.h>
 #include "bench_util.h"
 #include "pvr/pvr.h"
+#include "composite/composite.h" /* pvri_wire_round_trip */
 
 typedef struct acc_row {
-    int scene, shading, ss, preint;
+    int scene, shading, ss, preint, wire; /* wire: 0 f32, 1 f16, 2 u8 */
     double rate, ert, t, rmse, maxabs, psnr;
     int pareto;
 } acc_row;
@@ -54,6 +61,7 @@ int bench_accuracy_main(int argc, char **argv)
                                        {"plot", required_argument, 0, 'p'}, {"quick", no_argument, 0, 'q'},
                                        {"help", no_argument, 0, 'h'},       {0, 0, 0, 0}};
     static const char *const scene_name[] = {"ml41-iso", "head-opaque", "head-transparent"};
+    static const char *const wname[] = {"f32", "f16", "u8"};
     static const double rates_full[] = {0.25, 0.5, 1, 2, 4, 8}, rates_quick[] = {0.5, 1, 4};
     static const int ss_full[] = {1, 2, 3}, ss_quick[] = {1, 2};
     static const double ert_full[] = {1, 0.99, 0.9}, ert_quick[] = {1, 0.99};
@@ -80,7 +88,7 @@ int bench_accuracy_main(int argc, char **argv)
         pvr_tf *tf;
         pvr_brick *b;
         pvr_camera cam;
-        pvr_image *ref, *img;
+        pvr_image *ref, *img, *wimg;
         pvr_err e = {{0}};
         double wl[3], wh[3];
         int d[3], l0[3] = {0, 0, 0}, h0[3], ish;
@@ -104,6 +112,7 @@ int bench_accuracy_main(int argc, char **argv)
         pvr_camera_orbit(&cam, wl, wh, sc == 0 ? 20 : 30, sc == 0 ? 30 : 10, 1, 30, 0, w, h);
         pvr_image_create(w, h, &ref);
         pvr_image_create(w, h, &img);
+        pvr_image_create(w, h, &wimg);
         for (ish = 0; ish < 3; ish++) {
             const pvr_shading sh[] = {PVR_SHADE_PHONG, PVR_SHADE_GOURAUD, PVR_SHADE_NONE};
             pvr_render_params rp;
@@ -140,24 +149,40 @@ int bench_accuracy_main(int argc, char **argv)
                                 pvr_render_brick(b, tf, &cam, &rp, img, NULL, &e);
                                 t[k] = bench_now() - s0;
                             }
-                            pvr_image_compare(img, ref, &er);
-                            if (nrow == cap) rows = realloc(rows, (size_t)(cap *= 2) * sizeof *rows);
-                            rows[nrow].scene = sc;
-                            rows[nrow].shading = (int)sh[ish];
-                            rows[nrow].ss = sss[is];
-                            rows[nrow].preint = ip;
-                            rows[nrow].rate = rates[ir];
-                            rows[nrow].ert = erts[ie];
-                            rows[nrow].t = bench_median(t, 3);
-                            rows[nrow].rmse = er.rmse;
-                            rows[nrow].maxabs = er.max_abs;
-                            rows[nrow].psnr = er.psnr;
-                            rows[nrow].pareto = 0;
-                            nrow++;
+                            for (int wire = 0; wire < 3; wire++) {
+                                static const unsigned wf[3] = {0, PVRI_PIECE_F16, PVRI_PIECE_U8};
+                                double tw[3] = {0, 0, 0};
+                                if (wire) {
+                                    for (k = 0; k < 3; k++) {
+                                        double s0;
+                                        memcpy(pvr_image_pixels(wimg), pvr_image_cpixels(img), (size_t)w * (size_t)h * 16);
+                                        s0 = bench_now();
+                                        pvri_wire_round_trip(pvr_image_pixels(wimg), (size_t)w * (size_t)h, wf[wire]);
+                                        tw[k] = bench_now() - s0;
+                                    }
+                                    pvr_image_set_active(wimg, pvr_image_active(img));
+                                }
+                                pvr_image_compare(wire ? wimg : img, ref, &er);
+                                if (nrow == cap) rows = realloc(rows, (size_t)(cap *= 2) * sizeof *rows);
+                                rows[nrow].scene = sc;
+                                rows[nrow].shading = (int)sh[ish];
+                                rows[nrow].ss = sss[is];
+                                rows[nrow].preint = ip;
+                                rows[nrow].rate = rates[ir];
+                                rows[nrow].ert = erts[ie];
+                                rows[nrow].wire = wire;
+                                rows[nrow].t = bench_median(t, 3) + (wire ? bench_median(tw, 3) : 0);
+                                rows[nrow].rmse = er.rmse;
+                                rows[nrow].maxabs = er.max_abs;
+                                rows[nrow].psnr = er.psnr;
+                                rows[nrow].pareto = 0;
+                                nrow++;
+                            }
                         }
         }
         pvr_image_destroy(ref);
         pvr_image_destroy(img);
+        pvr_image_destroy(wimg);
         pvr_brick_destroy(b);
         pvr_tf_destroy(tf);
         pvr_volume_destroy(v);
@@ -180,23 +205,23 @@ int bench_accuracy_main(int argc, char **argv)
             }
         }
     }
-    if (csv && !(cf = bench_csv_open(csv, "scene,shading,rate,preint,supersample,ert,time_s,rmse,max_abs,psnr,pareto"))) {
+    if (csv && !(cf = bench_csv_open(csv, "scene,shading,rate,preint,supersample,ert,time_s,rmse,max_abs,psnr,pareto,wire"))) {
         perror(csv);
         return 1;
     }
     printf("pvr-bench accuracy: %dx%d, %d settings; the Pareto fronts per scene and shading (time against RMSE):\n", w, h, nrow);
-    printf("%-17s %-8s %5s %7s %3s %5s %10s %9s %8s\n", "scene", "shading", "rate", "preint", "ss", "ert", "time_ms",
-           "rmse", "psnr_dB");
+    printf("%-17s %-8s %5s %7s %3s %5s %4s %10s %9s %8s\n", "scene", "shading", "rate", "preint", "ss", "ert", "wire",
+           "time_ms", "rmse", "psnr_dB");
     for (i = 0; i < nrow; i++) {
         acc_row *r = &rows[i];
         if (cf)
-            fprintf(cf, "%s,%s,%g,%d,%d,%g,%.6f,%.6g,%.6g,%.3f,%d\n", scene_name[r->scene],
+            fprintf(cf, "%s,%s,%g,%d,%d,%g,%.6f,%.6g,%.6g,%.3f,%d,%s\n", scene_name[r->scene],
                     pvr_shading_name((pvr_shading)r->shading), r->rate, r->preint, r->ss, r->ert, r->t, r->rmse,
-                    r->maxabs, r->psnr, r->pareto);
+                    r->maxabs, r->psnr, r->pareto, wname[r->wire]);
         if (r->pareto)
-            printf("%-17s %-8s %5g %7s %3d %5g %10.3f %9.5f %8.2f\n", scene_name[r->scene],
+            printf("%-17s %-8s %5g %7s %3d %5g %4s %10.3f %9.5f %8.2f\n", scene_name[r->scene],
                    pvr_shading_name((pvr_shading)r->shading), r->rate, r->preint ? "yes" : "no", r->ss, r->ert,
-                   r->t * 1e3, r->rmse, r->psnr);
+                   wname[r->wire], r->t * 1e3, r->rmse, r->psnr);
     }
     if (cf) fclose(cf);
     if (plot && csv) {
