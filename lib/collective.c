@@ -19,7 +19,7 @@
  * data message has exactly that length (else PVR_EPROTO). The root finally
  * rotates vr order into rank order.
  *
- * Tags PVR_TAG_USER_MAX + 1.. are reserved for these, so they never match a
+ * Tags PVR_TAG_USER_MAX + 1.. (lib/tags.h) are reserved for these, so they never match a
  * caller's messages; as every message is matched per (source, tag) in
  * order, back-to-back collectives cannot mix either. A protocol error
  * found here makes the handle failed, as a failed op would.
@@ -28,10 +28,11 @@
 #include <stdlib.h>
 #include <string.h>
 #include "pvr/transport_plugin.h"
+#include "tags.h"
 
-#define COLL_TAG_BCAST (PVR_TAG_USER_MAX + 1)
-#define COLL_TAG_GTABLE (PVR_TAG_USER_MAX + 2)
-#define COLL_TAG_GDATA (PVR_TAG_USER_MAX + 3)
+#define COLL_TAG_BCAST PVRI_TAG_BCAST
+#define COLL_TAG_GTABLE PVRI_TAG_GTABLE
+#define COLL_TAG_GDATA PVRI_TAG_GDATA
 
 static pvr_status coll_fail(pvr_transport *t, pvr_status s, const char *fmt, const char *what,
                             int peer, unsigned long long a, unsigned long long b)

@@ -18,7 +18,7 @@
 #include "pvr/frame.h"
 #include "composite/composite.h" /* pvri_compositor_code */
 
-#define FRAME_TAG_BRICK 0x3e000000
+#define FRAME_TAG_BRICK PVRI_TAG_FRAME_BRICK /* lib/tags.h */
 #define FRAME_MAX_TF_POINTS PVR_TF_MAX_POINTS /* pvr/tf.h: a TF that parses always fits */
 
 struct pvr_ctx {

@@ -123,7 +123,7 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
         send_r = pvr_rect_intersect(img->active, give);
         img->active = pvr_rect_intersect(img->active, keep);
         front = low_first ? !iam_low : iam_low; /* is the received half in front? */
-        s = pvri_comp_exchange(c, partner, send_r, partner, keep, PVRI_TAG_COMPOSITE + 2 + st, &d, front);
+        s = pvri_comp_exchange(c, partner, send_r, partner, keep, PVRI_TAG_BSWAP(st), &d, front);
         if (s) goto out;
         region = keep;
     }

@@ -9,11 +9,7 @@
 #include "pvri.h"
 #include "pvr/composite.h"
 
-/* Tags used by compositing (below the collectives' reserved range). */
-#define PVRI_TAG_COMPOSITE 0x3f000000
-#define PVRI_TAG_FOLD (PVRI_TAG_COMPOSITE + 0x100)
-#define PVRI_TAG_DONE (PVRI_TAG_COMPOSITE + 0x101) /* "I have read your image" */
-#define PVRI_TAG_GATHER (PVRI_TAG_COMPOSITE + 0x102) /* the gather's chunks */
+#include "tags.h" /* PVRI_TAG_COMPOSITE, _DIRECT, _BSWAP, _RADIXK, _FOLD, _DONE, _GATHER */
 
 typedef struct pvri_comp {
     const pvr_composite_job *job;

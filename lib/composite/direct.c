@@ -31,7 +31,7 @@ static pvr_status direct_composite(pvri_comp *c, pvr_rect *piece)
     int j;
     if (!parts) return pvr_err_set(c->err, PVR_ENOMEM, "direct-send: out of memory");
     for (j = 0; j < c->p; j++) parts[j] = direct_strip(img, c->order[j], c->p);
-    s = pvri_group_round(c, c->order, c->p, c->pos[c->rank], parts, PVRI_TAG_COMPOSITE + 1);
+    s = pvri_group_round(c, c->order, c->p, c->pos[c->rank], parts, PVRI_TAG_DIRECT);
     *piece = pvr_rect_intersect(img->active, mine);
     free(parts);
     return s;

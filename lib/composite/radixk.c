@@ -130,7 +130,7 @@ static pvr_status radixk_composite(pvri_comp *c, pvr_rect *piece)
         int d = (int)((pos / unit) % k[i]);
         for (j = 0; j < k[i]; j++) members[j] = c->order[pos + (long long)(j - d) * unit];
         pvri_radixk_split(region, k[i], parts);
-        s = pvri_group_round(c, members, k[i], d, parts, PVRI_TAG_COMPOSITE + 0x10 + i);
+        s = pvri_group_round(c, members, k[i], d, parts, PVRI_TAG_RADIXK(i));
         region = parts[d];
         unit *= k[i];
     }
