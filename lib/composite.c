@@ -430,9 +430,26 @@ static int piece_in_place(const unsigned char *buf)
     return get32(buf) == (PVRI_PIECE_MAGIC | PVRI_PIECE_WINDOW);
 }
 
-static void piece_blend_px(float *d, const float *s, int n, int front)
+/* d = s over d (front) or d over s; with a threshold ert <= 1, where the
+ * front one's alpha has reached it the result is the front one alone: the
+ * ray would have stopped there in one process (early termination across
+ * bricks). */
+static void piece_blend_px(float *d, const float *s, int n, int front, float ert)
 {
     int x;
+    if (ert <= 1.0f) {
+        for (x = 0; x < n; x++, d += 4, s += 4) {
+            if (front) {
+                float t = 1.0f - s[3];
+                if (s[3] >= ert) t = 0.0f;
+                d[0] = s[0] + t * d[0]; d[1] = s[1] + t * d[1]; d[2] = s[2] + t * d[2]; d[3] = s[3] + t * d[3];
+            } else if (d[3] < ert) {
+                float t = 1.0f - d[3];
+                d[0] += t * s[0]; d[1] += t * s[1]; d[2] += t * s[2]; d[3] += t * s[3];
+            }
+        }
+        return;
+    }
     if (front) {
         for (x = 0; x < n; x++, d += 4, s += 4) {
             float t = 1.0f - s[3];
@@ -452,6 +469,7 @@ void pvri_dst_of_image(pvr_image *img, pvri_dst *d)
     d->width = img->width;
     d->y0 = 0;
     d->active = &img->active;
+    d->ert = 2.0f;
 }
 
 static float *dst_at(const pvri_dst *d, int x, int y)
@@ -464,7 +482,8 @@ static float *dst_at(const pvri_dst *d, int x, int y)
  * size read in place: 4 width). Blended ("front": src over d). */
 static void rect_blend(const pvri_dst *d, pvr_rect r, const float *src, size_t src_row, int front)
 {
-    for (int y = r.y0; y < r.y1; y++, src += src_row) piece_blend_px(dst_at(d, r.x0, y), src, r.x1 - r.x0, front);
+    for (int y = r.y0; y < r.y1; y++, src += src_row)
+        piece_blend_px(dst_at(d, r.x0, y), src, r.x1 - r.x0, front, d->ert);
 }
 
 static void rect_copy(pvr_image *img, pvr_rect r, const float *src, size_t src_row)
@@ -482,18 +501,18 @@ static const float *rect_start(const pvr_image *img, pvr_rect r, const float *px
 
 /* Blends n pixels in wire format `wire` at src into d: float pixels
  * straight from the buffer, others decoded 64 at a time (blended in float). */
-static void blend_wire(float *d, const unsigned char *src, size_t n, unsigned wire, int front)
+static void blend_wire(float *d, const unsigned char *src, size_t n, unsigned wire, int front, float ert)
 {
     float tmp[64 * 4];
     const size_t bpp = pvri_wire_px_bytes(wire);
     if (!wire) {
-        piece_blend_px(d, (const float *)(const void *)src, (int)n, front);
+        piece_blend_px(d, (const float *)(const void *)src, (int)n, front, ert);
         return;
     }
     while (n) {
         size_t k = n < 64 ? n : 64;
         wire_decode(tmp, src, k, wire);
-        piece_blend_px(d, tmp, (int)k, front);
+        piece_blend_px(d, tmp, (int)k, front, ert);
         d += 4 * k;
         src += k * bpp;
         n -= k;
@@ -513,7 +532,7 @@ static uint64_t piece_blend_dst(const pvri_dst *d, pvr_rect r, const unsigned ch
         if (!wire) {
             rect_blend(d, r, (const float *)(const void *)p, 4 * w, front);
         } else {
-            for (y = r.y0; y < r.y1; y++, p += w * bpp) blend_wire(dst_at(d, r.x0, y), p, w, wire, front);
+            for (y = r.y0; y < r.y1; y++, p += w * bpp) blend_wire(dst_at(d, r.x0, y), p, w, wire, front, d->ert);
         }
         n = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
     } else {
@@ -523,7 +542,7 @@ static uint64_t piece_blend_dst(const pvri_dst *d, pvr_rect r, const unsigned ch
             p += 4;
             for (i = 0; i < nr; i++) {
                 uint32_t s = get32(p), l = get32(p + 4);
-                blend_wire(row + 4 * (size_t)s, p + 8, l, wire, front);
+                blend_wire(row + 4 * (size_t)s, p + 8, l, wire, front, d->ert);
                 p += 8 + (size_t)l * bpp;
                 n += l;
             }
@@ -540,10 +559,12 @@ uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, 
     return piece_blend_dst(&d, r, buf, front);
 }
 
-uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, const pvri_dst *d, int front)
+uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, const pvri_dst *into, int front)
 {
     pvr_image *img = c->img;
+    pvri_dst dd = *into, *d = &dd;
     uint64_t n;
+    dd.ert = c->ert;
     if (pvr_rect_empty(r) || !piece_in_place(buf)) return piece_blend_dst(d, r, buf, front);
     /* the peer's pixels: checked mapped by pvri_piece_check */
     rect_blend(d, r, rect_start(img, r, pvri_comp_peer_pixels(c, peer)), 4 * (size_t)img->width, front);
@@ -553,11 +574,12 @@ uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char
     return n;
 }
 
-uint64_t pvri_acc_over(pvr_image *img, const pvri_dst *acc, pvr_rect r)
+uint64_t pvri_acc_over(pvr_image *img, const pvri_dst *acc, pvr_rect r, float ert)
 {
     pvri_dst d;
     if (pvr_rect_empty(r)) return 0;
     pvri_dst_of_image(img, &d);
+    d.ert = ert;
     rect_blend(&d, r, dst_at(acc, r.x0, r.y0), 4 * (size_t)acc->width, 1);
     img->active = pvr_rect_union(img->active, r);
     return (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
@@ -887,6 +909,8 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
         return pvr_err_set(err, PVR_EINVAL, "composite: unknown flags 0x%x in the job", job->flags & ~PVR_COMPOSITE_FLAGS_ALL);
     if ((job->flags & PVR_COMPOSITE_WIRE_F16) && (job->flags & PVR_COMPOSITE_WIRE_U8))
         return pvr_err_set(err, PVR_EINVAL, "composite: two wire formats in the job's flags");
+    if (!(job->ert >= 0) || job->ert > 1e300)
+        return pvr_err_set(err, PVR_EINVAL, "composite: ert %g: 0 (off) or a threshold in (0, 1] (1 = off)", job->ert);
     memset(&c, 0, sizeof c);
     c.job = job;
     c.t = job->t;
@@ -894,6 +918,7 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
     c.err = err;
     c.flags = job->flags;
     c.param = param;
+    c.ert = job->ert > 0 && job->ert <= 1 ? (float)job->ert : 2.0f;
     c.p = pvr_decomp_size(job->decomp);
     c.rank = job->t ? pvr_transport_rank(job->t) : 0;
     if ((job->t ? pvr_transport_size(job->t) : 1) != c.p)

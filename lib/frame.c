@@ -436,6 +436,7 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     }
     job.flags = c->comp_flags;
     job.scratch = &c->scratch;
+    job.ert = rp.ert < 1 && !(c->comp_flags & PVR_COMPOSITE_NO_ERT) ? rp.ert : 0; /* across bricks (composite.h) */
     if ((s = pvr_composite(pvri_compositor_decode(c->compositor, cname, sizeof cname), &job, c->img, &piece, &st.comp,
                            err)))
         return s;

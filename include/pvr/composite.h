@@ -80,7 +80,12 @@ typedef struct pvr_composite_stats {
  * float32. At most one of the two; every rank of a job must set the same. */
 #define PVR_COMPOSITE_WIRE_F16 4u
 #define PVR_COMPOSITE_WIRE_U8 8u
-#define PVR_COMPOSITE_FLAGS_ALL (PVR_COMPOSITE_DENSE | PVR_COMPOSITE_COPY | PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8)
+/* pvr_ctx frames terminate rays across bricks (job.ert = the render's
+ * ert); this flag keeps every brick's part whole (per-brick termination
+ * only), as frames were before. */
+#define PVR_COMPOSITE_NO_ERT 16u
+#define PVR_COMPOSITE_FLAGS_ALL                                                                                  \
+    (PVR_COMPOSITE_DENSE | PVR_COMPOSITE_COPY | PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8 | PVR_COMPOSITE_NO_ERT)
 
 /*
  * Reusable scratch memory for compositing and gathering: image-sized
@@ -103,6 +108,12 @@ typedef struct pvr_composite_job {
     double spacing[3], origin[3];/* voxel index -> world units */
     unsigned flags;              /* PVR_COMPOSITE_*; 0 = sparse pieces allowed */
     pvr_scratch *scratch;        /* NULL: buffers are allocated per call */
+    double ert;                  /* early termination across bricks: where the
+                                    part in front has reached this opacity, the
+                                    part behind it is dropped (not blended), as
+                                    the ray would have stopped there in one
+                                    process; the render's ert (pvr_render_params)
+                                    is the natural value. 0 or >= 1: off */
 } pvr_composite_job;
 
 /*

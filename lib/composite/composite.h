@@ -28,6 +28,7 @@ typedef struct pvri_comp {
      * in the gather, which releases everyone with one broadcast. */
     unsigned char *done_to, *done_from;
     const char *param; /* what follows "name:" in the strategy's name, or NULL */
+    float ert;         /* the job's ert as a threshold, 2 when off */
 } pvri_comp;
 
 /* Where received pixels go: pixel (x, y) at px + 4 ((y - y0) width + x);
@@ -36,6 +37,8 @@ typedef struct pvri_dst {
     float *px;
     int width, y0;
     pvr_rect *active;
+    float ert; /* early termination across bricks: where the front part's
+                  alpha reaches it the back part is dropped; > 1 = off */
 } pvri_dst;
 
 typedef struct pvri_compositor_ops {
@@ -222,7 +225,7 @@ pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, p
                               const pvri_dst *into, int front);
 /* Blends rectangle r of accumulator acc over img (img = acc over img);
  * returns pixels blended. */
-uint64_t pvri_acc_over(pvr_image *img, const pvri_dst *acc, pvr_rect r);
+uint64_t pvri_acc_over(pvr_image *img, const pvri_dst *acc, pvr_rect r, float ert);
 
 /* One direct-send round among k members (ranks, front to back) of which
  * this rank is member g, over a region cut into parts[0 .. k-1] (group.c):

@@ -36,6 +36,7 @@ pvr_status pvri_group_round(pvri_comp *c, const int *members, int k, int g, cons
         f.width = img->width;
         f.y0 = mine.y0;
         f.active = &facc;
+        f.ert = c->ert;
         for (int y = mine.y0; y < mine.y1; y++)
             memset(f.px + 4 * ((size_t)(y - mine.y0) * rowpx + (size_t)mine.x0), 0,
                    (size_t)(mine.x1 - mine.x0) * 4 * sizeof(float));
@@ -55,6 +56,6 @@ pvr_status pvri_group_round(pvri_comp *c, const int *members, int k, int g, cons
                                front);
     }
     if (!s && f.px && !pvr_rect_empty(facc))
-        c->st.pixels_composited += pvri_acc_over(img, &f, facc);
+        c->st.pixels_composited += pvri_acc_over(img, &f, facc, c->ert);
     return s;
 }

@@ -99,6 +99,7 @@ void ip_scene_make(ip_scene *sc, int kind, int p, int w, int h, unsigned seed)
     if (pvr_camera_lookat(&sc->cam, eye, focus, up, fov, ortho, w, h) != PVR_OK) abort();
     if (pvr_decomp_create(sc->gdims, p, &sc->d, &err) != PVR_OK) abort();
     sc->ref = calloc(npx * 4, sizeof(float));
+    sc->ref_et = calloc(npx * 4, sizeof(float));
     for (r = 0; r < p; r++) {
         sc->part[r] = calloc(npx * 4, sizeof(float));
         sc->act[r].x0 = sc->act[r].y0 = sc->act[r].x1 = sc->act[r].y1 = 0;
@@ -131,7 +132,7 @@ void ip_scene_make(ip_scene *sc, int kind, int p, int w, int h, unsigned seed)
             if (!ok) continue;
             if (n > 1) sc->layered_px++;
             {
-                float acc[4] = {0, 0, 0, 0};
+                float acc[4] = {0, 0, 0, 0}, acc_et[4] = {0, 0, 0, 0};
                 for (int i = 0; i < n; i++) {
                     float *px = sc->part[ord[i]] + 4 * ((size_t)y * (size_t)w + (size_t)x), al, t;
                     pvr_rect one = {x, y, x + 1, y + 1};
@@ -145,8 +146,13 @@ void ip_scene_make(ip_scene *sc, int kind, int p, int w, int h, unsigned seed)
                     sc->act[ord[i]] = pvr_rect_union(sc->act[ord[i]], one);
                     t = 1.0f - acc[3];
                     for (int c = 0; c < 4; c++) acc[c] += t * px[c];
+                    if (acc_et[3] < IP_ERT) { /* the ray goes on only while not opaque enough */
+                        t = 1.0f - acc_et[3];
+                        for (int c = 0; c < 4; c++) acc_et[c] += t * px[c];
+                    }
                 }
                 memcpy(sc->ref + 4 * ((size_t)y * (size_t)w + (size_t)x), acc, sizeof acc);
+                memcpy(sc->ref_et + 4 * ((size_t)y * (size_t)w + (size_t)x), acc_et, sizeof acc_et);
             }
         }
 }
@@ -155,6 +161,7 @@ void ip_scene_free(ip_scene *sc)
 {
     for (int r = 0; r < sc->p; r++) free(sc->part[r]);
     free(sc->ref);
+    free(sc->ref_et);
     pvr_decomp_destroy(sc->d);
     memset(sc, 0, sizeof *sc);
 }
@@ -186,6 +193,7 @@ static pvr_status frame_once(ip_frame *f, int rank, pvr_transport *w, pvr_image 
     job.cam = &sc->cam;
     for (int k = 0; k < 3; k++) job.spacing[k] = 1;
     job.flags = f->flags | (f->path == PATH_MIXED && rank % 3 == 1 ? PVR_COMPOSITE_COPY : 0);
+    job.ert = f->ert;
     s = *comp = pvr_composite(f->strategy, &job, img, &piece, &f->st[rank], err);
     if (s == PVR_OK) {
         pvr_image *out = NULL;

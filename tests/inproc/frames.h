@@ -26,6 +26,7 @@
 
 enum { SC_STACK, SC_STACK_BACK, SC_CUBE, SC_CUBE_ORTHO, SC_INSIDE, SC_COUNT };
 
+#define IP_ERT 0.6f /* the threshold of ip_scene.ref_et */
 typedef struct ip_scene {
     int kind, p, w, h;
     int gdims[3];
@@ -34,6 +35,8 @@ typedef struct ip_scene {
     float *part[IP_MAXP];
     pvr_rect act[IP_MAXP];
     float *ref;
+    float *ref_et; /* the same, each ray stopped once its alpha reaches IP_ERT
+                      (the layers behind dropped): early termination */
     int layered_px; /* pixels where two or more ranks overlap (the order matters) */
 } ip_scene;
 
@@ -57,6 +60,7 @@ typedef struct ip_frame {
     const char *strategy;
     int path;
     unsigned flags;       /* PVR_COMPOSITE_* for every rank (MIXED adds COPY where it says) */
+    double ert;           /* the job's ert (0: off) */
     int timeout_ms;
     int fault_rank;       /* -1: none */
     pvr_fault_spec spec;  /* for fault_rank */

@@ -967,3 +967,81 @@ ParameterizedTest(struct comp_param *prm, composite, wire_formats_within_their_b
         }
     ip_scene_free(&sc);
 }
+
+/* --- (f) early termination across bricks ---------------------------------------------
+ * With job.ert = IP_ERT a part behind is dropped where the part in front
+ * of it (a contiguous run of layers) has reached IP_ERT. The whole prefix
+ * in front then has too, so a ray stopped in one process (frames.c's
+ * ref_et: each ray stops once its alpha reaches IP_ERT) drops at least as
+ * much: per channel ref_et <= image <= ref (the full blend), and alpha
+ * within 1 - IP_ERT of ref_et, the bound per-brick early termination has.
+ * With two layers there is one way to group them: exactly ref_et. The two
+ * references differ (checked), so a dropped layer too many or too few
+ * fails. */
+static void check_between(const float *out, const ip_scene *sc, const char *what)
+{
+    size_t n = (size_t)sc->w * (size_t)sc->h;
+    for (size_t i = 0; i < n; i++) {
+        for (int c = 0; c < 4; c++) {
+            float v = out[4 * i + c], lo = sc->ref_et[4 * i + c], hi = sc->ref[4 * i + c];
+            cr_assert(v >= lo - TOL && v <= hi + TOL, "%s: pixel %zu channel %d: %g outside [%g, %g]", what, i, c,
+                      (double)v, (double)lo, (double)hi);
+        }
+        cr_assert_leq(out[4 * i + 3] - sc->ref_et[4 * i + 3], 1.0 - IP_ERT + TOL, "%s: pixel %zu alpha", what, i);
+    }
+}
+
+ParameterizedTestParameters(composite, early_termination_across_bricks)
+{
+    static struct comp_param params[NSTRAT * 4];
+    static const int ps[] = {2, 3, 5, 8};
+    int n = 0;
+    for (int s = 0; s < NSTRAT; s++)
+        for (int i = 0; i < 4; i++) {
+            params[n].strategy = s;
+            params[n].p = ps[i];
+            n++;
+        }
+    return cr_make_param_array(struct comp_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct comp_param *prm, composite, early_termination_across_bricks, .timeout = 300)
+{
+    static const int kinds[] = {SC_STACK, SC_CUBE, SC_INSIDE};
+    int dropped = 0;
+    for (int ki = 0; ki < 3; ki++) {
+        ip_scene sc;
+        size_t n;
+        ip_scene_make(&sc, kinds[ki], prm->p, 90, 60, 71u + (unsigned)ki);
+        n = (size_t)sc.w * (size_t)sc.h * 4;
+        if (kinds[ki] == SC_STACK && prm->p >= 3)
+            cr_expect_gt(ip_diff(sc.ref, sc.ref_et, n), 0.05, "the scene never reaches the threshold");
+        for (int path = 0; path < 3; path++)
+            for (int dense = 0; dense < 2; dense++) {
+                ip_frame f;
+                char what[160];
+                memset(&f, 0, sizeof f);
+                f.sc = &sc;
+                f.strategy = strategies[prm->strategy];
+                f.path = path;
+                f.flags = dense ? PVR_COMPOSITE_DENSE : 0;
+                f.ert = IP_ERT;
+                f.timeout_ms = 30000;
+                f.fault_rank = -1;
+                snprintf(what, sizeof what, "%s p=%d %s %s %s ert", f.strategy, prm->p, ip_scene_name(kinds[ki]),
+                         ip_path_name(path), dense ? "dense" : "sparse");
+                ip_frame_run(&f);
+                cr_assert(f.finished, "%s: a rank did not end", what);
+                for (int r = 0; r < prm->p; r++) cr_assert_eq(f.final[r], PVR_OK, "%s: rank %d: %s", what, r, f.err[r]);
+                check_between(f.out, &sc, what);
+                if (prm->p == 2)
+                    cr_expect_leq(ip_diff(f.out, sc.ref_et, n), TOL, "%s: %g from the terminated reference", what,
+                                  ip_diff(f.out, sc.ref_et, n));
+                if (kinds[ki] == SC_STACK && prm->p >= 3)
+                    dropped |= ip_diff(f.out, sc.ref, n) > 0.05;
+                ip_frame_free(&f);
+            }
+        ip_scene_free(&sc);
+    }
+    if (prm->p >= 3) cr_expect(dropped, "%s p=%d: nothing was dropped", strategies[prm->strategy], prm->p);
+}

@@ -29,6 +29,7 @@ typedef struct ctx_run {
     int p;
     const char *strategy;
     unsigned loop_flags;
+    unsigned comp_flags; /* pvr_ctx_set_composite_flags */
     int timeout_ms;
     int fault_rank;
     pvr_fault_spec spec;
@@ -70,6 +71,7 @@ static void ctx_rank_job(int rank, void *arg)
     }
     if ((s = pvr_ctx_create(w, c->strategy, &ctx, &err)) != PVR_OK) goto done;
     pvr_ctx_set_threads(ctx, 1);
+    pvr_ctx_set_composite_flags(ctx, c->comp_flags);
     s = c->dist[rank] = pvr_ctx_distribute(ctx, rank == 0 ? c->vol : NULL, NULL, &err);
     if (rank == 0 && pvr_image_create(FW, FH, &out) != PVR_OK) s = PVR_ENOMEM;
     for (int k = 0; k < FRAMES && s == PVR_OK; k++) {
@@ -354,4 +356,93 @@ Test(frame, rank0_bad_output_aborts_every_rank, .timeout = 120)
         cr_expect_eq(pvr_loop_jobs_live(), 0);
     }
     ctx_scene_free(&sc);
+}
+
+/* Early termination across bricks, measured. The default settings (ert
+ * 0.99) on an opaque scene: every brick's ray stops at 0.99, but the
+ * bricks behind an opaque front still add their (1 - 0.99) share, so a
+ * distributed frame differs from the one-process one where the volume is
+ * opaque. Frames now drop those parts (job.ert = the render's ert): the
+ * image must come closer to the one-process image, and stay within the
+ * per-brick termination's bound (1 - ert) of it. p = 8, every strategy;
+ * PVR_COMPOSITE_NO_ERT gives the old images for the comparison. */
+Test(frame, early_termination_across_bricks_nears_one_process, .timeout = 300)
+{
+    static const char *const strat[] = {"serial", "direct-send", "binary-swap", "radix-k"};
+    pvr_err err = {{0}};
+    pvr_volume *vol;
+    pvr_tf *tf;
+    pvr_render_params rp;
+    pvr_camera cam[FRAMES];
+    float *ref[FRAMES];
+    double lo[3] = {0, 0, 0}, hi[3];
+    int dims[3];
+    cr_assert_eq(pvr_volume_builtin_head(&vol, &err), PVR_OK, "%s", err.msg);
+    cr_assert_eq(pvr_tf_preset("opaque", &tf), PVR_OK);
+    pvr_volume_dims(vol, dims);
+    {
+        double sp[3], org[3];
+        pvr_volume_spacing(vol, sp);
+        pvr_volume_origin(vol, org);
+        for (int a = 0; a < 3; a++) {
+            lo[a] = org[a];
+            hi[a] = org[a] + (dims[a] - 1) * sp[a];
+        }
+    }
+    cr_assert_eq(pvr_camera_orbit(&cam[0], lo, hi, 30, 20, 1.0, 30, 0, FW, FH), PVR_OK);
+    cr_assert_eq(pvr_camera_orbit(&cam[1], lo, hi, 200, -35, 1.2, 30, 1, FW, FH), PVR_OK);
+    pvr_render_params_default(&rp); /* ert 0.99 */
+    rp.threads = 1;
+    for (int k = 0; k < FRAMES; k++) { /* one process */
+        pvr_ctx *ctx;
+        pvr_image *img;
+        cr_assert_eq(pvr_ctx_create(NULL, "serial", &ctx, &err), PVR_OK);
+        pvr_ctx_set_threads(ctx, 1);
+        cr_assert_eq(pvr_ctx_distribute(ctx, vol, NULL, &err), PVR_OK, "%s", err.msg);
+        cr_assert_eq(pvr_image_create(FW, FH, &img), PVR_OK);
+        cr_assert_eq(pvr_ctx_frame(ctx, &cam[k], tf, &rp, img, NULL, &err), PVR_OK, "%s", err.msg);
+        ref[k] = malloc((size_t)FW * FH * 4 * sizeof(float));
+        memcpy(ref[k], pvr_image_cpixels(img), (size_t)FW * FH * 4 * sizeof(float));
+        pvr_image_destroy(img);
+        pvr_ctx_destroy(ctx);
+    }
+    for (int si = 0; si < 4; si++) {
+        double mx[2] = {0, 0}, rms[2] = {0, 0};
+        for (int off = 0; off < 2; off++) {
+            ctx_run c;
+            char rep[4096];
+            memset(&c, 0, sizeof c);
+            c.p = 8;
+            c.strategy = strat[si];
+            c.loop_flags = PVR_LOOP_NO_LOADSTORE;
+            c.comp_flags = off ? PVR_COMPOSITE_NO_ERT : 0;
+            c.timeout_ms = 30000;
+            c.fault_rank = -1;
+            c.vol = vol;
+            c.tf = tf;
+            c.rp = rp;
+            for (int k = 0; k < FRAMES; k++) c.cam[k] = cam[k];
+            cr_assert(ctx_run_frames(&c), "a rank did not end:%s", ctx_report(&c, rep, sizeof rep));
+            for (int k = 0; k < FRAMES; k++) {
+                double ss = 0;
+                for (int r = 0; r < 8; r++)
+                    cr_assert_eq(c.frame[k][r], PVR_OK, "%s", ctx_report(&c, rep, sizeof rep));
+                if (fdiff(c.out[k], ref[k]) > mx[off]) mx[off] = fdiff(c.out[k], ref[k]);
+                for (size_t i = 0; i < (size_t)FW * FH * 4; i++)
+                    ss += ((double)c.out[k][i] - ref[k][i]) * ((double)c.out[k][i] - ref[k][i]);
+                rms[off] += sqrt(ss / ((double)FW * FH * 4)) / FRAMES;
+            }
+            for (int k = 0; k < FRAMES; k++) free(c.out[k]);
+        }
+        cr_log_info("ert across bricks, head opaque, p=8 %s: max %.3g rms %.3g from one process (per brick only: "
+                    "max %.3g rms %.3g)", strat[si], mx[0], rms[0], mx[1], rms[1]);
+        cr_expect_leq(mx[0], 1.0 - rp.ert + 1e-5, "%s: %g from one process", strat[si], mx[0]);
+        cr_expect_leq(rms[0], rms[1], "%s: across bricks (%g) is not closer than per brick (%g)", strat[si], rms[0],
+                      rms[1]);
+        cr_expect_gt(mx[1], 1e-4, "%s: the scene never terminates inside a brick (per brick only: %g)", strat[si],
+                     mx[1]);
+    }
+    for (int k = 0; k < FRAMES; k++) free(ref[k]);
+    pvr_tf_destroy(tf);
+    pvr_volume_destroy(vol);
 }

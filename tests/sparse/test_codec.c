@@ -329,13 +329,13 @@ Test(codec, unknown_flags_rejected)
     cr_assert_eq(pvr_decomp_create(dims, 1, &d, &e), PVR_OK);
     pvr_camera_orbit(&cam, lo, hi, 30, 20, 1, 30, 0, 8, 8);
     memset(&job, 0, sizeof job);
-    job.decomp = d; job.cam = &cam; job.flags = 0x10;
+    job.decomp = d; job.cam = &cam; job.flags = 0x40;
     job.spacing[0] = job.spacing[1] = job.spacing[2] = 1;
     cr_expect_eq(pvr_composite("binary-swap", &job, img, &piece, NULL, &e), PVR_EINVAL);
     cr_expect(strstr(e.msg, "flags") != NULL, "%s", e.msg);
     job.flags = PVR_COMPOSITE_DENSE;
     cr_expect_eq(pvr_composite("binary-swap", &job, img, &piece, NULL, &e), PVR_OK, "%s", e.msg);
-    cr_expect_eq(pvr_gather_image_ex(NULL, img, piece, 0x10, img, NULL, &e), PVR_EINVAL);
+    cr_expect_eq(pvr_gather_image_ex(NULL, img, piece, 0x40, img, NULL, &e), PVR_EINVAL);
     cr_expect_eq(pvr_gather_image_ex(NULL, img, piece, PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8, img, NULL, &e),
                  PVR_EINVAL, "two wire formats at once");
     job.flags = PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8;
