@@ -7,9 +7,20 @@
 #include <string.h>
 #include "composite/composite.h"
 
+/* "auto": the strategy the cost model picks for this p and image
+ * (model.c, with its default network); resolved in pvr_composite. */
+static pvr_status auto_composite(pvri_comp *c, pvr_rect *piece)
+{
+    (void)c;
+    (void)piece;
+    return PVR_ESTATE; /* never called: pvr_composite runs the chosen one */
+}
+static const pvri_compositor_ops pvri_auto_ops = {.name = "auto", .needs_caps = PVR_CAP_TWO_SIDED,
+                                                  .composite = auto_composite};
+
 static const pvri_compositor_ops *const comp_table[] = {&pvri_serial_ops, &pvri_direct_ops, &pvri_bswap_ops,
-                                                        &pvri_radixk_ops, NULL};
-static const char *const comp_names[] = {"serial", "direct-send", "binary-swap", "radix-k", NULL};
+                                                        &pvri_radixk_ops, &pvri_auto_ops, NULL};
+static const char *const comp_names[] = {"serial", "direct-send", "binary-swap", "radix-k", "auto", NULL};
 
 const char *const *pvr_compositor_names(void) { return comp_names; }
 
@@ -902,7 +913,7 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
     if (!ops)
         return pvr_err_set(err, PVR_EINVAL,
                            "composite: unknown strategy '%s' (have serial, direct-send, binary-swap, radix-k, radix-k:K, "
-                           "radix-k:AxB...)",
+                           "radix-k:AxB..., auto)",
                            name ? name : "(null)");
     if (!job || !job->decomp || !job->cam || !img) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
     if (job->flags & ~PVR_COMPOSITE_FLAGS_ALL)
@@ -926,6 +937,15 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
                            job->t ? pvr_transport_size(job->t) : 1);
     if (img->width != job->cam->width || img->height != job->cam->height)
         return pvr_err_set(err, PVR_EINVAL, "composite: image and camera sizes differ");
+    if (ops == &pvri_auto_ops) { /* the same choice on every rank: p and the size are shared */
+        pvri_model m;
+        const char *best;
+        pvri_model_default(&m);
+        best = pvri_model_best(&m, c.p, (double)img->width * (double)img->height,
+                               (double)pvri_wire_px_bytes(wire_of_flags(job->flags)));
+        ops = comp_find_param(best, &param);
+        c.param = param;
+    }
     if (c.p == 1) {
         *piece = img->active;
         return PVR_OK;

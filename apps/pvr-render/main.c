@@ -82,7 +82,8 @@ static void usage(FILE *f)
             "  -T, --transport NAME   mpi | shm | zmq: render distributed over the ranks of a job\n"
             "                         (default: PVR_TRANSPORT as pvr-run sets it, else one process)\n"
             "  -c, --compositor NAME  serial | direct-send | binary-swap | radix-k | radix-k:K\n"
-            "                         (groups of at most K; default binary-swap)\n"
+            "                         (groups of at most K) | auto (the cost model's pick for\n"
+            "                         p and the image size); default binary-swap\n"
             "  -n, --frames N         render N frames with the data resident (default 1)\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
@@ -343,7 +344,7 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case 'c':
             if (!pvr_compositor_available(optarg))
-                return fail("--compositor '%s': expected serial, direct-send, binary-swap, radix-k or radix-k:K%s",
+                return fail("--compositor '%s': expected serial, direct-send, binary-swap, radix-k, radix-k:K or auto%s",
                             optarg, "");
             o->compositor = optarg;
             break;

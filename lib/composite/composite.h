@@ -49,6 +49,18 @@ typedef struct pvri_compositor_ops {
 
 extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_ops, pvri_radixk_ops;
 
+/* The cost model (model.c): alpha seconds a message, beta seconds a
+ * byte, gamma seconds a blended pixel. pvri_model_time is the busiest
+ * rank's time for a strategy (any registered name) over p ranks on an image
+ * of n pixels of b bytes each on the wire, the gather included; best is
+ * the one of "auto"'s candidates with the least time. */
+typedef struct pvri_model {
+    double alpha, beta, gamma;
+} pvri_model;
+void pvri_model_default(pvri_model *m);
+double pvri_model_time(const pvri_model *m, const char *name, int p, double n, double b);
+const char *pvri_model_best(const pvri_model *m, int p, double n, double b);
+
 /* A strategy as one integer (the frame's update header carries it): its
  * index in pvr_compositor_names(), plus PVRI_COMP_CODE_PARAM * K for
  * "radix-k:K". -1 for an unknown name or one no code holds (radix-k:AxB..).

@@ -19,6 +19,7 @@
  */
 #include <criterion/criterion.h>
 #include <criterion/parameterized.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -30,9 +31,11 @@
 
 /* The fault sweeps run the first NSWEEP; the correctness test all NSTRAT
  * (radix-k with its default groups, with pairs only, and with groups of at
- * most 3, so that p = 9 runs 3x3 and p = 12 3x2x2). */
-static const char *const strategies[] = {"serial", "direct-send", "binary-swap", "radix-k", "radix-k:2", "radix-k:3"};
-#define NSTRAT 6
+ * most 3, so that p = 9 runs 3x3 and p = 12 3x2x2; auto, whatever the
+ * model picks). */
+static const char *const strategies[] = {"serial",    "direct-send", "binary-swap", "radix-k",
+                                         "radix-k:2", "radix-k:3",   "auto"};
+#define NSTRAT 7
 #define NSWEEP 4
 
 /* --- (a) correctness ------------------------------------------------------------ */
@@ -1044,4 +1047,29 @@ ParameterizedTest(struct comp_param *prm, composite, early_termination_across_br
         ip_scene_free(&sc);
     }
     if (prm->p >= 3) cr_expect(dropped, "%s p=%d: nothing was dropped", strategies[prm->strategy], prm->p);
+}
+
+/* "auto" follows the model's default network (model.c): the same pick on
+ * every rank, one of its candidates, radix-k while the image's bytes
+ * dominate, binary-swap once latency does (many ranks, small pieces). */
+Test(radixk, auto_follows_the_model)
+{
+    pvri_model m;
+    pvri_model_default(&m);
+    cr_expect_str_eq(pvri_model_best(&m, 8, 1024.0 * 1024, 16), "radix-k");
+    cr_expect_str_eq(pvri_model_best(&m, 65536, 512.0 * 512, 16), "binary-swap");
+    for (int p = 2; p <= 65536; p *= 2) {
+        const char *b = pvri_model_best(&m, p, 1024.0 * 1024, 16);
+        double tb = pvri_model_time(&m, b, p, 1024.0 * 1024, 16);
+        cr_assert(isfinite(tb) && tb > 0, "p=%d: %s %g", p, b, tb);
+        cr_assert_leq(tb, pvri_model_time(&m, "serial", p, 1024.0 * 1024, 16));
+        cr_assert_leq(tb, pvri_model_time(&m, "direct-send", p, 1024.0 * 1024, 16));
+        cr_assert_leq(tb, pvri_model_time(&m, "binary-swap", p, 1024.0 * 1024, 16));
+    }
+    /* the model's byte terms: N (1 - 1/p) on the wire for radix-k and
+     * binary-swap alike, so with alpha = gamma = 0 they cost the same */
+    m.alpha = m.gamma = 0;
+    cr_expect_float_eq(pvri_model_time(&m, "radix-k", 64, 1e6, 16), pvri_model_time(&m, "binary-swap", 64, 1e6, 16),
+                       1e-12);
+    cr_expect(pvr_compositor_available("auto"));
 }
