@@ -570,6 +570,30 @@ uint64_t pvri_piece_blend(pvr_image *img, pvr_rect r, const unsigned char *buf, 
     return piece_blend_dst(&d, r, buf, front);
 }
 
+/*
+ * An in-place piece is read where the peer's renderer left it, empty
+ * pixels and all (it was never packed). Runs of empty source pixels are
+ * skipped with one 16-byte test each, so the destination is neither read
+ * nor written there: at 90% empty rows that is a third of the dense
+ * blend's traffic. Empty pixels change nothing in either direction, so
+ * the bits are the same as the dense blend's.
+ */
+static void rect_blend_skip(const pvri_dst *d, pvr_rect r, const float *src, size_t src_row, int front)
+{
+    const int w = r.x1 - r.x0;
+    for (int y = r.y0; y < r.y1; y++, src += src_row) {
+        float *row = dst_at(d, r.x0, y);
+        int x = 0;
+        while (x < w) {
+            int s;
+            while (x < w && PIECE_EMPTY(src + 4 * (size_t)x)) x++;
+            s = x;
+            while (x < w && !PIECE_EMPTY(src + 4 * (size_t)x)) x++;
+            if (x > s) piece_blend_px(row + 4 * (size_t)s, src + 4 * (size_t)s, x - s, front, d->ert);
+        }
+    }
+}
+
 uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char *buf, const pvri_dst *into, int front)
 {
     pvr_image *img = c->img;
@@ -578,7 +602,7 @@ uint64_t pvri_comp_blend(pvri_comp *c, int peer, pvr_rect r, const unsigned char
     dd.ert = c->ert;
     if (pvr_rect_empty(r) || !piece_in_place(buf)) return piece_blend_dst(d, r, buf, front);
     /* the peer's pixels: checked mapped by pvri_piece_check */
-    rect_blend(d, r, rect_start(img, r, pvri_comp_peer_pixels(c, peer)), 4 * (size_t)img->width, front);
+    rect_blend_skip(d, r, rect_start(img, r, pvri_comp_peer_pixels(c, peer)), 4 * (size_t)img->width, front);
     if (d->active) *d->active = pvr_rect_union(*d->active, r);
     n = (uint64_t)(r.x1 - r.x0) * (uint64_t)(r.y1 - r.y0);
     c->st.bytes_in_place += n * 4 * sizeof(float);
