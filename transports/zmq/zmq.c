@@ -17,6 +17,15 @@
  * identity and a second connection claiming the same id is refused by the
  * ROUTER. Per-pair order is the order of one TCP stream.
  *
+ * One host. With PVR_ZMQ_IPC=1, when both ends of a pair are on loopback
+ * (pvr-run's default endpoints), the DEALER connects over ipc:// instead
+ * of TCP: every rank whose own endpoint is on loopback also binds its
+ * ROUTER to ipc:///tmp/pvr-zmq-<job hash>-<port> (its TCP port keeps the
+ * path its own; close removes the file), the same ZMTP with the same
+ * security, without the TCP stack. Not the default yet: tests/zmq checks
+ * TCP itself (the CURVE capture on lo, the old-peer and queue-limit
+ * cases) and would need PVR_ZMQ_IPC=0 where it does.
+ *
  * Open waits until every peer is reachable: r sends HELLO to each peer and
  * waits for each peer's ACK (a peer ACKs a HELLO whenever it progresses),
  * all under the timeout, so ranks may start at different times. It fails
@@ -186,6 +195,7 @@
 #include <arpa/inet.h>
 #include <netdb.h>
 #include <sys/socket.h>
+#include <unistd.h>
 #include <pthread.h>
 #include <sodium.h>
 #include <zmq.h>
@@ -507,6 +517,7 @@ typedef struct zmqtx_conn {
 } zmqtx_conn;
 
 typedef struct zmqtx {
+    char ipc_path[96];           /* the file of our ipc:// endpoint, or "" */
     void *ctx;
     void *router;   /* bound on my endpoint; receives everything */
     void **dealers; /* [size], to each peer; NULL for me */
@@ -1568,6 +1579,25 @@ static pvr_status zmqtx_secure(pvr_transport *t, void *sock, int server)
     return PVR_OK;
 }
 
+/* ipc:// between ranks whose endpoints are both on loopback (see "One
+ * host" above), with PVR_ZMQ_IPC=1. */
+static int zmqtx_ipc_on(void)
+{
+    const char *e = getenv("PVR_ZMQ_IPC");
+    return e && strcmp(e, "1") == 0;
+}
+
+static int zmqtx_loopback(const zmqtx_ep *ep)
+{
+    return strncmp(ep->connect_url, "tcp://127.", 10) == 0 || strncmp(ep->connect_url, "tcp://[::1]", 11) == 0 ||
+           strcmp(ep->host, "localhost") == 0;
+}
+
+static void zmqtx_ipc_url(uint64_t job, const zmqtx_ep *ep, char *buf, size_t n)
+{
+    snprintf(buf, n, "ipc:///tmp/pvr-zmq-%016llx-%ld", (unsigned long long)job, ep->port);
+}
+
 /* Binds the ROUTER to ep. libzmq binds to addresses and interface names
  * only, so a host name ("localhost", "node7") is resolved here first. */
 static pvr_status zmqtx_bind(pvr_transport *t, const zmqtx_ep *ep)
@@ -1633,6 +1663,7 @@ static void zmqtx_close(pvr_transport *t)
         if (z->rmon) zmq_socket_monitor(z->router, NULL, 0);
         zmq_setsockopt(z->router, ZMQ_LINGER, &zero, sizeof zero);
         zmq_close(z->router);
+        if (z->ipc_path[0]) unlink(z->ipc_path); /* libzmq leaves the file */
     }
     if (z->rmon) zmq_close(z->rmon);
     zmqtx_zap_stop(z); /* after the ROUTER: no handshake can need it any more */
@@ -1749,6 +1780,16 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         (s = zmqtx_setopt(t, z->router, ZMQ_IPV6, ipv6, "ZMQ_IPV6")) || (s = zmqtx_secure(t, z->router, 1)))
         return s;
     if ((s = zmqtx_bind(t, &z->eps[me]))) return s;
+    if (zmqtx_ipc_on() && zmqtx_loopback(&z->eps[me])) {
+        char ipc[96];
+        zmqtx_ipc_url(z->job, &z->eps[me], ipc, sizeof ipc);
+        if (zmq_bind(z->router, ipc) != 0) {
+            int e = zmq_errno();
+            return pvri_transport_fail(t, PVR_ETRANSPORT, "rank %d: cannot bind %s: %s (PVR_ZMQ_IPC=0: TCP only)",
+                                       t->rank, ipc, zmq_strerror(e));
+        }
+        snprintf(z->ipc_path, sizeof z->ipc_path, "%s", ipc + strlen("ipc://"));
+    }
     for (int r = 0; r < n; r++) {
         unsigned char id[9];
         if (r == me) continue;
@@ -1781,10 +1822,18 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
             if ((s = zmqtx_setopt(t, z->mons[r], ZMQ_LINGER, 0, "ZMQ_LINGER"))) return s;
             if (zmq_connect(z->mons[r], mon) != 0) return zmqtx_zfail(t, "monitor connect");
         }
-        if (zmq_connect(z->dealers[r], z->eps[r].connect_url) != 0) {
-            int e = zmq_errno();
-            return pvri_transport_fail(t, PVR_ETRANSPORT, "cannot connect to rank %d at %s: %s", r,
-                                       z->eps[r].connect_url, zmq_strerror(e));
+        {
+            char ipc[96];
+            const char *url = z->eps[r].connect_url;
+            if (zmqtx_ipc_on() && zmqtx_loopback(&z->eps[me]) && zmqtx_loopback(&z->eps[r])) {
+                zmqtx_ipc_url(z->job, &z->eps[r], ipc, sizeof ipc);
+                url = ipc;
+            }
+            if (zmq_connect(z->dealers[r], url) != 0) {
+                int e = zmq_errno();
+                return pvri_transport_fail(t, PVR_ETRANSPORT, "cannot connect to rank %d at %s: %s", r, url,
+                                           zmq_strerror(e));
+            }
         }
         if ((s = zmqtx_send_frame(t, r, PVRI_ZMQ_K_HELLO, 0, 0, 0, NULL, 0))) return s;
     }
