@@ -84,7 +84,7 @@ LIBSO := $(BUILD)/lib/libpvr.so.$(VERSION)
 
 TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspath .)"'
 
-.PHONY: all deps demo test gallery test-loaded mutate bench bench-peers sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
+.PHONY: all deps demo test gallery test-loaded mutate bench bench-peers bench-peers-icet print-ext-libs sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
 all: lib apps tests
 lib: $(LIBA) $(LIBSO)
 apps: $(APP_BINS)
@@ -184,11 +184,21 @@ bench: deps
 	@$(MAKE) --no-print-directory all
 	@sh scripts/bench.sh $(BUILD)
 
-# pvr against other renderers (VTK 9.1), same machine, same run; optional:
-# installs its own Debian packages (scripts/peers/deps.sh), writes $(BUILD)/peers/.
+# pvr against other renderers (VTK 9.1) and compositors (IceT 2.2), same
+# machine, same run; optional: installs its own Debian packages
+# (scripts/peers/deps.sh, scripts/peers/icet.sh), writes $(BUILD)/peers/.
 bench-peers: deps
 	@$(MAKE) --no-print-directory -j$(JOBS) lib apps
 	@sh scripts/bench-peers.sh $(BUILD)
+	@sh scripts/peers/icet.sh $(BUILD)
+
+# The IceT half alone. Writes $(BUILD)/peers/icet.csv.
+bench-peers-icet: deps
+	@$(MAKE) --no-print-directory -j$(JOBS) lib apps
+	@sh scripts/peers/icet.sh $(BUILD)
+
+print-ext-libs:
+	@echo $(EXT_LIBS)
 
 # ASan + UBSan over the whole suite, in its own build tree.
 sanitize: deps

@@ -73,7 +73,19 @@ typedef struct pvr_composite_stats {
 #define PVR_COMPOSITE_DENSE 1u /* send every piece dense (no sparse encoding) */
 #define PVR_COMPOSITE_COPY 2u  /* never read pixels in place: pieces of shared
                                   images travel through the transport too */
-#define PVR_COMPOSITE_FLAGS_ALL (PVR_COMPOSITE_DENSE | PVR_COMPOSITE_COPY)
+/* The wire format of pixels sent through the transport (the default is
+ * float32, exact): float16 (half the bytes; each value rounded to nearest
+ * even) or 8-bit (a quarter; premultiplied values rounded to k/255,
+ * clamped to [0,1]). Blended in float either way; pixels read in place stay
+ * float32. At most one of the two; every rank of a job must set the same. */
+#define PVR_COMPOSITE_WIRE_F16 4u
+#define PVR_COMPOSITE_WIRE_U8 8u
+/* pvr_ctx frames terminate rays across bricks (job.ert = the render's
+ * ert); this flag keeps every brick's part whole (per-brick termination
+ * only), as frames were before. */
+#define PVR_COMPOSITE_NO_ERT 16u
+#define PVR_COMPOSITE_FLAGS_ALL                                                                                  \
+    (PVR_COMPOSITE_DENSE | PVR_COMPOSITE_COPY | PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8 | PVR_COMPOSITE_NO_ERT)
 
 /*
  * Reusable scratch memory for compositing and gathering: image-sized
@@ -96,6 +108,12 @@ typedef struct pvr_composite_job {
     double spacing[3], origin[3];/* voxel index -> world units */
     unsigned flags;              /* PVR_COMPOSITE_*; 0 = sparse pieces allowed */
     pvr_scratch *scratch;        /* NULL: buffers are allocated per call */
+    double ert;                  /* early termination across bricks: where the
+                                    part in front has reached this opacity, the
+                                    part behind it is dropped (not blended), as
+                                    the ray would have stopped there in one
+                                    process; the render's ert (pvr_render_params)
+                                    is the natural value. 0 or >= 1: off */
 } pvr_composite_job;
 
 /*

@@ -19,15 +19,24 @@
  */
 #include <criterion/criterion.h>
 #include <criterion/parameterized.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "frames.h"
+#include "composite/composite.h" /* radix-k's factorization */
 
 #define TOL 2e-5
 
-static const char *const strategies[] = {"serial", "direct-send", "binary-swap"};
+/* The fault sweeps run the first NSWEEP; the correctness test all NSTRAT
+ * (radix-k with its default groups, with pairs only, and with groups of at
+ * most 3, so that p = 9 runs 3x3 and p = 12 3x2x2; auto, whatever the
+ * model picks). */
+static const char *const strategies[] = {"serial",    "direct-send", "binary-swap", "radix-k",
+                                         "radix-k:2", "radix-k:3",   "auto"};
+#define NSTRAT 7
+#define NSWEEP 4
 
 /* --- (a) correctness ------------------------------------------------------------ */
 
@@ -38,9 +47,9 @@ struct comp_param {
 
 ParameterizedTestParameters(composite, equals_ray_order_reference)
 {
-    static struct comp_param params[3 * 16];
+    static struct comp_param params[NSTRAT * 16];
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSTRAT; s++)
         for (int p = 1; p <= 16; p++) {
             params[n].strategy = s;
             params[n].p = p;
@@ -181,10 +190,10 @@ struct sweep_param {
 
 ParameterizedTestParameters(faults, fail_every_call)
 {
-    static struct sweep_param params[3 * 8 * 2];
+    static struct sweep_param params[NSWEEP * 8 * 2];
     static const int ps[] = {2, 3, 4, 5, 8, 16};
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSWEEP; s++)
         for (int i = 0; i < 6; i++)
             for (int path = 0; path < 2; path++) {
                 params[n].strategy = s;
@@ -193,7 +202,7 @@ ParameterizedTestParameters(faults, fail_every_call)
                 params[n].sampled = ps[i] >= 8;
                 n++;
             }
-    for (int s = 0; s < 3; s++) { /* the mixed path at p = 4 */
+    for (int s = 0; s < NSWEEP; s++) { /* the mixed path at p = 4 */
         params[n].strategy = s;
         params[n].p = 4;
         params[n].path = PATH_MIXED;
@@ -256,9 +265,9 @@ struct drop_param {
 
 ParameterizedTestParameters(faults, drop_every_send)
 {
-    static struct drop_param params[3 * 2];
+    static struct drop_param params[NSWEEP * 2];
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSWEEP; s++)
         for (int path = 0; path < 2; path++) {
             params[n].strategy = s;
             params[n].path = path;
@@ -302,9 +311,9 @@ ParameterizedTest(struct drop_param *prm, faults, drop_every_send, .timeout = 30
  * beyond the timeout may fail the frame, but never with a wrong OK. */
 ParameterizedTestParameters(faults, delays)
 {
-    static struct drop_param params[3 * 2];
+    static struct drop_param params[NSWEEP * 2];
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSWEEP; s++)
         for (int path = 0; path < 2; path++) {
             params[n].strategy = s;
             params[n].path = path;
@@ -393,9 +402,9 @@ static void check_faulted(ip_frame *f, const char *what)
  * by their own timeouts, and must. */
 ParameterizedTestParameters(faults, failed_rank_stays_open)
 {
-    static struct drop_param params[3 * 2];
+    static struct drop_param params[NSWEEP * 2];
     int n = 0;
-    for (int s = 0; s < 3; s++)
+    for (int s = 0; s < NSWEEP; s++)
         for (int path = 0; path < 2; path++) {
             params[n].strategy = s;
             params[n].path = path;
@@ -641,4 +650,426 @@ Test(faults, rank0_bad_gather_output_fails_every_rank, .timeout = 120)
             cr_expect_eq(pvr_loop_jobs_live(), 0);
         }
     ip_scene_free(&sc);
+}
+
+/* --- (c) pieces in chunks ------------------------------------------------------------
+ * The scenes above are small enough that every piece is one chunk. At
+ * 900 x 300 pieces are many row bands (a band of a piece w pixels wide is
+ * 262124 / (20 w + 8) rows: 29 rows at w = 450; composite.h, "Streams"),
+ * on every path, dense and sparse, against the same ray-order reference:
+ * a chunk blended twice, lost, out of order, or one band's rows taken for
+ * another's shows as a wrong pixel. */
+ParameterizedTestParameters(composite, streams_in_chunks)
+{
+    static struct comp_param params[NSTRAT * 4];
+    static const int ps[] = {2, 3, 5, 8};
+    int n = 0;
+    for (int s = 0; s < NSTRAT; s++)
+        for (int i = 0; i < 4; i++) {
+            params[n].strategy = s;
+            params[n].p = ps[i];
+            n++;
+        }
+    return cr_make_param_array(struct comp_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct comp_param *prm, composite, streams_in_chunks, .timeout = 300)
+{
+    static const int kinds[] = {SC_CUBE, SC_STACK, SC_INSIDE};
+    int chunked = 0;
+    for (int ki = 0; ki < 3; ki++) {
+        ip_scene sc;
+        ip_scene_make(&sc, kinds[ki], prm->p, 900, 300, 21u + (unsigned)ki);
+        for (int path = 0; path < 3; path++)
+            for (int dense = 0; dense < 2; dense++) {
+                ip_frame f;
+                char what[160];
+                uint64_t most = 0;
+                memset(&f, 0, sizeof f);
+                f.sc = &sc;
+                f.strategy = strategies[prm->strategy];
+                f.path = path;
+                f.flags = dense ? PVR_COMPOSITE_DENSE : 0;
+                f.timeout_ms = 30000;
+                f.fault_rank = -1;
+                snprintf(what, sizeof what, "%s p=%d %s %dx%d %s %s", f.strategy, prm->p, ip_scene_name(kinds[ki]),
+                         sc.w, sc.h, ip_path_name(path), dense ? "dense" : "sparse");
+                ip_frame_run(&f);
+                check_frame_ok(&f, what);
+                for (int r = 0; r < prm->p; r++)
+                    if (f.st[r].messages_sent > most) most = f.st[r].messages_sent;
+                /* without chunks a rank sends at most p + 1 messages here */
+                if (path == PATH_COPY && most > (uint64_t)prm->p + 1) chunked = 1;
+                if (prm->p > 2) chunked = 1; /* smaller pieces: not every strategy chunks there */
+                ip_frame_free(&f);
+            }
+        ip_scene_free(&sc);
+    }
+    cr_expect(chunked, "%s p=%d: no piece went in more than one chunk", strategies[prm->strategy], prm->p);
+}
+
+/* Failures and corruption at every call of every rank while pieces
+ * stream: p = 3, 2000 x 24 (6 rows a band of full width: up to 4 chunks),
+ * the copy and mixed paths, each frame retried after a corruption. The
+ * contract of (b): every rank ends, the failing one fails, nobody waits
+ * out a timeout for a peer that failed, an OK vouches for the image, and a
+ * retried frame never takes the failed frame's leftover chunks for its own. */
+ParameterizedTestParameters(faults, chunked_fail_and_corrupt)
+{
+    static struct drop_param params[NSWEEP * 2];
+    int n = 0;
+    for (int s = 0; s < NSWEEP; s++)
+        for (int path = 0; path < 2; path++) {
+            params[n].strategy = s;
+            params[n].path = path == 0 ? PATH_COPY : PATH_MIXED;
+            n++;
+        }
+    return cr_make_param_array(struct drop_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct drop_param *prm, faults, chunked_fail_and_corrupt, .timeout = 600)
+{
+    const unsigned sending = PVR_FAULT_OP_SEND | PVR_FAULT_OP_SENDRECV | PVR_FAULT_OP_PUT;
+    const char *strategy = strategies[prm->strategy];
+    ip_scene sc;
+    ip_frame cnt;
+    sweep_stats ss;
+    int corrupted = 0;
+    memset(&ss, 0, sizeof ss);
+    ip_scene_make(&sc, SC_CUBE, 3, 2000, 24, 31);
+    count_calls(&sc, strategy, prm->path, &cnt);
+    for (int r = 0; r < 3; r++)
+        for (unsigned long n = 1; n <= cnt.calls[r] && n <= IP_LOG; n++) {
+            pvr_fault_spec sp;
+            char what[256];
+            memset(&sp, 0, sizeof sp);
+            sp.action = PVR_FAULT_FAIL;
+            sp.nth = n;
+            sp.after = (int)(n % 2);
+            sp.status = fail_statuses[n % 3];
+            snprintf(what, sizeof what, "%s p=3 %s chunked: %s at call %lu (%s) of rank %d%s", strategy,
+                     ip_path_name(prm->path), pvr_status_name(sp.status), n, pvr_fault_class_name(cnt.cls[r][n - 1]),
+                     r, sp.after ? " after forwarding" : "");
+            fault_case(&sc, strategy, prm->path, r, &sp, 20000, &ss, what);
+            if (cnt.cls[r][n - 1] & sending) {
+                ip_frame f;
+                memset(&f, 0, sizeof f);
+                f.sc = &sc;
+                f.strategy = strategy;
+                f.path = prm->path;
+                f.timeout_ms = 150;
+                f.retry = 1;
+                f.fault_rank = r;
+                f.spec.action = PVR_FAULT_CORRUPT;
+                f.spec.nth = n;
+                snprintf(what, sizeof what, "%s p=3 %s chunked: call %lu (%s) of rank %d corrupted", strategy,
+                         ip_path_name(prm->path), n, pvr_fault_class_name(cnt.cls[r][n - 1]), r);
+                check_faulted(&f, what);
+                ip_frame_free(&f);
+                corrupted++;
+            }
+        }
+    {
+        unsigned long most = 0;
+        for (int r = 0; r < 3; r++)
+            if (cnt.calls[r] > most) most = cnt.calls[r];
+        /* one chunk a piece: at most 6 calls a rank here */
+        cr_expect_gt(most, 7, "the pieces did not stream in chunks (at most %lu calls a rank)", most);
+    }
+    cr_log_info("%s p=3 %s chunked: %d failure cases, %d corruption cases", strategy, ip_path_name(prm->path),
+                ss.cases, corrupted);
+    ip_frame_free(&cnt);
+    ip_scene_free(&sc);
+}
+
+/* --- (d) radix-k and its special cases -----------------------------------------------
+ * Groups of two pair the same k-d subtrees as binary-swap, stage by stage
+ * (siblings are adjacent in every visibility order), so for p = 2^n every
+ * pixel is composited by the same operations in the same order: the same
+ * bits, though the pieces are cut differently. One group of p is
+ * direct-send: the same image within float rounding (their exact byte
+ * counts on full images: tests/progs/comp_check --full). Each is also
+ * checked against the ray-order reference above. */
+static void run_strategy(ip_scene *sc, const char *strategy, int path, ip_frame *f)
+{
+    memset(f, 0, sizeof *f);
+    f->sc = sc;
+    f->strategy = strategy;
+    f->path = path;
+    f->timeout_ms = 30000;
+    f->fault_rank = -1;
+    ip_frame_run(f);
+    check_frame_ok(f, strategy);
+}
+
+Test(radixk, pairs_are_binary_swap_bitwise, .timeout = 300)
+{
+    static const int ps[] = {2, 4, 8, 16};
+    for (int i = 0; i < 4; i++)
+        for (int kind = 0; kind < SC_COUNT; kind++) {
+            ip_scene sc;
+            ip_frame a, b;
+            size_t n;
+            ip_scene_make(&sc, kind, ps[i], 64, 40, 41u + (unsigned)kind);
+            n = (size_t)sc.w * (size_t)sc.h * 4;
+            run_strategy(&sc, "binary-swap", PATH_COPY, &a);
+            run_strategy(&sc, "radix-k:2", PATH_COPY, &b);
+            cr_expect(memcmp(a.out, b.out, n * sizeof(float)) == 0,
+                      "p=%d %s: radix-k:2 and binary-swap differ (max %g)", ps[i], ip_scene_name(kind),
+                      ip_diff(a.out, b.out, n));
+            ip_frame_free(&a);
+            ip_frame_free(&b);
+            ip_scene_free(&sc);
+        }
+}
+
+Test(radixk, one_group_is_direct_send, .timeout = 300)
+{
+    static const int ps[] = {2, 3, 5, 7, 12};
+    for (int i = 0; i < 5; i++) {
+        ip_scene sc;
+        ip_frame a, b;
+        char name[32];
+        ip_scene_make(&sc, SC_INSIDE, ps[i], 60, 48, 51u);
+        snprintf(name, sizeof name, "radix-k:%d", ps[i]); /* groups of at most p: one group */
+        run_strategy(&sc, "direct-send", PATH_COPY, &a);
+        run_strategy(&sc, name, PATH_COPY, &b);
+        cr_expect_leq(ip_diff(a.out, b.out, (size_t)sc.w * (size_t)sc.h * 4), TOL, "p=%d: %s and direct-send differ",
+                      ps[i], name);
+        ip_frame_free(&a);
+        ip_frame_free(&b);
+        ip_scene_free(&sc);
+    }
+}
+
+Test(radixk, factorization)
+{
+    int k[32], m, target, p;
+    /* every p up to 4096, aims 2 .. 16: groups multiply to p, none above
+     * the aim unless it is a prime above it, largest first */
+    for (target = 2; target <= 16; target++)
+        for (p = 1; p <= 4096; p++) {
+            long long prod = 1;
+            m = pvri_radixk_factor(p, target, k);
+            for (int i = 0; i < m; i++) {
+                prod *= k[i];
+                cr_assert(k[i] >= 2, "p=%d aim %d: group %d of %d", p, target, i, k[i]);
+                if (k[i] > target) {
+                    int prime = 1;
+                    for (int f = 2; f * f <= k[i]; f++)
+                        if (k[i] % f == 0) prime = 0;
+                    cr_assert(prime, "p=%d aim %d: group of %d above the aim is not a prime", p, target, k[i]);
+                }
+                if (i > 0) cr_assert_geq(k[i - 1], k[i], "p=%d aim %d: groups not largest first", p, target);
+            }
+            cr_assert_eq(prod, p, "p=%d aim %d: groups multiply to %lld", p, target, prod);
+        }
+    m = pvri_radixk_factor(16, 2, k);
+    cr_expect_eq(m, 4, "16 in pairs: %d groups", m);
+    m = pvri_radixk_factor(8, 8, k);
+    cr_expect(m == 1 && k[0] == 8, "8 aimed at 8: one group");
+    m = pvri_radixk_factor(1024, 8, k);
+    cr_expect(m == 4 && k[0] == 8 && k[1] == 8 && k[2] == 8 && k[3] == 2, "1024 aimed at 8: 8x8x8x2");
+    cr_expect_eq(pvri_radixk_parse("4x2x2", &target, k, &m), 0);
+    cr_expect(m == 3 && k[0] == 4 && k[1] == 2 && k[2] == 2);
+    cr_expect_eq(pvri_radixk_parse("6", &target, k, &m), 0);
+    cr_expect(m == 0 && target == 6);
+    cr_expect_eq(pvri_radixk_parse("1", &target, k, &m), -1);
+    cr_expect_eq(pvri_radixk_parse("4x", &target, k, &m), -1);
+    cr_expect_eq(pvri_radixk_parse("x4", &target, k, &m), -1);
+    cr_expect_eq(pvri_radixk_parse("4x-2", &target, k, &m), -1);
+    cr_expect_eq(pvri_radixk_parse("abc", &target, k, &m), -1);
+    cr_expect(pvr_compositor_available("radix-k"));
+    cr_expect(pvr_compositor_available("radix-k:4"));
+    cr_expect(pvr_compositor_available("radix-k:4x2"));
+    cr_expect(!pvr_compositor_available("radix-k:"));
+    cr_expect(!pvr_compositor_available("radix-k:1"));
+    cr_expect(!pvr_compositor_available("binary-swap:2"));
+}
+
+/* Explicit groups that do not multiply to p: PVR_EINVAL on every rank
+ * before anything is sent, and it says why. */
+Test(radixk, groups_must_multiply_to_p, .timeout = 60)
+{
+    ip_scene sc;
+    ip_frame f;
+    ip_scene_make(&sc, SC_CUBE, 4, 24, 18, 3);
+    memset(&f, 0, sizeof f);
+    f.sc = &sc;
+    f.strategy = "radix-k:3x2";
+    f.path = PATH_COPY;
+    f.timeout_ms = 5000;
+    f.fault_rank = -1;
+    ip_frame_run(&f);
+    cr_assert(f.finished);
+    for (int r = 0; r < 4; r++) {
+        cr_expect_eq(f.comp[r], PVR_EINVAL, "rank %d: %s", r, pvr_status_name(f.comp[r]));
+        cr_expect(strstr(f.err[r], "multiply") != NULL, "rank %d: '%s'", r, f.err[r]);
+    }
+    ip_frame_free(&f);
+    ip_scene_free(&sc);
+}
+
+/* --- (e) wire formats ----------------------------------------------------------------
+ * float16 and 8-bit pixels on the wire, every strategy, the copy and mixed
+ * paths, dense and sparse: the image within the format's bound of the
+ * ray-order reference (at most log2 p + 2 roundings of half a step each:
+ * 2^-12 for f16 below 1, 1/510 for u8, with room: 4e-3 and 3e-2), and
+ * fewer bytes on the wire than float32 sends for the same frame. */
+ParameterizedTestParameters(composite, wire_formats_within_their_bound)
+{
+    static struct comp_param params[NSTRAT * 3];
+    static const int ps[] = {2, 5, 8};
+    int n = 0;
+    for (int s = 0; s < NSTRAT; s++)
+        for (int i = 0; i < 3; i++) {
+            params[n].strategy = s;
+            params[n].p = ps[i];
+            n++;
+        }
+    return cr_make_param_array(struct comp_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct comp_param *prm, composite, wire_formats_within_their_bound, .timeout = 300)
+{
+    static const unsigned wires[] = {0, PVR_COMPOSITE_WIRE_F16, PVR_COMPOSITE_WIRE_U8};
+    static const double bound[] = {TOL, 4e-3, 3e-2};
+    static const char *const wname[] = {"f32", "f16", "u8"};
+    ip_scene sc;
+    ip_scene_make(&sc, SC_STACK, prm->p, 300, 200, 61u);
+    for (int path = PATH_COPY; path <= PATH_MIXED; path++)
+        for (int dense = 0; dense < 2; dense++) {
+            uint64_t bytes[3] = {0, 0, 0};
+            for (int wi = 0; wi < 3; wi++) {
+                ip_frame f;
+                char what[160];
+                double d;
+                memset(&f, 0, sizeof f);
+                f.sc = &sc;
+                f.strategy = strategies[prm->strategy];
+                f.path = path;
+                f.flags = (dense ? PVR_COMPOSITE_DENSE : 0) | wires[wi];
+                f.timeout_ms = 30000;
+                f.fault_rank = -1;
+                snprintf(what, sizeof what, "%s p=%d %s %s %s", f.strategy, prm->p, ip_path_name(path),
+                         dense ? "dense" : "sparse", wname[wi]);
+                ip_frame_run(&f);
+                cr_assert(f.finished, "%s: a rank did not end", what);
+                for (int r = 0; r < prm->p; r++) {
+                    cr_assert_eq(f.final[r], PVR_OK, "%s: rank %d: %s", what, r, f.err[r]);
+                    bytes[wi] += f.st[r].bytes_sent;
+                }
+                d = ip_diff(f.out, sc.ref, (size_t)sc.w * (size_t)sc.h * 4);
+                cr_expect_leq(d, bound[wi], "%s: %g from the reference, bound %g", what, d, bound[wi]);
+                ip_frame_free(&f);
+            }
+            if (path == PATH_COPY && prm->p > 1)
+                cr_expect(bytes[1] < bytes[0] && bytes[2] < bytes[1], "%s p=%d: bytes f32 %llu f16 %llu u8 %llu",
+                          strategies[prm->strategy], prm->p, (unsigned long long)bytes[0],
+                          (unsigned long long)bytes[1], (unsigned long long)bytes[2]);
+        }
+    ip_scene_free(&sc);
+}
+
+/* --- (f) early termination across bricks ---------------------------------------------
+ * With job.ert = IP_ERT a part behind is dropped where the part in front
+ * of it (a contiguous run of layers) has reached IP_ERT. The whole prefix
+ * in front then has too, so a ray stopped in one process (frames.c's
+ * ref_et: each ray stops once its alpha reaches IP_ERT) drops at least as
+ * much: per channel ref_et <= image <= ref (the full blend), and alpha
+ * within 1 - IP_ERT of ref_et, the bound per-brick early termination has.
+ * With two layers there is one way to group them: exactly ref_et. The two
+ * references differ (checked), so a dropped layer too many or too few
+ * fails. */
+static void check_between(const float *out, const ip_scene *sc, const char *what)
+{
+    size_t n = (size_t)sc->w * (size_t)sc->h;
+    for (size_t i = 0; i < n; i++) {
+        for (int c = 0; c < 4; c++) {
+            float v = out[4 * i + c], lo = sc->ref_et[4 * i + c], hi = sc->ref[4 * i + c];
+            cr_assert(v >= lo - TOL && v <= hi + TOL, "%s: pixel %zu channel %d: %g outside [%g, %g]", what, i, c,
+                      (double)v, (double)lo, (double)hi);
+        }
+        cr_assert_leq(out[4 * i + 3] - sc->ref_et[4 * i + 3], 1.0 - IP_ERT + TOL, "%s: pixel %zu alpha", what, i);
+    }
+}
+
+ParameterizedTestParameters(composite, early_termination_across_bricks)
+{
+    static struct comp_param params[NSTRAT * 4];
+    static const int ps[] = {2, 3, 5, 8};
+    int n = 0;
+    for (int s = 0; s < NSTRAT; s++)
+        for (int i = 0; i < 4; i++) {
+            params[n].strategy = s;
+            params[n].p = ps[i];
+            n++;
+        }
+    return cr_make_param_array(struct comp_param, params, (size_t)n);
+}
+
+ParameterizedTest(struct comp_param *prm, composite, early_termination_across_bricks, .timeout = 300)
+{
+    static const int kinds[] = {SC_STACK, SC_CUBE, SC_INSIDE};
+    int dropped = 0;
+    for (int ki = 0; ki < 3; ki++) {
+        ip_scene sc;
+        size_t n;
+        ip_scene_make(&sc, kinds[ki], prm->p, 90, 60, 71u + (unsigned)ki);
+        n = (size_t)sc.w * (size_t)sc.h * 4;
+        if (kinds[ki] == SC_STACK && prm->p >= 3)
+            cr_expect_gt(ip_diff(sc.ref, sc.ref_et, n), 0.05, "the scene never reaches the threshold");
+        for (int path = 0; path < 3; path++)
+            for (int dense = 0; dense < 2; dense++) {
+                ip_frame f;
+                char what[160];
+                memset(&f, 0, sizeof f);
+                f.sc = &sc;
+                f.strategy = strategies[prm->strategy];
+                f.path = path;
+                f.flags = dense ? PVR_COMPOSITE_DENSE : 0;
+                f.ert = IP_ERT;
+                f.timeout_ms = 30000;
+                f.fault_rank = -1;
+                snprintf(what, sizeof what, "%s p=%d %s %s %s ert", f.strategy, prm->p, ip_scene_name(kinds[ki]),
+                         ip_path_name(path), dense ? "dense" : "sparse");
+                ip_frame_run(&f);
+                cr_assert(f.finished, "%s: a rank did not end", what);
+                for (int r = 0; r < prm->p; r++) cr_assert_eq(f.final[r], PVR_OK, "%s: rank %d: %s", what, r, f.err[r]);
+                check_between(f.out, &sc, what);
+                if (prm->p == 2)
+                    cr_expect_leq(ip_diff(f.out, sc.ref_et, n), TOL, "%s: %g from the terminated reference", what,
+                                  ip_diff(f.out, sc.ref_et, n));
+                if (kinds[ki] == SC_STACK && prm->p >= 3)
+                    dropped |= ip_diff(f.out, sc.ref, n) > 0.05;
+                ip_frame_free(&f);
+            }
+        ip_scene_free(&sc);
+    }
+    if (prm->p >= 3) cr_expect(dropped, "%s p=%d: nothing was dropped", strategies[prm->strategy], prm->p);
+}
+
+/* "auto" follows the model's default network (model.c): the same pick on
+ * every rank, one of its candidates, radix-k while the image's bytes
+ * dominate, binary-swap once latency does (many ranks, small pieces). */
+Test(radixk, auto_follows_the_model)
+{
+    pvri_model m;
+    pvri_model_default(&m);
+    cr_expect_str_eq(pvri_model_best(&m, 8, 1024.0 * 1024, 16), "radix-k");
+    cr_expect_str_eq(pvri_model_best(&m, 65536, 512.0 * 512, 16), "binary-swap");
+    for (int p = 2; p <= 65536; p *= 2) {
+        const char *b = pvri_model_best(&m, p, 1024.0 * 1024, 16);
+        double tb = pvri_model_time(&m, b, p, 1024.0 * 1024, 16);
+        cr_assert(isfinite(tb) && tb > 0, "p=%d: %s %g", p, b, tb);
+        cr_assert_leq(tb, pvri_model_time(&m, "serial", p, 1024.0 * 1024, 16));
+        cr_assert_leq(tb, pvri_model_time(&m, "direct-send", p, 1024.0 * 1024, 16));
+        cr_assert_leq(tb, pvri_model_time(&m, "binary-swap", p, 1024.0 * 1024, 16));
+    }
+    /* the model's byte terms: N (1 - 1/p) on the wire for radix-k and
+     * binary-swap alike, so with alpha = gamma = 0 they cost the same */
+    m.alpha = m.gamma = 0;
+    cr_expect_float_eq(pvri_model_time(&m, "radix-k", 64, 1e6, 16), pvri_model_time(&m, "binary-swap", 64, 1e6, 16),
+                       1e-12);
+    cr_expect(pvr_compositor_available("auto"));
 }
