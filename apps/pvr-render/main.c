@@ -36,6 +36,7 @@ typedef struct opts {
     int no_ert;
     int dense;
     int copy; /* --no-in-place */
+    unsigned wire; /* --wire: 0 (f32), PVR_COMPOSITE_WIRE_F16 or _U8 */
     double budget;
     int verify; /* --verify: check the frame against a converged reference */
     double eye[3], focus[3], up[3];
@@ -113,6 +114,8 @@ static void usage(FILE *f)
             "                         and SSIM; exit status 3 when the RMSE exceeds E\n"
             "      --no-empty-skip    sample empty space too (no macrocell skipping, full footprints)\n"
             "      --no-sparse        send partial images dense (no run-length encoding)\n"
+            "      --wire FORMAT      pixels between ranks as f32 (default, exact), f16 or u8\n"
+            "                         (premultiplied 8-bit); blended in float either way\n"
             "      --no-in-place      shm: send pieces through the transport instead of letting\n"
             "                         peers read them in place from shared memory\n"
             "      --no-skip          the plain path: no empty-space skipping, no early ray\n"
@@ -254,7 +257,7 @@ static int parse_pattern(opts *o)
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
     OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE,
-    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS, OPT_VERIFY
+    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS, OPT_VERIFY, OPT_WIRE
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -279,6 +282,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"no-in-place", no_argument, 0, OPT_NOINPLACE}, {"data-root", required_argument, 0, OPT_DATAROOT},
         {"alpha", no_argument, 0, OPT_ALPHA}, {"show-bricks", no_argument, 0, OPT_SHOWBRICKS},
         {"fps", required_argument, 0, OPT_FPS}, {"verify", no_argument, 0, OPT_VERIFY},
+        {"wire", required_argument, 0, OPT_WIRE},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -383,6 +387,12 @@ static int parse_args(int argc, char **argv, opts *o)
         case OPT_NOSKIP: o->rp.skip_empty = 0; o->no_ert = 1; o->dense = 1; break;
         case OPT_NOSPARSE: o->dense = 1; break;
         case OPT_NOINPLACE: o->copy = 1; break;
+        case OPT_WIRE:
+            if (!strcmp(optarg, "f32")) o->wire = 0;
+            else if (!strcmp(optarg, "f16")) o->wire = PVR_COMPOSITE_WIRE_F16;
+            else if (!strcmp(optarg, "u8")) o->wire = PVR_COMPOSITE_WIRE_U8;
+            else return fail("--wire '%s': expected f32, f16 or u8%s", optarg, "");
+            break;
         case OPT_LIGHT:
             if (parse_vec3(optarg, o->rp.light) ||
                 !(o->rp.light[0] != 0 || o->rp.light[1] != 0 || o->rp.light[2] != 0))
@@ -690,7 +700,7 @@ int main(int argc, char **argv)
         goto out;
     }
     pvr_ctx_set_threads(ctx, o.rp.threads);
-    pvr_ctx_set_composite_flags(ctx, (o.dense ? PVR_COMPOSITE_DENSE : 0u) | (o.copy ? PVR_COMPOSITE_COPY : 0u));
+    pvr_ctx_set_composite_flags(ctx, (o.dense ? PVR_COMPOSITE_DENSE : 0u) | (o.copy ? PVR_COMPOSITE_COPY : 0u) | o.wire);
     pvr_ctx_set_show_bricks(ctx, o.show_bricks);
     if (rank == 0 && o.gif && (s = pvr_anim_create(o.output, o.fps, &anim, &err))) {
         fprintf(stderr, "%s: %s\n", prog, err.msg);
@@ -801,7 +811,7 @@ int main(int argc, char **argv)
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": %s},"
                " \"volume\": [%d, %d, %d],"
-               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"error_budget\": %g, \"sparse\": %d, \"simd\": \"%s\"},"
+               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"error_budget\": %g, \"sparse\": %d, \"simd\": \"%s\", \"wire\": \"%s\"},"
                " \"memory\": {\"brick_bytes_per_voxel\": %.4f, \"brick_bytes_max_rank\": %llu, \"peak_rss_max_rank\": %llu}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
@@ -812,6 +822,7 @@ int main(int argc, char **argv)
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
                o.height, jfile, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
                o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.budget, !o.dense, pvr_render_simd(),
+               o.wire == PVR_COMPOSITE_WIRE_F16 ? "f16" : o.wire == PVR_COMPOSITE_WIRE_U8 ? "u8" : "f32",
                (double)last.total_brick_bytes / ((double)dims[0] * dims[1] * dims[2]),
                (unsigned long long)last.max_brick_bytes, (unsigned long long)last.max_peak_rss);
         cJSON_free(jfile);

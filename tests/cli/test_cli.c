@@ -184,6 +184,7 @@ Test(cli, bad_options_are_named)
     expect_fail("builtin:head --alpha -o out.jpg", "--alpha");
     expect_fail("builtin:head --alpha --background 1,1,1 -o out.png", "exclude");
     expect_fail("builtin:head --fps 0 --frames 2 -o out.gif", "--fps");
+    expect_fail("builtin:head -o out.png --wire f64", "--wire");
     expect_fail("-o out.png", "no VOLUME");
     expect_fail("builtin:head -o out.png --eye 0,0,0 --focus 0,0,0", "eye");
     expect_fail("builtin:head -o out.png --tf nosuch.json", "nosuch.json");

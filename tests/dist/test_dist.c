@@ -236,3 +236,56 @@ Test(dist, cli_default_ert_bound, .timeout = 400)
         if (system(cmd) != 0) cr_log_warn("cannot remove %s", dir);
     }
 }
+
+/* --wire: pixels between ranks as float16 or 8-bit reach the final image
+ * within the format's rounding (f16: 2^-11 relative, a few steps of blending
+ * below 4e-3; u8: 1/510 a step, below 3e-2 after blending), float32 stays
+ * exact, and the flag takes effect (an 8-bit wire changes the image). Copy
+ * path (--no-in-place) so the pixels do travel through the transport. */
+Test(dist, cli_wire_formats, .timeout = 400)
+{
+    static const char *const wire[] = {"f32", "f16", "u8"};
+    static const double bound[] = {1e-5, 4e-3, 3e-2};
+    char dir[] = "/tmp/pvr-wire-XXXXXX", ref[128], out[128], render[512], run[512];
+    pvr_image *a = NULL, *b = NULL;
+    double d[3];
+    size_t i;
+    skip_unavailable("shm");
+    cr_assert(mkdtemp(dir));
+    snprintf(ref, sizeof ref, "%s/p1.exr", dir);
+    pvrt_build_path(render, sizeof render, "bin/pvr-render");
+    pvrt_build_path(run, sizeof run, "bin/pvr-run");
+    {
+        char *argv[] = {render, (char *)"builtin:head", (char *)"-s", (char *)"64x64", (char *)"--ert", (char *)"1",
+                        (char *)"--tf", (char *)"transparent", (char *)"-q", (char *)"-o", ref, NULL};
+        pvrt_result r;
+        cr_assert_eq(pvrt_run(argv, NULL, JOB_BOUND_MS, &r), 0);
+        cr_assert_eq(r.exit_code, 0, "%s", r.out);
+        pvrt_result_free(&r);
+    }
+    cr_assert_eq(pvr_image_read(ref, &a, NULL), PVR_OK);
+    for (i = 0; i < 3; i++) {
+        char *argv[] = {run, (char *)"-n", (char *)"3", (char *)"-t", (char *)"shm", (char *)"--", render,
+                        (char *)"builtin:head", (char *)"-s", (char *)"64x64", (char *)"--ert", (char *)"1",
+                        (char *)"--tf", (char *)"transparent", (char *)"--no-in-place", (char *)"--wire",
+                        (char *)wire[i], (char *)"-q", (char *)"-o", out, NULL};
+        pvrt_result r;
+        snprintf(out, sizeof out, "%s/%s.exr", dir, wire[i]);
+        cr_assert_eq(pvrt_run(argv, NULL, JOB_BOUND_MS, &r), 0);
+        cr_assert_eq(r.exit_code, 0, "--wire %s: %s", wire[i], r.out);
+        pvrt_result_free(&r);
+        cr_assert_eq(pvr_image_read(out, &b, NULL), PVR_OK);
+        d[i] = pvr_image_max_abs_diff(a, b);
+        cr_log_info("--wire %s: max difference from one process %g", wire[i], d[i]);
+        cr_expect(d[i] <= bound[i], "--wire %s moved the image by %g > %g", wire[i], d[i], bound[i]);
+        pvr_image_destroy(b);
+        b = NULL;
+    }
+    cr_expect(d[2] > 1e-4, "--wire u8 left the image as float32 made it (%g): the flag had no effect", d[2]);
+    pvr_image_destroy(a);
+    {
+        char cmd[160];
+        snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+        if (system(cmd) != 0) cr_log_warn("cannot remove %s", dir);
+    }
+}
