@@ -127,9 +127,12 @@ $(BUILD)/obj/gen/head_data.o: $(HEAD_C)
 $(LIBA): $(OBJ)
 	@mkdir -p $(@D)
 	rm -f $@ && ar rcs $@ $^
-$(LIBSO): $(OBJ)
+# lib/libpvr.map: the .so exports pvr_* only (pvri_* internals stay local;
+# what uses them links libpvr.a, as every app and suite here does).
+LIBMAP := lib/libpvr.map
+$(LIBSO): $(OBJ) $(LIBMAP)
 	@mkdir -p $(@D)
-	$(CC) -shared -Wl,-soname,libpvr.so.$(SOVERSION) $(SAN) -o $@ $^ $(EXT_LIBS)
+	$(CC) -shared -Wl,-soname,libpvr.so.$(SOVERSION) -Wl,--version-script=$(LIBMAP) $(SAN) -o $@ $(OBJ) $(EXT_LIBS)
 	ln -sf libpvr.so.$(VERSION) $(BUILD)/lib/libpvr.so.$(SOVERSION)
 	ln -sf libpvr.so.$(SOVERSION) $(BUILD)/lib/libpvr.so
 

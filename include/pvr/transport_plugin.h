@@ -11,6 +11,10 @@
  * fail set a message with pvri_transport_fail(t, status, fmt, ...) and
  * return its status. close must be safe after a failed open (state zeroed
  * or partly filled). Ops run on one thread at a time.
+ *
+ * The pvri_* helpers below are internal: libpvr.so does not export them
+ * (lib/libpvr.map), so a backend is built into the library (or links
+ * libpvr.a).
  */
 #ifndef PVR_TRANSPORT_PLUGIN_H
 #define PVR_TRANSPORT_PLUGIN_H

@@ -5,8 +5,9 @@
  * Installs the current build (PVR_BUILD_DIR, without rebuilding: NOBUILD=1)
  * into a fresh temporary prefix, then builds apps/examples/host-app.c with
  * `cc $(pkg-config --cflags --libs pvr)` (PKG_CONFIG_PATH pointing at the
- * prefix only), runs it with LD_LIBRARY_PATH=<prefix>/lib and checks the
- * PNG it writes: signature, IHDR size, and that it shows something. Also:
+ * prefix only), runs it without LD_LIBRARY_PATH (pvr.pc's Libs carry an
+ * rpath to the prefix: the loader must find the installed libpvr.so.0 by
+ * itself, ldd says which file) and checks the PNG it writes: signature, IHDR size, and that it shows something. Also:
  * the SONAME and symlinks, the headers (transport_plugin.h included), a
  * static link through Libs.private, and that `make uninstall` removes
  * everything it put there. Each step runs under a time bound; the prefix
@@ -185,7 +186,7 @@ Test(install, layout_soname_and_headers)
 
 Test(install, host_app_builds_with_pkg_config_and_renders)
 {
-    char cmd[2048], png[512];
+    char cmd[2048], png[512], lib[512];
     pvrt_result r;
     inst_install();
     /* only the installed copy: no -I/-L into the source or build tree */
@@ -197,28 +198,38 @@ Test(install, host_app_builds_with_pkg_config_and_renders)
     inst_sh(cmd, &r);
     pvrt_result_free(&r);
 
-    /* the binary resolves libpvr.so.0 from the prefix */
+    /* the binary needs libpvr.so.0 and carries the prefix's lib as its
+     * run path (from pvr.pc's Libs) */
     snprintf(cmd, sizeof cmd, "readelf -d '%s/host-app'", prefix);
     inst_sh(cmd, &r);
     cr_expect(strstr(r.out, "Shared library: [libpvr.so.0]") != NULL, "host-app does not need libpvr.so.0:\n%s",
               r.out);
+    snprintf(lib, sizeof lib, "path: [%s/lib]", prefix);
+    cr_expect(strstr(r.out, lib) != NULL, "host-app has no rpath/runpath %s/lib:\n%s", prefix, r.out);
     pvrt_result_free(&r);
 
-    snprintf(cmd, sizeof cmd, "cd '%s' && LD_LIBRARY_PATH='%s/lib' ./host-app --help", prefix, prefix);
+    /* with no LD_LIBRARY_PATH the loader picks the installed copy */
+    snprintf(cmd, sizeof cmd, "cd '%s' && env -u LD_LIBRARY_PATH ldd ./host-app", prefix);
+    inst_sh(cmd, &r);
+    snprintf(lib, sizeof lib, "libpvr.so.0 => %s/lib/libpvr.so.0", prefix);
+    cr_expect(strstr(r.out, lib) != NULL, "libpvr.so.0 is not resolved from %s/lib:\n%s", prefix, r.out);
+    pvrt_result_free(&r);
+
+    snprintf(cmd, sizeof cmd, "cd '%s' && env -u LD_LIBRARY_PATH ./host-app --help", prefix);
     inst_sh(cmd, &r);
     cr_expect(strstr(r.out, "usage: host-app") != NULL, "%s", r.out);
     pvrt_result_free(&r);
 
-    snprintf(cmd, sizeof cmd, "cd '%s' && env -u PVR_TRANSPORT LD_LIBRARY_PATH='%s/lib' ./host-app -s 96x80 -o '%s/head.png'",
-             prefix, prefix, prefix);
+    snprintf(cmd, sizeof cmd, "cd '%s' && env -u PVR_TRANSPORT -u LD_LIBRARY_PATH ./host-app -s 96x80 -o '%s/head.png'",
+             prefix, prefix);
     inst_sh(cmd, &r);
     pvrt_result_free(&r);
     snprintf(png, sizeof png, "%s/head.png", prefix);
     inst_check_png(png, 96, 80);
 
     /* a bad volume is an error with a message, not a crash */
-    snprintf(cmd, sizeof cmd, "cd '%s' && LD_LIBRARY_PATH='%s/lib' ./host-app -o x.png /nonexistent.nrrd; echo rc=$?",
-             prefix, prefix);
+    snprintf(cmd, sizeof cmd, "cd '%s' && env -u LD_LIBRARY_PATH ./host-app -o x.png /nonexistent.nrrd; echo rc=$?",
+             prefix);
     inst_sh(cmd, &r);
     cr_expect(strstr(r.out, "rc=1") != NULL, "%s", r.out);
     cr_expect(strstr(r.out, "nonexistent") != NULL, "message does not name the file: %s", r.out);
