@@ -309,6 +309,8 @@ pvr_status pvr_transport_fault_wrap(pvr_transport *inner, const pvr_fault_spec *
     t->state = f;
     t->rank = pvr_transport_rank(inner);
     t->size = pvr_transport_size(inner);
+    t->node_size = pvr_transport_node_size(inner);
+    t->node_rank = pvr_transport_node_rank(inner);
     t->timeout_ms = pvr_transport_timeout(inner);
     t->caps_off = pvri_fault_ops.caps & ~pvr_transport_caps(inner);
     t->window_len = pvr_transport_window_len(inner);

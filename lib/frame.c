@@ -88,6 +88,11 @@ void pvr_ctx_set_threads(pvr_ctx *c, int threads)
 {
     if (c) c->threads = threads < 0 ? 0 : threads;
 }
+int pvr_ctx_threads(const pvr_ctx *c)
+{
+    if (!c) return 0;
+    return c->threads > 0 ? c->threads : pvr_threads_default(c->t);
+}
 void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags) { if (c) c->comp_flags = flags; }
 void pvr_ctx_set_show_bricks(pvr_ctx *c, int on) { if (c) c->show_bricks = on != 0; }
 
@@ -325,7 +330,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     rp->preintegrate = h[29] != 0;
     rp->preint_size = (int)h[30];
     rp->light[0] = h[31]; rp->light[1] = h[32]; rp->light[2] = h[33];
-    rp->threads = c->threads;
+    rp->threads = pvr_ctx_threads(c); /* set, else this rank's share of the host */
     s = pvr_camera_update(cam);
     if (s) {
         free(pts);

@@ -9,6 +9,7 @@
  */
 #include <errno.h>
 #include <stdarg.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -117,27 +118,158 @@ void pvr_transport_config_default(pvr_transport_config *cfg)
 /* More ranks than any backend or the k-d tree takes (decomp: 2^20). */
 #define PVRI_MAX_RANKS 1000000L
 
-/* 1 and *out when the variable holds an integer in [lo, hi]; 0 when it is
- * unset or empty; -1 when it is not an integer, -2 when it is out of range. */
-static int env_int(const char *name, long lo, long hi, int *out)
+/*
+ * The environment knobs, one row each: the variable, the field it fills,
+ * how it is parsed, the backend it belongs to (NULL: every backend). The
+ * one parser (knob_parse) and the one reader (pvr_transport_config_env)
+ * go over this table; a new knob is a row here and a field in
+ * pvr_transport_config.
+ */
+typedef enum {
+    KNOB_INT,  /* int in [lo, hi]; unset while the field is <= unset_max */
+    KNOB_SPIN, /* int microseconds 0..hi, 0 stored as -1 (never); unset at 0 */
+    KNOB_BOOL, /* "0"/"1" stored as PVR_KNOB_OFF/ON (inverted: "1" is OFF); unset at 0 */
+    KNOB_STR   /* const char *, any text; unset while NULL */
+} knob_kind;
+
+typedef struct {
+    const char *env;     /* the variable */
+    const char *field;   /* the field, for messages about set values */
+    size_t off;          /* offsetof(pvr_transport_config, field) */
+    knob_kind kind;
+    long lo, hi;         /* KNOB_INT/KNOB_SPIN: the range */
+    int unset_max;       /* KNOB_INT: the field is unset while <= this */
+    int check_set;       /* 1: a set field is range-checked too */
+    int invert;          /* KNOB_BOOL: "1" means off (PVR_MPI_NO_SHARED) */
+    const char *unit;    /* for messages ("" when none) */
+    const char *backend; /* NULL: common to every backend */
+} knob;
+
+#define KOFF(f) offsetof(pvr_transport_config, f)
+static const knob knobs[] = {
+    {"PVR_RANK", "rank", KOFF(rank), KNOB_INT, -1, PVRI_MAX_RANKS - 1, -1, 0, 0, "", NULL},
+    {"PVR_SIZE", "size", KOFF(size), KNOB_INT, 1, PVRI_MAX_RANKS, 0, 0, 0, " ranks", NULL},
+    {"PVR_TIMEOUT_MS", "timeout_ms", KOFF(timeout_ms), KNOB_INT, 1, 2147483647L, 0, 0, 0, " milliseconds", NULL},
+    {"PVR_JOB", "job", KOFF(job), KNOB_STR, 0, 0, 0, 0, 0, "", NULL},
+    {"PVR_TOKEN", "token", KOFF(token), KNOB_STR, 0, 0, 0, 0, 0, "", NULL},
+    /* endpoints and hosts_file: one or the other (knob_skip) */
+    {"PVR_ENDPOINTS", "endpoints", KOFF(endpoints), KNOB_STR, 0, 0, 0, 0, 0, "", NULL},
+    {"PVR_HOSTS_FILE", "hosts_file", KOFF(hosts_file), KNOB_STR, 0, 0, 0, 0, 0, "", "zmq"},
+    {"PVR_SHM_SPIN_US", "shm_spin_us", KOFF(shm_spin_us), KNOB_SPIN, 0, 1000000L, 0, 1, 0, " microseconds", "shm"},
+    {"PVR_MPI_NO_SHARED", "mpi_shared", KOFF(mpi_shared), KNOB_BOOL, 0, 1, 0, 1, 1, "", "mpi"},
+    {"PVR_ZMQ_CURVE", "zmq_curve", KOFF(zmq_curve), KNOB_BOOL, 0, 1, 0, 1, 0, "", "zmq"},
+    {"PVR_ZMQ_IPC", "zmq_ipc", KOFF(zmq_ipc), KNOB_BOOL, 0, 1, 0, 1, 0, "", "zmq"},
+    {"PVR_ZMQ_QUEUE_MB", "zmq_queue_mb", KOFF(zmq_queue_mb), KNOB_INT, 1, 1L << 20, 0, 1, 0, " MiB", "zmq"},
+};
+#define NKNOBS (sizeof knobs / sizeof knobs[0])
+
+static int *knob_int(pvr_transport_config *cfg, const knob *k) { return (int *)(void *)((char *)cfg + k->off); }
+static const char **knob_str(pvr_transport_config *cfg, const knob *k)
 {
-    const char *s = getenv(name);
-    char *end;
-    long v;
-    if (!s || !*s) return 0;
-    errno = 0;
-    v = strtol(s, &end, 10);
-    if (end == s || *end) return -1;
-    if (errno == ERANGE || v < lo || v > hi) return -2;
-    *out = (int)v;
-    return 1;
+    return (const char **)(void *)((char *)cfg + k->off);
 }
 
-static pvr_status env_int_err(pvr_err *err, const char *name, int r, long lo, long hi)
+static int knob_is_set(pvr_transport_config *cfg, const knob *k)
 {
-    if (r == -2)
-        return pvr_err_set(err, PVR_EINVAL, "%s is out of range: '%s' (want %ld..%ld)", name, getenv(name), lo, hi);
-    return pvr_err_set(err, PVR_EINVAL, "%s is not an integer: '%s'", name, getenv(name));
+    switch (k->kind) {
+    case KNOB_INT: return *knob_int(cfg, k) > k->unset_max;
+    case KNOB_SPIN:
+    case KNOB_BOOL: return *knob_int(cfg, k) != 0;
+    case KNOB_STR: return *knob_str(cfg, k) != NULL;
+    }
+    return 0;
+}
+
+/*
+ * The parser: text (the variable's value) into the field's value.
+ * PVR_OK and *out, or PVR_EINVAL with a message naming the variable and
+ * the value (never used as a format).
+ */
+static pvr_status knob_parse(const knob *k, const char *text, int *out, pvr_err *err)
+{
+    char *end;
+    long v;
+    if (k->kind == KNOB_BOOL) {
+        if (strcmp(text, "0") == 0 || strcmp(text, "1") == 0) {
+            int on = text[0] == '1';
+            if (k->invert) on = !on; /* PVR_MPI_NO_SHARED=1: the knob is off */
+            *out = on ? PVR_KNOB_ON : PVR_KNOB_OFF;
+            return PVR_OK;
+        }
+        return pvr_err_set(err, PVR_EINVAL, "%s must be 0 or 1, not '%.60s'", k->env, text);
+    }
+    errno = 0;
+    v = strtol(text, &end, 10);
+    if (end == text || *end || text[0] == ' ' || text[0] == '\t')
+        return pvr_err_set(err, PVR_EINVAL, "%s must be an integer %ld..%ld%s, not '%.60s'", k->env, k->lo, k->hi,
+                           k->unit, text);
+    if (errno == ERANGE || v < k->lo || v > k->hi)
+        return pvr_err_set(err, PVR_EINVAL, "%s is out of range: '%.60s' (want %ld..%ld%s)", k->env, text, k->lo,
+                           k->hi, k->unit);
+    *out = k->kind == KNOB_SPIN && v == 0 ? -1 : (int)v;
+    return PVR_OK;
+}
+
+/* A field set by the caller, checked against the knob's range. */
+static pvr_status knob_check_set(pvr_transport_config *cfg, const knob *k, pvr_err *err)
+{
+    int v;
+    if (!k->check_set || k->kind == KNOB_STR) return PVR_OK;
+    v = *knob_int(cfg, k);
+    if (k->kind == KNOB_BOOL && v != PVR_KNOB_ON && v != PVR_KNOB_OFF)
+        return pvr_err_set(err, PVR_EINVAL, "transport config: %s = %d (want PVR_KNOB_ON, PVR_KNOB_OFF or 0)",
+                           k->field, v);
+    if (k->kind == KNOB_SPIN && v > k->hi)
+        return pvr_err_set(err, PVR_EINVAL, "transport config: %s = %d is out of range (want 1..%ld%s, < 0: never)",
+                           k->field, v, k->hi, k->unit);
+    if (k->kind == KNOB_INT && (v < k->lo || v > k->hi))
+        return pvr_err_set(err, PVR_EINVAL, "transport config: %s = %d is out of range (want %ld..%ld%s, 0: unset)",
+                           k->field, v, k->lo, k->hi, k->unit);
+    return PVR_OK;
+}
+
+/* 1 when row k does not apply: another backend's, or the endpoints/hosts
+ * pair already decided (a set hosts_file shuts PVR_ENDPOINTS out, given
+ * endpoints shut PVR_HOSTS_FILE out). */
+static int knob_skip(const pvr_transport_config *cfg, const knob *k, const char *backend)
+{
+    if (k->backend && backend && strcmp(k->backend, backend) != 0) return 1;
+    if (k->off == KOFF(endpoints) && cfg->hosts_file) return 1;
+    if (k->off == KOFF(hosts_file) && cfg->endpoints && *cfg->endpoints) return 1;
+    return 0;
+}
+
+pvr_status pvr_transport_config_env(pvr_transport_config *cfg_io, const char *backend, pvr_err *err)
+{
+    pvr_transport_config cfg;
+    size_t i;
+    pvr_status s;
+    if (!cfg_io) return pvr_err_set(err, PVR_EINVAL, "transport config: NULL");
+    cfg = *cfg_io;
+    for (i = 0; i < NKNOBS; i++) {
+        const knob *k = &knobs[i];
+        const char *text;
+        if (knob_skip(&cfg, k, backend)) continue;
+        if (knob_is_set(&cfg, k)) {
+            if ((s = knob_check_set(&cfg, k, err)) != PVR_OK) return s;
+            continue;
+        }
+        text = getenv(k->env);
+        if (k->kind == KNOB_STR) {
+            if (text) *knob_str(&cfg, k) = text;
+            continue;
+        }
+        if (!text || !*text) continue;
+        if ((s = knob_parse(k, text, knob_int(&cfg, k), err)) != PVR_OK) return s;
+    }
+    *cfg_io = cfg;
+    return PVR_OK;
+}
+
+int pvr_transport_node_size(const pvr_transport *t) { return t && t->node_size > 0 ? t->node_size : 1; }
+int pvr_transport_node_rank(const pvr_transport *t)
+{
+    return t && t->node_size > 0 && t->node_rank >= 0 && t->node_rank < t->node_size ? t->node_rank : 0;
 }
 
 pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_in,
@@ -148,7 +280,6 @@ pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_
     pvr_transport *t;
     const char *missing;
     pvr_status s;
-    int r;
 
     if (!out) return pvr_err_set(err, PVR_EINVAL, "transport: no output handle");
     *out = NULL;
@@ -166,20 +297,10 @@ pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_
     if (missing)
         return pvr_err_set(err, PVR_EINVAL, "transport '%s': ops table lacks '%s'", ops->name, missing);
 
+    /* every field the caller left unset, from the environment, checked */
     if (cfg_in) cfg = *cfg_in; else pvr_transport_config_default(&cfg);
-    if (cfg.rank < 0 && (r = env_int("PVR_RANK", -1, PVRI_MAX_RANKS - 1, &cfg.rank)) < 0)
-        return env_int_err(err, "PVR_RANK", r, -1, PVRI_MAX_RANKS - 1);
-    if (cfg.size <= 0 && (r = env_int("PVR_SIZE", 1, PVRI_MAX_RANKS, &cfg.size)) < 0)
-        return env_int_err(err, "PVR_SIZE", r, 1, PVRI_MAX_RANKS);
-    if (cfg.timeout_ms <= 0) {
-        if ((r = env_int("PVR_TIMEOUT_MS", 1, 2147483647L, &cfg.timeout_ms)) < 0)
-            return pvr_err_set(err, PVR_EINVAL, "PVR_TIMEOUT_MS must be a positive integer of milliseconds: '%s'",
-                               getenv("PVR_TIMEOUT_MS"));
-        if (r == 0) cfg.timeout_ms = PVR_DEFAULT_TIMEOUT_MS;
-    }
-    if (!cfg.job) cfg.job = getenv("PVR_JOB");
-    if (!cfg.token) cfg.token = getenv("PVR_TOKEN");
-    if (!cfg.endpoints) cfg.endpoints = getenv("PVR_ENDPOINTS");
+    if ((s = pvr_transport_config_env(&cfg, ops->name, err)) != PVR_OK) return s;
+    if (cfg.timeout_ms <= 0) cfg.timeout_ms = PVR_DEFAULT_TIMEOUT_MS;
 
     t = calloc(1, sizeof *t);
     if (!t) return pvr_err_set(err, PVR_ENOMEM, "transport: out of memory");
@@ -194,6 +315,12 @@ pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_
     s = ops->open(t, &cfg);
     if (s == PVR_OK && (t->size < 1 || t->rank < 0 || t->rank >= t->size)) {
         s = pvri_transport_fail(t, PVR_EINVAL, "open gave rank %d of size %d", t->rank, t->size);
+    }
+    if (s == PVR_OK && (t->node_size < 1 || t->node_size > t->size || t->node_rank < 0 ||
+                        t->node_rank >= t->node_size)) {
+        /* the backend did not say (shm, loop): every rank is on this host */
+        t->node_size = t->size;
+        t->node_rank = t->rank;
     }
     if (s != PVR_OK) {
         pvr_err_set(err, s, "%s", t->errmsg[0] ? t->errmsg : pvr_strerror(s));

@@ -91,7 +91,8 @@ static void usage(FILE *f)
             "                         once instead of every view)\n"
             );
     fprintf(f, /* in two parts: C99 compilers need only take 4095-character strings */
-            "  -j, --threads N        worker threads per rank (default: all cores)\n"
+            "  -j, --threads N        worker threads per rank (default: the host's cores\n"
+            "                         shared among the job's ranks on it)\n"
             "  -T, --transport NAME   mpi | shm | zmq: render distributed over the ranks of a job\n"
             "                         (default: PVR_TRANSPORT as pvr-run sets it, else one process)\n"
             "  -c, --compositor NAME  serial | direct-send | binary-swap | radix-k | radix-k:K\n"

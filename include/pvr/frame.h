@@ -60,8 +60,24 @@ void pvr_ctx_destroy(pvr_ctx *c);
 int pvr_ctx_rank(const pvr_ctx *c);
 int pvr_ctx_size(const pvr_ctx *c);
 pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor);
-/* Render threads for this rank (0 = all cores); not broadcast. */
+/* Render threads for this rank (0 = pvr_threads_default(transport): this
+ * rank's share of its host's cores); not broadcast. */
 void pvr_ctx_set_threads(pvr_ctx *c, int threads);
+/* The threads this rank renders with: the set count, else the default. */
+int pvr_ctx_threads(const pvr_ctx *c);
+
+/*
+ * Default render threads per rank: this rank's share of its host's cores
+ * among the job's ranks on that host (pvr_transport_node_size), so p ranks
+ * on one node do not each start a thread per core. The cores are those
+ * this process may run on (omp_get_num_procs: the affinity mask a launcher
+ * set); OMP_NUM_THREADS, when set, is taken as it is. t NULL: one rank
+ * (every core). At least 1.
+ */
+int pvr_threads_default(const pvr_transport *t);
+/* The share: cores split over node_size ranks as evenly as can be (the
+ * first cores % node_size node ranks get one more), at least 1 each. */
+int pvr_threads_share(int cores, int node_size, int node_rank);
 /* PVR_COMPOSITE_* flags for compositing and the gather on this rank (0 =
  * sparse pieces allowed, pixels read in place on load/store transports;
  * PVR_COMPOSITE_DENSE sends every piece dense, PVR_COMPOSITE_COPY sends

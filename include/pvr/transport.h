@@ -84,11 +84,19 @@ enum {
 typedef struct pvr_transport pvr_transport;
 
 /*
- * How to open. Every field may be left 0/NULL to take it from the
- * environment that pvr-run sets (PVR_RANK, PVR_SIZE, PVR_JOB, PVR_TOKEN,
- * PVR_ENDPOINTS or PVR_HOSTS_FILE, PVR_TIMEOUT_MS); for mpi, rank and size
- * always come from the communicator.
+ * How to open. Every field may be left 0/NULL (rank -1) to take it from
+ * the environment that pvr-run sets (PVR_RANK, PVR_SIZE, PVR_JOB,
+ * PVR_TOKEN, PVR_ENDPOINTS or PVR_HOSTS_FILE, PVR_TIMEOUT_MS) or that the
+ * user sets for a backend (PVR_SHM_SPIN_US, PVR_MPI_NO_SHARED,
+ * PVR_ZMQ_CURVE, PVR_ZMQ_IPC, PVR_ZMQ_QUEUE_MB), else its default; a field
+ * that is set wins over its variable. pvr_transport_config_env() does the
+ * reading (pvr_transport_open calls it). For mpi, rank and size always come
+ * from the communicator.
+ *
+ * The on/off knobs take PVR_KNOB_ON or PVR_KNOB_OFF (0: unset).
  */
+#define PVR_KNOB_ON 1
+#define PVR_KNOB_OFF (-1)
 typedef struct pvr_transport_config {
     int rank;               /* -1: from the environment */
     int size;               /* 0: from the environment */
@@ -104,10 +112,50 @@ typedef struct pvr_transport_config {
                                MPI_COMM_WORLD */
     struct pvr_loop_job *loop_job; /* loop: the job from pvr_loop_job_create (pvr/loop.h);
                                       NULL: a private one-rank job (size 1 only) */
+    const char *hosts_file; /* zmq: a file of "host:port" lines, one per rank ('#'
+                               comments), used when endpoints is unset; NULL:
+                               PVR_HOSTS_FILE (read only when neither endpoints
+                               nor PVR_ENDPOINTS is given) */
+    int shm_spin_us;        /* shm: microseconds a waiting rank spins before it
+                               sleeps, 1..1000000; < 0: never spin; 0:
+                               PVR_SHM_SPIN_US (0 = never), else 50 when every
+                               rank has a core of its own, never otherwise */
+    int mpi_shared;         /* mpi: PVR_KNOB_ON: windows in shared memory when all
+                               ranks are on one node (PVR_CAP_LOADSTORE);
+                               PVR_KNOB_OFF: never (every rank must agree); 0:
+                               off when PVR_MPI_NO_SHARED=1, else on */
+    int zmq_curve;          /* zmq: PVR_KNOB_ON: CURVE encryption (keys derived from
+                               the token); PVR_KNOB_OFF: PLAIN with a token, else
+                               none; 0: PVR_ZMQ_CURVE (0|1), else off */
+    int zmq_ipc;            /* zmq: PVR_KNOB_ON: ipc:// between ranks whose endpoints
+                               are on loopback; 0: PVR_ZMQ_IPC (0|1), else off */
+    int zmq_queue_mb;       /* zmq: MiB of unreceived messages held per peer,
+                               1..1048576; 0: PVR_ZMQ_QUEUE_MB, else 1024 */
 } pvr_transport_config;
 
-/* rank -1, size 0, everything else 0/NULL. */
+/* rank -1, size 0, everything else 0/NULL (every knob unset). */
 void pvr_transport_config_default(pvr_transport_config *cfg);
+
+/*
+ * Fills the unset fields of cfg from the environment (the variables named
+ * above) and checks the fields that are set: the one reader and parser of
+ * pvr's transport variables. backend: "mpi", "zmq", "shm" or "loop" reads
+ * the common variables and that backend's; NULL reads every one. A
+ * malformed or out-of-range value (of a variable or a field) is PVR_EINVAL
+ * with a message naming the variable (or field) and the value, and leaves
+ * cfg as it was. Strings point into the environment (getenv).
+ */
+pvr_status pvr_transport_config_env(pvr_transport_config *cfg, const char *backend, pvr_err *err);
+
+/*
+ * The ranks of t's job on this rank's host: how many (at least 1), and this
+ * rank's index among them (0 .. node_size-1). shm and loop: all of them;
+ * mpi: MPI_Comm_split_type(MPI_COMM_TYPE_SHARED); zmq: ranks whose
+ * endpoint names the same host (every loopback address is one host).
+ * NULL: 1 and 0.
+ */
+int pvr_transport_node_size(const pvr_transport *t);
+int pvr_transport_node_rank(const pvr_transport *t);
 
 /* Opens backend `name` ("mpi", "zmq", "shm", "loop"). cfg NULL = all defaults.
  * On failure *out is NULL and err (if given) says why. */

@@ -71,6 +71,10 @@ struct pvr_transport {
     void *state;                /* ops->state_size bytes, zeroed */
     char job[128];              /* job id (cfg or PVR_JOB) */
     char errmsg[PVR_ERR_MAX];   /* last error text */
+    int node_size, node_rank;   /* open may set them: the ranks on this
+                                   rank's host and its index among them
+                                   (pvr_transport_node_size); left 0, the
+                                   core takes every rank as local */
     int tag_ub;                 /* open may set it: the largest caller tag
                                    (outside pvr's blocks below) the backend
                                    carries; the core refuses larger ones

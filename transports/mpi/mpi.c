@@ -363,17 +363,22 @@ static pvr_status mpitx_open(pvr_transport *t, const pvr_transport_config *cfg)
     if ((rc = MPI_Comm_size(st->comm, &t->size)) != MPI_SUCCESS) return mpitx_err(t, rc, "MPI_Comm_size");
     {
         /* One node? Then windows can be shared memory (PVR_CAP_LOADSTORE).
-         * Collective, like the dups above. PVR_MPI_NO_SHARED=1 turns it
-         * off (every rank must agree). */
+         * Collective, like the dups above. cfg->mpi_shared off (or
+         * PVR_MPI_NO_SHARED=1) turns it off (every rank must agree). The
+         * node's communicator also gives pvr_transport_node_size. */
         MPI_Comm node = MPI_COMM_NULL;
-        const char *no = getenv("PVR_MPI_NO_SHARED");
-        int nsize = 0;
+        int nsize = 0, nrank = 0;
         if (MPI_Comm_split_type(st->comm, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node) == MPI_SUCCESS &&
             node != MPI_COMM_NULL) {
             if (MPI_Comm_size(node, &nsize) != MPI_SUCCESS) nsize = 0;
+            if (MPI_Comm_rank(node, &nrank) != MPI_SUCCESS) nsize = 0;
             MPI_Comm_free(&node);
         }
-        st->one_node = nsize == t->size && !(no && strcmp(no, "1") == 0);
+        if (nsize > 0) {
+            t->node_size = nsize;
+            t->node_rank = nrank;
+        }
+        st->one_node = nsize == t->size && cfg->mpi_shared != PVR_KNOB_OFF;
         if (!st->one_node) t->caps_off |= PVR_CAP_LOADSTORE;
     }
     st->opened = 1;

@@ -573,15 +573,11 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     t->size = p;
     {
         /* spin before sleeping only when every rank can have a core;
-         * PVR_SHM_SPIN_US overrides (0 = never spin) */
-        const char *e = getenv("PVR_SHM_SPIN_US");
+         * cfg->shm_spin_us (or PVR_SHM_SPIN_US, 0 = never) overrides */
         long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
         s->spin_us = ncpu > 0 && p <= ncpu ? SHMTX_SPIN_US : 0;
-        if (e && *e) {
-            char *end = NULL;
-            double v = strtod(e, &end);
-            if (end && *end == 0 && v >= 0 && v <= 1e6) s->spin_us = v;
-        }
+        if (cfg->shm_spin_us > 0) s->spin_us = cfg->shm_spin_us;
+        else if (cfg->shm_spin_us < 0) s->spin_us = 0;
     }
     if (!t->job[0]) {
         if (p > 1)

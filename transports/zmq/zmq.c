@@ -1512,11 +1512,9 @@ pvr_status pvri_zmq_progress(pvr_transport *t, int ms)
 static pvr_status zmqtx_sec_config(pvr_transport *t, const pvr_transport_config *cfg)
 {
     zmqtx *z = zmqtx_st(t);
-    const char *v = getenv("PVR_ZMQ_CURVE");
     int token = cfg->token && *cfg->token;
-    if (v && *v && strcmp(v, "0") != 0 && strcmp(v, "1") != 0)
-        return pvri_transport_fail(t, PVR_EINVAL, "PVR_ZMQ_CURVE must be 0 or 1, not '%.40s'", v);
-    if (v && strcmp(v, "1") == 0) {
+    /* cfg->zmq_curve: the field, else PVR_ZMQ_CURVE (pvr_transport_config_env) */
+    if (cfg->zmq_curve == PVR_KNOB_ON) {
         if (!zmq_has("curve")) {
             int major, minor, patch;
             zmq_version(&major, &minor, &patch);
@@ -1580,17 +1578,28 @@ static pvr_status zmqtx_secure(pvr_transport *t, void *sock, int server)
 }
 
 /* ipc:// between ranks whose endpoints are both on loopback (see "One
- * host" above), with PVR_ZMQ_IPC=1. */
-static int zmqtx_ipc_on(void)
-{
-    const char *e = getenv("PVR_ZMQ_IPC");
-    return e && strcmp(e, "1") == 0;
-}
+ * host" above), with cfg->zmq_ipc on (PVR_ZMQ_IPC=1). */
+static int zmqtx_ipc_on(const pvr_transport_config *cfg) { return cfg->zmq_ipc == PVR_KNOB_ON; }
 
 static int zmqtx_loopback(const zmqtx_ep *ep)
 {
     return strncmp(ep->connect_url, "tcp://127.", 10) == 0 || strncmp(ep->connect_url, "tcp://[::1]", 11) == 0 ||
            strcmp(ep->host, "localhost") == 0;
+}
+
+/* The ranks on this rank's host, by the host their endpoint names (every
+ * loopback endpoint is this host): pvr_transport_node_size. */
+static void zmqtx_node_of(pvr_transport *t, const zmqtx_ep *eps, int n, int me)
+{
+    int lo_me = zmqtx_loopback(&eps[me]), count = 0, index = 0;
+    for (int r = 0; r < n; r++) {
+        int same = lo_me ? zmqtx_loopback(&eps[r]) : !zmqtx_loopback(&eps[r]) && strcmp(eps[r].host, eps[me].host) == 0;
+        if (!same) continue;
+        if (r < me) index++;
+        count++;
+    }
+    t->node_size = count;
+    t->node_rank = index;
 }
 
 static void zmqtx_ipc_url(uint64_t job, const zmqtx_ep *ep, char *buf, size_t n)
@@ -1708,17 +1717,9 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     if (pvri_zmq_parse_token(cfg->token, z->token) != 0)
         return pvri_transport_fail(t, PVR_EINVAL, "job token must be 32 hexadecimal characters (PVR_TOKEN)");
     if ((s = zmqtx_sec_config(t, cfg))) return s;
-    {
-        const char *v = getenv("PVR_ZMQ_QUEUE_MB");
-        long mb = 1024;
-        if (v && *v) {
-            char *end = NULL;
-            mb = strtol(v, &end, 10);
-            if (!end || *end || mb < 1 || mb > (1L << 20))
-                return pvri_transport_fail(t, PVR_EINVAL, "PVR_ZMQ_QUEUE_MB must be 1..1048576 (MiB), not '%.40s'", v);
-        }
-        z->queue_max = (size_t)mb << 20;
-    }
+    /* cfg->zmq_queue_mb: the field, else PVR_ZMQ_QUEUE_MB, checked by
+     * pvr_transport_config_env; 0: the default */
+    z->queue_max = (size_t)(cfg->zmq_queue_mb > 0 ? cfg->zmq_queue_mb : 1024) << 20;
     z->job = pvri_zmq_job_hash(cfg->job);
     z->nranks = n;
     t->rank = me;
@@ -1745,7 +1746,7 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         !z->hs_event || !z->hs_value)
         return pvri_transport_fail(t, PVR_ENOMEM, "open: out of memory for %d ranks", n);
 
-    if (!cfg->endpoints || !*cfg->endpoints) hosts = getenv("PVR_HOSTS_FILE");
+    if (!cfg->endpoints || !*cfg->endpoints) hosts = cfg->hosts_file; /* or PVR_HOSTS_FILE */
     if (cfg->endpoints && *cfg->endpoints) {
         if ((s = zmqtx_parse_list(t, cfg->endpoints, n, z->eps))) return s;
     } else if (hosts && *hosts) {
@@ -1757,6 +1758,7 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
                                    "no endpoints for a %d-rank job: set PVR_ENDPOINTS or PVR_HOSTS_FILE", n);
     }
     for (int r = 0; r < n; r++) ipv6 |= z->eps[r].ipv6;
+    zmqtx_node_of(t, z->eps, n, me);
 
     if (!(z->ctx = zmq_ctx_new())) return zmqtx_zfail(t, "zmq_ctx_new");
     /* the ZAP handler must be bound before any handshake */
@@ -1780,7 +1782,7 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         (s = zmqtx_setopt(t, z->router, ZMQ_IPV6, ipv6, "ZMQ_IPV6")) || (s = zmqtx_secure(t, z->router, 1)))
         return s;
     if ((s = zmqtx_bind(t, &z->eps[me]))) return s;
-    if (zmqtx_ipc_on() && zmqtx_loopback(&z->eps[me])) {
+    if (zmqtx_ipc_on(cfg) && zmqtx_loopback(&z->eps[me])) {
         char ipc[96];
         zmqtx_ipc_url(z->job, &z->eps[me], ipc, sizeof ipc);
         if (zmq_bind(z->router, ipc) != 0) {
@@ -1825,7 +1827,7 @@ static pvr_status zmqtx_open(pvr_transport *t, const pvr_transport_config *cfg)
         {
             char ipc[96];
             const char *url = z->eps[r].connect_url;
-            if (zmqtx_ipc_on() && zmqtx_loopback(&z->eps[me]) && zmqtx_loopback(&z->eps[r])) {
+            if (zmqtx_ipc_on(cfg) && zmqtx_loopback(&z->eps[me]) && zmqtx_loopback(&z->eps[r])) {
                 zmqtx_ipc_url(z->job, &z->eps[r], ipc, sizeof ipc);
                 url = ipc;
             }
