@@ -2,6 +2,7 @@
  * composite.c - the compositor registry, the wire format of image pieces,
  * and the final tree gather of pieces to rank 0.
  */
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -18,11 +19,49 @@ static pvr_status auto_composite(pvri_comp *c, pvr_rect *piece)
 static const pvri_compositor_ops pvri_auto_ops = {.name = "auto", .needs_caps = PVR_CAP_TWO_SIDED,
                                                   .composite = auto_composite};
 
+/* The strategies: one row each. Names (pvr_compositor_names), codes and
+ * the messages' lists are made from this table. */
 static const pvri_compositor_ops *const comp_table[] = {&pvri_serial_ops, &pvri_direct_ops, &pvri_bswap_ops,
                                                         &pvri_radixk_ops, &pvri_auto_ops, NULL};
-static const char *const comp_names[] = {"serial", "direct-send", "binary-swap", "radix-k", "auto", NULL};
+#define COMP_N (sizeof comp_table / sizeof comp_table[0] - 1)
+static const char *comp_names[COMP_N + 1];
+static char comp_list[256];
+static pthread_once_t comp_once = PTHREAD_ONCE_INIT;
 
-const char *const *pvr_compositor_names(void) { return comp_names; }
+static void comp_init(void)
+{
+    size_t i, n = 0;
+    for (i = 0; i < COMP_N; i++) {
+        const pvri_compositor_ops *o = comp_table[i];
+        int w;
+        comp_names[i] = o->name;
+        w = snprintf(comp_list + n, sizeof comp_list - n, "%s%s", i ? ", " : "", o->name);
+        if (w > 0 && (size_t)w < sizeof comp_list - n) n += (size_t)w;
+        if (o->params) { /* "radix-k:K, radix-k:AxB..." */
+            const char *p = o->params;
+            while (*p) {
+                size_t len = strcspn(p, ",");
+                w = snprintf(comp_list + n, sizeof comp_list - n, ", %s:%.*s", o->name, (int)len, p);
+                if (w > 0 && (size_t)w < sizeof comp_list - n) n += (size_t)w;
+                p += len;
+                while (*p == ',' || *p == ' ') p++;
+            }
+        }
+    }
+    comp_names[COMP_N] = NULL;
+}
+
+const char *const *pvr_compositor_names(void)
+{
+    pthread_once(&comp_once, comp_init);
+    return comp_names;
+}
+
+const char *pvri_compositor_list(void)
+{
+    pthread_once(&comp_once, comp_init);
+    return comp_list;
+}
 
 /* "name" or, for radix-k, "name:PARAM" with a well-formed PARAM (*param
  * gets it, else NULL). */
@@ -61,8 +100,8 @@ const char *pvri_compositor_decode(int code, char *buf, size_t n)
     int i = code % PVRI_COMP_CODE_PARAM, k = code / PVRI_COMP_CODE_PARAM, nt;
     for (nt = 0; comp_table[nt]; nt++) continue;
     if (code < 0 || i >= nt || (k && comp_table[i] != &pvri_radixk_ops) || (k && k < 2) || k > (1 << 20)) return NULL;
-    if (!k) return comp_names[i];
-    snprintf(buf, n, "%s:%d", comp_names[i], k);
+    if (!k) return comp_table[i]->name;
+    snprintf(buf, n, "%s:%d", comp_table[i]->name, k);
     return buf;
 }
 
@@ -935,10 +974,8 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
     if (!piece) return pvr_err_set(err, PVR_EINVAL, "composite: no piece pointer");
     piece->x0 = piece->y0 = piece->x1 = piece->y1 = 0;
     if (!ops)
-        return pvr_err_set(err, PVR_EINVAL,
-                           "composite: unknown strategy '%s' (have serial, direct-send, binary-swap, radix-k, radix-k:K, "
-                           "radix-k:AxB..., auto)",
-                           name ? name : "(null)");
+        return pvr_err_set(err, PVR_EINVAL, "composite: unknown strategy '%s' (have %s)", name ? name : "(null)",
+                           pvri_compositor_list());
     if (!job || !job->decomp || !job->cam || !img) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
     if (job->flags & ~PVR_COMPOSITE_FLAGS_ALL)
         return pvr_err_set(err, PVR_EINVAL, "composite: unknown flags 0x%x in the job", job->flags & ~PVR_COMPOSITE_FLAGS_ALL);
@@ -973,6 +1010,11 @@ pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_ima
     if (c.p == 1) {
         *piece = img->active;
         return PVR_OK;
+    }
+    if ((pvr_transport_caps(job->t) & ops->needs_caps) != ops->needs_caps) {
+        unsigned lack = ops->needs_caps & ~pvr_transport_caps(job->t);
+        return pvr_err_set(err, PVR_ENOTSUP, "composite: strategy '%s' needs transport capabilities 0x%x that '%s' lacks",
+                           ops->name, lack, pvr_transport_name(job->t));
     }
     c.order = malloc((size_t)c.p * sizeof *c.order);
     c.pos = malloc((size_t)c.p * sizeof *c.pos);

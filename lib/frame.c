@@ -14,6 +14,7 @@
  * Receivers validate every count and value they get.
  */
 #include <math.h>
+#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -39,6 +40,9 @@ struct pvr_ctx {
     pvr_image *img;
     int distributed;
     int show_bricks; /* rank 0's is broadcast: tint each rank's partial image */
+    int mismatch;    /* this frame: the update field (upd_fields) where this
+                        rank's own arguments differ from rank 0's, -1 none */
+    double mismatch_mine, mismatch_theirs;
 };
 
 static double frame_now(void)
@@ -50,6 +54,25 @@ static double frame_now(void)
 
 static int comp_index(const char *name) { return pvri_compositor_code(name ? name : "binary-swap"); }
 
+/* The first word of the distribute and frame headers, and their common
+ * length in doubles (see "update" below): pvr_ctx_abort cancels either. */
+#define CTX_OP_ABORT 0
+#define CTX_OP_DISTRIBUTE 1
+#define CTX_OP_FRAME 2
+#define CTX_HDR_N 64
+
+/* What the header's first word says to a rank that expected `want`. */
+static pvr_status ctx_op_check(double op, double want, const char *what, pvr_err *err)
+{
+    if (op == want) return PVR_OK;
+    if (op == CTX_OP_ABORT) return pvr_err_set(err, PVR_ECANCELED, "%s: rank 0 aborted the job", what);
+    if (op == CTX_OP_DISTRIBUTE || op == CTX_OP_FRAME)
+        return pvr_err_set(err, PVR_EPROTO, "%s: rank 0 called pvr_ctx_%s while this rank called pvr_ctx_%s", what,
+                           op == CTX_OP_FRAME ? "frame" : "distribute", want == CTX_OP_FRAME ? "frame" : "distribute");
+    return pvr_err_set(err, PVR_EPROTO, "%s: bad header from rank 0", what);
+}
+
+
 pvr_status pvr_ctx_create(pvr_transport *t, const char *compositor, pvr_ctx **out, pvr_err *err)
 {
     pvr_ctx *c;
@@ -57,9 +80,8 @@ pvr_status pvr_ctx_create(pvr_transport *t, const char *compositor, pvr_ctx **ou
     if (!out) return pvr_err_set(err, PVR_EINVAL, "ctx: no output pointer");
     *out = NULL;
     if (ci < 0)
-        return pvr_err_set(err, PVR_EINVAL,
-                           "unknown compositor '%s' (have serial, direct-send, binary-swap, radix-k, radix-k:K)",
-                           compositor);
+        return pvr_err_set(err, PVR_EINVAL, "unknown compositor '%s' (have %s; radix-k:AxB... not in a context)",
+                           compositor ? compositor : "(null)", pvri_compositor_list());
     c = calloc(1, sizeof *c);
     if (!c) return pvr_err_set(err, PVR_ENOMEM, "ctx: out of memory");
     c->t = t;
@@ -170,7 +192,7 @@ static void *ctx_extract(const pvr_volume *v, const int lo[3], const int hi[3], 
 
 pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double range_in[2], pvr_err *err)
 {
-    double hdr[13];
+    double hdr[CTX_HDR_N]; /* [0] CTX_OP_*, then 12 values */
     pvr_status s;
     pvr_voxel_type type;
     int a, r, lo[3], hi[3];
@@ -180,7 +202,7 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
         double range[2];
         if (range_in) { range[0] = range_in[0]; range[1] = range_in[1]; }
         else pvr_volume_range(vol, range);
-        hdr[0] = 1;
+        hdr[0] = CTX_OP_DISTRIBUTE;
         for (a = 0; a < 3; a++) {
             hdr[1 + a] = vol->dims[a];
             hdr[4 + a] = vol->spacing[a];
@@ -191,7 +213,9 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
         hdr[12] = (double)vol->type;
     }
     if ((s = ctx_bcast(c, hdr, sizeof hdr, err, "distribute"))) return s;
-    if (hdr[0] != 1) return pvr_err_set(err, PVR_ECANCELED, "distribute: rank 0 had no volume; job aborted");
+    if (c->rank == 0 && hdr[0] == CTX_OP_ABORT)
+        return pvr_err_set(err, PVR_ECANCELED, "distribute: rank 0 had no volume; job aborted");
+    if ((s = ctx_op_check(hdr[0], CTX_OP_DISTRIBUTE, "distribute", err))) return s;
     for (a = 0; a < 3; a++) {
         if (!(hdr[1 + a] >= 2 && hdr[1 + a] <= 1 << 20) || !(hdr[4 + a] > 0) || !isfinite(hdr[4 + a]) ||
             !isfinite(hdr[7 + a]))
@@ -254,82 +278,260 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
 
 /* --- update: the view, TF and settings from rank 0 --------------------------- */
 
-#define UPD_N 40
+/*
+ * The update header, as one table: every value rank 0 broadcasts with a
+ * frame is a row (its name for messages, where it lives in upd_vals, its
+ * type, the range a receiver accepts). Packing, unpacking, the range
+ * checks and the comparison of other ranks' arguments with rank 0's all go
+ * over the table, so a new parameter is one row (and, when it is not a
+ * camera/TF/render-params field, one member of upd_vals).
+ *
+ * The header is CTX_HDR_N doubles: [0] the operation (CTX_OP_*), [1 + i]
+ * row i. pvr_ctx_distribute's header has the same length and the same
+ * first word, so pvr_ctx_abort on rank 0 cancels whichever of the two the
+ * other ranks are in, and a rank in the other one says so.
+ */
+typedef struct upd_vals {
+    pvr_camera cam;
+    pvr_render_params rp;
+    int tf_relative, tf_nrgb, tf_nalpha, tf_unit_diag;
+    double tf_unit_d;
+    int compositor, show_bricks;
+} upd_vals;
+
+typedef enum { UT_DOUBLE, UT_INT, UT_BOOL, UT_SHADING } upd_type;
+
+typedef struct upd_field {
+    const char *name;
+    size_t off;    /* in upd_vals */
+    upd_type type;
+    double lo, hi; /* accepted range (inclusive) */
+    int args;      /* 1: from the caller's camera/TF/params (compared with
+                      rank 0's); 0: a context setting rank 0 imposes */
+} upd_field;
+
+#define UOFF(f) offsetof(upd_vals, f)
+#define UBIG 1e300
+static const upd_field upd_fields[] = {
+    {"compositor", UOFF(compositor), UT_INT, 0, 1e9, 0},
+    {"show_bricks", UOFF(show_bricks), UT_BOOL, 0, 1, 0},
+    {"camera.eye[0]", UOFF(cam.eye[0]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.eye[1]", UOFF(cam.eye[1]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.eye[2]", UOFF(cam.eye[2]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.focus[0]", UOFF(cam.focus[0]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.focus[1]", UOFF(cam.focus[1]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.focus[2]", UOFF(cam.focus[2]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.up[0]", UOFF(cam.up[0]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.up[1]", UOFF(cam.up[1]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.up[2]", UOFF(cam.up[2]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.fov_deg", UOFF(cam.fov_deg), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"camera.ortho", UOFF(cam.ortho), UT_BOOL, 0, 1, 1},
+    {"camera.width", UOFF(cam.width), UT_INT, 1, 65536, 1},
+    {"camera.height", UOFF(cam.height), UT_INT, 1, 65536, 1},
+    {"params.rate", UOFF(rp.rate), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"params.supersample", UOFF(rp.supersample), UT_INT, -1e9, 1e9, 1},
+    {"params.ert", UOFF(rp.ert), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"params.shading", UOFF(rp.shading), UT_SHADING, 0, 1e9, 1},
+    {"params.ambient", UOFF(rp.ambient), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"params.diffuse", UOFF(rp.diffuse), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"params.specular", UOFF(rp.specular), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"params.shininess", UOFF(rp.shininess), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"params.tile", UOFF(rp.tile), UT_INT, -1e9, 1e9, 1},
+    {"params.tf_table_size", UOFF(rp.tf_table_size), UT_INT, -1e9, 1e9, 1},
+    {"params.skip_empty", UOFF(rp.skip_empty), UT_BOOL, 0, 1, 1},
+    {"params.preintegrate", UOFF(rp.preintegrate), UT_BOOL, 0, 1, 1},
+    {"params.preint_size", UOFF(rp.preint_size), UT_INT, -1e9, 1e9, 1},
+    {"params.light[0]", UOFF(rp.light[0]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"params.light[1]", UOFF(rp.light[1]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"params.light[2]", UOFF(rp.light[2]), UT_DOUBLE, -UBIG, UBIG, 1},
+    {"tf.relative", UOFF(tf_relative), UT_BOOL, 0, 1, 1},
+    {"tf.rgb points", UOFF(tf_nrgb), UT_INT, 0, FRAME_MAX_TF_POINTS, 1},
+    {"tf.alpha points", UOFF(tf_nalpha), UT_INT, 0, FRAME_MAX_TF_POINTS, 1},
+    {"tf.unit_distance", UOFF(tf_unit_d), UT_DOUBLE, 0, UBIG, 1},
+    {"tf.unit_diag", UOFF(tf_unit_diag), UT_BOOL, 0, 1, 1},
+};
+#define UPD_NF ((int)(sizeof upd_fields / sizeof upd_fields[0]))
+/* the rows fit the header (C99: a negative array size stops the build) */
+typedef char upd_fits_header[1 + UPD_NF <= CTX_HDR_N ? 1 : -1];
+/* the code a mismatch in the TF's points travels as */
+#define UPD_TF_POINTS UPD_NF
+
+static double upd_get(const upd_vals *v, const upd_field *f)
+{
+    const char *p = (const char *)v + f->off;
+    switch (f->type) {
+    case UT_DOUBLE: return *(const double *)(const void *)p;
+    case UT_INT:
+    case UT_BOOL: return *(const int *)(const void *)p;
+    case UT_SHADING: return (double)*(const pvr_shading *)(const void *)p;
+    }
+    return 0;
+}
+
+/* 0, or -1 when the value is outside the row's range (or not a whole
+ * number for an integer row). */
+static int upd_set(upd_vals *v, const upd_field *f, double x)
+{
+    char *p = (char *)v + f->off;
+    if (!(x >= f->lo && x <= f->hi)) return -1;
+    if (f->type != UT_DOUBLE && x != floor(x)) return -1;
+    switch (f->type) {
+    case UT_DOUBLE: *(double *)(void *)p = x; break;
+    case UT_INT:
+    case UT_BOOL: *(int *)(void *)p = (int)x; break;
+    case UT_SHADING: *(pvr_shading *)(void *)p = (pvr_shading)(int)x; break;
+    }
+    return 0;
+}
+
+/* The caller's arguments as upd_vals. */
+static void upd_from_args(const pvr_ctx *c, const pvr_camera *cam, const pvr_tf *tf, const pvr_render_params *rp,
+                          upd_vals *v)
+{
+    memset(v, 0, sizeof *v);
+    v->cam = *cam;
+    v->rp = *rp;
+    v->tf_relative = tf->relative != 0;
+    v->tf_nrgb = tf->nrgb;
+    v->tf_nalpha = tf->nalpha;
+    v->tf_unit_d = tf->unit_d;
+    v->tf_unit_diag = tf->unit_diag != 0;
+    v->compositor = c->compositor;
+    v->show_bricks = c->show_bricks;
+}
+
+static void upd_pack(const upd_vals *v, double *h)
+{
+    for (int i = 0; i < UPD_NF; i++) h[1 + i] = upd_get(v, &upd_fields[i]);
+}
+
+/* A TF's points as 4 doubles per rgb point, then 2 per alpha point. */
+static void upd_points(const pvr_tf *tf, double *pts)
+{
+    int i;
+    for (i = 0; i < tf->nrgb; i++) {
+        pts[4 * i] = tf->rgb[i].x;
+        memcpy(pts + 4 * i + 1, tf->rgb[i].v, 3 * sizeof(double));
+    }
+    for (i = 0; i < tf->nalpha; i++) {
+        pts[4 * tf->nrgb + 2 * i] = tf->alpha[i].x;
+        pts[4 * tf->nrgb + 2 * i + 1] = tf->alpha[i].v[0];
+    }
+}
+
+static int upd_same(double a, double b) { return a == b || (a != a && b != b); }
+
+/* On a rank other than 0 that passed its own arguments: the first field
+ * where they differ from rank 0's (h, pts), recorded in the context for
+ * the end of the frame (ctx_reduce_stats carries it to rank 0). */
+static void upd_compare(pvr_ctx *c, const pvr_camera *cam, const pvr_tf *tf, const pvr_render_params *rp,
+                        const double *h, const double *pts, size_t npts)
+{
+    upd_vals mine;
+    double mh[1 + UPD_NF];
+    int i;
+    c->mismatch = -1;
+    if (c->rank == 0 || !cam || !tf || !rp) return;
+    upd_from_args(c, cam, tf, rp, &mine);
+    upd_pack(&mine, mh);
+    for (i = 0; i < UPD_NF; i++)
+        if (upd_fields[i].args && !upd_same(mh[1 + i], h[1 + i])) {
+            c->mismatch = i;
+            c->mismatch_mine = mh[1 + i];
+            c->mismatch_theirs = h[1 + i];
+            return;
+        }
+    if ((size_t)(4 * tf->nrgb + 2 * tf->nalpha) == npts) {
+        double *p = malloc((npts ? npts : 1) * sizeof(double));
+        if (!p) return;
+        upd_points(tf, p);
+        for (size_t k = 0; k < npts; k++)
+            if (!upd_same(p[k], pts[k])) {
+                c->mismatch = UPD_TF_POINTS;
+                c->mismatch_mine = p[k];
+                c->mismatch_theirs = pts[k];
+                break;
+            }
+        free(p);
+    }
+}
+
+static const char *upd_field_name(int code)
+{
+    return code >= 0 && code < UPD_NF ? upd_fields[code].name : code == UPD_TF_POINTS ? "tf points" : "?";
+}
+
+pvr_status pvr_ctx_abort(pvr_ctx *c, pvr_err *err)
+{
+    double h[CTX_HDR_N];
+    pvr_status s;
+    if (!c) return pvr_err_set(err, PVR_EINVAL, "abort: no context");
+    if (c->rank != 0) return pvr_err_set(err, PVR_EINVAL, "abort: only rank 0 aborts (this is rank %d)", c->rank);
+    memset(h, 0, sizeof h);
+    h[0] = CTX_OP_ABORT;
+    if ((s = ctx_bcast(c, h, sizeof h, err, "abort"))) return s;
+    return PVR_OK;
+}
 
 static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_in, const pvr_render_params *rp_in,
                              pvr_camera *cam, pvr_tf **tf, pvr_render_params *rp, pvr_err *err)
 {
-    double h[UPD_N], *pts = NULL;
+    double h[CTX_HDR_N], *pts = NULL;
     size_t npts;
     pvr_status s;
     int i, nrgb, nal;
     char cname[32];
+    upd_vals v;
     memset(h, 0, sizeof h);
     if (c->rank == 0) {
         if (!cam_in || !tf_in || !rp_in) {
-            h[0] = 0;
+            h[0] = CTX_OP_ABORT;
         } else {
-            h[0] = 1;
-            h[1] = c->compositor;
-            for (i = 0; i < 3; i++) {
-                h[2 + i] = cam_in->eye[i];
-                h[5 + i] = cam_in->focus[i];
-                h[8 + i] = cam_in->up[i];
-            }
-            h[11] = cam_in->fov_deg; h[12] = cam_in->ortho; h[13] = cam_in->width; h[14] = cam_in->height;
-            h[15] = rp_in->rate; h[16] = rp_in->supersample; h[17] = rp_in->ert; h[18] = (double)rp_in->shading;
-            h[19] = rp_in->ambient; h[20] = rp_in->diffuse; h[21] = rp_in->specular; h[22] = rp_in->shininess;
-            h[23] = rp_in->tile; h[24] = rp_in->tf_table_size;
-            h[25] = tf_in->relative; h[26] = tf_in->nrgb; h[27] = tf_in->nalpha;
-            h[28] = rp_in->skip_empty;
-            h[29] = rp_in->preintegrate;
-            h[30] = rp_in->preint_size;
-            h[31] = rp_in->light[0]; h[32] = rp_in->light[1]; h[33] = rp_in->light[2];
-            h[34] = tf_in->unit_d; h[35] = tf_in->unit_diag; h[36] = c->show_bricks;
+            h[0] = CTX_OP_FRAME;
+            upd_from_args(c, cam_in, tf_in, rp_in, &v);
+            upd_pack(&v, h);
         }
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
-    if (h[0] != 1) return pvr_err_set(err, PVR_ECANCELED, "update: rank 0 aborted the frame");
-    if (!(h[1] >= 0 && h[1] < 1e9 && pvri_compositor_decode((int)h[1], cname, sizeof cname)) ||
-        !(h[26] >= 0 && h[26] <= FRAME_MAX_TF_POINTS) ||
-        !(h[27] >= 0 && h[27] <= FRAME_MAX_TF_POINTS) || !(h[34] >= 0 && h[34] < INFINITY))
-        return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0");
-    c->show_bricks = h[36] != 0;
-    c->compositor = (int)h[1];
-    nrgb = (int)h[26];
-    nal = (int)h[27];
+    if (c->rank == 0 && h[0] == CTX_OP_ABORT)
+        return pvr_err_set(err, PVR_ECANCELED, "update: rank 0 aborted the frame");
+    if ((s = ctx_op_check(h[0], CTX_OP_FRAME, "update", err))) return s;
+    memset(&v, 0, sizeof v);
+    for (i = 0; i < UPD_NF; i++)
+        if (upd_set(&v, &upd_fields[i], h[1 + i]))
+            return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0: %s = %g is out of range %g..%g",
+                               upd_fields[i].name, h[1 + i], upd_fields[i].lo, upd_fields[i].hi);
+    if (!pvri_compositor_decode(v.compositor, cname, sizeof cname))
+        return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0: compositor code %d", v.compositor);
+    c->show_bricks = v.show_bricks;
+    c->compositor = v.compositor;
+    nrgb = v.tf_nrgb;
+    nal = v.tf_nalpha;
     npts = (size_t)(4 * nrgb + 2 * nal);
     pts = malloc((npts ? npts : 1) * sizeof(double));
     if (!pts) return pvr_err_set(err, PVR_ENOMEM, "update: out of memory");
-    if (c->rank == 0) {
-        for (i = 0; i < nrgb; i++) {
-            pts[4 * i] = tf_in->rgb[i].x;
-            memcpy(pts + 4 * i + 1, tf_in->rgb[i].v, 3 * sizeof(double));
-        }
-        for (i = 0; i < nal; i++) {
-            pts[4 * nrgb + 2 * i] = tf_in->alpha[i].x;
-            pts[4 * nrgb + 2 * i + 1] = tf_in->alpha[i].v[0];
-        }
-    }
+    if (c->rank == 0) upd_points(tf_in, pts);
     if ((s = ctx_bcast(c, pts, npts * sizeof(double), err, "update"))) {
         free(pts);
         return s;
     }
+    upd_compare(c, cam_in, tf_in, rp_in, h, pts, npts);
     memset(cam, 0, sizeof *cam);
     for (i = 0; i < 3; i++) {
-        cam->eye[i] = h[2 + i];
-        cam->focus[i] = h[5 + i];
-        cam->up[i] = h[8 + i];
+        cam->eye[i] = v.cam.eye[i];
+        cam->focus[i] = v.cam.focus[i];
+        cam->up[i] = v.cam.up[i];
     }
-    cam->fov_deg = h[11]; cam->ortho = h[12] != 0; cam->width = (int)h[13]; cam->height = (int)h[14];
+    cam->fov_deg = v.cam.fov_deg; cam->ortho = v.cam.ortho; cam->width = v.cam.width; cam->height = v.cam.height;
     pvr_render_params_default(rp);
-    rp->rate = h[15]; rp->supersample = (int)h[16]; rp->ert = h[17]; rp->shading = (pvr_shading)(int)h[18];
-    rp->ambient = h[19]; rp->diffuse = h[20]; rp->specular = h[21]; rp->shininess = h[22];
-    rp->tile = (int)h[23]; rp->tf_table_size = (int)h[24];
-    rp->skip_empty = h[28] != 0;
-    rp->preintegrate = h[29] != 0;
-    rp->preint_size = (int)h[30];
-    rp->light[0] = h[31]; rp->light[1] = h[32]; rp->light[2] = h[33];
+    rp->rate = v.rp.rate; rp->supersample = v.rp.supersample; rp->ert = v.rp.ert; rp->shading = v.rp.shading;
+    rp->ambient = v.rp.ambient; rp->diffuse = v.rp.diffuse; rp->specular = v.rp.specular;
+    rp->shininess = v.rp.shininess;
+    rp->tile = v.rp.tile; rp->tf_table_size = v.rp.tf_table_size;
+    rp->skip_empty = v.rp.skip_empty;
+    rp->preintegrate = v.rp.preintegrate;
+    rp->preint_size = v.rp.preint_size;
+    for (i = 0; i < 3; i++) rp->light[i] = v.rp.light[i];
     rp->threads = pvr_ctx_threads(c); /* set, else this rank's share of the host */
     s = pvr_camera_update(cam);
     if (s) {
@@ -340,13 +542,13 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
         free(pts);
         return s;
     }
-    if ((s = pvr_tf_create(h[25] != 0, tf))) {
+    if ((s = pvr_tf_create(v.tf_relative, tf))) {
         free(pts);
         return pvr_err_set(err, s, "update: out of memory");
     }
     for (i = 0; i < nrgb && !s; i++) s = pvr_tf_add_rgb(*tf, pts[4 * i], pts[4 * i + 1], pts[4 * i + 2], pts[4 * i + 3]);
     for (i = 0; i < nal && !s; i++) s = pvr_tf_add_alpha(*tf, pts[4 * nrgb + 2 * i], pts[4 * nrgb + 2 * i + 1]);
-    if (!s) s = pvr_tf_set_unit_distance(*tf, h[34], h[35] != 0);
+    if (!s) s = pvr_tf_set_unit_distance(*tf, v.tf_unit_d, v.tf_unit_diag);
     if (!s) s = pvr_tf_bind_volume(*tf, c->gdims, c->spacing); /* opacity per unit distance -> per step */
     free(pts);
     if (s) {
@@ -366,10 +568,14 @@ static uint64_t ctx_peak_rss(void)
     return (uint64_t)ru.ru_maxrss * 1024u;
 }
 
-/* Per-rank stats to rank 0 (max of times, sums and max of counts). */
-static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
+/* Per-rank stats to rank 0 (max of times, sums and max of counts), and
+ * with them each rank's argument check (upd_compare): on rank 0, *bad_rank
+ * gets the first rank whose arguments differ (-1: none), bad the field
+ * code, its value and rank 0's. */
+#define CTX_STATS_N 14
+static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st, int *bad_rank, double bad[3])
 {
-    double mine[11], *all = NULL;
+    double mine[CTX_STATS_N], *all = NULL;
     size_t *lens = NULL;
     pvr_status s;
     int r;
@@ -380,6 +586,8 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
     st->brick_bytes = pvr_brick_bytes(c->brick);
     st->peak_rss = ctx_peak_rss();
     mine[9] = (double)st->brick_bytes; mine[10] = (double)st->peak_rss;
+    mine[11] = c->mismatch; mine[12] = c->mismatch_mine; mine[13] = c->mismatch_theirs;
+    *bad_rank = -1;
     st->ranks = c->p;
     if (c->p == 1) {
         st->max_update = st->update; st->max_render = st->render;
@@ -398,7 +606,13 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
         for (r = 0; r < c->p; r++)
             if (lens[r] != sizeof mine) s = PVR_EPROTO;
         for (r = 0; r < c->p && !s; r++) {
-            const double *x = all + 11 * r;
+            const double *x = all + CTX_STATS_N * r;
+            if (x[11] >= 0 && *bad_rank < 0) {
+                *bad_rank = r;
+                bad[0] = x[11];
+                bad[1] = x[12];
+                bad[2] = x[13];
+            }
             if (x[0] > st->max_update) st->max_update = x[0];
             if (x[1] > st->max_render) st->max_render = x[1];
             if (x[2] > st->max_composite) st->max_composite = x[2];
@@ -429,10 +643,11 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     pvr_composite_job job;
     pvr_rect piece;
     pvr_status s;
-    double t0;
-    int a;
+    double t0, bad[3] = {0, 0, 0};
+    int a, bad_rank = -1;
     char cname[32];
     if (!c) return pvr_err_set(err, PVR_EINVAL, "frame: no context");
+    c->mismatch = -1;
     if (!c->distributed) return pvr_err_set(err, PVR_ESTATE, "frame: call pvr_ctx_distribute first");
     memset(&st, 0, sizeof st);
     t0 = frame_now();
@@ -499,7 +714,21 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     t0 = frame_now();
     if ((s = pvr_gather_image_job(&job, c->img, piece, c->rank == 0 ? out : NULL, &st.comp, err))) return s;
     st.gather = frame_now() - t0;
-    if ((s = ctx_reduce_stats(c, &st))) return pvr_err_set(err, s, "frame: collecting statistics failed");
+    if ((s = ctx_reduce_stats(c, &st, &bad_rank, bad)))
+        return pvr_err_set(err, s, "frame: collecting statistics failed");
     if (stats) *stats = st;
+    /* Arguments that differ from rank 0's fail the frame after it is done
+     * (rank 0's were used: nobody waits for a rank that gave up) on the
+     * rank that passed them and on rank 0, both naming rank and field. */
+    if (c->mismatch >= 0)
+        return pvr_err_set(err, PVR_EINVAL,
+                           "frame: rank %d passed %s = %.17g, rank 0 %.17g (ranks must pass the same camera, TF and "
+                           "settings, or NULL; the frame used rank 0's)",
+                           c->rank, upd_field_name(c->mismatch), c->mismatch_mine, c->mismatch_theirs);
+    if (bad_rank >= 0)
+        return pvr_err_set(err, PVR_EINVAL,
+                           "frame: rank %d passed %s = %.17g, rank 0 %.17g (ranks must pass the same camera, TF and "
+                           "settings, or NULL; the frame used rank 0's)",
+                           bad_rank, upd_field_name((int)bad[0]), bad[1], bad[2]);
     return PVR_OK;
 }

@@ -8,6 +8,7 @@
  * any failure sticky so a broken transport cannot be used by accident.
  */
 #include <errno.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -40,20 +41,23 @@ static const pvr_transport_ops *const transport_table[] = {
     &pvri_loop_ops,
     NULL};
 
-static const char *const transport_names[] = {
-#ifdef PVR_WITH_MPI
-    "mpi",
-#endif
-#ifdef PVR_WITH_ZMQ
-    "zmq",
-#endif
-#ifdef PVR_WITH_SHM
-    "shm",
-#endif
-    "loop",
-    NULL};
+/* The names, from the table (one row adds a backend). */
+#define TRANSPORT_N (sizeof transport_table / sizeof transport_table[0] - 1)
+static const char *transport_names[TRANSPORT_N + 1];
+static pthread_once_t transport_names_once = PTHREAD_ONCE_INIT;
 
-const char *const *pvr_transport_names(void) { return transport_names; }
+static void transport_names_init(void)
+{
+    size_t i;
+    for (i = 0; i < TRANSPORT_N; i++) transport_names[i] = transport_table[i]->name;
+    transport_names[TRANSPORT_N] = NULL;
+}
+
+const char *const *pvr_transport_names(void)
+{
+    pthread_once(&transport_names_once, transport_names_init);
+    return transport_names;
+}
 
 static const pvr_transport_ops *transport_find(const char *name)
 {
@@ -288,8 +292,8 @@ pvr_status pvr_transport_open(const char *name, const pvr_transport_config *cfg_
     if (!ops) {
         char have[64] = "";
         size_t n = 0;
-        for (int i = 0; transport_names[i] && n < sizeof have; i++)
-            n += (size_t)snprintf(have + n, sizeof have - n, " %s", transport_names[i]);
+        for (int i = 0; transport_table[i] && n < sizeof have; i++)
+            n += (size_t)snprintf(have + n, sizeof have - n, " %s", transport_table[i]->name);
         return pvr_err_set(err, PVR_ENOTSUP, "transport '%s' is not built in (have:%s)", name ? name : "(null)",
                            have);
     }

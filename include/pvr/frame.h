@@ -92,6 +92,16 @@ void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags);
 void pvr_ctx_set_show_bricks(pvr_ctx *c, int on);
 
 /*
+ * Rank 0 calls this instead of its next pvr_ctx_distribute or
+ * pvr_ctx_frame to abort the job: the other ranks' call (whichever of the
+ * two they are in) returns PVR_ECANCELED. PVR_EINVAL on another rank.
+ * (Passing NULL for the volume, or for the camera, TF or params, still
+ * aborts the same way.) A rank 0 in one call while another rank is in the
+ * other is PVR_EPROTO on that rank, naming both.
+ */
+pvr_status pvr_ctx_abort(pvr_ctx *c, pvr_err *err);
+
+/*
  * Distributes the volume: rank 0 passes it (the others NULL). Rank 0 may
  * pass NULL too, to abort the job: every rank then returns PVR_ECANCELED.
  * range (rank 0; NULL = the volume's) is the TF's value range.
@@ -103,7 +113,12 @@ void pvr_ctx_volume_box(const pvr_ctx *c, double lo[3], double hi[3]);
 /* This rank's owned box (voxel indices). */
 void pvr_ctx_brick_box(const pvr_ctx *c, int lo[3], int hi[3]);
 
-/* One frame. out: rank 0's final image (the camera's size); a missing or
+/* One frame. Rank 0's camera, TF and params are the frame's (broadcast);
+ * other ranks pass NULL or the same ones: a rank whose own differ (any
+ * camera, TF or render setting, compared value by value) gets PVR_EINVAL
+ * after the frame, naming the field and both values, and so does rank 0,
+ * naming that rank (the image was made with rank 0's).
+ * out: rank 0's final image (the camera's size); a missing or
  * wrong-size out on rank 0 aborts the frame on every rank (PVR_EINVAL on
  * rank 0, PVR_ECANCELED on the others), as a NULL camera, TF or params do.
  * PVR_OK on any rank means rank 0 holds the frame's complete image (see

@@ -41,11 +41,19 @@ typedef struct pvri_dst {
                   alpha reaches it the back part is dropped; > 1 = off */
 } pvri_dst;
 
+/* One row of the strategy table (composite.c): a strategy is its ops and
+ * one entry in that table; names, codes and messages come from it. */
 typedef struct pvri_compositor_ops {
     const char *name;
-    unsigned needs_caps;
+    unsigned needs_caps;   /* PVR_CAP_* the transport must have (pvr_composite
+                              refuses others with PVR_ENOTSUP) */
     pvr_status (*composite)(pvri_comp *c, pvr_rect *piece);
+    const char *params;    /* the "name:PARAM" forms it takes, for messages
+                              ("K, AxB..."); NULL: none */
 } pvri_compositor_ops;
+
+/* "serial, direct-send, ..." from the table, with the parameter forms. */
+const char *pvri_compositor_list(void);
 
 extern const pvri_compositor_ops pvri_serial_ops, pvri_direct_ops, pvri_bswap_ops, pvri_radixk_ops;
 

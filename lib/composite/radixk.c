@@ -142,4 +142,4 @@ out:
 }
 
 const pvri_compositor_ops pvri_radixk_ops = {.name = "radix-k", .needs_caps = PVR_CAP_TWO_SIDED,
-                                             .composite = radixk_composite};
+                                             .composite = radixk_composite, .params = "K, AxB..."};
