@@ -98,7 +98,7 @@ int main(int argc, char **argv)
     if (rank == 0) {
         if ((s = pvr_volume_open(spec, &vol, &err)) || (s = pvr_tf_open(tfname, &tf, &err))) {
             fprintf(stderr, "host-app: %s\n", err.msg[0] ? err.msg : pvr_strerror(s));
-            if (t && pvr_transport_size(t) > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err); /* abort the job */
+            if (t && pvr_transport_size(t) > 1) pvr_ctx_abort(ctx, &err); /* abort the job */
             goto out;
         }
     }
@@ -110,7 +110,7 @@ int main(int argc, char **argv)
         pvr_ctx_volume_box(ctx, lo, hi);
         if ((s = pvr_camera_orbit(&cam, lo, hi, 30, 15, 1.0, 30, 0, w, h)) || (s = pvr_image_create(w, h, &img))) {
             fprintf(stderr, "host-app: camera/image: %s\n", pvr_strerror(s));
-            if (t && pvr_transport_size(t) > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+            if (t && pvr_transport_size(t) > 1) pvr_ctx_abort(ctx, &err);
             goto out;
         }
     }

@@ -695,14 +695,14 @@ int main(int argc, char **argv)
     pvr_ctx_set_show_bricks(ctx, o.show_bricks);
     if (rank == 0 && o.gif && (s = pvr_anim_create(o.output, o.fps, &anim, &err))) {
         fprintf(stderr, "%s: %s\n", prog, err.msg);
-        if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err); /* tell the other ranks */
+        if (p > 1) pvr_ctx_abort(ctx, &err); /* tell the other ranks */
         goto out;
     }
     if (rank == 0) {
         int lr = load_inputs(&o, &vol, &tf);
         if (lr) {
             rc = lr;
-            if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err); /* tell the other ranks */
+            if (p > 1) pvr_ctx_abort(ctx, &err); /* tell the other ranks */
             goto out;
         }
         pvr_volume_dims(vol, dims);
@@ -715,7 +715,7 @@ int main(int argc, char **argv)
         pvr_calib_result cr;
         if (make_camera(&o, ctx, 0, &cam) || (s = pvr_calibrate(vol, tf, &cam, &o.rp, o.budget, NULL, &cr, &err))) {
             fprintf(stderr, "%s: --error-budget: %s\n", prog, err.msg);
-            if (p > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+            if (p > 1) pvr_ctx_abort(ctx, &err);
             goto out;
         }
         o.rp = cr.rp;
@@ -740,7 +740,7 @@ int main(int argc, char **argv)
     }
     if (rank == 0 && (s = pvr_image_create(o.width, o.height, &img))) {
         fprintf(stderr, "%s: cannot allocate a %dx%d image\n", prog, o.width, o.height);
-        if (p > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err); /* abort the frame */
+        if (p > 1) pvr_ctx_abort(ctx, &err); /* abort the frame */
         goto out;
     }
     for (k = 0; k < 4; k++)
@@ -749,7 +749,7 @@ int main(int argc, char **argv)
     t_all = now_s();
     for (f = 0; f < o.frames; f++) {
         if (rank == 0 && make_camera(&o, ctx, f, &cam)) {
-            if (p > 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+            if (p > 1) pvr_ctx_abort(ctx, &err);
             goto out;
         }
         if ((s = pvr_ctx_frame(ctx, rank == 0 ? &cam : NULL, tf, rank == 0 ? &o.rp : NULL, img, &st, &err))) {
@@ -763,7 +763,7 @@ int main(int argc, char **argv)
             double t0 = now_s();
             if (!name) {
                 fprintf(stderr, "%s: out of memory\n", prog);
-                if (f < o.frames - 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+                if (f < o.frames - 1) pvr_ctx_abort(ctx, &err);
                 goto out;
             }
             if (o.have_bg) pvr_image_background(img, o.bg); /* in memory: every output type shows it */
@@ -774,7 +774,7 @@ int main(int argc, char **argv)
                 fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
                 free(name);
                 /* the other ranks finish their frames; we stop after this one */
-                if (f < o.frames - 1) pvr_ctx_frame(ctx, NULL, NULL, NULL, NULL, NULL, &err);
+                if (f < o.frames - 1) pvr_ctx_abort(ctx, &err);
                 goto out;
             }
             free(name);

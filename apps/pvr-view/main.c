@@ -914,7 +914,7 @@ int main(int argc, char **argv)
         pvr_read_opts ro = {data_root, 0};
         if ((s = pvr_volume_open_opts(sv.volume_name, &ro, &vol, &err))) {
             fprintf(stderr, "%s: %s\n", prog, err.msg[0] ? err.msg : pvr_strerror(s));
-            if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err);
+            if (p > 1) pvr_ctx_abort(ctx, &err);
             goto out;
         }
         pvr_volume_range(vol, sv.range);

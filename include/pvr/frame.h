@@ -114,10 +114,12 @@ void pvr_ctx_volume_box(const pvr_ctx *c, double lo[3], double hi[3]);
 void pvr_ctx_brick_box(const pvr_ctx *c, int lo[3], int hi[3]);
 
 /* One frame. Rank 0's camera, TF and params are the frame's (broadcast);
- * other ranks pass NULL or the same ones: a rank whose own differ (any
- * camera, TF or render setting, compared value by value) gets PVR_EINVAL
+ * other ranks pass NULL for any of them, or the same ones: a rank that
+ * passes all three, differing from rank 0's in any camera, TF or render
+ * setting (compared value by value, field by field), gets PVR_EINVAL
  * after the frame, naming the field and both values, and so does rank 0,
- * naming that rank (the image was made with rank 0's).
+ * naming that rank; the image is made with rank 0's, and the other ranks
+ * return PVR_OK.
  * out: rank 0's final image (the camera's size); a missing or
  * wrong-size out on rank 0 aborts the frame on every rank (PVR_EINVAL on
  * rank 0, PVR_ECANCELED on the others), as a NULL camera, TF or params do.
