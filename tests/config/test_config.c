@@ -19,6 +19,7 @@
  *   field_takes_effect    cfg.zmq_curve turns CURVE on (and off against
  *                         PVR_ZMQ_CURVE=1); cfg.hosts_file is the file zmq
  *                         reads
+ *   zmq_node_by_host      two zmq ranks on loopback are one host of two
  *   threads_share         pvr_threads_share splits the cores: sum = cores,
  *                         shares differ by at most one, never 0
  *   loop_node_threads     ranks of a loop job are all on one host; their
@@ -28,6 +29,7 @@
  */
 #define _GNU_SOURCE
 #include <criterion/criterion.h>
+#include <pthread.h>
 #include <sched.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -35,6 +37,7 @@
 
 #include "pvr/pvr.h"
 #include "pvr/loop.h"
+#include "support/launch.h"
 #ifdef PVR_WITH_ZMQ
 #include "../../transports/zmq/zmq_internal.h"
 #endif
@@ -312,6 +315,67 @@ Test(config, field_takes_effect)
     cr_expect_eq(zmq1(0, NULL, 2, &t, &err), PVR_ENOENT, "%s", err.msg);
     cr_expect(strstr(err.msg, "/nonexistent/from-env") != NULL, "%s", err.msg);
     unsetenv("PVR_HOSTS_FILE");
+#else
+    cr_skip_test("zmq not built in");
+#endif
+}
+
+#ifdef PVR_WITH_ZMQ
+typedef struct zmq_rank {
+    const char *eps;
+    int rank;
+    pvr_status st;
+    int node_size, node_rank;
+    char msg[PVR_ERR_MAX];
+} zmq_rank;
+
+static void *zmq_rank_main(void *p)
+{
+    zmq_rank *z = p;
+    pvr_transport_config cfg;
+    pvr_transport *t = NULL;
+    pvr_err err;
+    memset(&err, 0, sizeof err);
+    pvr_transport_config_default(&cfg);
+    cfg.rank = z->rank;
+    cfg.size = 2;
+    cfg.job = "config-node";
+    cfg.token = TOKEN;
+    cfg.endpoints = z->eps;
+    cfg.timeout_ms = 60000;
+    z->st = pvr_transport_open("zmq", &cfg, &t, &err);
+    snprintf(z->msg, sizeof z->msg, "%s", err.msg);
+    z->node_size = pvr_transport_node_size(t);
+    z->node_rank = pvr_transport_node_rank(t);
+    if (t) pvr_barrier(t);
+    pvr_transport_close(t);
+    return NULL;
+}
+#endif
+
+/* zmq counts the ranks whose endpoints name this host: two on loopback are
+ * one host of two ranks */
+Test(config, zmq_node_by_host)
+{
+#ifdef PVR_WITH_ZMQ
+    char eps[128];
+    pthread_t th[2];
+    zmq_rank z[2];
+    int p0 = pvrt_free_port(), p1 = pvrt_free_port();
+    cr_assert(p0 > 0 && p1 > 0 && p0 != p1);
+    snprintf(eps, sizeof eps, "127.0.0.1:%d,127.0.0.1:%d", p0, p1);
+    for (int r = 0; r < 2; r++) {
+        memset(&z[r], 0, sizeof z[r]);
+        z[r].eps = eps;
+        z[r].rank = r;
+        cr_assert_eq(pthread_create(&th[r], NULL, zmq_rank_main, &z[r]), 0);
+    }
+    for (int r = 0; r < 2; r++) pthread_join(th[r], NULL);
+    for (int r = 0; r < 2; r++) {
+        cr_assert_eq(z[r].st, PVR_OK, "rank %d: %s", r, z[r].msg);
+        cr_expect_eq(z[r].node_size, 2, "rank %d: node size %d", r, z[r].node_size);
+        cr_expect_eq(z[r].node_rank, r, "rank %d: node rank %d", r, z[r].node_rank);
+    }
 #else
     cr_skip_test("zmq not built in");
 #endif
