@@ -60,8 +60,24 @@ void pvr_ctx_destroy(pvr_ctx *c);
 int pvr_ctx_rank(const pvr_ctx *c);
 int pvr_ctx_size(const pvr_ctx *c);
 pvr_status pvr_ctx_set_compositor(pvr_ctx *c, const char *compositor);
-/* Render threads for this rank (0 = all cores); not broadcast. */
+/* Render threads for this rank (0 = pvr_threads_default(transport): this
+ * rank's share of its host's cores); not broadcast. */
 void pvr_ctx_set_threads(pvr_ctx *c, int threads);
+/* The threads this rank renders with: the set count, else the default. */
+int pvr_ctx_threads(const pvr_ctx *c);
+
+/*
+ * Default render threads per rank: this rank's share of its host's cores
+ * among the job's ranks on that host (pvr_transport_node_size), so p ranks
+ * on one node do not each start a thread per core. The cores are those
+ * this process may run on (omp_get_num_procs: the affinity mask a launcher
+ * set); OMP_NUM_THREADS, when set, is taken as it is. t NULL: one rank
+ * (every core). At least 1.
+ */
+int pvr_threads_default(const pvr_transport *t);
+/* The share: cores split over node_size ranks as evenly as can be (the
+ * first cores % node_size node ranks get one more), at least 1 each. */
+int pvr_threads_share(int cores, int node_size, int node_rank);
 /* PVR_COMPOSITE_* flags for compositing and the gather on this rank (0 =
  * sparse pieces allowed, pixels read in place on load/store transports;
  * PVR_COMPOSITE_DENSE sends every piece dense, PVR_COMPOSITE_COPY sends
@@ -76,6 +92,16 @@ void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags);
 void pvr_ctx_set_show_bricks(pvr_ctx *c, int on);
 
 /*
+ * Rank 0 calls this instead of its next pvr_ctx_distribute or
+ * pvr_ctx_frame to abort the job: the other ranks' call (whichever of the
+ * two they are in) returns PVR_ECANCELED. PVR_EINVAL on another rank.
+ * (Passing NULL for the volume, or for the camera, TF or params, still
+ * aborts the same way.) A rank 0 in one call while another rank is in the
+ * other is PVR_EPROTO on that rank, naming both.
+ */
+pvr_status pvr_ctx_abort(pvr_ctx *c, pvr_err *err);
+
+/*
  * Distributes the volume: rank 0 passes it (the others NULL). Rank 0 may
  * pass NULL too, to abort the job: every rank then returns PVR_ECANCELED.
  * range (rank 0; NULL = the volume's) is the TF's value range.
@@ -87,7 +113,14 @@ void pvr_ctx_volume_box(const pvr_ctx *c, double lo[3], double hi[3]);
 /* This rank's owned box (voxel indices). */
 void pvr_ctx_brick_box(const pvr_ctx *c, int lo[3], int hi[3]);
 
-/* One frame. out: rank 0's final image (the camera's size); a missing or
+/* One frame. Rank 0's camera, TF and params are the frame's (broadcast);
+ * other ranks pass NULL for any of them, or the same ones: a rank that
+ * passes all three, differing from rank 0's in any camera, TF or render
+ * setting (compared value by value, field by field), gets PVR_EINVAL
+ * after the frame, naming the field and both values, and so does rank 0,
+ * naming that rank; the image is made with rank 0's, and the other ranks
+ * return PVR_OK.
+ * out: rank 0's final image (the camera's size); a missing or
  * wrong-size out on rank 0 aborts the frame on every rank (PVR_EINVAL on
  * rank 0, PVR_ECANCELED on the others), as a NULL camera, TF or params do.
  * PVR_OK on any rank means rank 0 holds the frame's complete image (see
