@@ -6,6 +6,7 @@
  * its own test, so a crash names the group.
  */
 #include <criterion/criterion.h>
+#include <stdint.h>
 #include <math.h>
 #include <string.h>
 #include "pvr/pvr.h"
@@ -220,6 +221,16 @@ Test(api_null, render_and_brick)
     pvr_brick_world_box(NULL, wl, wh);
     cr_expect(wl[0] == 0 && wh[0] == 0);
     pvr_brick_volume_box(NULL, wl, wh);
+    {
+        int mlo[3] = {7, 7, 7}, mcd[3] = {7, 7, 7};
+        uint64_t cnt = 7;
+        pvr_brick_macrocell_grid(NULL, mlo, mcd);
+        cr_expect(mlo[0] == 0 && mlo[1] == 0 && mlo[2] == 0 && mcd[0] == 0 && mcd[1] == 0 && mcd[2] == 0,
+                  "a NULL brick has an empty macrocell grid at 0 (%d %d %d, %d %d %d)", mlo[0], mlo[1], mlo[2], mcd[0],
+                  mcd[1], mcd[2]);
+        pvr_brick_macrocell_grid(NULL, NULL, NULL); /* no outputs: nothing to write */
+        cr_expect_eq(pvr_brick_nonempty_cells(NULL, NULL, NULL, NULL, &cnt, NULL), PVR_EINVAL);
+    }
     r = pvr_brick_footprint(NULL, NULL);
     cr_expect(pvr_rect_empty(r));
     cr_expect_eq(pvr_render_brick(NULL, NULL, NULL, NULL, NULL, NULL, NULL), PVR_EINVAL);
