@@ -172,3 +172,28 @@ void pvr_decomp_order(const pvr_decomp *d, const pvr_camera *cam, const double s
     }
     decomp_order_rec(d, 0, cam, spacing, origin, order, &k);
 }
+
+/* A tree built elsewhere (lib/insitu.c: a host's layout): nodes as given,
+ * node 0 the root, leaves holding one rank each (r0; any numbering), and
+ * each rank's owned box. */
+pvr_status pvri_decomp_from_nodes(int p, int nnodes, const pvr_decomp_node *nodes, const int (*box)[6],
+                                  pvr_decomp **out)
+{
+    pvr_decomp *d;
+    *out = NULL;
+    if (p < 1 || nnodes < 1 || nnodes > 2 * p) return PVR_EINVAL;
+    d = calloc(1, sizeof *d);
+    if (!d) return PVR_ENOMEM;
+    d->p = p;
+    d->nnodes = nnodes;
+    d->node = calloc((size_t)nnodes, sizeof *d->node);
+    d->box = calloc((size_t)p, sizeof *d->box);
+    if (!d->node || !d->box) {
+        pvr_decomp_destroy(d);
+        return PVR_ENOMEM;
+    }
+    memcpy(d->node, nodes, (size_t)nnodes * sizeof *d->node);
+    memcpy(d->box, box, (size_t)p * sizeof *d->box);
+    *out = d;
+    return PVR_OK;
+}

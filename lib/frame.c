@@ -21,6 +21,7 @@
 #include "pvri.h"
 #include "pvr/frame.h"
 #include "composite/composite.h" /* pvri_compositor_code */
+#include "insitui.h"                /* the in-situ path's hooks (lib/insitu.c) */
 
 #define FRAME_TAG_BRICK PVRI_TAG_FRAME_BRICK /* lib/tags.h */
 #define FRAME_MAX_TF_POINTS PVR_TF_MAX_POINTS /* pvr/tf.h: a TF that parses always fits */
@@ -39,6 +40,7 @@ struct pvr_ctx {
     pvr_image *img;
     int distributed;
     int show_bricks; /* rank 0's is broadcast: tint each rank's partial image */
+    pvri_insitu *insitu; /* the host's layout (pvr_ctx_set_block), or NULL */
 };
 
 static double frame_now(void)
@@ -73,6 +75,7 @@ pvr_status pvr_ctx_create(pvr_transport *t, const char *compositor, pvr_ctx **ou
 void pvr_ctx_destroy(pvr_ctx *c)
 {
     if (!c) return;
+    pvri_insitu_free(c->insitu);
     pvr_decomp_destroy(c->decomp);
     pvr_brick_destroy(c->brick);
     pvr_image_destroy(c->img);
@@ -202,6 +205,8 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
     if (!(hdr[12] >= 0 && hdr[12] <= 3) || hdr[12] != floor(hdr[12]))
         return pvr_err_set(err, PVR_EPROTO, "distribute: bad voxel type from rank 0");
     type = (pvr_voxel_type)(int)hdr[12];
+    pvri_insitu_free(c->insitu); /* a whole volume replaces a host's layout */
+    c->insitu = NULL;
     pvr_decomp_destroy(c->decomp);
     c->decomp = NULL;
     pvr_brick_destroy(c->brick);
@@ -497,4 +502,35 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     if ((s = ctx_reduce_stats(c, &st))) return pvr_err_set(err, s, "frame: collecting statistics failed");
     if (stats) *stats = st;
     return PVR_OK;
+}
+
+/* --- hooks of the in-situ path (insitui.h) ----------------------------------- */
+
+pvr_transport *pvri_ctx_transport(pvr_ctx *c) { return c->t; }
+pvri_insitu **pvri_ctx_insitu(pvr_ctx *c) { return &c->insitu; }
+
+void pvri_ctx_install(pvr_ctx *c, const int gdims[3], const double spacing[3], const double origin[3],
+                      const double range[2], pvr_decomp *d, pvr_brick *b)
+{
+    int a;
+    for (a = 0; a < 3; a++) {
+        c->gdims[a] = gdims[a];
+        c->spacing[a] = spacing[a];
+        c->origin[a] = origin[a];
+    }
+    c->range[0] = range[0];
+    c->range[1] = range[1];
+    if (d) {
+        pvr_decomp_destroy(c->decomp);
+        c->decomp = d;
+    }
+    pvr_brick_destroy(c->brick);
+    c->brick = b;
+    c->distributed = c->decomp && c->brick;
+}
+
+void pvri_ctx_range(const pvr_ctx *c, double range[2])
+{
+    range[0] = c->range[0];
+    range[1] = c->range[1];
 }

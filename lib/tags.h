@@ -24,6 +24,9 @@
 
 /* lib/frame.c: the bricks scattered from rank 0, one distribute at a time */
 #define PVRI_TAG_FRAME_BRICK (PVR_TAG_USER_MAX + 0x10)
+/* lib/insitu.c: ghost voxels, at most one message per pair and direction
+ * per set/update (collective calls, in the same order on every rank) */
+#define PVRI_TAG_INSITU_GHOST (PVR_TAG_USER_MAX + 0x11)
 
 /* lib/composite.c and lib/composite/: one composite or gather at a time */
 #define PVRI_TAG_COMPOSITE (PVR_TAG_USER_MAX + 0x100)       /* serial's pieces */

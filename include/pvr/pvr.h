@@ -17,6 +17,7 @@
 #include "decomp.h"
 #include "composite.h"
 #include "frame.h"
+#include "insitu.h"
 #include "reference.h"
 
 #ifdef __cplusplus

@@ -31,16 +31,51 @@ typedef struct bswap_tree {
     int *parent; /* per node */
 } bswap_tree;
 
+/* *k < 0 afterwards when the tree is not of that shape (a leaf above
+ * depth D, more than np2 depth-D nodes). */
 static void bswap_collect(const pvr_decomp *d, int node, int D, bswap_tree *bt, int *k)
 {
     pvr_decomp_node nd;
+    if (*k < 0) return;
     pvr_decomp_node_get(d, node, &nd);
     if (nd.depth == D) {
+        if (*k >= bt->np2) {
+            *k = -1;
+            return;
+        }
         bt->leaf[(*k)++] = node;
+        return;
+    }
+    if (nd.lo_child < 0 || nd.hi_child < 0) {
+        *k = -1;
         return;
     }
     bswap_collect(d, nd.lo_child, D, bt, k);
     bswap_collect(d, nd.hi_child, D, bt, k);
+}
+
+/* 1 when the depth-D nodes hold ranks 0 .. p-1 in leaf order, one rank
+ * each (a leaf) or two sibling leaves r0, r0 + 1: what the tree-based
+ * scheme below assumes. pvr_decomp_create's trees are; a host's layout
+ * (pvr_ctx_set_block: any rank numbering, unbalanced trees) may not be. */
+static int bswap_tree_fits(const pvr_decomp *d, const bswap_tree *bt, int p)
+{
+    int e, next = 0;
+    for (e = 0; e < bt->np2; e++) {
+        pvr_decomp_node nd, a, b;
+        pvr_decomp_node_get(d, bt->leaf[e], &nd);
+        if (nd.r0 != next || nd.n < 1 || nd.n > 2) return 0;
+        if (nd.n == 1 && nd.lo_child >= 0) return 0;
+        if (nd.n == 2) {
+            if (nd.lo_child < 0 || nd.hi_child < 0) return 0;
+            pvr_decomp_node_get(d, nd.lo_child, &a);
+            pvr_decomp_node_get(d, nd.hi_child, &b);
+            if (a.lo_child >= 0 || b.lo_child >= 0 || a.r0 != nd.r0 || b.r0 != nd.r0 + 1 || a.n != 1 || b.n != 1)
+                return 0;
+        }
+        next += nd.n;
+    }
+    return next == p;
 }
 
 static pvr_status bswap_tree_build(const pvr_decomp *d, int p, bswap_tree *bt)
@@ -62,7 +97,57 @@ static pvr_status bswap_tree_build(const pvr_decomp *d, int p, bswap_tree *bt)
         }
     }
     bswap_collect(d, 0, bt->D, bt, &k);
-    return k == bt->np2 ? PVR_OK : PVR_ESTATE;
+    return k == bt->np2 && bswap_tree_fits(d, bt, p) ? PVR_OK : PVR_ESTATE;
+}
+
+/*
+ * The same scheme over the frame's visibility order instead of the tree,
+ * for trees of any shape and rank numbering: pairs of neighbours in the
+ * order fold (positions 2i + 1 into 2i, for the first p - 2^D pairs), the
+ * 2^D remaining ranks are indexed e in order, and stage s pairs e with
+ * e ^ (1 << s). Every group a stage combines is a run of consecutive
+ * positions, so blending the lower e in front is exact for any layout;
+ * partners change with the view.
+ */
+static pvr_status bswap_by_order(pvri_comp *c, pvr_rect *piece)
+{
+    pvr_image *img = c->img;
+    pvr_rect region = {0, 0, img->width, img->height}, none = {0, 0, 0, 0};
+    pvri_dst d;
+    pvr_status s = PVR_OK;
+    int D = 0, np2, extra, pos = c->pos[c->rank], e, st;
+    while ((2 << D) <= c->p) D++;
+    np2 = 1 << D;
+    extra = c->p - np2;
+    pvri_dst_of_image(img, &d);
+    if (pos < 2 * extra) {
+        if (pos & 1) return pvri_comp_exchange(c, c->order[pos - 1], img->active, -1, none, PVRI_TAG_FOLD, NULL, 0);
+        s = pvri_comp_exchange(c, -1, none, c->order[pos + 1], region, PVRI_TAG_FOLD, &d, 0); /* behind us */
+        if (s) return s;
+        e = pos / 2;
+    } else {
+        e = pos - extra;
+    }
+    for (st = 0; st < D; st++) {
+        int iam_low = !((e >> st) & 1), pe = e ^ (1 << st);
+        int partner = pe < extra ? c->order[2 * pe] : c->order[pe + extra];
+        pvr_rect keep = region, give = region, send_r;
+        if (region.x1 - region.x0 >= region.y1 - region.y0) {
+            int mid = region.x0 + (region.x1 - region.x0) / 2;
+            if (iam_low) { keep.x1 = mid; give.x0 = mid; } else { keep.x0 = mid; give.x1 = mid; }
+        } else {
+            int mid = region.y0 + (region.y1 - region.y0) / 2;
+            if (iam_low) { keep.y1 = mid; give.y0 = mid; } else { keep.y0 = mid; give.y1 = mid; }
+        }
+        send_r = pvr_rect_intersect(img->active, give);
+        img->active = pvr_rect_intersect(img->active, keep);
+        /* the low half comes first in the order: in front */
+        s = pvri_comp_exchange(c, partner, send_r, partner, keep, PVRI_TAG_BSWAP(st), &d, !iam_low);
+        if (s) return s;
+        region = keep;
+    }
+    *piece = pvr_rect_intersect(img->active, region);
+    return PVR_OK;
 }
 
 static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
@@ -78,8 +163,10 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
 
     pvri_dst_of_image(img, &d);
     if ((s = bswap_tree_build(job->decomp, c->p, &bt))) {
-        s = pvr_err_set(c->err, s, "binary-swap: cannot build the swap tree");
-        goto out;
+        free(bt.leaf);
+        free(bt.parent);
+        if (s == PVR_ESTATE) return bswap_by_order(c, piece); /* not the shape above */
+        return pvr_err_set(c->err, s, "binary-swap: cannot build the swap tree");
     }
     for (e = 0; e < bt.np2; e++) { /* my depth-D node */
         pvr_decomp_node_get(job->decomp, bt.leaf[e], &nd);

@@ -1,0 +1,27 @@
+/*
+ * insitui.h - internal interface between the context (lib/frame.c), the
+ * k-d tree (lib/decomp.c) and the in-situ path (lib/insitu.c).
+ */
+#ifndef PVRI_INSITUI_H
+#define PVRI_INSITUI_H
+
+#include "pvr/frame.h"
+#include "pvr/decomp.h"
+
+typedef struct pvri_insitu pvri_insitu;
+void pvri_insitu_free(pvri_insitu *s);
+
+/* frame.c */
+pvr_transport *pvri_ctx_transport(pvr_ctx *c);
+pvri_insitu **pvri_ctx_insitu(pvr_ctx *c);
+/* Takes d (NULL: keep the context's tree) and b (the new brick; the old
+ * one is destroyed); the context is ready for frames when it has both. */
+void pvri_ctx_install(pvr_ctx *c, const int gdims[3], const double spacing[3], const double origin[3],
+                      const double range[2], pvr_decomp *d, pvr_brick *b);
+void pvri_ctx_range(const pvr_ctx *c, double range[2]);
+
+/* decomp.c: a tree built elsewhere (copied). */
+pvr_status pvri_decomp_from_nodes(int p, int nnodes, const pvr_decomp_node *nodes, const int (*box)[6],
+                                  pvr_decomp **out);
+
+#endif
