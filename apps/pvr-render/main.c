@@ -7,6 +7,9 @@
  * is ever left behind.
  */
 #include <errno.h>
+#include <fcntl.h>
+#include <stdint.h>
+#include <sys/stat.h>
 #include <getopt.h>
 #include <limits.h>
 #include <pthread.h>
@@ -38,6 +41,8 @@ typedef struct opts {
     int copy; /* --no-in-place */
     double budget;
     int verify; /* --verify: check the frame against a converged reference */
+    const char *decomp; /* --decomp kd|slabs|blocks:AxBxC: the in-situ path */
+    int dgrid[3];       /* blocks:AxBxC */
     double eye[3], focus[3], up[3];
     float bg[3];
     int have_bg, alpha, show_bricks, gif, fps; /* --background, --alpha, --show-bricks, -o x.gif, --fps */
@@ -98,6 +103,11 @@ static void usage(FILE *f)
             "                         (groups of at most K) | auto (the cost model's pick for\n"
             "                         p and the image size); default binary-swap\n"
             "  -n, --frames N         render N frames with the data resident (default 1)\n"
+            "      --decomp LAYOUT    kd | slabs | blocks:AxBxC: each rank loads only its own block\n"
+            "                         (the in-situ path, pvr_ctx_set_block; ghosts exchanged by pvr)\n"
+            "                         instead of rank 0 reading and scattering the whole volume;\n"
+            "                         raw files and builtin:ml / builtin:shells are read / evaluated\n"
+            "                         on the block only, other volumes are read whole on each rank\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
             );
@@ -254,7 +264,7 @@ static int parse_pattern(opts *o)
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
     OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE,
-    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS, OPT_VERIFY
+    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS, OPT_VERIFY, OPT_DECOMP
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -279,6 +289,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"no-in-place", no_argument, 0, OPT_NOINPLACE}, {"data-root", required_argument, 0, OPT_DATAROOT},
         {"alpha", no_argument, 0, OPT_ALPHA}, {"show-bricks", no_argument, 0, OPT_SHOWBRICKS},
         {"fps", required_argument, 0, OPT_FPS}, {"verify", no_argument, 0, OPT_VERIFY},
+        {"decomp", required_argument, 0, OPT_DECOMP},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -395,6 +406,17 @@ static int parse_args(int argc, char **argv, opts *o)
                 return fail("--error-budget '%s': expected an RMSE in (0, 1]%s", optarg, "");
             break;
         case OPT_VERIFY: o->verify = 1; break;
+        case OPT_DECOMP: {
+            char x1, x2, tail;
+            o->decomp = optarg;
+            if (strcmp(optarg, "kd") && strcmp(optarg, "slabs") &&
+                (strncmp(optarg, "blocks:", 7) ||
+                 sscanf(optarg + 7, "%d%c%d%c%d%c", &o->dgrid[0], &x1, &o->dgrid[1], &x2, &o->dgrid[2], &tail) != 5 ||
+                 x1 != 'x' || x2 != 'x' || o->dgrid[0] < 1 || o->dgrid[1] < 1 || o->dgrid[2] < 1 ||
+                 o->dgrid[0] > 4096 || o->dgrid[1] > 4096 || o->dgrid[2] > 4096))
+                return fail("--decomp '%s': expected kd, slabs or blocks:AxBxC (A, B, C >= 1)%s", optarg, "");
+            break;
+        }
         case OPT_ORBIT:
             if (parse_double(optarg, -360, 360, 0, &o->orbit))
                 return fail("--orbit '%s': expected degrees in [-360, 360]%s", optarg, "");
@@ -432,6 +454,9 @@ static int parse_args(int argc, char **argv, opts *o)
                     o->output, "");
     if (o->have_eye != o->have_focus)
         return fail("--eye and --focus go together%s%s", "", "");
+    if (o->decomp && (o->verify || o->budget > 0))
+        return fail("--decomp: --error-budget and --verify need the whole volume on rank 0; not with --decomp%s%s", "",
+                    "");
     if (o->verify && !(o->budget > 0))
         return fail("--verify checks an error budget: give --error-budget E too%s%s", "", "");
     if (!o->have_orbit) o->orbit = o->frames > 1 ? 360.0 / o->frames : 0;
@@ -634,6 +659,237 @@ static int make_camera(const opts *o, const pvr_ctx *ctx, int f, pvr_camera *cam
     return 0;
 }
 
+/* --- --decomp: every rank loads its own block (the in-situ path) ------------ */
+
+/* This rank's box (point ownership: neighbours share their boundary plane)
+ * of the layout over p ranks. */
+static int decomp_box(const opts *o, const int dims[3], int p, int rank, int lo[3], int hi[3])
+{
+    pvr_err err = {{0}};
+    int a, n[3] = {1, 1, p}, idx[3];
+    if (!strcmp(o->decomp, "kd")) {
+        pvr_decomp *d;
+        if (pvr_decomp_create(dims, p, &d, &err)) {
+            fprintf(stderr, "%s: --decomp kd: %s\n", prog, err.msg);
+            return 1;
+        }
+        pvr_decomp_brick(d, rank, lo, hi);
+        pvr_decomp_destroy(d);
+        return 0;
+    }
+    if (o->decomp[0] == 'b') {
+        memcpy(n, o->dgrid, sizeof n);
+        if ((long long)n[0] * n[1] * n[2] != p) {
+            fprintf(stderr, "%s: --decomp %s: %lld blocks for %d ranks (want one block per rank)\n", prog, o->decomp,
+                    (long long)n[0] * n[1] * n[2], p);
+            return 2;
+        }
+    }
+    idx[0] = rank % n[0];
+    idx[1] = rank / n[0] % n[1];
+    idx[2] = rank / (n[0] * n[1]);
+    for (a = 0; a < 3; a++) {
+        lo[a] = (int)((long long)(dims[a] - 1) * idx[a] / n[a]);
+        hi[a] = (int)((long long)(dims[a] - 1) * (idx[a] + 1) / n[a]);
+        if (hi[a] <= lo[a]) {
+            fprintf(stderr, "%s: --decomp %s: %d blocks along %c do not fit %d voxels (each needs a cell)\n", prog,
+                    o->decomp, n[a], "xyz"[a], dims[a]);
+            return 2;
+        }
+    }
+    return 0;
+}
+
+typedef struct block_src {
+    pvr_block b;
+    void *mem;         /* the block's voxels when loaded alone */
+    pvr_volume *whole; /* else the whole volume */
+} block_src;
+
+static size_t box_voxels(const int lo[3], const int hi[3])
+{
+    return (size_t)(hi[0] - lo[0] + 1) * (size_t)(hi[1] - lo[1] + 1) * (size_t)(hi[2] - lo[2] + 1);
+}
+
+/* A raw file: pread the block's rows only. */
+static int block_raw(const opts *o, int p, int rank, block_src *bs)
+{
+    pvr_err err = {{0}};
+    pvr_voxel_type ty;
+    pvr_endian en;
+    double sp[3];
+    int d[3], lo[3], hi[3], fd, rc, a, j, k;
+    size_t es, row;
+    struct stat stt;
+    char *m;
+    const unsigned one = 1;
+    int host_le = *(const unsigned char *)&one == 1;
+    if (pvr_raw_spec_parse(o->raw, d, &ty, sp, &en, &err)) {
+        fprintf(stderr, "%s: --raw '%s': %s\n", prog, o->raw, err.msg);
+        return 2;
+    }
+    if ((rc = decomp_box(o, d, p, rank, lo, hi))) return rc;
+    es = pvr_voxel_size(ty);
+    if ((fd = open(o->volume, O_RDONLY | O_NONBLOCK)) < 0 || fstat(fd, &stt) != 0 || !S_ISREG(stt.st_mode)) {
+        fprintf(stderr, "%s: %s: %s\n", prog, o->volume, fd < 0 ? strerror(errno) : "not a regular file");
+        if (fd >= 0) close(fd);
+        return 1;
+    }
+    if ((unsigned long long)stt.st_size != (unsigned long long)d[0] * d[1] * d[2] * es) {
+        fprintf(stderr, "%s: %s: %lld bytes, the --raw geometry wants %llu\n", prog, o->volume,
+                (long long)stt.st_size, (unsigned long long)d[0] * d[1] * d[2] * es);
+        close(fd);
+        return 1;
+    }
+    row = (size_t)(hi[0] - lo[0] + 1) * es;
+    if (!(m = bs->mem = malloc(box_voxels(lo, hi) * es))) {
+        close(fd);
+        fprintf(stderr, "%s: out of memory for the block\n", prog);
+        return 1;
+    }
+    for (k = lo[2]; k <= hi[2]; k++)
+        for (j = lo[1]; j <= hi[1]; j++, m += row) {
+            off_t at = (off_t)((((size_t)k * (size_t)d[1] + (size_t)j) * (size_t)d[0] + (size_t)lo[0]) * es);
+            if (pread(fd, m, row, at) != (ssize_t)row) {
+                fprintf(stderr, "%s: %s: reading row y %d z %d failed\n", prog, o->volume, j, k);
+                close(fd);
+                return 1;
+            }
+            if (es > 1 && (en == PVR_BIG_ENDIAN) == host_le)
+                for (size_t i = 0; i < row; i += es) {
+                    char t0 = m[i];
+                    m[i] = m[i + 1];
+                    m[i + 1] = t0;
+                }
+        }
+    close(fd);
+    pvr_block_init(&bs->b);
+    for (a = 0; a < 3; a++) {
+        bs->b.gdims[a] = d[a];
+        bs->b.spacing[a] = sp[a];
+        bs->b.lo[a] = lo[a];
+        bs->b.hi[a] = hi[a];
+    }
+    bs->b.type = ty;
+    bs->b.data = bs->mem;
+    return 0;
+}
+
+/* builtin:ml:N[:TYPE] / builtin:shells:N[:TYPE]: the function on the block
+ * only, stored as pvr_volume_open stores it (pvr/volume.h). 1 when spec is
+ * not one of them. */
+static int block_builtin(const opts *o, int p, int rank, block_src *bs, int *rc)
+{
+    const char *v = o->volume, *q;
+    double (*f)(double, double, double);
+    pvr_voxel_type ty = PVR_FLOAT32;
+    char *end;
+    long n;
+    int d[3], lo[3], hi[3], a, i, j, k;
+    double h;
+    size_t es, at = 0;
+    if (!strncmp(v, "builtin:ml:", 11)) f = pvr_marschner_lobb, q = v + 11;
+    else if (!strncmp(v, "builtin:shells:", 15)) f = pvr_shells, q = v + 15;
+    else return 1;
+    n = strtol(q, &end, 10);
+    if (end == q || n < 2 || n > 4096 || (*end && (*end != ':' || pvr_voxel_type_parse(end + 1, &ty)))) return 1;
+    d[0] = d[1] = d[2] = (int)n;
+    if ((*rc = decomp_box(o, d, p, rank, lo, hi))) return 0;
+    es = pvr_voxel_size(ty);
+    if (!(bs->mem = malloc(box_voxels(lo, hi) * es))) {
+        fprintf(stderr, "%s: out of memory for the block\n", prog);
+        *rc = 1;
+        return 0;
+    }
+    h = 2.0 / (double)(n - 1);
+    for (k = lo[2]; k <= hi[2]; k++)
+        for (j = lo[1]; j <= hi[1]; j++)
+            for (i = lo[0]; i <= hi[0]; i++, at++) {
+                double x = f(-1 + i * h, -1 + j * h, -1 + k * h), c = x < 0 ? 0 : x > 1 ? 1 : x;
+                char *dst = (char *)bs->mem + at * es;
+                if (ty == PVR_FLOAT32) { float y = (float)x; memcpy(dst, &y, 4); }
+                else if (ty == PVR_UINT8) *(uint8_t *)dst = (uint8_t)round(c * 255.0);
+                else if (ty == PVR_UINT16) { uint16_t y = (uint16_t)round(c * 65535.0); memcpy(dst, &y, 2); }
+                else { int16_t y = (int16_t)((long)round(c * 65535.0) - 32768L); memcpy(dst, &y, 2); }
+            }
+    pvr_block_init(&bs->b);
+    for (a = 0; a < 3; a++) {
+        bs->b.gdims[a] = d[a];
+        bs->b.spacing[a] = h;
+        bs->b.origin[a] = -1;
+        bs->b.lo[a] = lo[a];
+        bs->b.hi[a] = hi[a];
+    }
+    bs->b.type = ty;
+    bs->b.data = bs->mem;
+    *rc = 0;
+    return 0;
+}
+
+/* Anything else: the whole volume on each rank, the block a strided view
+ * into it (no copy). */
+static int block_whole(const opts *o, int p, int rank, block_src *bs)
+{
+    pvr_err err = {{0}};
+    pvr_read_opts ro = {o->data_root, 0};
+    int d[3], lo[3], hi[3], a, rc;
+    size_t es;
+    double sp[3], org[3];
+    if (pvr_volume_open_opts(o->volume, &ro, &bs->whole, &err)) {
+        fprintf(stderr, "%s: %s\n", prog, err.msg);
+        return 1;
+    }
+    pvr_volume_dims(bs->whole, d);
+    pvr_volume_spacing(bs->whole, sp);
+    pvr_volume_origin(bs->whole, org);
+    if ((rc = decomp_box(o, d, p, rank, lo, hi))) return rc;
+    es = pvr_voxel_size(pvr_volume_type(bs->whole));
+    pvr_block_init(&bs->b);
+    for (a = 0; a < 3; a++) {
+        bs->b.gdims[a] = d[a];
+        bs->b.spacing[a] = sp[a];
+        bs->b.origin[a] = org[a];
+        bs->b.lo[a] = lo[a];
+        bs->b.hi[a] = hi[a];
+    }
+    bs->b.type = pvr_volume_type(bs->whole);
+    bs->b.data = (const char *)pvr_volume_cdata(bs->whole) +
+                 (((size_t)lo[2] * (size_t)d[1] + (size_t)lo[1]) * (size_t)d[0] + (size_t)lo[0]) * es;
+    bs->b.stride[0] = (ptrdiff_t)es;
+    bs->b.stride[1] = (ptrdiff_t)(es * (size_t)d[0]);
+    bs->b.stride[2] = (ptrdiff_t)(es * (size_t)d[0] * (size_t)d[1]);
+    if (rank == 0 && !o->quiet)
+        fprintf(stderr, "%s: --decomp: %s is read whole on each rank (raw files and builtin:ml / builtin:shells "
+                        "are loaded per block)\n", prog, o->volume);
+    return 0;
+}
+
+/* Loads this rank's block and hands it to the context (collective: a rank
+ * that failed still takes part, so the others fail with a message); rank 0
+ * also opens the TF. */
+static int load_block(const opts *o, pvr_ctx *ctx, int p, int rank, pvr_tf **tf)
+{
+    pvr_err err = {{0}};
+    block_src bs;
+    int rc = 0;
+    pvr_status s;
+    memset(&bs, 0, sizeof bs);
+    if (o->raw) rc = block_raw(o, p, rank, &bs);
+    else if (block_builtin(o, p, rank, &bs, &rc)) rc = block_whole(o, p, rank, &bs);
+    if (!rc && rank == 0 && (s = pvr_tf_open_for(o->tf, bs.whole, tf, &err))) {
+        fprintf(stderr, "%s: --tf '%s': %s\n", prog, o->tf, err.msg[0] ? err.msg : pvr_strerror(s));
+        rc = 1;
+    }
+    s = pvr_ctx_set_block(ctx, rc ? NULL : &bs.b, &err);
+    if (s && !rc) {
+        fprintf(stderr, "%s[%d]: --decomp %s: %s\n", prog, rank, o->decomp, err.msg);
+        rc = 1;
+    }
+    free(bs.mem);
+    pvr_volume_destroy(bs.whole);
+    return rc;
+}
+
 int main(int argc, char **argv)
 {
     opts o;
@@ -694,10 +950,14 @@ int main(int argc, char **argv)
     pvr_ctx_set_show_bricks(ctx, o.show_bricks);
     if (rank == 0 && o.gif && (s = pvr_anim_create(o.output, o.fps, &anim, &err))) {
         fprintf(stderr, "%s: %s\n", prog, err.msg);
-        if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err); /* tell the other ranks */
+        if (p > 1 && o.decomp) pvr_ctx_set_block(ctx, NULL, &err); /* tell the other ranks */
+        else if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err);
         goto out;
     }
-    if (rank == 0) {
+    if (o.decomp) {
+        if ((rc = load_block(&o, ctx, p, rank, &tf))) goto out;
+        rc = 1;
+    } else if (rank == 0) {
         int lr = load_inputs(&o, &vol, &tf);
         if (lr) {
             rc = lr;
@@ -706,7 +966,7 @@ int main(int argc, char **argv)
         }
         pvr_volume_dims(vol, dims);
     }
-    if ((s = pvr_ctx_distribute(ctx, vol, NULL, &err))) {
+    if (!o.decomp && (s = pvr_ctx_distribute(ctx, vol, NULL, &err))) {
         fprintf(stderr, "%s[%d]: %s\n", prog, rank, err.msg);
         goto out;
     }

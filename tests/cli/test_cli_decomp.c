@@ -1,0 +1,147 @@
+/*
+ * test_cli_decomp.c - pvr-render --decomp kd|slabs|blocks:AxBxC: every rank
+ * loads only its block (pvr_ctx_set_block) instead of rank 0 scattering
+ * the whole volume.
+ *
+ * Truth: the one-process image of the same volume (pvr-render without a
+ * transport), compared in 32-bit EXR within 1e-5 with early termination
+ * off; bad layouts fail with a message.
+ */
+#include <criterion/criterion.h>
+#include <criterion/parameterized.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+#include "pvr/pvr.h"
+
+#define RENDER PVR_BUILD_DIR "/bin/pvr-render"
+#define RUN PVR_BUILD_DIR "/bin/pvr-run"
+
+static char dir[256];
+
+static void setup(void)
+{
+    snprintf(dir, sizeof dir, "/tmp/pvr-cli-decomp-XXXXXX");
+    cr_assert(mkdtemp(dir) != NULL);
+}
+
+static void teardown(void)
+{
+    char cmd[512];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    if (system(cmd) != 0) cr_log_warn("cleanup of %s failed", dir);
+}
+
+/* Runs a shell command in dir with a time bound; exit status, output in out. */
+static int sh(const char *cmd, char *out, size_t cap)
+{
+    char full[4096], log[300];
+    FILE *f;
+    size_t n;
+    int st;
+    snprintf(log, sizeof log, "%s/log.txt", dir);
+    snprintf(full, sizeof full, "cd '%s' && timeout 120 %s >'%s' 2>&1", dir, cmd, log);
+    st = system(full);
+    f = fopen(log, "r");
+    n = f ? fread(out, 1, cap - 1, f) : 0;
+    out[n] = 0;
+    if (f) fclose(f);
+    return WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+}
+
+static pvr_image *load(const char *name)
+{
+    char p[512];
+    pvr_image *img = NULL;
+    pvr_err err = {{0}};
+    snprintf(p, sizeof p, "%s/%s", dir, name);
+    cr_assert_eq(pvr_image_read(p, &img, &err), PVR_OK, "%s: %s", name, err.msg);
+    return img;
+}
+
+TestSuite(cli_decomp, .init = setup, .fini = teardown, .timeout = 240);
+
+typedef struct dcase {
+    char volume[96];
+    char layout[32];
+    int p;
+    char strategy[24];
+} dcase;
+
+ParameterizedTestParameters(cli_decomp, matches_one_process)
+{
+    static dcase c[] = {
+        {"builtin:ml:33", "kd", 3, "binary-swap"},
+        {"builtin:ml:33:uint8", "slabs", 5, "direct-send"},
+        {"builtin:shells:30", "blocks:2x2x2", 8, "radix-k"},
+        {"builtin:head", "blocks:3x1x2", 6, "binary-swap"},  /* read whole on each rank */
+        {"RAW", "blocks:1x2x2", 4, "serial"},                /* pread of the block's rows */
+        {"RAW", "slabs", 3, "binary-swap"},
+    };
+    return cr_make_param_array(dcase, c, sizeof c / sizeof c[0]);
+}
+
+ParameterizedTest(dcase *c, cli_decomp, matches_one_process)
+{
+    char cmd[2048], out[16384], vol[256];
+    const char *common = "--ert 1 --size 64x48 --tf transparent --azimuth 35 --elevation 25 -j 1 -q";
+    pvr_image *ref, *img;
+    double d;
+    if (!strcmp(c->volume, "RAW")) { /* a raw int16 file with unequal sides */
+        int dims[3] = {30, 26, 22};
+        size_t n = (size_t)dims[0] * dims[1] * dims[2];
+        short *v = malloc(n * sizeof *v);
+        char p[512];
+        FILE *f;
+        for (size_t i = 0; i < n; i++) {
+            int x = (int)(i % 30), y = (int)(i / 30 % 26), z = (int)(i / (30 * 26));
+            v[i] = (short)(((x - 15) * (x - 15) + (y - 13) * (y - 13) + (z - 11) * (z - 11)) * 40 - 6000);
+        }
+        snprintf(p, sizeof p, "%s/v.raw", dir);
+        f = fopen(p, "wb");
+        cr_assert(f && fwrite(v, sizeof *v, n, f) == n);
+        fclose(f);
+        free(v);
+        snprintf(vol, sizeof vol, "v.raw --raw 30x26x22:int16:1,1.5,2");
+    } else {
+        snprintf(vol, sizeof vol, "%s", c->volume);
+    }
+    snprintf(cmd, sizeof cmd, "%s %s %s -o ref.exr", RENDER, vol, common);
+    cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
+    snprintf(cmd, sizeof cmd, "%s -n %d -t shm --timeout 60000 -- %s --transport shm --decomp %s -c %s %s %s -o d.exr",
+             RUN, c->p, RENDER, c->layout, c->strategy, vol, common);
+    cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
+    ref = load("ref.exr");
+    img = load("d.exr");
+    {
+        const float *px = pvr_image_cpixels(ref);
+        double amax = 0;
+        for (size_t i = 3; i < (size_t)64 * 48 * 4; i += 4)
+            if (px[i] > amax) amax = px[i];
+        cr_assert_gt(amax, 0.05, "the reference image is (nearly) empty: the comparison would prove nothing");
+    }
+    d = pvr_image_max_abs_diff(ref, img);
+    cr_assert_leq(d, 1e-5, "%s --decomp %s at p = %d (%s) differs from the one-process image by %g", c->volume,
+                  c->layout, c->p, c->strategy, d);
+    pvr_image_destroy(ref);
+    pvr_image_destroy(img);
+}
+
+Test(cli_decomp, bad_layouts_are_named)
+{
+    char cmd[1024], out[8192];
+    int rc;
+    snprintf(cmd, sizeof cmd, "%s --decomp blocks:2x2 builtin:ml:20 -o x.png", RENDER);
+    rc = sh(cmd, out, sizeof out);
+    cr_expect(rc != 0 && rc < 128 && strstr(out, "--decomp 'blocks:2x2'"), "rc %d: %s", rc, out);
+    snprintf(cmd, sizeof cmd, "%s -n 3 -t shm -- %s --transport shm --decomp blocks:2x2x1 builtin:ml:20 -o x.png",
+             RUN, RENDER);
+    rc = sh(cmd, out, sizeof out);
+    cr_expect(rc != 0 && strstr(out, "4 blocks for 3 ranks"), "rc %d: %s", rc, out);
+    snprintf(cmd, sizeof cmd, "%s --decomp kd --error-budget 0.01 builtin:ml:20 -o x.png", RENDER);
+    rc = sh(cmd, out, sizeof out);
+    cr_expect(rc != 0 && rc < 128 && strstr(out, "not with --decomp"), "rc %d: %s", rc, out);
+}
