@@ -145,3 +145,43 @@ Test(cli_decomp, bad_layouts_are_named)
     rc = sh(cmd, out, sizeof out);
     cr_expect(rc != 0 && rc < 128 && strstr(out, "not with --decomp"), "rc %d: %s", rc, out);
 }
+
+/* apps/examples/insitu.c: the host's z slabs without ghosts, 5 time steps;
+ * every step's image at p = 3 and 4 must equal the one-process run's. */
+Test(cli_decomp, insitu_example_matches_one_process)
+{
+    char cmd[2048], out[16384];
+    const char *ex = PVR_BUILD_DIR "/examples/insitu";
+    snprintf(cmd, sizeof cmd, "%s -n 40 -s 64x64 -o one.exr", ex);
+    cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
+    cr_assert(strstr(out, "5 steps of a 40^3 grid on 1 rank(s)"), "%s", out);
+    for (int p = 3; p <= 4; p++) {
+        snprintf(cmd, sizeof cmd, "%s -n %d -t shm --timeout 60000 -- %s -n 40 -s 64x64 -o p%d.exr", RUN, p, ex, p);
+        cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
+        for (int s = 0; s < 5; s++) {
+            char a[64], b[64];
+            pvr_image *ia, *ib;
+            const float *px;
+            double amax = 0, d;
+            snprintf(a, sizeof a, "one-%d.exr", s);
+            snprintf(b, sizeof b, "p%d-%d.exr", p, s);
+            ia = load(a);
+            ib = load(b);
+            px = pvr_image_cpixels(ia);
+            for (size_t i = 3; i < (size_t)64 * 64 * 4; i += 4)
+                if (px[i] > amax) amax = px[i];
+            cr_assert_gt(amax, 0.05, "step %d's image is (nearly) empty", s);
+            d = pvr_image_max_abs_diff(ia, ib);
+            cr_assert_leq(d, 1e-5, "insitu example at p = %d, step %d, differs from p = 1 by %g", p, s, d);
+            pvr_image_destroy(ia);
+            pvr_image_destroy(ib);
+        }
+    }
+    /* consecutive steps differ: the field does move */
+    {
+        pvr_image *s0 = load("one-0.exr"), *s1 = load("one-1.exr");
+        cr_assert_gt(pvr_image_max_abs_diff(s0, s1), 1e-3, "steps 0 and 1 give the same image");
+        pvr_image_destroy(s0);
+        pvr_image_destroy(s1);
+    }
+}
