@@ -17,6 +17,9 @@
  *      active rectangles) and blend front over back, the front side being
  *      the ancestor's child nearer the eye.
  * After stage D - 1 every remaining rank owns 1/2^D of the image.
+ * A tree of another shape or rank numbering (a host's layout, see
+ * pvr/insitu.h) runs the same scheme over the frame's visibility order
+ * (bswap_by_order below).
  * Every exchanged piece travels sparse when that is smaller (empty pixels
  * neither sent nor blended; see composite.h) unless the job says
  * PVR_COMPOSITE_DENSE, streamed in chunks that are blended as they arrive.
