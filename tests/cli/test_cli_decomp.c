@@ -69,17 +69,20 @@ typedef struct dcase {
     char layout[32];
     int p;
     char strategy[24];
+    char backend[8];
 } dcase;
 
 ParameterizedTestParameters(cli_decomp, matches_one_process)
 {
     static dcase c[] = {
-        {"builtin:ml:33", "kd", 3, "binary-swap"},
-        {"builtin:ml:33:uint8", "slabs", 5, "direct-send"},
-        {"builtin:shells:30", "blocks:2x2x2", 8, "radix-k"},
-        {"builtin:head", "blocks:3x1x2", 6, "binary-swap"},  /* read whole on each rank */
-        {"RAW", "blocks:1x2x2", 4, "serial"},                /* pread of the block's rows */
-        {"RAW", "slabs", 3, "binary-swap"},
+        {"builtin:ml:33", "kd", 3, "binary-swap", "shm"},
+        {"builtin:ml:33:uint8", "slabs", 5, "direct-send", "shm"},
+        {"builtin:shells:30", "blocks:2x2x2", 8, "radix-k", "shm"},
+        {"builtin:head", "blocks:3x1x2", 6, "binary-swap", "shm"}, /* read whole on each rank */
+        {"RAW", "blocks:1x2x2", 4, "serial", "shm"},               /* pread of the block's rows */
+        {"RAW", "slabs", 3, "binary-swap", "shm"},
+        {"builtin:ml:33:uint16", "blocks:1x3x1", 3, "binary-swap", "zmq"},
+        {"builtin:shells:30", "slabs", 4, "radix-k", "zmq"},
     };
     return cr_make_param_array(dcase, c, sizeof c / sizeof c[0]);
 }
@@ -111,8 +114,8 @@ ParameterizedTest(dcase *c, cli_decomp, matches_one_process)
     }
     snprintf(cmd, sizeof cmd, "%s %s %s -o ref.exr", RENDER, vol, common);
     cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
-    snprintf(cmd, sizeof cmd, "%s -n %d -t shm --timeout 60000 -- %s --transport shm --decomp %s -c %s %s %s -o d.exr",
-             RUN, c->p, RENDER, c->layout, c->strategy, vol, common);
+    snprintf(cmd, sizeof cmd, "%s -n %d -t %s --timeout 60000 -- %s --transport %s --decomp %s -c %s %s %s -o d.exr",
+             RUN, c->p, c->backend, RENDER, c->backend, c->layout, c->strategy, vol, common);
     cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
     ref = load("ref.exr");
     img = load("d.exr");
@@ -124,8 +127,8 @@ ParameterizedTest(dcase *c, cli_decomp, matches_one_process)
         cr_assert_gt(amax, 0.05, "the reference image is (nearly) empty: the comparison would prove nothing");
     }
     d = pvr_image_max_abs_diff(ref, img);
-    cr_assert_leq(d, 1e-5, "%s --decomp %s at p = %d (%s) differs from the one-process image by %g", c->volume,
-                  c->layout, c->p, c->strategy, d);
+    cr_assert_leq(d, 1e-5, "%s --decomp %s at p = %d (%s, %s) differs from the one-process image by %g", c->volume,
+                  c->layout, c->p, c->strategy, c->backend, d);
     pvr_image_destroy(ref);
     pvr_image_destroy(img);
 }
@@ -184,4 +187,28 @@ Test(cli_decomp, insitu_example_matches_one_process)
         pvr_image_destroy(s0);
         pvr_image_destroy(s1);
     }
+}
+
+/* The mpi backend: mpirun starts the ranks, pvr-render joins the job. */
+Test(cli_decomp, mpi_blocks_match_one_process)
+{
+    char cmd[2048], out[16384];
+    const char *common = "--ert 1 --size 64x48 --tf transparent --azimuth 35 --elevation 25 -j 1 -q";
+    pvr_image *ref, *img;
+    double d;
+    if (!pvr_transport_available("mpi") || system("command -v mpirun >/dev/null 2>&1") != 0)
+        cr_skip_test("no mpi transport or no mpirun");
+    snprintf(cmd, sizeof cmd, "%s builtin:ml:33 %s -o ref.exr", RENDER, common);
+    cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
+    snprintf(cmd, sizeof cmd,
+             "env OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np 4 %s "
+             "--decomp blocks:2x1x2 -c binary-swap builtin:ml:33 %s -o d.exr",
+             RENDER, common);
+    cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
+    ref = load("ref.exr");
+    img = load("d.exr");
+    d = pvr_image_max_abs_diff(ref, img);
+    cr_assert_leq(d, 1e-5, "mpi --decomp blocks:2x1x2 at p = 4 differs from the one-process image by %g", d);
+    pvr_image_destroy(ref);
+    pvr_image_destroy(img);
 }
