@@ -225,6 +225,31 @@ Test(install, host_app_builds_with_pkg_config_and_renders)
     pvrt_result_free(&r);
 }
 
+/* apps/examples/insitu.c against the installed copy only: one process,
+ * two time steps, one image each */
+Test(install, insitu_example_builds_and_renders)
+{
+    char cmd[2048], png[512];
+    pvrt_result r;
+    inst_install();
+    snprintf(cmd, sizeof cmd,
+             "cd '%s' && export PKG_CONFIG_PATH='%s/lib/pkgconfig' && "
+             "cc -std=c99 -pedantic -Wall -Wextra -Werror %s '%s/apps/examples/insitu.c' -o insitu "
+             "$(pkg-config --cflags --libs pvr) -lm 2>&1",
+             prefix, prefix, inst_san_flags(), PVR_SOURCE_DIR);
+    inst_sh(cmd, &r);
+    pvrt_result_free(&r);
+    snprintf(cmd, sizeof cmd, "cd '%s' && env -u PVR_TRANSPORT LD_LIBRARY_PATH='%s/lib' ./insitu -n 24 -t 2 -s 64x48 -o '%s/step'",
+             prefix, prefix, prefix);
+    inst_sh(cmd, &r);
+    cr_expect(strstr(r.out, "2 steps of a 24^3 grid on 1 rank(s)") != NULL, "%s", r.out);
+    pvrt_result_free(&r);
+    for (int k = 0; k < 2; k++) {
+        snprintf(png, sizeof png, "%s/step-%d.png", prefix, k);
+        inst_check_png(png, 64, 48);
+    }
+}
+
 Test(install, static_link_through_libs_private)
 {
     char cmd[2048], png[512];
