@@ -61,6 +61,7 @@ struct pvri_insitu {
     ptrdiff_t stride[3];
     ins_piece *in, *out; /* pieces received / sent */
     int nin, nout;
+    char *row;           /* one row of the host box, brick type (the range) */
 };
 
 void pvr_block_init(pvr_block *b)
@@ -80,6 +81,7 @@ void pvri_insitu_free(pvri_insitu *s)
     for (i = 0; i < s->nin; i++) free(s->in[i].buf);
     free(s->in);
     free(s->out);
+    free(s->row);
     free(s->host);
     free(s->region);
     free(s->avail);
@@ -123,7 +125,7 @@ static size_t box_voxels(const ins_box *b)
 
 /* --- the descriptor table ----------------------------------------------------- */
 
-enum { LOC_OK = 0, LOC_NODATA = 1, LOC_TYPE = 2, LOC_GHOST = 3, LOC_OWN = 4 };
+enum { LOC_OK = 0, LOC_NODATA = 1, LOC_TYPE = 2, LOC_GHOST = 3, LOC_OWN = 4, LOC_STRIDE = 5 };
 
 static void pack(const pvr_block *b, double *x)
 {
@@ -134,6 +136,8 @@ static void pack(const pvr_block *b, double *x)
     else if (!host_size(b->type)) x[1] = LOC_TYPE;
     else if (b->ghost < 0 || b->ghost > 1 << 20) x[1] = LOC_GHOST;
     else if (b->own != PVR_OWN_POINTS && b->own != PVR_OWN_CELLS) x[1] = LOC_OWN;
+    else if ((b->stride[0] || b->stride[1] || b->stride[2]) && (!b->stride[0] || !b->stride[1] || !b->stride[2]))
+        x[1] = LOC_STRIDE;
     for (a = 0; a < 3; a++) {
         x[2 + a] = b->gdims[a];
         x[5 + a] = b->spacing[a];
@@ -180,6 +184,9 @@ static pvr_status check_table(pvri_insitu *s, const double *tab, pvr_err *err)
                                "set_block: rank %d: unknown voxel type %g (uint8, int16, uint16, float32, float64)", r,
                                x[18]);
         case LOC_GHOST: return pvr_err_set(err, PVR_EINVAL, "set_block: rank %d: ghost width %g < 0", r, x[19]);
+        case LOC_STRIDE:
+            return pvr_err_set(err, PVR_EINVAL,
+                               "set_block: rank %d: some strides are 0 and others not (all 0: a dense array)", r);
         default: return pvr_err_set(err, PVR_EINVAL, "set_block: rank %d: unknown ownership %g", r, x[17]);
         }
         for (a = 0; a < 3; a++)
@@ -411,11 +418,10 @@ static void local_range(const pvri_insitu *s, double mm[2])
 {
     const ins_box *h = &s->host[s->rank];
     size_t n = (size_t)(h->hi[0] - h->lo[0] + 1), m;
-    char *row = malloc(n * s->bes);
+    char *row = s->row;
     int j, k;
     mm[0] = INFINITY;
     mm[1] = -INFINITY;
-    if (!row) return;
     for (k = h->lo[2]; k <= h->hi[2]; k++)
         for (j = h->lo[1]; j <= h->hi[1]; j++) {
             host_row(s, h->lo[0], j, k, (int)n, row);
@@ -426,7 +432,6 @@ static void local_range(const pvri_insitu *s, double mm[2])
                 if (v > mm[1]) mm[1] = v;
             }
         }
-    free(row);
 }
 
 static pvr_status tfail(pvri_insitu *s, pvr_transport *t, pvr_status st, const char *what, pvr_err *err)
@@ -490,7 +495,8 @@ static pvr_status plan(pvri_insitu *s, pvr_err *err)
     ins_box b;
     s->in = calloc((size_t)s->p, sizeof *s->in);
     s->out = calloc((size_t)s->p, sizeof *s->out);
-    if (!s->in || !s->out) return pvr_err_set(err, PVR_ENOMEM, "set_block: out of memory");
+    s->row = malloc((size_t)(s->host[s->rank].hi[0] - s->host[s->rank].lo[0] + 1) * s->bes);
+    if (!s->in || !s->out || !s->row) return pvr_err_set(err, PVR_ENOMEM, "set_block: out of memory");
     for (q = 0; q < s->p; q++) {
         if (need(s, s->rank, q, &b)) {
             ins_piece *pc = &s->in[s->nin++];

@@ -326,3 +326,46 @@ Test(insitu, update_before_set)
     cr_assert(strstr(err.msg, "pvr_ctx_set_block"), "%s", err.msg);
     pvr_ctx_destroy(ctx);
 }
+
+/* A rank without a block (NULL descriptor) or with half-given strides
+ * still takes part: every rank fails with its name, none waits. */
+typedef struct nullrun {
+    int which; /* 0: NULL descriptor on rank 1; 1: strides 0 on one axis on rank 2 */
+    pvr_status st[3];
+    char err[3][PVR_ERR_MAX];
+} nullrun;
+
+static void null_body(int rank, pvr_transport *t, void *arg)
+{
+    nullrun *N = arg;
+    pvr_err err = {{0}};
+    pvr_ctx *ctx = NULL;
+    pvr_block b;
+    void *mem = NULL;
+    int dims[3] = {16, 16, 16}, lo[3] = {0, 0, 5 * rank}, hi[3] = {15, 15, rank == 2 ? 15 : 5 * rank + 5};
+    is_block_make(&b, &mem, PVR_FLOAT32, dims, lo, hi, 0, PVR_OWN_POINTS, STRIDE_DENSE, 0);
+    if (N->which == 1 && rank == 2) {
+        b.stride[0] = 4;
+        b.stride[1] = 64;
+    }
+    N->st[rank] = pvr_ctx_create(t, NULL, &ctx, &err);
+    if (!N->st[rank]) N->st[rank] = pvr_ctx_set_block(ctx, N->which == 0 && rank == 1 ? NULL : &b, &err);
+    snprintf(N->err[rank], sizeof N->err[rank], "%s", err.msg);
+    pvr_ctx_destroy(ctx);
+    free(mem);
+}
+
+Test(insitu, missing_block_names_the_rank, .timeout = 60)
+{
+    static const char *needle[2] = {"rank 1 passed no data pointer", "rank 2: some strides are 0"};
+    for (int w = 0; w < 2; w++) {
+        nullrun N;
+        memset(&N, 0, sizeof N);
+        N.which = w;
+        cr_assert(is_run(3, 0, null_body, &N));
+        for (int r = 0; r < 3; r++) {
+            cr_assert_eq(N.st[r], PVR_EINVAL, "rank %d: %s", r, N.err[r]);
+            cr_assert(strstr(N.err[r], needle[w]), "rank %d: %s", r, N.err[r]);
+        }
+    }
+}
