@@ -14,7 +14,9 @@
  *
  * --compare also renders every step the classic way (rank 0 builds the
  * whole volume and pvr_ctx_distribute scatters it) and prints both times
- * and the largest pixel difference between the two images.
+ * (pvr's calls only: update + frame against distribute + frame; neither
+ * the simulation nor the gather of the slabs a real host would need on
+ * rank 0 is timed) and the largest pixel difference between the images.
  */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L /* clock_gettime */
@@ -83,7 +85,7 @@ int main(int argc, char **argv)
     pvr_render_params rp;
     pvr_camera cam;
     pvr_block b;
-    double *u = NULL, t_insitu = 0, t_classic = 0, maxdiff = 0;
+    double *u = NULL, t_insitu = 0, t_classic = 0, d_insitu = 0, d_classic = 0, maxdiff = 0;
     if (tname && *tname && pvr_transport_open(tname, NULL, &t, &err)) goto fail;
     if (t) rank = pvr_transport_rank(t), p = pvr_transport_size(t);
     if (pvr_ctx_create(t, NULL, &ctx, &err)) goto fail;
@@ -112,11 +114,11 @@ int main(int argc, char **argv)
         rp.ert = 1; /* no early termination: the images of any p are equal */
     }
     for (int step = 0; step < steps; step++) {
-        double t0 = now();
-        if (step > 0) { /* the simulation advances in place; pvr re-reads the slabs */
-            simulate(u, n, z0, z1, step);
-            if (pvr_ctx_update_block(ctx, NULL, NULL, &err)) goto fail;
-        }
+        if (step > 0) simulate(u, n, z0, z1, step); /* the simulation advances in place */
+        if (compare && t && pvr_barrier(t)) goto fail; /* time pvr, not the slowest rank's step */
+        double t0 = now();                            /* pvr's time: re-read the slabs, render */
+        if (step > 0 && pvr_ctx_update_block(ctx, NULL, NULL, &err)) goto fail;
+        d_insitu += now() - t0;
         if (pvr_ctx_frame(ctx, rank ? NULL : &cam, tf, rank ? NULL : &rp, img, NULL, &err)) goto fail;
         t_insitu += now() - t0;
         if (rank == 0 && prefix) {
@@ -128,8 +130,7 @@ int main(int argc, char **argv)
         }
         if (compare) { /* the classic path: the whole volume on rank 0, scattered */
             pvr_volume *vol = NULL;
-            t0 = now();
-            if (rank == 0) {
+            if (rank == 0) { /* (a real host would first gather its slabs here; not timed) */
                 int dims[3] = {n, n, n};
                 if (pvr_volume_create(PVR_FLOAT32, dims, NULL, NULL, &vol, &err)) goto fail;
                 float *v = pvr_volume_data(vol);
@@ -138,7 +139,9 @@ int main(int argc, char **argv)
                         for (int i = 0; i < n; i++) v[((size_t)k * n + j) * n + i] = (float)field(n, i, j, k, step);
             }
             double range[2] = {0, 1};
+            t0 = now();
             if (pvr_ctx_distribute(ref, vol, range, &err)) goto fail;
+            d_classic += now() - t0;
             pvr_volume_destroy(vol);
             if (pvr_ctx_frame(ref, rank ? NULL : &cam, tf, rank ? NULL : &rp, img2, NULL, &err)) goto fail;
             t_classic += now() - t0;
@@ -149,11 +152,11 @@ int main(int argc, char **argv)
         }
     }
     if (rank == 0) {
-        printf("insitu: %d steps of a %d^3 grid on %d rank(s): %.2f ms a step in situ", steps, n, p,
-               1e3 * t_insitu / steps);
+        printf("insitu: %d steps of a %d^3 grid on %d rank(s): %.2f ms a step in situ (data %.2f ms)", steps, n, p,
+               1e3 * t_insitu / steps, 1e3 * d_insitu / steps);
         if (compare)
-            printf(", %.2f ms through pvr_ctx_distribute of the whole volume (data on rank 0 included);"
-                   " max difference %.3g", 1e3 * t_classic / steps, maxdiff);
+            printf(", %.2f ms through pvr_ctx_distribute of the whole volume from rank 0 (data %.2f ms);"
+                   " max difference %.3g", 1e3 * t_classic / steps, 1e3 * d_classic / steps, maxdiff);
         printf("\n");
     }
     rc = 0;
