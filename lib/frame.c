@@ -433,7 +433,7 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     int a;
     char cname[32];
     if (!c) return pvr_err_set(err, PVR_EINVAL, "frame: no context");
-    if (!c->distributed) return pvr_err_set(err, PVR_ESTATE, "frame: call pvr_ctx_distribute first");
+    if (!c->distributed) return pvr_err_set(err, PVR_ESTATE, "frame: call pvr_ctx_distribute or pvr_ctx_set_block first");
     memset(&st, 0, sizeof st);
     t0 = frame_now();
     /* Rank 0 checks its output image before the update, so that a bad one

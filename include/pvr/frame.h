@@ -9,6 +9,10 @@
  * renders the local brick ("render"), composites ("composite") and gathers
  * the image to rank 0 ("gather"), timing each phase.
  *
+ * Instead of a whole volume, each rank may give the context its own block
+ * of the grid (pvr/insitu.h: pvr_ctx_set_block, the in-situ path); frames
+ * are the same either way.
+ *
  * Collective: every rank calls the same functions in the same order; the
  * arguments that matter are rank 0's (others may pass NULL camera/tf/params
  * and output). A failure on one rank makes the others fail too, by timeout

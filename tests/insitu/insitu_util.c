@@ -9,7 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-int is_layout_size(const is_layout *L) { return L->n[0] * L->n[1] * L->n[2]; }
+int is_layout_size(const is_layout *L) { return L->n[0] < 0 ? L->n[1] : L->n[0] * L->n[1] * L->n[2]; }
 
 /* Cut points of d voxels into n parts: points convention planes 0 = P_0 <
  * ... < P_n = d - 1. */
@@ -44,6 +44,15 @@ void is_layout_box(const is_layout *L, const int dims[3], int r, int lo[3], int 
     int p = is_layout_size(L), perm[IS_MAXP], g, idx[3], a;
     perm_of(L, p, perm);
     g = perm[r];
+    if (L->n[0] < 0) { /* pvr's own k-d tree over n[1] ranks, not a grid */
+        pvr_decomp *d = NULL;
+        pvr_decomp_create(dims, p, &d, NULL);
+        pvr_decomp_brick(d, g, lo, hi);
+        pvr_decomp_destroy(d);
+        for (a = 0; a < 3; a++)
+            if (L->own == PVR_OWN_CELLS && hi[a] < dims[a] - 1) hi[a]--;
+        return;
+    }
     idx[0] = g % L->n[0];
     idx[1] = (g / L->n[0]) % L->n[1];
     idx[2] = g / (L->n[0] * L->n[1]);

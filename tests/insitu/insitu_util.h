@@ -19,7 +19,8 @@ enum { LAY_SLABS = 0, LAY_BLOCKS = 1 };
 enum { STRIDE_DENSE = 0, STRIDE_PADDED = 1, STRIDE_ZFAST = 2 };
 
 typedef struct is_layout {
-    int n[3];        /* blocks per axis (slabs along z: 1 x 1 x p) */
+    int n[3];        /* blocks per axis (slabs along z: 1 x 1 x p); n[0] = -1:
+                        pvr_decomp_create's k-d tree over n[1] ranks (not a grid) */
     int uneven;      /* cut points uneven (weights 1, 2, 3, ...) */
     unsigned shuffle;/* 0: rank = grid index (x fastest); else a seeded permutation */
     int own;         /* PVR_OWN_POINTS / PVR_OWN_CELLS */

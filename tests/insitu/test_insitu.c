@@ -179,6 +179,8 @@ static const icase base_cases[] = {
     {{26, 24, 22}, {{1, 3, 2}, 1, 3u, PVR_OWN_CELLS}, 3, PVR_UINT16, STRIDE_PADDED, 0, 0},
     /* 2 x 3 x 2 blocks, cells, one ghost (part of what is needed), z fastest, int16 */
     {{24, 26, 24}, {{2, 3, 2}, 1, 5u, PVR_OWN_CELLS}, 1, PVR_INT16, STRIDE_ZFAST, 0, 0},
+    /* a k-d layout that is no grid (p = 7), shuffled, cells, one ghost */
+    {{24, 22, 26}, {{-1, 7, 0}, 0, 9u, PVR_OWN_CELLS}, 1, PVR_FLOAT32, STRIDE_DENSE, 0, 0},
     /* slabs along x, points, natural order, 4 ghosts (more than needed) */
     {{30, 20, 20}, {{4, 1, 1}, 0, 0u, PVR_OWN_POINTS}, 4, PVR_FLOAT32, STRIDE_PADDED, 0, 0},
 };
