@@ -257,6 +257,16 @@ static pvr_status check_table(pvri_insitu *s, const double *tab, pvr_err *err)
             cells += c;
         }
         for (a = 0; a < 3; a++) total *= (double)(s->gdims[a] - 1);
+        if (cells == total && s->own == PVR_OWN_CELLS) { /* every voxel in one box too (the last planes) */
+            double vox = 0, all = 1;
+            for (r = 0; r < s->p; r++) vox += (double)box_voxels(&s->host[r]);
+            for (a = 0; a < 3; a++) all *= (double)s->gdims[a];
+            if (vox != all)
+                return pvr_err_set(err, PVR_EINVAL,
+                                   "set_block: with cell ownership the boxes hold %.0f of the grid's %.0f voxels: the "
+                                   "last voxel plane of some axis is in no block (the last block ends at dims - 1)",
+                                   vox, all);
+        }
         if (cells != total)
             return pvr_err_set(err, PVR_EINVAL,
                                "set_block: the blocks cover %.0f of the grid's %.0f cells: some part of the grid is in "

@@ -287,6 +287,19 @@ Test(insitu, hole_refused, .timeout = 60)
     expect_refused(&B, "in no block (with point ownership");
 }
 
+Test(insitu, cells_missing_last_plane_refused, .timeout = 60)
+{
+    bad B;
+    memset(&B, 0, sizeof B);
+    B.p = 2;
+    B.dims[0] = B.dims[1] = B.dims[2] = 20;
+    B.bad_dims_rank = -1;
+    B.own = PVR_OWN_CELLS; /* the cells tile, but voxel plane z = 19 is nobody's */
+    set_box(&B, 0, 0, 19, 0, 19, 0, 9);
+    set_box(&B, 1, 0, 19, 0, 19, 10, 18);
+    expect_refused(&B, "last voxel plane of some axis is in no block");
+}
+
 Test(insitu, pinwheel_refused, .timeout = 60)
 {
     /* four boxes around a centre one (x-y planes 0, 8, 16, 23): no plane
