@@ -5,11 +5,14 @@
 #include <string.h>
 #include "pvri.h"
 #include "pvr/decomp.h"
+#include "insitui.h"
 
 struct pvr_decomp {
     int p, nnodes;
     pvr_decomp_node *node;
     int (*box)[6]; /* per rank: lo[3], hi[3] */
+    pvri_order_fn order_fn; /* a host's own order (lib/insitu.c), or NULL: the tree's */
+    void *order_user;
 };
 
 static int decomp_build(pvr_decomp *d, int r0, int n, const int lo[3], const int hi[3], int depth, pvr_err *err)
@@ -170,6 +173,10 @@ void pvr_decomp_order(const pvr_decomp *d, const pvr_camera *cam, const double s
         for (k = 0; k < d->p; k++) order[k] = k;
         return;
     }
+    if (d->order_fn) {
+        d->order_fn(d->order_user, cam, order);
+        return;
+    }
     decomp_order_rec(d, 0, cam, spacing, origin, order, &k);
 }
 
@@ -196,4 +203,10 @@ pvr_status pvri_decomp_from_nodes(int p, int nnodes, const pvr_decomp_node *node
     memcpy(d->box, box, (size_t)p * sizeof *d->box);
     *out = d;
     return PVR_OK;
+}
+
+void pvri_decomp_set_order(pvr_decomp *d, pvri_order_fn fn, void *user)
+{
+    d->order_fn = fn;
+    d->order_user = user;
 }

@@ -480,6 +480,7 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
     if (s) return s;
     if (c->show_bricks) ctx_tint(c->img, c->rank);
     st.render = frame_now() - t0;
+    if (c->insitu && (s = pvri_insitu_check_order(c->insitu, &cam, err))) return s; /* a host's order */
     t0 = frame_now();
     memset(&job, 0, sizeof job);
     job.t = c->t;

@@ -62,6 +62,10 @@ struct pvri_insitu {
     ins_piece *in, *out; /* pieces received / sent */
     int nin, nout;
     char *row;           /* one row of the host box, brick type (the range) */
+    pvr_block_order_fn order_fn; /* the host's order, or NULL */
+    void *order_user;
+    int *ord;                    /* p entries */
+    unsigned char *seen;         /* p entries */
 };
 
 void pvr_block_init(pvr_block *b)
@@ -82,6 +86,8 @@ void pvri_insitu_free(pvri_insitu *s)
     free(s->in);
     free(s->out);
     free(s->row);
+    free(s->ord);
+    free(s->seen);
     free(s->host);
     free(s->region);
     free(s->avail);
@@ -151,6 +157,7 @@ static void pack(const pvr_block *b, double *x)
     x[20] = b->fixed_range != 0;
     x[21] = b->range[0];
     x[22] = b->range[1];
+    x[23] = b->order != NULL;
 }
 
 static const char *own_name(int own) { return own == PVR_OWN_CELLS ? "cells" : "points"; }
@@ -199,6 +206,9 @@ static pvr_status check_table(pvri_insitu *s, const double *tab, pvr_err *err)
                                own_name((int)x[17]), own_name((int)x0[17]));
         if (x[18] != x0[18])
             return pvr_err_set(err, PVR_EINVAL, "set_block: rank %d's voxel type differs from rank 0's", r);
+        if (x[23] != x0[23])
+            return pvr_err_set(err, PVR_EINVAL, "set_block: rank %d %s an order callback, rank 0 %s", r,
+                               x[23] ? "passes" : "does not pass", x0[23] ? "does" : "does not");
         if (x[20] != x0[20])
             return pvr_err_set(err, PVR_EINVAL, "set_block: rank %d %s the value range, rank 0 %s", r,
                                x[20] ? "fixes" : "does not fix", x0[20] ? "does" : "does not");
@@ -380,6 +390,94 @@ out:
     free(box);
     free(tb.node);
     free(tb.tmp);
+    return st;
+}
+
+/* With the host's order the tree only sizes the job: a balanced tree over
+ * the ranks, leaves in reverse rank order so that binary-swap never takes
+ * it for its own shape and pairs ranks by the (host's) order instead. */
+static int build_rank_tree(pvr_decomp_node *node, int *nn, int *next, int n, int depth)
+{
+    int me = (*nn)++, c;
+    node[me].n = n;
+    node[me].depth = depth;
+    node[me].lo_child = node[me].hi_child = -1;
+    node[me].axis = -1;
+    node[me].plane = 0;
+    node[me].r0 = -1;
+    if (n == 1) {
+        node[me].r0 = (*next)--;
+        return me;
+    }
+    c = build_rank_tree(node, nn, next, (n + 1) / 2, depth + 1);
+    node[me].lo_child = c;
+    c = build_rank_tree(node, nn, next, n / 2, depth + 1);
+    node[me].hi_child = c;
+    return me;
+}
+
+static int order_ok(pvri_insitu *s, int *bad_at, int *bad_val)
+{
+    int i;
+    memset(s->seen, 0, (size_t)s->p);
+    for (i = 0; i < s->p; i++) {
+        int r = s->ord[i];
+        if (r < 0 || r >= s->p || s->seen[r]) {
+            *bad_at = i;
+            *bad_val = r;
+            return 0;
+        }
+        s->seen[r] = 1;
+    }
+    return 1;
+}
+
+/* pvr_decomp_order's hook: the host's order, rank order if it is no
+ * permutation (the frame has failed already then, pvri_insitu_check_order) */
+static void host_order(void *user, const pvr_camera *cam, int *order)
+{
+    pvri_insitu *s = user;
+    int i, a, v;
+    for (i = 0; i < s->p; i++) s->ord[i] = -1;
+    s->order_fn(s->order_user, cam, s->ord);
+    if (order_ok(s, &a, &v)) memcpy(order, s->ord, (size_t)s->p * sizeof *order);
+    else
+        for (i = 0; i < s->p; i++) order[i] = i;
+}
+
+pvr_status pvri_insitu_check_order(pvri_insitu *s, const pvr_camera *cam, pvr_err *err)
+{
+    int i, a, v;
+    if (!s || !s->order_fn) return PVR_OK;
+    for (i = 0; i < s->p; i++) s->ord[i] = -1;
+    s->order_fn(s->order_user, cam, s->ord);
+    if (order_ok(s, &a, &v)) return PVR_OK;
+    return pvr_err_set(err, PVR_EINVAL,
+                       "frame: the host's order callback gave %d at place %d: not a permutation of the ranks 0..%d "
+                       "(frame abandoned on rank %d)",
+                       v, a, s->p - 1, s->rank);
+}
+
+static pvr_status order_tree(pvri_insitu *s, pvr_decomp **out, pvr_err *err)
+{
+    pvr_decomp_node *node = calloc((size_t)(2 * s->p), sizeof *node);
+    int(*box)[6] = malloc((size_t)s->p * sizeof *box), nn = 0, r;
+    pvr_status st = PVR_ENOMEM;
+    s->ord = malloc((size_t)s->p * sizeof *s->ord);
+    s->seen = malloc((size_t)s->p);
+    if (node && box && s->ord && s->seen) {
+        int next = s->p - 1;
+        build_rank_tree(node, &nn, &next, s->p, 0);
+        for (r = 0; r < s->p; r++) {
+            memcpy(box[r], s->region[r].lo, 3 * sizeof(int));
+            memcpy(box[r] + 3, s->region[r].hi, 3 * sizeof(int));
+        }
+        st = pvri_decomp_from_nodes(s->p, nn, node, (const int(*)[6])box, out);
+        if (!st) pvri_decomp_set_order(*out, host_order, s);
+    }
+    free(node);
+    free(box);
+    if (st) pvr_err_set(err, st, "set_block: out of memory");
     return st;
 }
 
@@ -676,7 +774,9 @@ pvr_status pvr_ctx_set_block(pvr_ctx *c, const pvr_block *b, pvr_err *err)
         }
     }
     if ((st = check_table(s, tab, err))) goto fail;
-    if ((st = build_tree(s, &d, err))) goto fail;
+    s->order_fn = b->order;
+    s->order_user = b->order_user;
+    if ((st = s->order_fn ? order_tree(s, &d, err) : build_tree(s, &d, err))) goto fail;
     s->ghost = b->ghost;
     s->data = b->data;
     s->hes = host_size(s->htype);

@@ -20,6 +20,14 @@ void pvri_ctx_install(pvr_ctx *c, const int gdims[3], const double spacing[3], c
                       const double range[2], pvr_decomp *d, pvr_brick *b);
 void pvri_ctx_range(const pvr_ctx *c, double range[2]);
 
+/* decomp.c: a tree built elsewhere (copied); an order of the caller's
+ * instead of the tree's (fn must fill order with a permutation of the p
+ * ranks). */
+typedef void (*pvri_order_fn)(void *user, const pvr_camera *cam, int *order);
+void pvri_decomp_set_order(pvr_decomp *d, pvri_order_fn fn, void *user);
+/* insitu.c: with a host's order callback, checks this frame's order (the
+ * same verdict on every rank for a deterministic callback). */
+pvr_status pvri_insitu_check_order(pvri_insitu *s, const pvr_camera *cam, pvr_err *err);
 /* decomp.c: a tree built elsewhere (copied). */
 pvr_status pvri_decomp_from_nodes(int p, int nnodes, const pvr_decomp_node *nodes, const int (*box)[6],
                                   pvr_decomp **out);

@@ -7,7 +7,8 @@
  *
  *   - any layout of non-overlapping boxes that tiles the grid and that
  *     axis-aligned planes separate recursively: slabs, pencils, a x b x c
- *     blocks of uneven sizes, k-d layouts, with any rank numbering. pvr
+ *     blocks of uneven sizes, k-d layouts, with any rank numbering (any
+ *     tiling at all with an order callback of the host's, pvr_block.order). pvr
  *     builds a k-d tree over the blocks (split on the planes between them)
  *     and orders them front to back for every view from it. Layouts no
  *     plane separates (a pinwheel), overlapping blocks and holes are
@@ -62,6 +63,17 @@ extern "C" {
  */
 typedef enum pvr_ownership { PVR_OWN_POINTS = 0, PVR_OWN_CELLS = 1 } pvr_ownership;
 
+/*
+ * A host's own visibility order: fills order with the p ranks front to back
+ * for cam (its eye, forward direction, ortho flag; world units as the
+ * block's spacing and origin give them). It must be deterministic and give
+ * the same order on every rank. With it pvr uses this order for every
+ * frame instead of its k-d tree, so any non-overlapping tiling is accepted
+ * (no plane test); a result that is not a permutation of 0 .. p-1 fails
+ * the frame on every rank with PVR_EINVAL.
+ */
+typedef void (*pvr_block_order_fn)(void *user, const pvr_camera *cam, int *order);
+
 /* Host voxel types: pvr_voxel_type's values, plus float64. */
 #define PVR_BLOCK_FLOAT64 16
 
@@ -85,6 +97,9 @@ typedef struct pvr_block {
                               rank should pass the same); 0: pvr reduces min/max of the
                               blocks' finite values over every rank */
     double range[2];       /* with fixed_range: lo < hi, finite */
+    pvr_block_order_fn order; /* NULL (pvr orders the blocks) or the host's order; every
+                                 rank must pass one or none */
+    void *order_user;      /* passed to order */
 } pvr_block;
 
 /* Fills the defaults: spacing 1, origin 0, points, float32, ghost 0,

@@ -30,6 +30,8 @@ typedef struct icase {
     int ghost, type, stride;
     int strategy;
     unsigned loop_flags;
+    int host_order; /* 0: pvr's; 1: the host's (slabs by distance); 2: the host's reversed (wrong);
+                       3: not a permutation */
 } icase;
 
 static const char *const strategies[] = {"serial", "direct-send", "binary-swap", "radix-k"};
@@ -43,7 +45,37 @@ typedef struct irun {
     pvr_status set[IS_MAXP], frame[2][IS_MAXP], upd[IS_MAXP];
     char err[IS_MAXP][PVR_ERR_MAX];
     float *out[2];
+    double zc[IS_MAXP]; /* host order: each rank's slab centre (z, world = voxel units) */
 } irun;
+
+/* The host's order for z slabs: by distance of the slab's centre from the
+ * eye's z (perspective), or along the view (ortho) - front to back for
+ * slabs. */
+static const irun *sort_run;
+static double sort_key(const irun *R, const pvr_camera *cam, int r)
+{
+    return cam->ortho ? R->zc[r] * (cam->fwd[2] >= 0 ? 1 : -1) : fabs(R->zc[r] - cam->eye[2]);
+}
+static void slab_order(void *user, const pvr_camera *cam, int *order)
+{
+    const irun *R = user;
+    int p = is_layout_size(&R->c->L), i, j;
+    (void)sort_run;
+    for (i = 0; i < p; i++) order[i] = i;
+    for (i = 1; i < p; i++) /* insertion sort: deterministic */
+        for (j = i; j > 0 && sort_key(R, cam, order[j]) < sort_key(R, cam, order[j - 1]); j--) {
+            int t = order[j];
+            order[j] = order[j - 1];
+            order[j - 1] = t;
+        }
+    if (R->c->host_order == 2)
+        for (i = 0; i < p / 2; i++) {
+            int t = order[i];
+            order[i] = order[p - 1 - i];
+            order[p - 1 - i] = t;
+        }
+    if (R->c->host_order == 3) order[p - 1] = order[0];
+}
 
 static void rank_body(int rank, pvr_transport *t, void *arg)
 {
@@ -59,6 +91,10 @@ static void rank_body(int rank, pvr_transport *t, void *arg)
     R->set[rank] = R->upd[rank] = R->frame[0][rank] = R->frame[1][rank] = PVR_ECANCELED;
     is_layout_box(&c->L, c->dims, rank, lo, hi);
     is_block_make(&b, &mem, c->type, c->dims, lo, hi, c->ghost, c->L.own, c->stride, 0);
+    if (c->host_order) {
+        b.order = slab_order;
+        b.order_user = R;
+    }
     if ((s = pvr_ctx_create(t, strategies[c->strategy], &ctx, &err))) goto done;
     pvr_ctx_set_threads(ctx, 1);
     if ((s = R->set[rank] = pvr_ctx_set_block(ctx, &b, &err))) goto done;
@@ -136,6 +172,11 @@ static void run_case(const icase *c)
     float *ref[2];
     memset(&R, 0, sizeof R);
     R.c = c;
+    for (int r = 0; r < p; r++) {
+        int lo[3], hi[3];
+        is_layout_box(&c->L, c->dims, r, lo, hi);
+        R.zc[r] = 0.5 * (lo[2] + hi[2]);
+    }
     scene(&R, c->dims);
     for (int k = 0; k < 2; k++) {
         R.out[k] = malloc(NPX * sizeof(float));
@@ -143,6 +184,25 @@ static void run_case(const icase *c)
         ref[k] = reference(&R, c->type, c->dims, k, k);
     }
     cr_assert(is_run(p, c->loop_flags, rank_body, &R), "a rank could not open its transport");
+    if (c->host_order >= 2) { /* a wrong order shows; a broken one fails the frame everywhere */
+        for (int r = 0; r < p; r++) {
+            cr_assert_eq(R.set[r], PVR_OK, "%s", report(&R, p, rep, sizeof rep));
+            if (c->host_order == 3) {
+                cr_assert_eq(R.frame[0][r], PVR_EINVAL, "%s", report(&R, p, rep, sizeof rep));
+                cr_assert(strstr(R.err[r], "not a permutation"), "%s", report(&R, p, rep, sizeof rep));
+            } else {
+                cr_assert_eq(R.frame[0][r], PVR_OK, "%s", report(&R, p, rep, sizeof rep));
+            }
+        }
+        if (c->host_order == 2)
+            cr_assert_gt(is_diff(R.out[0], ref[0], NPX), 1e-3, "a reversed order gave the right image: unused?");
+        for (int k = 0; k < 2; k++) {
+            free(ref[k]);
+            free(R.out[k]);
+        }
+        pvr_tf_destroy(R.tf);
+        return;
+    }
     for (int r = 0; r < p; r++) {
         cr_assert_eq(R.set[r], PVR_OK, "%s", report(&R, p, rep, sizeof rep));
         cr_assert_eq(R.frame[0][r], PVR_OK, "%s", report(&R, p, rep, sizeof rep));
@@ -169,20 +229,20 @@ static void run_case(const icase *c)
 /* The layouts: each with every strategy. */
 static const icase base_cases[] = {
     /* slabs along z at p = 5: uneven, shuffled, cells, no ghosts */
-    {{24, 24, 24}, {{1, 1, 5}, 1, 7u, PVR_OWN_CELLS}, 0, PVR_FLOAT32, STRIDE_DENSE, 0, 0},
+    {{24, 24, 24}, {{1, 1, 5}, 1, 7u, PVR_OWN_CELLS}, 0, PVR_FLOAT32, STRIDE_DENSE, 0, 0, 0},
     /* 3 x 3 x 3 blocks at p = 27: uneven, shuffled, points, no ghosts, uint8 */
-    {{24, 24, 24}, {{3, 3, 3}, 1, 11u, PVR_OWN_POINTS}, 0, PVR_UINT8, STRIDE_DENSE, 0, 0},
+    {{24, 24, 24}, {{3, 3, 3}, 1, 11u, PVR_OWN_POINTS}, 0, PVR_UINT8, STRIDE_DENSE, 0, 0, 0},
     /* 2 x 2 x 1 natural order with the ghosts pvr needs (2 for points): no
      * exchange; float64 converted; the copy path */
-    {{28, 24, 20}, {{2, 2, 1}, 0, 0u, PVR_OWN_POINTS}, 2, PVR_BLOCK_FLOAT64, STRIDE_DENSE, 0, PVR_LOOP_NO_LOADSTORE},
+    {{28, 24, 20}, {{2, 2, 1}, 0, 0u, PVR_OWN_POINTS}, 2, PVR_BLOCK_FLOAT64, STRIDE_DENSE, 0, PVR_LOOP_NO_LOADSTORE, 0},
     /* pencils 1 x 3 x 2, cells with 3 ghosts (what cells need), padded rows, uint16 */
-    {{26, 24, 22}, {{1, 3, 2}, 1, 3u, PVR_OWN_CELLS}, 3, PVR_UINT16, STRIDE_PADDED, 0, 0},
+    {{26, 24, 22}, {{1, 3, 2}, 1, 3u, PVR_OWN_CELLS}, 3, PVR_UINT16, STRIDE_PADDED, 0, 0, 0},
     /* 2 x 3 x 2 blocks, cells, one ghost (part of what is needed), z fastest, int16 */
-    {{24, 26, 24}, {{2, 3, 2}, 1, 5u, PVR_OWN_CELLS}, 1, PVR_INT16, STRIDE_ZFAST, 0, 0},
+    {{24, 26, 24}, {{2, 3, 2}, 1, 5u, PVR_OWN_CELLS}, 1, PVR_INT16, STRIDE_ZFAST, 0, 0, 0},
     /* a k-d layout that is no grid (p = 7), shuffled, cells, one ghost */
-    {{24, 22, 26}, {{-1, 7, 0}, 0, 9u, PVR_OWN_CELLS}, 1, PVR_FLOAT32, STRIDE_DENSE, 0, 0},
+    {{24, 22, 26}, {{-1, 7, 0}, 0, 9u, PVR_OWN_CELLS}, 1, PVR_FLOAT32, STRIDE_DENSE, 0, 0, 0},
     /* slabs along x, points, natural order, 4 ghosts (more than needed) */
-    {{30, 20, 20}, {{4, 1, 1}, 0, 0u, PVR_OWN_POINTS}, 4, PVR_FLOAT32, STRIDE_PADDED, 0, 0},
+    {{30, 20, 20}, {{4, 1, 1}, 0, 0u, PVR_OWN_POINTS}, 4, PVR_FLOAT32, STRIDE_PADDED, 0, 0, 0},
 };
 #define NBASE (sizeof base_cases / sizeof base_cases[0])
 
@@ -201,6 +261,28 @@ ParameterizedTestParameters(insitu, layouts)
 
 ParameterizedTest(icase *c, insitu, layouts, .timeout = 120) { run_case(c); }
 
+/* The host's own order (pvr_block.order) for shuffled uneven z slabs:
+ * right, reversed (must show), broken (must fail the frame). */
+ParameterizedTestParameters(insitu, host_order)
+{
+    static icase params[NSTRAT + 2];
+    static const icase base = {{24, 24, 24}, {{1, 1, 4}, 1, 13u, PVR_OWN_POINTS}, 0, PVR_FLOAT32, STRIDE_DENSE, 0, 0, 1};
+    size_t n = 0;
+    for (int s = 0; s < NSTRAT; s++) {
+        params[n] = base;
+        params[n++].strategy = s;
+    }
+    params[n] = base;
+    params[n].strategy = 2;
+    params[n++].host_order = 2;
+    params[n] = base;
+    params[n].strategy = 1;
+    params[n++].host_order = 3;
+    return cr_make_param_array(icase, params, n);
+}
+
+ParameterizedTest(icase *c, insitu, host_order, .timeout = 120) { run_case(c); }
+
 /* --- refusals ------------------------------------------------------------------ */
 
 typedef struct bad {
@@ -209,9 +291,16 @@ typedef struct bad {
     int lo[IS_MAXP][3], hi[IS_MAXP][3];
     int own;
     int bad_dims_rank; /* -1, or a rank that passes other grid dims */
+    int with_order;    /* pass a host order callback */
     pvr_status st[IS_MAXP];
     char err[IS_MAXP][PVR_ERR_MAX];
 } bad;
+
+static void rank_order(void *user, const pvr_camera *cam, int *order)
+{
+    (void)cam;
+    for (int i = 0; i < *(const int *)user; i++) order[i] = i;
+}
 
 static void bad_body(int rank, pvr_transport *t, void *arg)
 {
@@ -223,6 +312,10 @@ static void bad_body(int rank, pvr_transport *t, void *arg)
     int dims[3] = {B->dims[0], B->dims[1], B->dims[2]};
     if (rank == B->bad_dims_rank) dims[2]++;
     is_block_make(&b, &mem, PVR_FLOAT32, dims, B->lo[rank], B->hi[rank], 0, B->own, STRIDE_DENSE, 0);
+    if (B->with_order) {
+        b.order = rank_order;
+        b.order_user = &B->p;
+    }
     B->st[rank] = pvr_ctx_create(t, NULL, &ctx, &err);
     if (!B->st[rank]) B->st[rank] = pvr_ctx_set_block(ctx, &b, &err);
     snprintf(B->err[rank], sizeof B->err[rank], "%s", err.msg);
@@ -316,6 +409,11 @@ Test(insitu, pinwheel_refused, .timeout = 60)
     set_box(&B, 3, 0, 8, 8, 23, 0, 23);
     set_box(&B, 4, 8, 16, 8, 16, 0, 23);
     expect_refused(&B, "no axis-aligned plane separates the blocks of ranks");
+    /* with the host's own order the same layout is taken */
+    memset(B.st, 0, sizeof B.st);
+    B.with_order = 1;
+    cr_assert(is_run(B.p, 0, bad_body, &B));
+    for (int r = 0; r < B.p; r++) cr_assert_eq(B.st[r], PVR_OK, "rank %d: %s", r, B.err[r]);
 }
 
 Test(insitu, grid_mismatch_names_the_rank, .timeout = 60)
