@@ -51,7 +51,6 @@ typedef struct irun {
 /* The host's order for z slabs: by distance of the slab's centre from the
  * eye's z (perspective), or along the view (ortho) - front to back for
  * slabs. */
-static const irun *sort_run;
 static double sort_key(const irun *R, const pvr_camera *cam, int r)
 {
     return cam->ortho ? R->zc[r] * (cam->fwd[2] >= 0 ? 1 : -1) : fabs(R->zc[r] - cam->eye[2]);
@@ -60,7 +59,6 @@ static void slab_order(void *user, const pvr_camera *cam, int *order)
 {
     const irun *R = user;
     int p = is_layout_size(&R->c->L), i, j;
-    (void)sort_run;
     for (i = 0; i < p; i++) order[i] = i;
     for (i = 1; i < p; i++) /* insertion sort: deterministic */
         for (j = i; j > 0 && sort_key(R, cam, order[j]) < sort_key(R, cam, order[j - 1]); j--) {
