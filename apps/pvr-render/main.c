@@ -877,7 +877,7 @@ static int block_whole(const opts *o, int p, int rank, block_src *bs)
 /* Loads this rank's block and hands it to the context (collective: a rank
  * that failed still takes part, so the others fail with a message); rank 0
  * also opens the TF. */
-static int load_block(const opts *o, pvr_ctx *ctx, int p, int rank, pvr_tf **tf)
+static int load_block(const opts *o, pvr_ctx *ctx, int p, int rank, pvr_tf **tf, int dims[3])
 {
     pvr_err err = {{0}};
     block_src bs;
@@ -890,6 +890,7 @@ static int load_block(const opts *o, pvr_ctx *ctx, int p, int rank, pvr_tf **tf)
         fprintf(stderr, "%s: --tf '%s': %s\n", prog, o->tf, err.msg[0] ? err.msg : pvr_strerror(s));
         rc = 1;
     }
+    memcpy(dims, bs.b.gdims, 3 * sizeof(int));
     s = pvr_ctx_set_block(ctx, rc ? NULL : &bs.b, &err);
     if (s && !rc) {
         fprintf(stderr, "%s[%d]: --decomp %s: %s\n", prog, rank, o->decomp, err.msg);
@@ -965,7 +966,7 @@ int main(int argc, char **argv)
         goto out;
     }
     if (o.decomp) {
-        if ((rc = load_block(&o, ctx, p, rank, &tf))) goto out;
+        if ((rc = load_block(&o, ctx, p, rank, &tf, dims))) goto out;
         rc = 1;
     } else if (rank == 0) {
         int lr = load_inputs(&o, &vol, &tf);
