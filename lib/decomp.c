@@ -5,11 +5,14 @@
 #include <string.h>
 #include "pvri.h"
 #include "pvr/decomp.h"
+#include "insitui.h"
 
 struct pvr_decomp {
     int p, nnodes;
     pvr_decomp_node *node;
     int (*box)[6]; /* per rank: lo[3], hi[3] */
+    pvri_order_fn order_fn; /* a host's own order (lib/insitu.c), or NULL: the tree's */
+    void *order_user;
 };
 
 static int decomp_build(pvr_decomp *d, int r0, int n, const int lo[3], const int hi[3], int depth, pvr_err *err)
@@ -170,5 +173,40 @@ void pvr_decomp_order(const pvr_decomp *d, const pvr_camera *cam, const double s
         for (k = 0; k < d->p; k++) order[k] = k;
         return;
     }
+    if (d->order_fn) {
+        d->order_fn(d->order_user, cam, order);
+        return;
+    }
     decomp_order_rec(d, 0, cam, spacing, origin, order, &k);
+}
+
+/* A tree built elsewhere (lib/insitu.c: a host's layout): nodes as given,
+ * node 0 the root, leaves holding one rank each (r0; any numbering), and
+ * each rank's owned box. */
+pvr_status pvri_decomp_from_nodes(int p, int nnodes, const pvr_decomp_node *nodes, const int (*box)[6],
+                                  pvr_decomp **out)
+{
+    pvr_decomp *d;
+    *out = NULL;
+    if (p < 1 || nnodes < 1 || nnodes > 2 * p) return PVR_EINVAL;
+    d = calloc(1, sizeof *d);
+    if (!d) return PVR_ENOMEM;
+    d->p = p;
+    d->nnodes = nnodes;
+    d->node = calloc((size_t)nnodes, sizeof *d->node);
+    d->box = calloc((size_t)p, sizeof *d->box);
+    if (!d->node || !d->box) {
+        pvr_decomp_destroy(d);
+        return PVR_ENOMEM;
+    }
+    memcpy(d->node, nodes, (size_t)nnodes * sizeof *d->node);
+    memcpy(d->box, box, (size_t)p * sizeof *d->box);
+    *out = d;
+    return PVR_OK;
+}
+
+void pvri_decomp_set_order(pvr_decomp *d, pvri_order_fn fn, void *user)
+{
+    d->order_fn = fn;
+    d->order_user = user;
 }
