@@ -108,8 +108,9 @@ static void usage(FILE *f)
             "      --decomp LAYOUT    kd | slabs | blocks:AxBxC: each rank loads only its own block\n"
             "                         (the in-situ path, pvr_ctx_set_block; ghosts exchanged by pvr)\n"
             "                         instead of rank 0 reading and scattering the whole volume;\n"
-            "                         raw files and builtin:ml / builtin:shells are read / evaluated\n"
-            "                         on the block only, other volumes are read whole on each rank\n"
+            "                         raw files, raw-encoded NRRDs (pread of the block's rows) and\n"
+            "                         builtin:ml / builtin:shells are read / evaluated on the block\n"
+            "                         only; gzip/hex/ascii NRRDs and builtin:head are read whole\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
             );
@@ -837,6 +838,50 @@ static int block_builtin(const opts *o, int p, int rank, block_src *bs, int *rc)
     return 0;
 }
 
+/* A raw-encoded NRRD (attached or one detached data file): the header on
+ * each rank, then pread of the block's rows only (pvr_volume_read_nrrd_box).
+ * 1 (nothing done) when the file is not a NRRD or its data are not
+ * boxable (gzip, hex, ascii, several files): those are read whole. */
+static int block_nrrd(const opts *o, int p, int rank, block_src *bs, int *rc)
+{
+    pvr_err err = {{0}};
+    pvr_read_opts ro = {o->data_root, 0};
+    pvr_nrrd_info in;
+    int lo[3], hi[3], a;
+    size_t es;
+    if (!has_ext(o->volume, ".nrrd") && !has_ext(o->volume, ".nhdr")) return 1;
+    if (pvr_volume_nrrd_info(o->volume, &ro, &in, &err)) {
+        fprintf(stderr, "%s: %s\n", prog, err.msg);
+        *rc = 1;
+        return 0;
+    }
+    if (!in.boxable) return 1;
+    if ((*rc = decomp_box(o, in.dims, p, rank, lo, hi))) return 0;
+    es = pvr_voxel_size(in.type);
+    if (!(bs->mem = malloc(box_voxels(lo, hi) * es))) {
+        fprintf(stderr, "%s: out of memory for the block\n", prog);
+        *rc = 1;
+        return 0;
+    }
+    if (pvr_volume_read_nrrd_box(o->volume, &ro, lo, hi, bs->mem, NULL, &in, &err)) {
+        fprintf(stderr, "%s: %s\n", prog, err.msg);
+        *rc = 1;
+        return 0;
+    }
+    pvr_block_init(&bs->b);
+    for (a = 0; a < 3; a++) {
+        bs->b.gdims[a] = in.dims[a];
+        bs->b.spacing[a] = in.spacing[a];
+        bs->b.origin[a] = in.origin[a];
+        bs->b.lo[a] = lo[a];
+        bs->b.hi[a] = hi[a];
+    }
+    bs->b.type = in.type;
+    bs->b.data = bs->mem;
+    *rc = 0;
+    return 0;
+}
+
 /* Anything else: the whole volume on each rank, the block a strided view
  * into it (no copy). */
 static int block_whole(const opts *o, int p, int rank, block_src *bs)
@@ -870,8 +915,8 @@ static int block_whole(const opts *o, int p, int rank, block_src *bs)
     bs->b.stride[1] = (ptrdiff_t)(es * (size_t)d[0]);
     bs->b.stride[2] = (ptrdiff_t)(es * (size_t)d[0] * (size_t)d[1]);
     if (rank == 0 && !o->quiet)
-        fprintf(stderr, "%s: --decomp: %s is read whole on each rank (raw files and builtin:ml / builtin:shells "
-                        "are loaded per block)\n", prog, o->volume);
+        fprintf(stderr, "%s: --decomp: %s is read whole on each rank (raw files, raw-encoded NRRDs and "
+                        "builtin:ml / builtin:shells are loaded per block)\n", prog, o->volume);
     return 0;
 }
 
@@ -886,7 +931,7 @@ static int load_block(const opts *o, pvr_ctx *ctx, int p, int rank, pvr_tf **tf,
     pvr_status s;
     memset(&bs, 0, sizeof bs);
     if (o->raw) rc = block_raw(o, p, rank, &bs);
-    else if (block_builtin(o, p, rank, &bs, &rc)) rc = block_whole(o, p, rank, &bs);
+    else if (block_builtin(o, p, rank, &bs, &rc) && block_nrrd(o, p, rank, &bs, &rc)) rc = block_whole(o, p, rank, &bs);
     if (!rc && rank == 0 && (s = pvr_tf_open_for(o->tf, bs.whole, tf, &err))) {
         fprintf(stderr, "%s: --tf '%s': %s\n", prog, o->tf, err.msg[0] ? err.msg : pvr_strerror(s));
         rc = 1;

@@ -126,6 +126,41 @@ pvr_status pvr_volume_read_nrrd(const char *path, pvr_volume **out, pvr_err *err
 pvr_status pvr_volume_read_nrrd_opts(const char *path, const pvr_read_opts *opts, pvr_volume **out,
                                      pvr_err *err);
 
+/*
+ * What a NRRD header says, without reading its data: type, dims, spacing,
+ * origin (as pvr_volume_read_nrrd would give them), and boxable = 1 when
+ * pvr_volume_read_nrrd_box can read it (raw encoding, data attached or in
+ * one detached file; gzip, hex, ascii and multi-file data are read whole).
+ */
+typedef struct pvr_nrrd_info {
+    pvr_voxel_type type;
+    int dims[3];
+    double spacing[3];
+    double origin[3];
+    int boxable;
+} pvr_nrrd_info;
+
+/* Parses and checks the header only (the data files are not opened).
+ * opts may be NULL. Same errors as pvr_volume_read_nrrd for the header. */
+pvr_status pvr_volume_nrrd_info(const char *path, const pvr_read_opts *opts, pvr_nrrd_info *info, pvr_err *err);
+
+/*
+ * Reads the voxels [lo, hi] (inclusive, each 0 <= lo <= hi < dims) of a
+ * raw-encoded NRRD into dst, one pread per row of the box, so a rank of a
+ * distributed job holds only its own block. The voxel (lo + (i,j,k)) goes
+ * to dst + i*stride[0] + j*stride[1] + k*stride[2] bytes, in host byte
+ * order (stride NULL: the dense box, x fastest). info (may be NULL) gets
+ * the header's geometry. The same safety as pvr_volume_read_nrrd_opts:
+ * regular files only, opened non-blocking, detached data confined to
+ * opts->data_root, byte/line skip honoured, the data file exactly the size
+ * the header describes (PVR_ETRUNCATED shorter, PVR_EFORMAT longer).
+ * A box outside the volume (or lo > hi) is PVR_ERANGE; data that is not
+ * boxable (see pvr_nrrd_info) is PVR_ENOTSUP naming the encoding.
+ * opts->max_bytes does not apply (the caller owns dst). Not thread-safe.
+ */
+pvr_status pvr_volume_read_nrrd_box(const char *path, const pvr_read_opts *opts, const int lo[3], const int hi[3],
+                                    void *dst, const ptrdiff_t stride[3], pvr_nrrd_info *info, pvr_err *err);
+
 typedef enum pvr_endian { PVR_LITTLE_ENDIAN = 0, PVR_BIG_ENDIAN = 1 } pvr_endian;
 
 /* Headerless raw file: dims, type, endianness, spacing (NULL = 1,1,1) from

@@ -1015,91 +1015,239 @@ static pvr_status nrrdio_pieces(nrrdio *r, const int dims[3], size_t bytes, size
     return PVR_OK;
 }
 
-pvr_status pvr_volume_read_nrrd_opts(const char *path, const pvr_read_opts *opts, pvr_volume **out, pvr_err *err)
-{
-    nrrdio r;
-    Nrrd *n = NULL;
-    NrrdIoState *nio = NULL;
-    pvr_volume *v = NULL;
-    pvr_voxel_type type = PVR_UINT8;
-    int dims[3], i, verbose;
+/* A header opened and checked: what every reader here starts from. */
+typedef struct nrrdio_hdr {
+    Nrrd *n;
+    NrrdIoState *nio;
+    pvr_voxel_type type;
+    int dims[3];
     double sp[3], org[3];
-    size_t bytes, piece = 0;
-    pvr_status st = PVR_OK;
-    const char *data_root = opts ? opts->data_root : NULL;
+    size_t bytes, piece;
+} nrrdio_hdr;
 
-    if (!out) return pvr_err_set(err, PVR_EINVAL, "nrrd: no output pointer");
-    *out = NULL;
+static void nrrdio_hdr_free(nrrdio_hdr *h)
+{
+    if (h->nio) nrrdIoStateNix(h->nio);
+    if (h->n) nrrdNuke(h->n);
+}
+
+/* Steps 1-2 and the header checks of step 3: the header read and split,
+ * Teem's parse, type / geometry / encoding, the data file names and how
+ * many bytes each holds. Nothing about the data files themselves yet. */
+static pvr_status nrrdio_begin(const char *path, const pvr_read_opts *opts, nrrdio *r, nrrdio_hdr *h, pvr_err *err)
+{
+    int i, verbose;
+    pvr_status st;
+    const char *data_root = opts ? opts->data_root : NULL;
+    memset(r, 0, sizeof *r);
+    memset(h, 0, sizeof *h);
     if (!path || !*path) return pvr_err_set(err, PVR_EINVAL, "nrrd: empty path");
     /* Teem reads "-" as stdin; a library call must not. */
     if (strcmp(path, "-") == 0) return pvr_err_set(err, PVR_EINVAL, "nrrd: '-' (stdin) is not a file");
     if (data_root && !*data_root) return pvr_err_set(err, PVR_EINVAL, "%s: the data root is an empty name", path);
-    memset(&r, 0, sizeof r);
-    r.path = path;
-    if ((st = pvri_io_open_regular(path, path, &r.hf, &r.hsb, err))) goto done;
+    r->path = path;
+    if ((st = pvri_io_open_regular(path, path, &r->hf, &r->hsb, err))) return st;
 
     /* 1-2: the header, split; Teem parses all of it but "data file". */
-    if ((st = nrrdio_header(&r, err))) goto done;
-    n = nrrdNew();
-    nio = nrrdIoStateNew();
-    if (!n || !nio) {
-        st = pvr_err_set(err, PVR_ENOMEM, "%s: out of memory", path);
-        goto done;
-    }
-    nrrdIoStateSet(nio, nrrdIoStateSkipData, AIR_TRUE);
+    if ((st = nrrdio_header(r, err))) return st;
+    h->n = nrrdNew();
+    h->nio = nrrdIoStateNew();
+    if (!h->n || !h->nio) return pvr_err_set(err, PVR_ENOMEM, "%s: out of memory", path);
+    nrrdIoStateSet(h->nio, nrrdIoStateSkipData, AIR_TRUE);
     verbose = nrrdStateVerboseIO;
     nrrdStateVerboseIO = 0;
-    i = nrrdStringRead(n, r.teem, nio);
+    i = nrrdStringRead(h->n, r->teem, h->nio);
     nrrdStateVerboseIO = verbose;
-    if (i) {
-        st = nrrdio_biff(path, PVR_EFORMAT, err);
-        goto done;
-    }
+    if (i) return nrrdio_biff(path, PVR_EFORMAT, err);
     {
         /* From a string Teem does not insist on the required fields. */
         static const int req[4] = {nrrdField_type, nrrdField_dimension, nrrdField_sizes, nrrdField_encoding};
         for (i = 0; i < 4; i++)
-            if (!nio->seen[req[i]]) {
-                st = pvr_err_set(err, PVR_EFORMAT, "%s: the header has no \"%s\" field", path,
-                                 airEnumStr(nrrdField, req[i]));
-                goto done;
-            }
+            if (!h->nio->seen[req[i]])
+                return pvr_err_set(err, PVR_EFORMAT, "%s: the header has no \"%s\" field", path,
+                                   airEnumStr(nrrdField, req[i]));
     }
-    if ((st = nrrdio_check_header(path, n, &type, dims, sp, org, &bytes, err))) goto done;
-    if (nio->encoding != nrrdEncodingRaw && nio->encoding != nrrdEncodingGzip && nio->encoding != nrrdEncodingHex &&
-        nio->encoding != nrrdEncodingAscii) {
-        st = pvr_err_set(err, PVR_EFORMAT,
-                         "%s: encoding '%s' is not supported (raw, gzip, hex and ascii are); convert with "
-                         "`unu save -f nrrd -e gzip -i %s -o out.nrrd`",
-                         path, nio->encoding ? nio->encoding->name : "?", path);
-        goto done;
+    if ((st = nrrdio_check_header(path, h->n, &h->type, h->dims, h->sp, h->org, &h->bytes, err))) return st;
+    if (h->nio->encoding != nrrdEncodingRaw && h->nio->encoding != nrrdEncodingGzip &&
+        h->nio->encoding != nrrdEncodingHex && h->nio->encoding != nrrdEncodingAscii)
+        return pvr_err_set(err, PVR_EFORMAT,
+                           "%s: encoding '%s' is not supported (raw, gzip, hex and ascii are); convert with "
+                           "`unu save -f nrrd -e gzip -i %s -o out.nrrd`",
+                           path, h->nio->encoding ? h->nio->encoding->name : "?", path);
+
+    /* 3 (the header's part): the data file names and their sizes. */
+    if (r->df == DF_TEMPLATE && (st = nrrdio_tpl_names(r, err))) return st;
+    return nrrdio_pieces(r, h->dims, h->bytes, &h->piece, err);
+}
+
+/* 1 when the data are raw in one file (attached or detached): readable by box. */
+static int nrrdio_boxable(const nrrdio *r, const nrrdio_hdr *h)
+{
+    return h->nio->encoding == nrrdEncodingRaw && r->nsrc <= 1 && r->df != DF_LIST && r->df != DF_TEMPLATE;
+}
+
+static void nrrdio_info_fill(const nrrdio *r, const nrrdio_hdr *h, pvr_nrrd_info *info)
+{
+    int a;
+    if (!info) return;
+    memset(info, 0, sizeof *info);
+    info->type = h->type;
+    for (a = 0; a < 3; a++) {
+        info->dims[a] = h->dims[a];
+        info->spacing[a] = h->sp[a];
+        info->origin[a] = h->org[a];
     }
+    info->boxable = nrrdio_boxable(r, h);
+}
+
+pvr_status pvr_volume_read_nrrd_opts(const char *path, const pvr_read_opts *opts, pvr_volume **out, pvr_err *err)
+{
+    nrrdio r;
+    nrrdio_hdr h;
+    pvr_volume *v = NULL;
+    int i;
+    pvr_status st;
+
+    if (!out) return pvr_err_set(err, PVR_EINVAL, "nrrd: no output pointer");
+    *out = NULL;
+    if ((st = nrrdio_begin(path, opts, &r, &h, err))) goto done;
 
     /* 3: where the data is, whether it may be read, and whether it fits. */
-    if (r.df == DF_TEMPLATE && (st = nrrdio_tpl_names(&r, err))) goto done;
-    if ((st = nrrdio_pieces(&r, dims, bytes, &piece, err))) goto done;
-    if ((st = pvri_io_check_memory(path, bytes, opts ? opts->max_bytes : 0, err))) goto done;
-    if (r.nsrc && (st = nrrdio_resolve(&r, data_root, err))) goto done;
+    if ((st = pvri_io_check_memory(path, h.bytes, opts ? opts->max_bytes : 0, err))) goto done;
+    if (r.nsrc && (st = nrrdio_resolve(&r, opts ? opts->data_root : NULL, err))) goto done;
     for (i = 0; i < (r.nsrc ? r.nsrc : 1); i++)
-        if ((st = nrrdio_piece(&r, nio, type, i, NULL, piece, err))) goto done;
+        if ((st = nrrdio_piece(&r, h.nio, h.type, i, NULL, h.piece, err))) goto done;
 
     /* 4: the data, straight into the volume. */
-    if ((st = pvr_volume_create(type, dims, sp, org, &v, err))) goto done;
+    if ((st = pvr_volume_create(h.type, h.dims, h.sp, h.org, &v, err))) goto done;
     for (i = 0; i < (r.nsrc ? r.nsrc : 1); i++)
-        if ((st = nrrdio_piece(&r, nio, type, i, (unsigned char *)pvr_volume_data(v) + (size_t)i * piece, piece,
-                               err)))
+        if ((st = nrrdio_piece(&r, h.nio, h.type, i, (unsigned char *)pvr_volume_data(v) + (size_t)i * h.piece,
+                               h.piece, err)))
             goto done;
-    if (nio->encoding != nrrdEncodingAscii && pvr_voxel_size(type) > 1 && nio->endian != airEndianUnknown &&
-        nio->endian != airMyEndian())
-        pvri_io_swap(pvr_volume_data(v), bytes / pvr_voxel_size(type), pvr_voxel_size(type));
+    if (h.nio->encoding != nrrdEncodingAscii && pvr_voxel_size(h.type) > 1 && h.nio->endian != airEndianUnknown &&
+        h.nio->endian != airMyEndian())
+        pvri_io_swap(pvr_volume_data(v), h.bytes / pvr_voxel_size(h.type), pvr_voxel_size(h.type));
     pvr_volume_touch(v);
     *out = v;
     v = NULL;
 done:
-    if (nio) nrrdIoStateNix(nio);
-    if (n) nrrdNuke(n);
+    nrrdio_hdr_free(&h);
     nrrdio_free(&r);
     pvr_volume_destroy(v);
+    return st;
+}
+
+pvr_status pvr_volume_nrrd_info(const char *path, const pvr_read_opts *opts, pvr_nrrd_info *info, pvr_err *err)
+{
+    nrrdio r;
+    nrrdio_hdr h;
+    pvr_status st;
+    if (!info) return pvr_err_set(err, PVR_EINVAL, "nrrd: no output pointer");
+    memset(info, 0, sizeof *info);
+    if (!(st = nrrdio_begin(path, opts, &r, &h, err))) nrrdio_info_fill(&r, &h, info);
+    nrrdio_hdr_free(&h);
+    nrrdio_free(&r);
+    return st;
+}
+
+pvr_status pvr_volume_read_nrrd_box(const char *path, const pvr_read_opts *opts, const int lo[3], const int hi[3],
+                                    void *dst, const ptrdiff_t stride[3], pvr_nrrd_info *info, pvr_err *err)
+{
+    nrrdio r;
+    nrrdio_hdr h;
+    pvr_status st;
+    FILE *f = NULL;
+    unsigned char *row = NULL;
+    char who[NRRDIO_WHO_MAX];
+    unsigned long long avail = 0;
+    off_t size, pos;
+    size_t es, nrow;
+    ptrdiff_t sd[3];
+    int a, j, k, swap;
+
+    if (info) memset(info, 0, sizeof *info);
+    if (!lo || !hi || !dst) return pvr_err_set(err, PVR_EINVAL, "nrrd box: NULL box or destination");
+    if ((st = nrrdio_begin(path, opts, &r, &h, err))) goto done;
+    nrrdio_info_fill(&r, &h, info);
+    if (!nrrdio_boxable(&r, &h)) {
+        st = pvr_err_set(err, PVR_ENOTSUP,
+                         "%s: %s data cannot be read by box (only raw encoding in one attached or detached file "
+                         "can); read it whole with pvr_volume_read_nrrd",
+                         path, h.nio->encoding != nrrdEncodingRaw ? h.nio->encoding->name : "multi-file");
+        goto done;
+    }
+    for (a = 0; a < 3; a++)
+        if (lo[a] > hi[a] || lo[a] < 0 || hi[a] >= h.dims[a]) {
+            st = pvr_err_set(err, PVR_ERANGE, "%s: box %d..%d along %c is %s the volume's 0..%d", path, lo[a], hi[a],
+                             "xyz"[a], lo[a] > hi[a] ? "empty (lo > hi) in" : "outside", h.dims[a] - 1);
+            goto done;
+        }
+    es = pvr_voxel_size(h.type);
+    nrow = (size_t)(hi[0] - lo[0] + 1);
+    if (stride) {
+        memcpy(sd, stride, sizeof sd);
+    } else {
+        sd[0] = (ptrdiff_t)es;
+        sd[1] = (ptrdiff_t)(es * nrow);
+        sd[2] = sd[1] * (ptrdiff_t)(hi[1] - lo[1] + 1);
+    }
+    /* The data source: confined, a regular file, exactly the right size. */
+    if (r.nsrc && (st = nrrdio_resolve(&r, opts ? opts->data_root : NULL, err))) goto done;
+    if ((st = nrrdio_piece(&r, h.nio, h.type, 0, NULL, h.piece, err))) goto done;
+    if (r.nsrc == 0) {
+        struct stat sb;
+        snprintf(who, sizeof who, "%s", r.path);
+        f = r.hf;
+        size = r.hsb.st_size;
+        if (fstat(fileno(f), &sb) != 0 || sb.st_size != size || sb.st_ino != r.hsb.st_ino) {
+            st = pvr_err_set(err, PVR_EIO, "%s: changed while being read", who);
+            goto done;
+        }
+        clearerr(f);
+    } else {
+        if ((st = nrrdio_open_src(&r, 0, 2, &f, who, err))) goto done;
+        size = r.src[0].size;
+    }
+    if ((st = nrrdio_seek(&r, h.nio, r.nsrc == 0, f, size, h.piece, who, &avail, err))) goto done;
+    if (avail != h.piece) { /* nrrdio_piece proved it; the file moved under us */
+        st = pvr_err_set(err, PVR_EIO, "%s: changed while being read", who);
+        goto done;
+    }
+    if ((pos = ftello(f)) < 0) {
+        st = pvr_err_set(err, PVR_EIO, "%s: cannot tell the position: %s", who, strerror(errno));
+        goto done;
+    }
+    if (!(row = malloc(nrow * es))) {
+        st = pvr_err_set(err, PVR_ENOMEM, "%s: out of memory", path);
+        goto done;
+    }
+    swap = es > 1 && h.nio->endian != airEndianUnknown && h.nio->endian != airMyEndian();
+    for (k = lo[2]; k <= hi[2]; k++)
+        for (j = lo[1]; j <= hi[1]; j++) {
+            off_t at = pos + (off_t)((((size_t)k * (size_t)h.dims[1] + (size_t)j) * (size_t)h.dims[0] +
+                                      (size_t)lo[0]) * es);
+            size_t got = 0, i;
+            unsigned char *d = (unsigned char *)dst + (ptrdiff_t)(k - lo[2]) * sd[2] + (ptrdiff_t)(j - lo[1]) * sd[1];
+            while (got < nrow * es) {
+                ssize_t n = pread(fileno(f), row + got, nrow * es - got, at + (off_t)got);
+                if (n < 0 && errno == EINTR) continue;
+                if (n <= 0) {
+                    st = pvr_err_set(err, n < 0 ? PVR_EIO : PVR_ETRUNCATED, "%s: reading row y %d z %d: %s", who, j,
+                                     k, n < 0 ? strerror(errno) : "the file ends early");
+                    goto done;
+                }
+                got += (size_t)n;
+            }
+            if (swap) pvri_io_swap(row, nrow, es);
+            if (sd[0] == (ptrdiff_t)es) memcpy(d, row, nrow * es);
+            else
+                for (i = 0; i < nrow; i++) memcpy(d + (ptrdiff_t)i * sd[0], row + i * es, es);
+        }
+done:
+    if (f && f != r.hf) fclose(f);
+    free(row);
+    nrrdio_hdr_free(&h);
+    nrrdio_free(&r);
     return st;
 }
 
