@@ -1173,7 +1173,11 @@ pvr_status pvr_volume_read_nrrd_box(const char *path, const pvr_read_opts *opts,
         st = pvr_err_set(err, PVR_ENOTSUP,
                          "%s: %s data cannot be read by box (only raw encoding in one attached or detached file "
                          "can); read it whole with pvr_volume_read_nrrd",
-                         path, h.nio->encoding != nrrdEncodingRaw ? h.nio->encoding->name : "multi-file");
+                         path,
+                         h.nio->encoding == nrrdEncodingGzip    ? "gzip"
+                         : h.nio->encoding == nrrdEncodingHex   ? "hex"
+                         : h.nio->encoding == nrrdEncodingAscii ? "ascii"
+                                                                : "multi-file");
         goto done;
     }
     for (a = 0; a < 3; a++)

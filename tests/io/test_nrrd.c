@@ -1020,3 +1020,196 @@ Test(nrrd, silent_on_hostile_input)
     cr_expect_eq(n, 0, "the reader printed %ld bytes to stderr", n);
     free(b);
 }
+
+/* --- pvr_volume_read_nrrd_box: a sub-box by pread, against the whole read -- */
+
+/* Reads box [lo, hi] of path dense and into a padded strided buffer, and
+ * checks every voxel against the same box cut from pvr_volume_read_nrrd
+ * (the whole-file path: one fread, one bulk byte swap) and against the
+ * analytic signal; the padding must be untouched. */
+static void box_matches(const char *path, pvr_voxel_type t, const int lo[3], const int hi[3])
+{
+    pvr_volume *v = NULL;
+    pvr_err err = {""};
+    pvr_nrrd_info in;
+    int d[3], n[3], a, i, j, k;
+    size_t es = pvr_voxel_size(t), cnt;
+    unsigned char *dense, *pad;
+    ptrdiff_t st[3];
+    cr_assert_eq(pvr_volume_read_nrrd(path, &v, &err), PVR_OK, "%s: %s", path, err.msg);
+    pvr_volume_dims(v, d);
+    for (a = 0; a < 3; a++) n[a] = hi[a] - lo[a] + 1;
+    cnt = (size_t)n[0] * n[1] * n[2];
+    dense = malloc(cnt * es);
+    /* Strided: 2 voxels between x neighbours, a 1-voxel margin on each row,
+     * one spare row per slice. */
+    st[0] = (ptrdiff_t)(2 * es);
+    st[1] = st[0] * (n[0] + 1);
+    st[2] = st[1] * (n[1] + 1);
+    pad = malloc((size_t)st[2] * (size_t)n[2]);
+    cr_assert(dense && pad);
+    memset(pad, 0xA5, (size_t)st[2] * (size_t)n[2]);
+    cr_assert_eq(pvr_volume_read_nrrd_box(path, NULL, lo, hi, dense, NULL, &in, &err), PVR_OK, "%s: %s", path,
+                 err.msg);
+    cr_assert_eq(in.type, t);
+    cr_assert(in.boxable);
+    for (a = 0; a < 3; a++) cr_assert_eq(in.dims[a], d[a]);
+    cr_assert_eq(pvr_volume_read_nrrd_box(path, NULL, lo, hi, pad, st, NULL, &err), PVR_OK, "%s: %s", path, err.msg);
+    for (k = 0; k < n[2]; k++)
+        for (j = 0; j < n[1]; j++)
+            for (i = 0; i < n[0]; i++) {
+                int x = lo[0] + i, y = lo[1] + j, z = lo[2] + k;
+                const unsigned char *w = (const unsigned char *)pvr_volume_cdata(v) +
+                                         (((size_t)z * d[1] + y) * d[0] + x) * es;
+                const unsigned char *b = dense + (((size_t)k * n[1] + j) * n[0] + i) * es;
+                const unsigned char *s = pad + k * st[2] + j * st[1] + i * st[0];
+                size_t q;
+                cr_assert(!memcmp(w, b, es), "%s box (%d,%d,%d)-(%d,%d,%d): voxel (%d,%d,%d) differs from the whole read",
+                          path, lo[0], lo[1], lo[2], hi[0], hi[1], hi[2], x, y, z);
+                cr_assert(!memcmp(w, s, es), "%s: strided voxel (%d,%d,%d) differs", path, x, y, z);
+                cr_assert_eq(pvr_volume_get(v, x, y, z), tio_value(t, x, y, z));
+                for (q = 0; q < es; q++) cr_assert_eq(s[es + q], 0xA5, "%s: the gap after (%d,%d,%d) was written", path, x, y, z);
+            }
+    pvr_volume_destroy(v);
+    free(dense);
+    free(pad);
+}
+
+/* Corners, edges, faces, 1-voxel boxes, the whole volume. */
+static void boxes_match(const char *path, pvr_voxel_type t, const int d[3])
+{
+    const int X = d[0] - 1, Y = d[1] - 1, Z = d[2] - 1;
+    const int box[][6] = {
+        {0, 0, 0, X, Y, Z}, {0, 0, 0, 0, 0, 0}, {X, Y, Z, X, Y, Z}, {X, 0, Z, X, 0, Z}, {0, Y, 0, 0, Y, 0},
+        {0, Y, 0, X, Y, Z}, {1, 1, 1, X - 1, Y - 1, Z - 1}, {0, 2, 1, X, 2, 1}, {2, 0, 0, 2, Y, Z},
+        {1, 0, Z, X, Y, Z}, {0, 0, 0, 1, 1, 1},
+    };
+    size_t b;
+    for (b = 0; b < sizeof box / sizeof box[0]; b++) box_matches(path, t, box[b], box[b] + 3);
+}
+
+Test(nrrd, box_each_type_order_attached_detached)
+{
+    char p[TIO_PATH_MAX], name[64];
+    const int d[3] = {6, 5, 4};
+    int t, big, det;
+    for (t = 0; t < 4; t++)
+        for (big = 0; big < 2; big++)
+            for (det = 0; det < 2; det++) {
+                snprintf(name, sizeof name, "b%d%d%d.%s", t, big, det, det ? "nhdr" : "nrrd");
+                nrrd_write(name, (pvr_voxel_type)t, d, big, "raw", det, 0, "spacings: 1 2 3\n", p);
+                boxes_match(p, (pvr_voxel_type)t, d);
+            }
+}
+
+Test(nrrd, box_honours_line_and_byte_skip)
+{
+    char p[TIO_PATH_MAX];
+    size_t len;
+    unsigned char *b = tio_voxels(PVR_UINT16, D, 1, &len);
+    write_header_only("ls.nrrd",
+                      "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "line skip: 2\nbyte skip: 3\n\n",
+                      p);
+    tio_write_file(p, "junk line\r\nmore\nabc", 19, "ab");
+    tio_write_file(p, b, len, "ab");
+    boxes_match(p, PVR_UINT16, D);
+    write_header_only("bs.nrrd",
+                      "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 5 4 3\nendian: big\nencoding: raw\n"
+                      "byte skip: -1\n\n",
+                      p);
+    tio_write_file(p, "some other header", 17, "ab");
+    tio_write_file(p, b, len, "ab");
+    boxes_match(p, PVR_UINT16, D);
+    free(b);
+}
+
+static void box_fail(const char *path, const pvr_read_opts *o, const int lo[3], const int hi[3], pvr_status want,
+                     const char *needle)
+{
+    unsigned char buf[4096];
+    pvr_err err = {""};
+    pvr_status s = pvr_volume_read_nrrd_box(path, o, lo, hi, buf, NULL, NULL, &err);
+    cr_expect_eq(s, want, "%s: got %s, want %s (%s)", path, pvr_status_name(s), pvr_status_name(want), err.msg);
+    cr_expect(err.msg[0] != '\0', "no error message");
+    if (needle) cr_expect(strstr(err.msg, needle) != NULL, "message '%s' lacks '%s'", err.msg, needle);
+}
+
+Test(nrrd, box_refusals)
+{
+    char p[TIO_PATH_MAX], q[TIO_PATH_MAX];
+    const int lo[3] = {0, 0, 0}, hi[3] = {4, 3, 2};
+    pvr_nrrd_info in;
+    pvr_err err = {""};
+    pvr_read_opts ro = {NULL, 0};
+    unsigned char buf[256];
+    size_t len;
+    unsigned char *b = tio_voxels(PVR_UINT8, D, 0, &len);
+
+    nrrd_write("g.nrrd", PVR_INT16, D, 0, "gzip", 0, 0, "", p);
+    box_fail(p, NULL, lo, hi, PVR_ENOTSUP, "gzip");
+    cr_assert_eq(pvr_volume_nrrd_info(p, NULL, &in, &err), PVR_OK, "%s", err.msg);
+    cr_expect_eq(in.boxable, 0);
+    cr_expect(in.dims[0] == 5 && in.dims[1] == 4 && in.dims[2] == 3 && in.type == PVR_INT16);
+    write_header_only("a.nrrd", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\nencoding: ascii\n\n1 2 3 4 5 6 7 8",
+                      p);
+    box_fail(p, NULL, lo, lo, PVR_ENOTSUP, "ascii");
+    /* Several data files: read whole. */
+    write_raw_slab("s0.raw", b, len / 3);
+    write_raw_slab("s1.raw", b, len / 3);
+    write_raw_slab("s2.raw", b, len / 3);
+    write_header_only("l.nhdr",
+                      "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 5 4 3\nencoding: raw\ndata file: LIST\ns0.raw\ns1.raw\n"
+                      "s2.raw\n",
+                      p);
+    box_fail(p, NULL, lo, hi, PVR_ENOTSUP, "multi-file");
+
+    nrrd_write("x.nrrd", PVR_UINT8, D, 0, "raw", 0, 0, "", p);
+    cr_assert_eq(pvr_volume_nrrd_info(p, NULL, &in, &err), PVR_OK, "%s", err.msg);
+    cr_expect_eq(in.boxable, 1);
+    {
+        const int out_hi[3] = {5, 3, 2}, neg[3] = {-1, 0, 0}, zhi[3] = {4, 3, 3}, rev_lo[3] = {3, 0, 0},
+                  rev_hi[3] = {2, 3, 2};
+        box_fail(p, NULL, lo, out_hi, PVR_ERANGE, "along x");
+        box_fail(p, NULL, neg, hi, PVR_ERANGE, "outside");
+        box_fail(p, NULL, lo, zhi, PVR_ERANGE, "along z");
+        box_fail(p, NULL, rev_lo, rev_hi, PVR_ERANGE, "lo > hi");
+    }
+    cr_expect_eq(pvr_volume_read_nrrd_box(p, NULL, NULL, hi, buf, NULL, NULL, &err), PVR_EINVAL);
+    cr_expect_eq(pvr_volume_read_nrrd_box(p, NULL, lo, hi, NULL, NULL, NULL, &err), PVR_EINVAL);
+    /* One byte short / long: the whole file is checked even for a small box. */
+    tio_truncate(p, tio_file_size(p) - 1);
+    box_fail(p, NULL, lo, lo, PVR_ETRUNCATED, NULL);
+    nrrd_write("y.nrrd", PVR_UINT8, D, 0, "raw", 0, 0, "", p);
+    tio_write_file(p, "x", 1, "ab");
+    box_fail(p, NULL, lo, lo, PVR_EFORMAT, "follow");
+    nrrd_write("z.nhdr", PVR_FLOAT32, D, 1, "raw", 1, 0, "", p);
+    snprintf(q, sizeof q, "%.1000s.data", p);
+    tio_truncate(q, tio_file_size(q) - 4);
+    box_fail(p, NULL, lo, lo, PVR_ETRUNCATED, "data file");
+
+    /* The data root confines detached data; a FIFO is never read. */
+    {
+        char root[TIO_PATH_MAX];
+        tio_path(root, "root");
+        cr_assert_eq(mkdir(root, 0700), 0);
+        tio_write_file(tio_path(q, "e.raw"), b, len, "wb");
+        write_header_only("root/esc.nhdr",
+                          "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 5 4 3\nencoding: raw\ndata file: ../e.raw\n", p);
+        ro.data_root = NULL;
+        boxes_match(p, PVR_UINT8, D); /* readable without a root */
+        ro.data_root = root;
+        box_fail(p, &ro, lo, lo, PVR_EINVAL, "outside the data root");
+    }
+    write_header_only("abs.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 5 4 3\nencoding: raw\ndata file: /etc/passwd\n",
+                      p);
+    box_fail(p, &ro, lo, lo, PVR_EINVAL, "absolute");
+    tio_path(q, "fifo.raw");
+    cr_assert_eq(mkfifo(q, 0600), 0);
+    write_header_only("f.nhdr", "NRRD0004\ntype: uint8\ndimension: 3\nsizes: 5 4 3\nencoding: raw\ndata file: fifo.raw\n",
+                      p);
+    box_fail(p, NULL, lo, lo, PVR_EIO, "FIFO");
+    tio_path(q, "nope.nrrd");
+    box_fail(q, NULL, lo, lo, PVR_ENOENT, NULL);
+    free(b);
+}
