@@ -9,6 +9,7 @@
  */
 #include <criterion/criterion.h>
 #include <criterion/parameterized.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -81,6 +82,9 @@ ParameterizedTestParameters(cli_decomp, matches_one_process)
         {"builtin:head", "blocks:3x1x2", 6, "binary-swap", "shm"}, /* read whole on each rank */
         {"RAW", "blocks:1x2x2", 4, "serial", "shm"},               /* pread of the block's rows */
         {"RAW", "slabs", 3, "binary-swap", "shm"},
+        {"HEADSQ", "slabs", 3, "binary-swap", "shm"},    /* detached raw NRRD: pread of the rows */
+        {"NRRDBE", "blocks:1x2x2", 4, "radix-k", "shm"}, /* attached big-endian float, byte skip */
+        {"NRRDBE", "kd", 3, "direct-send", "shm"},
         {"builtin:ml:33:uint16", "blocks:1x3x1", 3, "binary-swap", "zmq"},
         {"builtin:shells:30", "slabs", 4, "radix-k", "zmq"},
     };
@@ -109,6 +113,27 @@ ParameterizedTest(dcase *c, cli_decomp, matches_one_process)
         fclose(f);
         free(v);
         snprintf(vol, sizeof vol, "v.raw --raw 30x26x22:int16:1,1.5,2");
+    } else if (!strcmp(c->volume, "HEADSQ")) {
+        snprintf(vol, sizeof vol, "%s", PVR_SOURCE_DIR "/data/headsq_64x64x93_int16.nhdr");
+    } else if (!strcmp(c->volume, "NRRDBE")) { /* attached, big-endian float32, 5 bytes skipped */
+        const char *hdr = "NRRD0004\ntype: float\ndimension: 3\nsizes: 30 26 22\nspacings: 1 1.5 2\n"
+                          "endian: big\nencoding: raw\nbyte skip: 5\n\nskip!";
+        char p[512];
+        FILE *f;
+        snprintf(p, sizeof p, "%s/v.nrrd", dir);
+        f = fopen(p, "wb");
+        cr_assert(f && fwrite(hdr, 1, strlen(hdr), f) == strlen(hdr));
+        for (int i = 0; i < 30 * 26 * 22; i++) {
+            int x = i % 30, y = i / 30 % 26, z = i / (30 * 26);
+            float v = (float)(sin(0.3 * x) * cos(0.25 * y) + 0.05 * z);
+            unsigned char b[4], o[4];
+            const unsigned one = 1;
+            memcpy(b, &v, 4);
+            for (int q = 0; q < 4; q++) o[q] = b[*(const unsigned char *)&one == 1 ? 3 - q : q];
+            cr_assert(fwrite(o, 1, 4, f) == 4);
+        }
+        fclose(f);
+        snprintf(vol, sizeof vol, "v.nrrd");
     } else {
         snprintf(vol, sizeof vol, "%s", c->volume);
     }
@@ -147,6 +172,23 @@ Test(cli_decomp, bad_layouts_are_named)
     snprintf(cmd, sizeof cmd, "%s --decomp kd --error-budget 0.01 builtin:ml:20 -o x.png", RENDER);
     rc = sh(cmd, out, sizeof out);
     cr_expect(rc != 0 && rc < 128 && strstr(out, "not with --decomp"), "rc %d: %s", rc, out);
+}
+
+/* A raw NRRD is loaded per block: no "read whole" note, which a volume
+ * read whole (builtin:head) still prints. */
+Test(cli_decomp, raw_nrrd_not_read_whole)
+{
+    char cmd[2048], out[16384];
+    const char *common = "--ert 1 --size 32x24 --tf transparent -j 1 -o d.exr";
+    snprintf(cmd, sizeof cmd, "%s -n 3 -t shm --timeout 60000 -- %s --transport shm --decomp slabs %s %s", RUN,
+             RENDER, PVR_SOURCE_DIR "/data/headsq_64x64x93_int16.nhdr", common);
+    cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
+    cr_expect(strstr(out, "on 3 ranks") != NULL, "%s", out);
+    cr_expect(strstr(out, "read whole") == NULL, "a raw NRRD was read whole: %s", out);
+    snprintf(cmd, sizeof cmd, "%s -n 3 -t shm --timeout 60000 -- %s --transport shm --decomp slabs builtin:head %s",
+             RUN, RENDER, common);
+    cr_assert_eq(sh(cmd, out, sizeof out), 0, "%s: %s", cmd, out);
+    cr_expect(strstr(out, "read whole") != NULL, "builtin:head is read whole and should say so: %s", out);
 }
 
 /* apps/examples/insitu.c: the host's z slabs without ghosts, 5 time steps;
