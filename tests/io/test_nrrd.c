@@ -1137,7 +1137,7 @@ static void box_fail(const char *path, const pvr_read_opts *o, const int lo[3], 
 
 Test(nrrd, box_refusals)
 {
-    char p[TIO_PATH_MAX], q[TIO_PATH_MAX];
+    char p[TIO_PATH_MAX], q[TIO_PATH_MAX], root[TIO_PATH_MAX];
     const int lo[3] = {0, 0, 0}, hi[3] = {4, 3, 2};
     pvr_nrrd_info in;
     pvr_err err = {""};
@@ -1190,7 +1190,6 @@ Test(nrrd, box_refusals)
 
     /* The data root confines detached data; a FIFO is never read. */
     {
-        char root[TIO_PATH_MAX];
         tio_path(root, "root");
         cr_assert_eq(mkdir(root, 0700), 0);
         tio_write_file(tio_path(q, "e.raw"), b, len, "wb");
