@@ -9,7 +9,8 @@
  *     rank 0, which extracts and frees one box at a time and makes its own
  *     brick straight from the volume;
  *   update: a header of 40 doubles (status, compositor, camera, render
- *     settings, TF point counts, the TF's unit distance, show-bricks), then
+ *     settings, TF point counts, the TF's unit distance, show-bricks,
+ *     jitter), then
  *     the TF points as doubles.
  * Receivers validate every count and value they get.
  */
@@ -281,6 +282,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
             h[30] = rp_in->preint_size;
             h[31] = rp_in->light[0]; h[32] = rp_in->light[1]; h[33] = rp_in->light[2];
             h[34] = tf_in->unit_d; h[35] = tf_in->unit_diag; h[36] = c->show_bricks;
+            h[37] = rp_in->jitter;
         }
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
@@ -325,6 +327,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     rp->preintegrate = h[29] != 0;
     rp->preint_size = (int)h[30];
     rp->light[0] = h[31]; rp->light[1] = h[32]; rp->light[2] = h[33];
+    rp->jitter = h[37] == 1 ? 1 : h[37] == 0 ? 0 : -1; /* anything else fails the check below */
     rp->threads = c->threads;
     s = pvr_camera_update(cam);
     if (s) {

@@ -73,13 +73,14 @@ PVRI_INLINE void phong(const ray_ctx *c, const float g[3], const float H[3], flo
  * the compiler specialises the loop. out = premultiplied (r,g,b,a).
  */
 PVRI_INLINE void cast_ray(const ray_ctx *c, const int mode, const int type, const double org[3],
-                            const double dir[3], float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
+                            const double dir[3], double jit, float out[4], uint64_t *nsamp, uint64_t *nterm,
+                            uint64_t *nskip)
 {
     double po[3], pd[3], te, p[3];
     float C0 = 0, C1 = 0, C2 = 0, A = 0, H[3] = {0, 0, 0};
     long k0, k1, k;
     out[0] = out[1] = out[2] = out[3] = 0;
-    if (!ray_span(c, org, dir, po, pd, &te, &k0, &k1)) return;
+    if (!ray_span(c, org, dir, jit, po, pd, &te, &k0, &k1)) return;
     if (mode == PVR_SHADE_PHONG) ray_halfway(c, dir, H);
     for (k = k0; k <= k1; k++) {
         int ci[3];
@@ -196,7 +197,8 @@ PVRI_INLINE void preint_lookup(const ray_ctx *c, float uf, float ub, float out[4
  * segment.
  */
 PVRI_INLINE void cast_ray_pi(const ray_ctx *c, const int mode, const int type, const double org[3],
-                               const double dir[3], float out[4], uint64_t *nsamp, uint64_t *nterm, uint64_t *nskip)
+                               const double dir[3], double jit, float out[4], uint64_t *nsamp, uint64_t *nterm,
+                               uint64_t *nskip)
 {
     const int nch = mode == PVR_SHADE_NONE ? 1 : mode == PVR_SHADE_GOURAUD ? 2 : 4;
     double po[3], pd[3], te, p[3];
@@ -204,7 +206,7 @@ PVRI_INLINE void cast_ray_pi(const ray_ctx *c, const int mode, const int type, c
     long k0, k1, k;
     int a, have_front = 0;
     out[0] = out[1] = out[2] = out[3] = 0;
-    if (!ray_span(c, org, dir, po, pd, &te, &k0, &k1)) return;
+    if (!ray_span(c, org, dir, jit, po, pd, &te, &k0, &k1)) return;
     if (mode == PVR_SHADE_PHONG) ray_halfway(c, dir, H);
     for (k = k0; k <= k1; k++) {
         float seg[4], s = 1.0f, sp = 0.0f;
@@ -275,39 +277,39 @@ PVRI_INLINE void cast_ray_pi(const ray_ctx *c, const int mode, const int type, c
     out[3] = A;
 }
 
-typedef void (*cast_fn)(const ray_ctx *, const double[3], const double[3], float[4], uint64_t *, uint64_t *,
+typedef void (*cast_fn)(const ray_ctx *, const double[3], const double[3], double, float[4], uint64_t *, uint64_t *,
                         uint64_t *);
 
 #define CASTERS(TY, NAME)                                                                                             \
-    static void cast_none_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,   \
+    static void cast_none_##NAME(const ray_ctx *c, const double o[3], const double d[3], double j, float out[4], uint64_t *n,   \
                                  uint64_t *t, uint64_t *s)                                                            \
     {                                                                                                                 \
-        cast_ray(c, PVR_SHADE_NONE, TY, o, d, out, n, t, s);                                                          \
+        cast_ray(c, PVR_SHADE_NONE, TY, o, d, j, out, n, t, s);                                                          \
     }                                                                                                                 \
-    static void cast_gouraud_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4],             \
+    static void cast_gouraud_##NAME(const ray_ctx *c, const double o[3], const double d[3], double j, float out[4],             \
                                     uint64_t *n, uint64_t *t, uint64_t *s)                                            \
     {                                                                                                                 \
-        cast_ray(c, PVR_SHADE_GOURAUD, TY, o, d, out, n, t, s);                                                       \
+        cast_ray(c, PVR_SHADE_GOURAUD, TY, o, d, j, out, n, t, s);                                                       \
     }                                                                                                                 \
-    static void cast_phong_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n,  \
+    static void cast_phong_##NAME(const ray_ctx *c, const double o[3], const double d[3], double j, float out[4], uint64_t *n,  \
                                   uint64_t *t, uint64_t *s)                                                           \
     {                                                                                                                 \
-        cast_ray(c, PVR_SHADE_PHONG, TY, o, d, out, n, t, s);                                                         \
+        cast_ray(c, PVR_SHADE_PHONG, TY, o, d, j, out, n, t, s);                                                         \
     }                                                                                                                 \
-    static void castpi_none_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4], uint64_t *n, \
+    static void castpi_none_##NAME(const ray_ctx *c, const double o[3], const double d[3], double j, float out[4], uint64_t *n, \
                                    uint64_t *t, uint64_t *s)                                                          \
     {                                                                                                                 \
-        cast_ray_pi(c, PVR_SHADE_NONE, TY, o, d, out, n, t, s);                                                       \
+        cast_ray_pi(c, PVR_SHADE_NONE, TY, o, d, j, out, n, t, s);                                                       \
     }                                                                                                                 \
-    static void castpi_gouraud_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4],           \
+    static void castpi_gouraud_##NAME(const ray_ctx *c, const double o[3], const double d[3], double j, float out[4],           \
                                       uint64_t *n, uint64_t *t, uint64_t *s)                                          \
     {                                                                                                                 \
-        cast_ray_pi(c, PVR_SHADE_GOURAUD, TY, o, d, out, n, t, s);                                                    \
+        cast_ray_pi(c, PVR_SHADE_GOURAUD, TY, o, d, j, out, n, t, s);                                                    \
     }                                                                                                                 \
-    static void castpi_phong_##NAME(const ray_ctx *c, const double o[3], const double d[3], float out[4],             \
+    static void castpi_phong_##NAME(const ray_ctx *c, const double o[3], const double d[3], double j, float out[4],             \
                                     uint64_t *n, uint64_t *t, uint64_t *s)                                            \
     {                                                                                                                 \
-        cast_ray_pi(c, PVR_SHADE_PHONG, TY, o, d, out, n, t, s);                                                      \
+        cast_ray_pi(c, PVR_SHADE_PHONG, TY, o, d, j, out, n, t, s);                                                      \
     }
 
 CASTERS(PVR_UINT8, u8)
@@ -436,24 +438,28 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
         int x1 = x0 + tile < fp.x1 ? x0 + tile : fp.x1, y1 = y0 + tile < fp.y1 ? y0 + tile : fp.y1;
         int x, y, sx, sy, nr = (x1 - x0) * (y1 - y0) * ss * ss, n = 0;
         pvr_rect lit = {x1, y1, x0, y0}; /* pixels this tile made non-zero */
-        double *rd = packets ? malloc((size_t)nr * 6 * sizeof(double)) : NULL;
+        double *rd = packets ? malloc((size_t)nr * (rp->jitter ? 7 : 6) * sizeof(double)) : NULL;
         float *ro = rd ? malloc((size_t)nr * 4 * sizeof(float)) : NULL;
         if (ro) { /* the tile's rays, pixel by pixel, cast in packets */
             pvri_rays rays;
+            double *jit = rp->jitter ? rd + 6 * (size_t)nr : NULL;
             for (y = y0; y < y1; y++)
                 for (x = x0; x < x1; x++)
                     for (sy = 0; sy < ss; sy++)
-                        for (sx = 0; sx < ss; sx++, n++)
+                        for (sx = 0; sx < ss; sx++, n++) {
                             pvr_camera_ray(cam, x + (sx + 0.5) / ss, y + (sy + 0.5) / ss, rd + 3 * (size_t)n,
                                            rd + 3 * ((size_t)nr + (size_t)n));
+                            if (jit) jit[n] = pvr_jitter_offset(x, y, sy * ss + sx) - 0.5;
+                        }
             rays.org = rd;
             rays.dir = rd + 3 * (size_t)nr;
+            rays.jit = jit;
             rays.out = ro;
             rays.n = nr;
             if (!pvri_cast_packets(path, &c, (int)rp->shading, &rays, &nsamp, &nterm, &nskip))
                 for (n = 0; n < nr; n++)
-                    cast(&c, rays.org + 3 * (size_t)n, rays.dir + 3 * (size_t)n, ro + 4 * (size_t)n, &nsamp, &nterm,
-                         &nskip);
+                    cast(&c, rays.org + 3 * (size_t)n, rays.dir + 3 * (size_t)n, jit ? jit[n] : 0.0,
+                         ro + 4 * (size_t)n, &nsamp, &nterm, &nskip);
             nrays += (uint64_t)nr;
             n = 0;
         }
@@ -469,7 +475,8 @@ pvr_status pvr_render_brick(pvr_brick *b, const pvr_tf *tf, const pvr_camera *ca
                         } else {
                             double org[3], dir[3];
                             pvr_camera_ray(cam, x + (sx + 0.5) / ss, y + (sy + 0.5) / ss, org, dir);
-                            cast(&c, org, dir, o4, &nsamp, &nterm, &nskip);
+                            cast(&c, org, dir, rp->jitter ? pvr_jitter_offset(x, y, sy * ss + sx) - 0.5 : 0.0, o4,
+                                 &nsamp, &nterm, &nskip);
                             nrays++;
                         }
                         acc[0] += o[0]; acc[1] += o[1]; acc[2] += o[2]; acc[3] += o[3];

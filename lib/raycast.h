@@ -115,12 +115,14 @@ PVRI_INLINE void tf_lookup(const ray_ctx *c, float u, float out[4])
  * The samples of the global lattice this brick owns along a ray: index-space
  * origin and direction, where the ray enters the whole volume (t_entry; an
  * eye inside the volume starts the ray at the eye), and the sample range
- * k0..k1. A slab on a slightly grown box finds the range, then the exact
+ * k0..k1, the lattice moved along the ray by shift steps (jitter: the
+ * ray's pvr_jitter_offset - 1/2, so sample k lies at t_entry + (k + j) dt,
+ * inside the k-th step; 0 without, leaving te untouched). A slab on a slightly grown box finds the range, then the exact
  * ownership test trims both ends, so rounding never double-counts a sample.
  * Returns 0 when the brick takes no sample of this ray.
  */
-static inline int ray_span(const ray_ctx *c, const double org[3], const double dir[3], double po[3], double pd[3],
-                           double *te_out, long *k0_out, long *k1_out)
+static inline int ray_span(const ray_ctx *c, const double org[3], const double dir[3], double shift, double po[3],
+                           double pd[3], double *te_out, long *k0_out, long *k1_out)
 {
     const pvr_brick *b = c->b;
     double t0, t1, te, tb0, tb1, p[3], blo[3], bhi[3];
@@ -133,6 +135,7 @@ static inline int ray_span(const ray_ctx *c, const double org[3], const double d
     if (!ray_slab(po, pd, c->vlo, c->vhi, &t0, &t1)) return 0;
     te = t0 > 0 ? t0 : 0;
     if (t1 < te) return 0;
+    if (shift != 0) te += shift * c->dt; /* jitter: the lattice moves along the ray */
     for (a = 0; a < 3; a++) {
         double g = 1e-7 * (1.0 + b->gdims[a]);
         blo[a] = c->blo[a] - g;
@@ -209,6 +212,7 @@ const char *pvri_simd_name(int path);
  * (r, g, b, a) per ray out, in the order given. */
 typedef struct pvri_rays {
     const double *org, *dir;
+    const double *jit; /* per ray: the lattice shift in steps, pvr_jitter_offset - 1/2 (NULL: none) */
     float *out;
     int n;
 } pvri_rays;

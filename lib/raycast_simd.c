@@ -151,7 +151,8 @@ static int lane_start(pk_lanes *L, int l, const ray_ctx *c, const pvri_rays *r, 
         double po[3], pd[3], te;
         long k0, k1;
         float *o = r->out + 4 * (size_t)i;
-        if (!ray_span(c, r->org + 3 * (size_t)i, r->dir + 3 * (size_t)i, po, pd, &te, &k0, &k1)) {
+        if (!ray_span(c, r->org + 3 * (size_t)i, r->dir + 3 * (size_t)i, r->jit ? r->jit[i] : 0.0, po, pd, &te, &k0,
+                      &k1)) {
             o[0] = o[1] = o[2] = o[3] = 0;
             continue;
         }

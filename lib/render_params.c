@@ -95,9 +95,31 @@ pvr_status pvr_render_params_check(const pvr_render_params *rp, pvr_err *err)
         return pvr_err_set(err, PVR_EINVAL,
                            "rate %g: pre-integration needs rate >= 0.5 (segment ends must stay within one ghost voxel)",
                            rp->rate);
+    if (rp->jitter != 0 && rp->jitter != 1)
+        return pvr_err_set(err, PVR_EINVAL, "jitter %d: must be 0 (off) or 1 (on)", rp->jitter);
     if (rp->tf_table_size < 2 || rp->tf_table_size > (1 << 20))
         return pvr_err_set(err, PVR_EINVAL, "tf_table_size %d: must be 2..1048576", rp->tf_table_size);
     return PVR_OK;
+}
+
+/* A 32-bit integer mix (xorshift-multiply rounds): every input bit
+ * reaches every output bit. */
+static uint32_t jitter_mix(uint32_t h)
+{
+    h ^= h >> 16;
+    h *= 0x7feb352dU;
+    h ^= h >> 15;
+    h *= 0x846ca68bU;
+    h ^= h >> 16;
+    return h;
+}
+
+double pvr_jitter_offset(int x, int y, int s)
+{
+    uint32_t h = jitter_mix((uint32_t)x + 0x9e3779b9U);
+    h = jitter_mix(h ^ ((uint32_t)y + 0x85ebca6bU));
+    h = jitter_mix(h ^ ((uint32_t)s + 0xc2b2ae35U));
+    return (double)(h >> 8) * (1.0 / 16777216.0);
 }
 
 void pvr_light_dir(const pvr_render_params *rp, const pvr_camera *cam, double L[3])

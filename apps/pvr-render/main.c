@@ -100,6 +100,9 @@ static void usage(FILE *f)
             "  -n, --frames N         render N frames with the data resident (default 1)\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
+            "      --jitter           move each ray's samples along it by a fixed hash of its pixel\n"
+            "                         (a fraction of a step): low rates show fine noise instead of\n"
+            "                         rings; every rank agrees on it, so images stay p-invariant\n"
             );
     fprintf(f, /* two strings: C99 promises 4095 characters a literal */
             "      --error-budget E   choose rate, pre-integration, supersampling and early\n"
@@ -254,7 +257,7 @@ static int parse_pattern(opts *o)
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
     OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE,
-    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS, OPT_VERIFY
+    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS, OPT_VERIFY, OPT_JITTER, OPT_BALANCE
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -279,6 +282,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"no-in-place", no_argument, 0, OPT_NOINPLACE}, {"data-root", required_argument, 0, OPT_DATAROOT},
         {"alpha", no_argument, 0, OPT_ALPHA}, {"show-bricks", no_argument, 0, OPT_SHOWBRICKS},
         {"fps", required_argument, 0, OPT_FPS}, {"verify", no_argument, 0, OPT_VERIFY},
+        {"jitter", no_argument, 0, OPT_JITTER}, {"balance", required_argument, 0, OPT_BALANCE},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -390,6 +394,7 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case OPT_NOEMPTY: o->rp.skip_empty = 0; break;
         case OPT_PREINT: o->rp.preintegrate = 1; break;
+        case OPT_JITTER: o->rp.jitter = 1; break;
         case OPT_BUDGET:
             if (parse_double(optarg, 0, 1, 1, &o->budget))
                 return fail("--error-budget '%s': expected an RMSE in (0, 1]%s", optarg, "");
@@ -801,7 +806,7 @@ int main(int argc, char **argv)
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": %s},"
                " \"volume\": [%d, %d, %d],"
-               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"error_budget\": %g, \"sparse\": %d, \"simd\": \"%s\"},"
+               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"jitter\": %d, \"error_budget\": %g, \"sparse\": %d, \"simd\": \"%s\"},"
                " \"memory\": {\"brick_bytes_per_voxel\": %.4f, \"brick_bytes_max_rank\": %llu, \"peak_rss_max_rank\": %llu}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
@@ -811,7 +816,7 @@ int main(int argc, char **argv)
                (unsigned long long)last.comp.pixels_sent, last.ranks_idle, p,
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
                o.height, jfile, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
-               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.budget, !o.dense, pvr_render_simd(),
+               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.rp.jitter, o.budget, !o.dense, pvr_render_simd(),
                (double)last.total_brick_bytes / ((double)dims[0] * dims[1] * dims[2]),
                (unsigned long long)last.max_brick_bytes, (unsigned long long)last.max_peak_rss);
         cJSON_free(jfile);

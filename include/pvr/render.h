@@ -67,7 +67,21 @@ typedef struct pvr_render_params {
     double light[3];      /* direction toward a light fixed in the world; (0,0,0), the
                              default, is a headlight (toward the eye). With a fixed light
                              gouraud preshades once, not per view. */
+    int jitter;           /* 1: each ray's sample k lies at t_entry + (k + j) dt, anywhere in
+                             its step, j = pvr_jitter_offset of its pixel and supersample (the
+                             same in every brick, so images stay p-invariant): the rings of
+                             coarse steps become fine noise; 0 (default): midpoints, j = 1/2 */
 } pvr_render_params;
+
+/*
+ * The lattice offset of a jittered ray: a fixed hash of pixel (x, y) and
+ * supersample index s (sy * k + sx for k x k supersampling), in [0, 1)
+ * (multiples of 2^-24). With jitter, sample k of the ray lies at
+ * t_entry + (k + pvr_jitter_offset(x, y, s)) * dt (a pre-integrated
+ * segment spans half a step either side of it); it depends on nothing
+ * else (not the rank, brick, thread or SIMD path).
+ */
+double pvr_jitter_offset(int x, int y, int s);
 
 /* The unit direction toward the light for a camera (headlight or fixed). */
 void pvr_light_dir(const pvr_render_params *rp, const pvr_camera *cam, double L[3]);

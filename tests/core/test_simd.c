@@ -6,7 +6,7 @@
  * without skipping and early termination, supersampled, from outside and
  * inside the volume, on a brick of the interior (ghost voxels) and on the
  * whole volume (the replicated face layers), with non-finite voxels and a
- * fractional shininess; and rays exactly along each axis on the faces and
+ * fractional shininess, jittered (supersampled too); and rays exactly along each axis on the faces and
  * on a brick seam, where the packets' split bricks must still composite to
  * the whole.
  */
@@ -63,12 +63,14 @@ typedef struct scene {
     double az, el, zoom;
     int ortho, ss, skip;
     double ert, rate, shin, light;
+    int jitter;
 } scene;
 
 static const scene scenes[] = {
-    {30, 20, 1.1, 0, 1, 1, 0.99, 1.5, 32, 0},   {120, -35, 1.4, 1, 1, 1, 1, 2, 32, 0},
-    {200, 60, 1, 0, 2, 0, 0.95, 1.2, 7.5, 0},   {-20, 5, 6, 0, 1, 1, 0.99, 1, 32, 0}, /* eye inside */
-    {75, 10, 1.2, 0, 1, 1, 0.9, 0.7, 20, 1},    /* a fixed light */
+    {30, 20, 1.1, 0, 1, 1, 0.99, 1.5, 32, 0, 0},   {120, -35, 1.4, 1, 1, 1, 1, 2, 32, 0, 0},
+    {200, 60, 1, 0, 2, 0, 0.95, 1.2, 7.5, 0, 0},   {-20, 5, 6, 0, 1, 1, 0.99, 1, 32, 0, 0}, /* eye inside */
+    {75, 10, 1.2, 0, 1, 1, 0.9, 0.7, 20, 1, 0},    /* a fixed light */
+    {30, 20, 1.1, 0, 1, 1, 0.99, 1.5, 32, 0, 1}, {200, 60, 1, 0, 2, 0, 0.95, 0.6, 7.5, 0, 1}, /* jittered */
 };
 
 /* Renders b with the scene on the current path. */
@@ -90,6 +92,7 @@ static pvr_image *render(pvr_brick *b, const scene *s, pvr_shading sh, const cha
     rp.ert = s->ert;
     rp.rate = s->rate;
     rp.shininess = s->shin;
+    rp.jitter = s->jitter;
     if (s->light) {
         rp.light[0] = 0.3;
         rp.light[1] = -0.5;
