@@ -138,12 +138,12 @@ static char *brick_at(const pvr_brick *b, int i, int j, int k)
  * (x, then y over whole rows, then z over whole planes, so edges and
  * corners replicate too), and the macrocells are built.
  */
-static pvr_status brick_finish(pvr_brick *b)
+static pvr_status brick_finish(pvr_brick *b, int normalise)
 {
     const size_t es = b->esize;
     const size_t row = (size_t)b->pd[0] * es;
     int j, k;
-    if (b->type == PVR_FLOAT32) {
+    if (normalise && b->type == PVR_FLOAT32) {
         const double r0 = b->range[0], inv = 1.0 / (b->range[1] - b->range[0]);
 #pragma omp parallel for schedule(static) private(j)
         for (k = b->slo[2]; k <= b->shi[2]; k++)
@@ -191,7 +191,7 @@ pvr_status pvr_brick_create_from_rows(const int gdims[3], const double spacing[3
                 pvr_brick_destroy(b);
                 return pvr_err_set(err, s, "brick: reading row y %d z %d failed: %s", j, k, pvr_strerror(s));
             }
-    if (brick_finish(b)) {
+    if (brick_finish(b, 1)) {
         pvr_brick_destroy(b);
         return pvr_err_set(err, PVR_ENOMEM, "brick: cannot allocate macrocells");
     }
@@ -480,5 +480,48 @@ pvr_status pvr_brick_sample(pvr_brick *b, const double p[3], double *value, doub
         pvri_gradient(b->vox, b->type, base, b->sy, b->sz, f[0], f[1], f[2], (const float(*)[2])s, g);
         for (a = 0; a < 3; a++) grad[a] = (double)g[a] * (b->range[1] - b->range[0]);
     }
+    return PVR_OK;
+}
+
+/* --- storage-format boxes (the re-balancing exchange, lib/balance.c) ----- */
+
+pvr_status pvri_brick_new(const pvr_brick *like, const int lo[3], const int hi[3], pvr_brick **out, pvr_err *err)
+{
+    return brick_alloc(like->gdims, like->spacing, like->origin, like->range, lo, hi, like->type, out,
+                       err);
+}
+
+size_t pvri_box_voxels(const int lo[3], const int hi[3])
+{
+    return (size_t)(hi[0] - lo[0] + 1) * (size_t)(hi[1] - lo[1] + 1) * (size_t)(hi[2] - lo[2] + 1);
+}
+
+void pvri_brick_get_box(const pvr_brick *b, const int lo[3], const int hi[3], void *buf)
+{
+    size_t row = (size_t)(hi[0] - lo[0] + 1) * b->esize, m = 0;
+    int j, k;
+    for (k = lo[2]; k <= hi[2]; k++)
+        for (j = lo[1]; j <= hi[1]; j++, m += row) memcpy((char *)buf + m, brick_at(b, lo[0], j, k), row);
+}
+
+void pvri_brick_put_box(pvr_brick *b, const int lo[3], const int hi[3], const void *buf)
+{
+    size_t row = (size_t)(hi[0] - lo[0] + 1) * b->esize, m = 0;
+    int j, k;
+    for (k = lo[2]; k <= hi[2]; k++)
+        for (j = lo[1]; j <= hi[1]; j++, m += row) memcpy(brick_at(b, lo[0], j, k), (const char *)buf + m, row);
+}
+
+void pvri_brick_copy_box(const pvr_brick *src, pvr_brick *dst, const int lo[3], const int hi[3])
+{
+    size_t row = (size_t)(hi[0] - lo[0] + 1) * src->esize;
+    int j, k;
+    for (k = lo[2]; k <= hi[2]; k++)
+        for (j = lo[1]; j <= hi[1]; j++) memcpy(brick_at(dst, lo[0], j, k), brick_at(src, lo[0], j, k), row);
+}
+
+pvr_status pvri_brick_finish_stored(pvr_brick *b, pvr_err *err)
+{
+    if (brick_finish(b, 0)) return pvr_err_set(err, PVR_ENOMEM, "brick: cannot allocate macrocells");
     return PVR_OK;
 }

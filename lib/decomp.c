@@ -1,6 +1,7 @@
 /*
  * decomp.c - the k-d tree over ranks and its visibility order.
  */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include "pvri.h"
@@ -10,7 +11,66 @@ struct pvr_decomp {
     int p, nnodes;
     pvr_decomp_node *node;
     int (*box)[6]; /* per rank: lo[3], hi[3] */
+    /* the cost split (NULL: cells): per macrocell, mdims of them */
+    const uint32_t *mcost;
+    int mdims[3];
+    double *slab; /* scratch: the cost of each cell slab along an axis */
 };
+
+/* The cost of each cell slab i (lo[axis] <= i < hi[axis]) of the box: the
+ * sum over its cells of their macrocells' cost. Cells in the same
+ * macrocell column share it, so per slab it is a sum over macrocells of
+ * cost x the cells of the box they hold on the other two axes. */
+static void decomp_slabs(const pvr_decomp *d, const int lo[3], const int hi[3], int axis, double *slab)
+{
+    const int b = (axis + 1) % 3, c = (axis + 2) % 3;
+    int i, mb, mc, m[3];
+    for (i = lo[axis]; i < hi[axis]; i++) {
+        double sum = 0;
+        m[axis] = i / PVR_DECOMP_MC;
+        for (mc = lo[c] / PVR_DECOMP_MC; mc * PVR_DECOMP_MC < hi[c]; mc++) {
+            int c0 = mc * PVR_DECOMP_MC > lo[c] ? mc * PVR_DECOMP_MC : lo[c];
+            int c1 = (mc + 1) * PVR_DECOMP_MC < hi[c] ? (mc + 1) * PVR_DECOMP_MC : hi[c];
+            m[c] = mc;
+            for (mb = lo[b] / PVR_DECOMP_MC; mb * PVR_DECOMP_MC < hi[b]; mb++) {
+                int b0 = mb * PVR_DECOMP_MC > lo[b] ? mb * PVR_DECOMP_MC : lo[b];
+                int b1 = (mb + 1) * PVR_DECOMP_MC < hi[b] ? (mb + 1) * PVR_DECOMP_MC : hi[b];
+                uint32_t w;
+                m[b] = mb;
+                w = d->mcost[(size_t)m[0] + (size_t)d->mdims[0] * ((size_t)m[1] + (size_t)d->mdims[1] * (size_t)m[2])];
+                if (w) sum += (double)w * (double)(b1 - b0) * (double)(c1 - c0);
+            }
+        }
+        slab[i - lo[axis]] = sum;
+    }
+}
+
+/* The split plane on axis for n ranks (nl low) balancing the cost: the
+ * plane whose low side's cost is nearest nl / n of the box's, each side
+ * keeping at least as many cells along the axis as it has ranks (so every
+ * rank below gets a cell); among equals the one nearest the cells' plane.
+ * Returns the cells' plane when the box costs nothing. */
+static int decomp_cost_plane(const pvr_decomp *d, const int lo[3], const int hi[3], int axis, int n, int nl,
+                             int cells_plane)
+{
+    double total = 0, below = 0, best = -1;
+    int i, w = hi[axis] - lo[axis], pmin = lo[axis] + nl, pmax = hi[axis] - (n - nl), plane = cells_plane;
+    decomp_slabs(d, lo, hi, axis, d->slab);
+    for (i = 0; i < w; i++) total += d->slab[i];
+    if (!(total > 0)) return cells_plane;
+    for (i = 0; i < w; i++) {
+        int pl = lo[axis] + i + 1; /* the plane after slab i */
+        below += d->slab[i];
+        if (pl >= pmin && pl <= pmax) {
+            double m = fabs(below * n - total * nl);
+            if (best < 0 || m < best || (m == best && abs(pl - cells_plane) < abs(plane - cells_plane))) {
+                best = m;
+                plane = pl;
+            }
+        }
+    }
+    return plane;
+}
 
 static int decomp_build(pvr_decomp *d, int r0, int n, const int lo[3], const int hi[3], int depth, pvr_err *err)
 {
@@ -45,6 +105,9 @@ static int decomp_build(pvr_decomp *d, int r0, int n, const int lo[3], const int
     plane = lo[axis] + (int)(((long long)best * nl + n / 2) / n);
     if (plane - lo[axis] < 1) plane = lo[axis] + 1;
     if (hi[axis] - plane < 1) plane = hi[axis] - 1;
+    /* or the cost in that proportion, where the axis has a cell per rank
+     * (else the block split above, which the recursion can finish) */
+    if (d->mcost && best >= n) plane = decomp_cost_plane(d, lo, hi, axis, n, nl, plane);
     nd->axis = axis;
     nd->plane = plane;
     memcpy(l2, lo, sizeof l2);
@@ -67,8 +130,20 @@ static int decomp_build(pvr_decomp *d, int r0, int n, const int lo[3], const int
 
 pvr_status pvr_decomp_create(const int gdims[3], int p, pvr_decomp **out, pvr_err *err)
 {
+    return pvr_decomp_create_cost(gdims, p, NULL, out, err);
+}
+
+void pvr_decomp_macrocells(const int gdims[3], int mdims[3])
+{
+    int a;
+    if (!mdims) return;
+    for (a = 0; a < 3; a++) mdims[a] = gdims && gdims[a] >= 2 ? (gdims[a] - 2) / PVR_DECOMP_MC + 1 : 0;
+}
+
+pvr_status pvr_decomp_create_cost(const int gdims[3], int p, const uint32_t *mcost, pvr_decomp **out, pvr_err *err)
+{
     pvr_decomp *d;
-    int lo[3] = {0, 0, 0}, hi[3], a;
+    int lo[3] = {0, 0, 0}, hi[3], a, mx = 0;
     if (!out) return pvr_err_set(err, PVR_EINVAL, "decomposition: no output pointer");
     *out = NULL;
     if (!gdims || p < 1 || p > 1 << 20)
@@ -82,7 +157,14 @@ pvr_status pvr_decomp_create(const int gdims[3], int p, pvr_decomp **out, pvr_er
     d->p = p;
     d->node = calloc((size_t)(2 * p), sizeof *d->node);
     d->box = calloc((size_t)p, sizeof *d->box);
-    if (!d->node || !d->box) {
+    if (mcost) {
+        pvr_decomp_macrocells(gdims, d->mdims);
+        d->mcost = mcost;
+        for (a = 0; a < 3; a++)
+            if (gdims[a] > mx) mx = gdims[a];
+        d->slab = malloc((size_t)mx * sizeof *d->slab);
+    }
+    if (!d->node || !d->box || (mcost && !d->slab)) {
         pvr_decomp_destroy(d);
         return pvr_err_set(err, PVR_ENOMEM, "decomposition: out of memory");
     }
@@ -90,6 +172,9 @@ pvr_status pvr_decomp_create(const int gdims[3], int p, pvr_decomp **out, pvr_er
         pvr_decomp_destroy(d);
         return PVR_EINVAL;
     }
+    d->mcost = NULL; /* the caller's; only the boxes are kept */
+    free(d->slab);
+    d->slab = NULL;
     *out = d;
     return PVR_OK;
 }
@@ -99,6 +184,7 @@ void pvr_decomp_destroy(pvr_decomp *d)
     if (!d) return;
     free(d->node);
     free(d->box);
+    free(d->slab);
     free(d);
 }
 
@@ -117,6 +203,13 @@ void pvr_decomp_node_get(const pvr_decomp *d, int i, pvr_decomp_node *out)
         return;
     }
     *out = d->node[i];
+}
+
+int pvr_decomp_same(const pvr_decomp *a, const pvr_decomp *b)
+{
+    if (!a || !b || a->p != b->p || a->nnodes != b->nnodes) return 0;
+    return memcmp(a->box, b->box, (size_t)a->p * sizeof *a->box) == 0 &&
+           memcmp(a->node, b->node, (size_t)a->nnodes * sizeof *a->node) == 0;
 }
 
 void pvr_decomp_brick(const pvr_decomp *d, int r, int lo[3], int hi[3])

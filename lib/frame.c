@@ -10,7 +10,7 @@
  *     brick straight from the volume;
  *   update: a header of 40 doubles (status, compositor, camera, render
  *     settings, TF point counts, the TF's unit distance, show-bricks,
- *     jitter), then
+ *     jitter, balance), then
  *     the TF points as doubles.
  * Receivers validate every count and value they get.
  */
@@ -22,6 +22,7 @@
 #include "pvri.h"
 #include "pvr/frame.h"
 #include "composite/composite.h" /* pvri_compositor_code */
+#include "balance.h"
 
 #define FRAME_TAG_BRICK PVRI_TAG_FRAME_BRICK /* lib/tags.h */
 #define FRAME_MAX_TF_POINTS PVR_TF_MAX_POINTS /* pvr/tf.h: a TF that parses always fits */
@@ -40,7 +41,17 @@ struct pvr_ctx {
     pvr_image *img;
     int distributed;
     int show_bricks; /* rank 0's is broadcast: tint each rank's partial image */
+    int balance;     /* pvr_balance; rank 0's is broadcast */
+    int balanced;    /* the bricks were balanced for the TF of key bal_key */
+    uint64_t upd_key, bal_key; /* the update's TF (and table size), hashed */
 };
+
+static double frame_cpu(void)
+{
+    struct timespec ts;
+    if (clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts) != 0) return 0;
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static double frame_now(void)
 {
@@ -91,6 +102,16 @@ void pvr_ctx_set_threads(pvr_ctx *c, int threads)
 }
 void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags) { if (c) c->comp_flags = flags; }
 void pvr_ctx_set_show_bricks(pvr_ctx *c, int on) { if (c) c->show_bricks = on != 0; }
+void pvr_ctx_set_balance(pvr_ctx *c, pvr_balance mode) { if (c) c->balance = mode == PVR_BALANCE_COST; }
+
+/* FNV-1a over bytes, to notice a changed TF */
+static uint64_t ctx_hash(uint64_t h, const void *p, size_t n)
+{
+    const unsigned char *b = p;
+    size_t i;
+    for (i = 0; i < n; i++) h = (h ^ b[i]) * 1099511628211ull;
+    return h;
+}
 
 /* --show-bricks: this rank's pixels in its own tint (colour scaled, alpha
  * kept, so the image stays premultiplied). */
@@ -207,6 +228,7 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
     c->decomp = NULL;
     pvr_brick_destroy(c->brick);
     c->brick = NULL;
+    c->balanced = 0; /* the equal-cell bricks again, until a frame balances them */
     if ((s = pvr_decomp_create(c->gdims, c->p, &c->decomp, err))) return s;
     if (c->rank == 0) {
         for (r = c->p - 1; r >= 0; r--) { /* rank 0's own brick last */
@@ -283,6 +305,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
             h[31] = rp_in->light[0]; h[32] = rp_in->light[1]; h[33] = rp_in->light[2];
             h[34] = tf_in->unit_d; h[35] = tf_in->unit_diag; h[36] = c->show_bricks;
             h[37] = rp_in->jitter;
+            h[38] = c->balance;
         }
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
@@ -292,6 +315,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
         !(h[27] >= 0 && h[27] <= FRAME_MAX_TF_POINTS) || !(h[34] >= 0 && h[34] < INFINITY))
         return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0");
     c->show_bricks = h[36] != 0;
+    c->balance = h[38] == 1;
     c->compositor = (int)h[1];
     nrgb = (int)h[26];
     nal = (int)h[27];
@@ -312,6 +336,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
         free(pts);
         return s;
     }
+    c->upd_key = ctx_hash(ctx_hash(14695981039346656037ull, h + 24, 4 * sizeof(double)), pts, npts * sizeof(double));
     memset(cam, 0, sizeof *cam);
     for (i = 0; i < 3; i++) {
         cam->eye[i] = h[2 + i];
@@ -367,7 +392,7 @@ static uint64_t ctx_peak_rss(void)
 /* Per-rank stats to rank 0 (max of times, sums and max of counts). */
 static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
 {
-    double mine[11], *all = NULL;
+    double mine[13], *all = NULL;
     size_t *lens = NULL;
     pvr_status s;
     int r;
@@ -378,6 +403,8 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
     st->brick_bytes = pvr_brick_bytes(c->brick);
     st->peak_rss = ctx_peak_rss();
     mine[9] = (double)st->brick_bytes; mine[10] = (double)st->peak_rss;
+    mine[11] = (double)st->voxels_moved;
+    mine[12] = st->render_cpu;
     st->ranks = c->p;
     if (c->p == 1) {
         st->max_update = st->update; st->max_render = st->render;
@@ -388,6 +415,8 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
         st->ranks_idle = st->counters.pixels_active == 0;
         st->total_brick_bytes = st->max_brick_bytes = st->brick_bytes;
         st->max_peak_rss = st->peak_rss;
+        st->mean_render = st->render;
+        st->max_render_cpu = st->mean_render_cpu = st->render_cpu;
         return PVR_OK;
     }
     if (c->rank == 0 && !(lens = calloc((size_t)c->p, sizeof *lens))) return PVR_ENOMEM;
@@ -396,7 +425,7 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
         for (r = 0; r < c->p; r++)
             if (lens[r] != sizeof mine) s = PVR_EPROTO;
         for (r = 0; r < c->p && !s; r++) {
-            const double *x = all + 11 * r;
+            const double *x = all + 13 * r;
             if (x[0] > st->max_update) st->max_update = x[0];
             if (x[1] > st->max_render) st->max_render = x[1];
             if (x[2] > st->max_composite) st->max_composite = x[2];
@@ -410,6 +439,10 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
             st->total_brick_bytes += (uint64_t)x[9];
             if ((uint64_t)x[9] > st->max_brick_bytes) st->max_brick_bytes = (uint64_t)x[9];
             if ((uint64_t)x[10] > st->max_peak_rss) st->max_peak_rss = (uint64_t)x[10];
+            st->mean_render += x[1] / c->p;
+            if (r > 0) st->voxels_moved += (uint64_t)x[11];
+            if (x[12] > st->max_render_cpu) st->max_render_cpu = x[12];
+            st->mean_render_cpu += x[12] / c->p;
         }
     }
     free(all);
@@ -472,12 +505,27 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
             return pvr_err_set(err, s, "frame: cannot allocate a %dx%d image: %s", cam.width, cam.height, why);
         }
     }
+    if (c->balance && c->p > 1 && (!c->balanced || c->bal_key != c->upd_key)) {
+        /* every rank sees the same header and TF, so all come here together */
+        t0 = frame_now();
+        s = pvri_rebalance(c->t, c->rank, c->p, &c->decomp, &c->brick, tf, &rp, &st.voxels_moved, &st.rebalanced,
+                           err);
+        if (s) {
+            pvr_tf_destroy(tf);
+            return s;
+        }
+        c->balanced = 1;
+        c->bal_key = c->upd_key;
+        st.balance = frame_now() - t0;
+    }
     t0 = frame_now();
+    st.render_cpu = frame_cpu();
     s = pvr_render_brick(c->brick, tf, &cam, &rp, c->img, &st.counters, err);
     pvr_tf_destroy(tf);
     if (s) return s;
     if (c->show_bricks) ctx_tint(c->img, c->rank);
     st.render = frame_now() - t0;
+    st.render_cpu = frame_cpu() - st.render_cpu;
     t0 = frame_now();
     memset(&job, 0, sizeof job);
     job.t = c->t;

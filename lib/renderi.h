@@ -98,6 +98,19 @@ void *pvri_brick_malloc(size_t bytes);
 pvr_status pvri_brick_build_shade(pvr_brick *b, const float L[3], double ka, double kd, int only_visible,
                                   uint64_t *shaded);
 
+/* Storage-format boxes, for moving voxels between bricks (lib/balance.c):
+ * a new brick of like's volume, type and range owning [lo, hi], its
+ * storage unfilled; copies of boxes (inclusive voxel indices, inside the
+ * stored boxes involved) in storage format (float32 already normalised),
+ * x fastest; then pvri_brick_finish_stored writes the replicated face
+ * layers and the macrocells. */
+pvr_status pvri_brick_new(const pvr_brick *like, const int lo[3], const int hi[3], pvr_brick **out, pvr_err *err);
+size_t pvri_box_voxels(const int lo[3], const int hi[3]);
+void pvri_brick_get_box(const pvr_brick *b, const int lo[3], const int hi[3], void *buf);
+void pvri_brick_put_box(pvr_brick *b, const int lo[3], const int hi[3], const void *buf);
+void pvri_brick_copy_box(const pvr_brick *src, pvr_brick *dst, const int lo[3], const int hi[3]);
+pvr_status pvri_brick_finish_stored(pvr_brick *b, pvr_err *err);
+
 /* emptyspace.c */
 pvr_status pvri_brick_build_macrocells(pvr_brick *b);
 pvr_status pvri_brick_classify(pvr_brick *b, const float *tab, int ntab);

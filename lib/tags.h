@@ -24,6 +24,9 @@
 
 /* lib/frame.c: the bricks scattered from rank 0, one distribute at a time */
 #define PVRI_TAG_FRAME_BRICK (PVR_TAG_USER_MAX + 0x10)
+/* lib/balance.c: voxels moved when the bricks re-balance, one frame's
+ * update at a time (never during a distribute or a composite) */
+#define PVRI_TAG_BALANCE (PVR_TAG_USER_MAX + 0x11)
 
 /* lib/composite.c and lib/composite/: one composite or gather at a time */
 #define PVRI_TAG_COMPOSITE (PVR_TAG_USER_MAX + 0x100)       /* serial's pieces */

@@ -41,6 +41,7 @@ typedef struct opts {
     double eye[3], focus[3], up[3];
     float bg[3];
     int have_bg, alpha, show_bricks, gif, fps; /* --background, --alpha, --show-bricks, -o x.gif, --fps */
+    int balance_cells;                         /* --balance cells */
     /* -o as a frame pattern (only with --frames > 1): the one %d field */
     int pat;               /* 1: the name holds a field */
     size_t pat_at, pat_len; /* where the field starts, its length */
@@ -100,6 +101,10 @@ static void usage(FILE *f)
             "  -n, --frames N         render N frames with the data resident (default 1)\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
+            "      --balance MODE     how the ranks split the volume: cost (default) balances the\n"
+            "                         macrocells the TF leaves non-empty (re-balanced when the TF\n"
+            "                         changes, moving only the voxels that change owner); cells\n"
+            "                         gives every rank the same number of cells\n"
             "      --jitter           move each ray's samples along it by a fixed hash of its pixel\n"
             "                         (a fraction of a step): low rates show fine noise instead of\n"
             "                         rings; every rank agrees on it, so images stay p-invariant\n"
@@ -366,6 +371,11 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case OPT_ALPHA: o->alpha = 1; break;
         case OPT_SHOWBRICKS: o->show_bricks = 1; break;
+        case OPT_BALANCE:
+            if (strcmp(optarg, "cost") == 0) o->balance_cells = 0;
+            else if (strcmp(optarg, "cells") == 0) o->balance_cells = 1;
+            else return fail("--balance '%s': expected cost or cells%s", optarg, "");
+            break;
         case OPT_FPS:
             if (parse_int(optarg, 1, 100, &o->fps)) return fail("--fps '%s': expected 1..100%s", optarg, "");
             break;
@@ -653,6 +663,10 @@ int main(int argc, char **argv)
     pvr_frame_stats st, last;
     pvr_status s;
     double *ph[4] = {NULL, NULL, NULL, NULL}, t_all, t_write = 0, med[4] = {0, 0, 0, 0};
+    double *mean_r = NULL, *ratio_r = NULL, *cpu_max = NULL, *cpu_mean = NULL, *cpu_ratio = NULL, bal_s = 0;
+    double med_mean = 0, med_ratio = 0, med_cmax = 0, med_cmean = 0, med_cratio = 0;
+    uint64_t bal_moved = 0;
+    int bal_n = 0;
     int rc, rank = 0, p = 1, f, k, dims[3] = {0, 0, 0};
 
 #if defined(M_TRIM_THRESHOLD) && defined(M_MMAP_THRESHOLD)
@@ -697,6 +711,7 @@ int main(int argc, char **argv)
     pvr_ctx_set_threads(ctx, o.rp.threads);
     pvr_ctx_set_composite_flags(ctx, (o.dense ? PVR_COMPOSITE_DENSE : 0u) | (o.copy ? PVR_COMPOSITE_COPY : 0u));
     pvr_ctx_set_show_bricks(ctx, o.show_bricks);
+    pvr_ctx_set_balance(ctx, o.balance_cells ? PVR_BALANCE_CELLS : PVR_BALANCE_COST);
     if (rank == 0 && o.gif && (s = pvr_anim_create(o.output, o.fps, &anim, &err))) {
         fprintf(stderr, "%s: %s\n", prog, err.msg);
         if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err); /* tell the other ranks */
@@ -749,6 +764,10 @@ int main(int argc, char **argv)
     }
     for (k = 0; k < 4; k++)
         if (!(ph[k] = calloc((size_t)o.frames, sizeof(double)))) goto out;
+    if (!(mean_r = calloc((size_t)o.frames, sizeof(double))) || !(ratio_r = calloc((size_t)o.frames, sizeof(double))) ||
+        !(cpu_max = calloc((size_t)o.frames, sizeof(double))) || !(cpu_mean = calloc((size_t)o.frames, sizeof(double))) ||
+        !(cpu_ratio = calloc((size_t)o.frames, sizeof(double))))
+        goto out;
     memset(&last, 0, sizeof last);
     t_all = now_s();
     for (f = 0; f < o.frames; f++) {
@@ -761,6 +780,14 @@ int main(int argc, char **argv)
             goto out;
         }
         ph[0][f] = st.max_update; ph[1][f] = st.max_render; ph[2][f] = st.max_composite; ph[3][f] = st.max_gather;
+        mean_r[f] = st.mean_render;
+        ratio_r[f] = st.mean_render > 0 ? st.max_render / st.mean_render : 1;
+        cpu_max[f] = st.max_render_cpu;
+        cpu_mean[f] = st.mean_render_cpu;
+        cpu_ratio[f] = st.mean_render_cpu > 0 ? st.max_render_cpu / st.mean_render_cpu : 1;
+        bal_s += st.balance;
+        bal_moved += st.voxels_moved;
+        bal_n += st.rebalanced;
         last = st;
         if (rank == 0) {
             char *name = frame_name(&o, f);
@@ -790,6 +817,11 @@ int main(int argc, char **argv)
     }
     t_all = now_s() - t_all;
     for (k = 0; k < 4; k++) med[k] = median(ph[k], o.frames);
+    med_mean = median(mean_r, o.frames);
+    med_ratio = median(ratio_r, o.frames);
+    med_cmax = median(cpu_max, o.frames);
+    med_cmean = median(cpu_mean, o.frames);
+    med_cratio = median(cpu_ratio, o.frames);
     if (rank == 0 && o.json) {
         /* The file name is the user's text: cJSON escapes it. */
         cJSON *js = cJSON_CreateString(o.output);
@@ -807,7 +839,10 @@ int main(int argc, char **argv)
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": %s},"
                " \"volume\": [%d, %d, %d],"
                " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"jitter\": %d, \"error_budget\": %g, \"sparse\": %d, \"simd\": \"%s\"},"
-               " \"memory\": {\"brick_bytes_per_voxel\": %.4f, \"brick_bytes_max_rank\": %llu, \"peak_rss_max_rank\": %llu}}\n",
+               " \"memory\": {\"brick_bytes_per_voxel\": %.4f, \"brick_bytes_max_rank\": %llu, \"peak_rss_max_rank\": %llu},"
+               " \"balance\": {\"mode\": \"%s\", \"render_slowest\": %.6f, \"render_mean\": %.6f, \"slowest_over_mean\": %.4f,"
+               " \"cpu_slowest\": %.6f, \"cpu_mean\": %.6f, \"cpu_slowest_over_mean\": %.4f,"
+               " \"rebalances\": %d, \"seconds\": %.6f, \"voxels_moved\": %llu}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
                (unsigned long long)last.counters.pixels_active, (unsigned long long)last.counters.voxels_shaded,
@@ -818,7 +853,10 @@ int main(int argc, char **argv)
                o.height, jfile, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
                o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.rp.jitter, o.budget, !o.dense, pvr_render_simd(),
                (double)last.total_brick_bytes / ((double)dims[0] * dims[1] * dims[2]),
-               (unsigned long long)last.max_brick_bytes, (unsigned long long)last.max_peak_rss);
+               (unsigned long long)last.max_brick_bytes, (unsigned long long)last.max_peak_rss,
+               o.balance_cells ? "cells" : "cost", med[1], med_mean, med_ratio, med_cmax, med_cmean, med_cratio, bal_n,
+               bal_s,
+               (unsigned long long)bal_moved);
         cJSON_free(jfile);
     } else if (rank == 0 && !o.quiet) {
         printf("%s: %dx%dx%d on %d rank%s (%s, %s) -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], p,
@@ -858,6 +896,11 @@ int main(int argc, char **argv)
     }
 out:
     for (k = 0; k < 4; k++) free(ph[k]);
+    free(mean_r);
+    free(ratio_r);
+    free(cpu_max);
+    free(cpu_mean);
+    free(cpu_ratio);
     pvr_image_destroy(img);
     pvr_anim_destroy(anim);
     pvr_tf_destroy(tf);

@@ -20,6 +20,7 @@
 #ifndef PVR_DECOMP_H
 #define PVR_DECOMP_H
 
+#include <stdint.h>
 #include "status.h"
 #include "camera.h"
 
@@ -32,6 +33,27 @@ typedef struct pvr_decomp pvr_decomp;
 /* PVR_EINVAL when p < 1 or the volume has too few cells to give every
  * rank at least one cell (the message says so). */
 pvr_status pvr_decomp_create(const int gdims[3], int p, pvr_decomp **out, pvr_err *err);
+
+/*
+ * The same tree, its planes balancing an estimated cost instead of cells.
+ * mcost holds a cost per macrocell (PVR_DECOMP_MC^3 cells, aligned to
+ * multiples of PVR_DECOMP_MC in voxel indices, as the bricks' macrocells;
+ * pvr_decomp_macrocells gives their counts; x fastest); a cell costs what
+ * its macrocell does (e.g. 1 for a macrocell the TF leaves non-empty, 0
+ * for an empty one). A node of n ranks (nl in the low child) splits its
+ * longest axis at the plane whose low side's cost is nearest nl / n of the
+ * node's (|cost_low * n - cost * nl| least; ties: the plane nearest the
+ * cells' one), each side keeping at least as many cells along the axis as
+ * it has ranks. A node whose box costs nothing, or whose axis has fewer
+ * cells than ranks, splits as pvr_decomp_create does. NULL mcost: that
+ * tree. mcost is read only during the call.
+ */
+#define PVR_DECOMP_MC 8
+void pvr_decomp_macrocells(const int gdims[3], int mdims[3]);
+pvr_status pvr_decomp_create_cost(const int gdims[3], int p, const uint32_t *mcost, pvr_decomp **out,
+                                  pvr_err *err);
+/* 1 when both trees have the same nodes and boxes. */
+int pvr_decomp_same(const pvr_decomp *a, const pvr_decomp *b);
 void pvr_decomp_destroy(pvr_decomp *d);
 int pvr_decomp_size(const pvr_decomp *d);
 /* Owned box of rank r (inclusive voxel indices). */

@@ -52,6 +52,18 @@ typedef struct pvr_frame_stats {
      * also the sum and maximum over the ranks */
     uint64_t brick_bytes, peak_rss;
     uint64_t total_brick_bytes, max_brick_bytes, max_peak_rss;
+    /* balance (pvr_ctx_set_balance): seconds this frame spent re-balancing
+     * (0 when the bricks stayed), whether it moved them, the voxels this
+     * rank received (rank 0: all ranks'); on rank 0 the mean of the ranks'
+     * render times (max_render is the slowest's) */
+    double balance;
+    int rebalanced;
+    uint64_t voxels_moved;
+    double mean_render;
+    /* the render's CPU seconds (this process's, so a measure of the work
+     * where ranks share cores; with one render thread, that thread's);
+     * on rank 0 the slowest and the mean over the ranks */
+    double render_cpu, max_render_cpu, mean_render_cpu;
 } pvr_frame_stats;
 
 /* compositor: "serial", "direct-send", "binary-swap" (NULL: binary-swap). */
@@ -74,6 +86,19 @@ void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags);
  * blue, yellow, magenta, cyan, orange, violet) before compositing, to show
  * who rendered what. Rank 0's setting is broadcast with every frame. */
 void pvr_ctx_set_show_bricks(pvr_ctx *c, int on);
+
+/*
+ * How the k-d tree splits the volume. PVR_BALANCE_CELLS (the default):
+ * equal cells, fixed at pvr_ctx_distribute. PVR_BALANCE_COST: planes
+ * balancing the estimated render cost, the non-empty macrocells under the
+ * frame's TF (pvr_decomp_create_cost): on the first frame, and whenever
+ * the TF (or its table size) changes, the ranks classify their bricks and
+ * move the voxels whose owner changes (ghosts included) before rendering;
+ * images are unchanged (the sample lattice is global). Rank 0's setting
+ * is broadcast with every frame.
+ */
+typedef enum pvr_balance { PVR_BALANCE_CELLS = 0, PVR_BALANCE_COST = 1 } pvr_balance;
+void pvr_ctx_set_balance(pvr_ctx *c, pvr_balance mode);
 
 /*
  * Distributes the volume: rank 0 passes it (the others NULL). Rank 0 may
