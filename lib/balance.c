@@ -7,8 +7,8 @@
  *   gather to rank 0: 6 int32 (the brick's first macrocell and macrocell
  *     counts; counts of -1: this rank failed) then one byte per macrocell
  *     (1: non-empty), x fastest;
- *   broadcast from rank 0: one status byte (1: go on) then the volume's
- *     macrocell grid, one byte each;
+ *   broadcast from rank 0: a uint32 status (1: go on) then the volume's
+ *     macrocell costs, one uint32 each (0: empty);
  *   exchange: each box in storage format (the brick's voxel type, float32
  *     normalised), x fastest, on PVRI_TAG_BALANCE; the receiver knows its
  *     size from the two trees and checks it.
@@ -70,22 +70,88 @@ static int exchange_box(const pvr_decomp *od, const pvr_decomp *nd, const int gd
     return !box_in(lo, hi, oslo, oshi);
 }
 
-/* The volume's macrocell grid on every rank (malloc'd, 1 byte each). */
-static pvr_status gather_grid(pvr_transport *t, int rank, int p, pvr_brick *b, const pvr_tf *tf,
-                              const pvr_render_params *rp, unsigned char **grid_out, pvr_err *err)
+/* Rank 0: the weights of the volume's macrocells. Without times, a
+ * non-empty macrocell weighs 1. With the ranks' measured times of the
+ * current bricks (the same TF), each weight is scaled by its brick's time
+ * over the brick's weight (relative to the whole volume's), so the next
+ * split sees what each region cost; a macrocell belongs to the brick
+ * holding its middle cell. */
+static void weigh(const unsigned char *ne, const int md[3], const int gdims[3], const pvr_decomp *od, int p,
+                  const double *times, int have_w, float *w)
+{
+    size_t ng = (size_t)md[0] * (size_t)md[1] * (size_t)md[2], m;
+    double *W, T = 0, WT = 0;
+    int r, a, i, j, k;
+    if (!times || !have_w || !(W = calloc((size_t)p, sizeof *W))) {
+        for (m = 0; m < ng; m++) w[m] = ne[m];
+        return;
+    }
+    for (r = 0; r < p; r++) { /* W_r: the weight of brick r's cells */
+        int lo[3], hi[3], m0[3], m1[3];
+        pvr_decomp_brick(od, r, lo, hi);
+        for (a = 0; a < 3; a++) {
+            m0[a] = lo[a] / PVR_DECOMP_MC;
+            m1[a] = (hi[a] - 1) / PVR_DECOMP_MC;
+        }
+        for (k = m0[2]; k <= m1[2]; k++)
+            for (j = m0[1]; j <= m1[1]; j++)
+                for (i = m0[0]; i <= m1[0]; i++) {
+                    const int mm[3] = {i, j, k};
+                    double cells = 1;
+                    for (a = 0; a < 3; a++) {
+                        int c0 = mm[a] * PVR_DECOMP_MC > lo[a] ? mm[a] * PVR_DECOMP_MC : lo[a];
+                        int c1 = (mm[a] + 1) * PVR_DECOMP_MC < hi[a] ? (mm[a] + 1) * PVR_DECOMP_MC : hi[a];
+                        cells *= c1 - c0;
+                    }
+                    W[r] += cells * w[(size_t)i + (size_t)md[0] * ((size_t)j + (size_t)md[1] * (size_t)k)];
+                }
+        T += times[r] > 0 ? times[r] : 0;
+        WT += W[r];
+    }
+    for (k = 0; k < md[2]; k++)
+        for (j = 0; j < md[1]; j++)
+            for (i = 0; i < md[0]; i++) {
+                const int mm[3] = {i, j, k};
+                int c[3];
+                m = (size_t)i + (size_t)md[0] * ((size_t)j + (size_t)md[1] * (size_t)k);
+                if (!ne[m]) {
+                    w[m] = 0;
+                    continue;
+                }
+                for (a = 0; a < 3; a++) {
+                    c[a] = mm[a] * PVR_DECOMP_MC + PVR_DECOMP_MC / 2;
+                    if (c[a] > gdims[a] - 2) c[a] = gdims[a] - 2;
+                }
+                for (r = 0; r < p; r++) {
+                    int lo[3], hi[3];
+                    pvr_decomp_brick(od, r, lo, hi);
+                    if (c[0] >= lo[0] && c[0] < hi[0] && c[1] >= lo[1] && c[1] < hi[1] && c[2] >= lo[2] && c[2] < hi[2])
+                        break;
+                }
+                if (w[m] <= 0) w[m] = 1; /* newly non-empty */
+                if (r < p && W[r] > 0 && T > 0 && times[r] > 0) w[m] = (float)(w[m] * (times[r] / W[r]) / (T / WT));
+            }
+    free(W);
+}
+
+/* The volume's macrocell costs on every rank (malloc'd). */
+static pvr_status gather_grid(pvr_transport *t, int rank, int p, pvr_brick *b, const pvr_decomp *od,
+                              const pvr_tf *tf, const pvr_render_params *rp, const double *times, float **wgrid,
+                              uint32_t **cost_out, pvr_err *err)
 {
     int mlo[3], mcd[3], md[3], a, r;
-    size_t n, ng, *lens = NULL;
-    unsigned char *mine, *all = NULL, *bc;
+    size_t n, ng, *lens = NULL, m;
+    unsigned char *mine, *all = NULL, *ne = NULL;
+    uint32_t *bc;
     pvr_status s, mys;
     pvr_err e2 = {{0}};
-    *grid_out = NULL;
+    *cost_out = NULL;
     pvr_brick_macrocell_grid(b, mlo, mcd);
     pvr_decomp_macrocells(b->gdims, md);
     n = (size_t)mcd[0] * (size_t)mcd[1] * (size_t)mcd[2];
     ng = (size_t)md[0] * (size_t)md[1] * (size_t)md[2];
     mine = malloc(6 * sizeof(int32_t) + n);
-    bc = malloc(1 + ng);
+    bc = malloc((1 + ng) * sizeof *bc);
     if (!mine || !bc) {
         free(mine);
         free(bc);
@@ -97,22 +163,25 @@ static pvr_status gather_grid(pvr_transport *t, int rank, int p, pvr_brick *b, c
         memcpy(mine + 4 * a, &v0, 4);
         memcpy(mine + 4 * (3 + a), &v1, 4);
     }
-    if (rank == 0 && !(lens = calloc((size_t)p, sizeof *lens))) mys = PVR_ENOMEM;
+    if (rank == 0 && (!(lens = calloc((size_t)p, sizeof *lens)) || !(ne = calloc(ng ? ng : 1, 1)))) mys = PVR_ENOMEM;
+    if (rank == 0 && !mys && !*wgrid && !(*wgrid = calloc(ng ? ng : 1, sizeof **wgrid))) mys = PVR_ENOMEM;
     s = pvr_gatherv(t, 0, mine, 6 * sizeof(int32_t) + (mys ? 0 : n), rank == 0 ? (void **)&all : NULL, lens);
     free(mine);
     if (s) {
         free(bc);
         free(lens);
+        free(ne);
         return pvr_err_set(err, s, "balance: gathering the macrocells failed on rank %d: %s", rank,
                            pvr_transport_errmsg(t));
     }
     if (rank == 0) {
         size_t off = 0;
         int ok = !mys && all;
-        memset(bc, 0, 1 + ng);
+        float wmax = 0;
+        memset(bc, 0, (1 + ng) * sizeof *bc);
         for (r = 0; r < p && ok; r++) {
             int32_t h[6];
-            size_t m, i, j, k;
+            size_t i, j, k;
             if (lens[r] < sizeof h) { ok = 0; break; }
             memcpy(h, all + off, sizeof h);
             for (a = 0; a < 3 && ok; a++)
@@ -124,14 +193,23 @@ static pvr_status gather_grid(pvr_transport *t, int rank, int p, pvr_brick *b, c
                 for (j = 0; j < (size_t)h[4]; j++)
                     for (i = 0; i < (size_t)h[3]; i++)
                         if (all[off + sizeof h + i + (size_t)h[3] * (j + (size_t)h[4] * k)])
-                            bc[1 + ((size_t)h[0] + i) + (size_t)md[0] * (((size_t)h[1] + j) + (size_t)md[1] * ((size_t)h[2] + k))] = 1;
+                            ne[((size_t)h[0] + i) + (size_t)md[0] * (((size_t)h[1] + j) + (size_t)md[1] * ((size_t)h[2] + k))] = 1;
             off += lens[r];
         }
-        bc[0] = (unsigned char)ok;
+        if (ok) {
+            /* weights, then costs in 1 .. 2^20 for the non-empty */
+            weigh(ne, md, b->gdims, od, p, times, times != NULL, *wgrid);
+            for (m = 0; m < ng; m++)
+                if ((*wgrid)[m] > wmax) wmax = (*wgrid)[m];
+            for (m = 0; m < ng; m++)
+                bc[1 + m] = !ne[m] ? 0 : 1 + (uint32_t)((double)(*wgrid)[m] / (wmax > 0 ? wmax : 1) * 1048575.0);
+        }
+        bc[0] = (uint32_t)ok;
     }
     free(all);
     free(lens);
-    s = pvr_bcast(t, 0, bc, 1 + ng);
+    free(ne);
+    s = pvr_bcast(t, 0, bc, (1 + ng) * sizeof *bc);
     if (s) {
         free(bc);
         return pvr_err_set(err, s, "balance: broadcasting the macrocells failed on rank %d: %s", rank,
@@ -139,41 +217,28 @@ static pvr_status gather_grid(pvr_transport *t, int rank, int p, pvr_brick *b, c
     }
     if (bc[0] != 1) {
         free(bc);
-        if (mys) return pvr_err_set(err, mys, "balance: %s", e2.msg);
+        if (mys) return pvr_err_set(err, mys, "balance: %s", e2.msg[0] ? e2.msg : pvr_strerror(mys));
         return pvr_err_set(err, PVR_ECANCELED, "balance: a rank could not classify its macrocells");
     }
-    memmove(bc, bc + 1, ng);
-    *grid_out = bc;
+    memmove(bc, bc + 1, ng * sizeof *bc);
+    *cost_out = bc;
     return PVR_OK;
 }
 
 pvr_status pvri_rebalance(pvr_transport *t, int rank, int p, pvr_decomp **decomp, pvr_brick **brick,
-                          const pvr_tf *tf, const pvr_render_params *rp, uint64_t *moved, int *changed,
-                          pvr_err *err)
+                          const pvr_tf *tf, const pvr_render_params *rp, const double *times, float **wgrid,
+                          uint64_t *moved, int *changed, pvr_err *err)
 {
     pvr_brick *ob = *brick, *nb = NULL;
     pvr_decomp *od = *decomp, *nd = NULL;
-    unsigned char *grid = NULL;
-    uint32_t *cost;
-    size_t ng, i;
+    uint32_t *cost = NULL;
     pvr_status s;
-    int md[3], lo[3], hi[3], l2[3], h2[3], k;
+    int lo[3], hi[3], l2[3], h2[3], k;
     *moved = 0;
     *changed = 0;
     if (p < 2 || !ob || !od) return PVR_OK;
-    if ((s = gather_grid(t, rank, p, ob, tf, rp, &grid, err))) return s;
-    pvr_decomp_macrocells(ob->gdims, md);
-    ng = (size_t)md[0] * (size_t)md[1] * (size_t)md[2];
-    /* every rank builds the same tree from the same grid (no failure may
-     * be rank-local past this point without the exchange timing out on
-     * the others, so allocation failures end the job as any would) */
-    cost = malloc((ng ? ng : 1) * sizeof *cost);
-    if (!cost) {
-        free(grid);
-        return pvr_err_set(err, PVR_ENOMEM, "balance: out of memory");
-    }
-    for (i = 0; i < ng; i++) cost[i] = grid[i];
-    free(grid);
+    /* every rank builds the same tree from the same costs */
+    if ((s = gather_grid(t, rank, p, ob, od, tf, rp, times, wgrid, &cost, err))) return s;
     s = pvr_decomp_create_cost(ob->gdims, p, cost, &nd, err);
     free(cost);
     if (s) return s;

@@ -10,7 +10,7 @@
  *     brick straight from the volume;
  *   update: a header of 40 doubles (status, compositor, camera, render
  *     settings, TF point counts, the TF's unit distance, show-bricks,
- *     jitter, balance), then
+ *     jitter, balance, refine by times), then
  *     the TF points as doubles.
  * Receivers validate every count and value they get.
  */
@@ -44,7 +44,14 @@ struct pvr_ctx {
     int balance;     /* pvr_balance; rank 0's is broadcast */
     int balanced;    /* the bricks were balanced for the TF of key bal_key */
     uint64_t upd_key, bal_key; /* the update's TF (and table size), hashed */
+    int fb_want;     /* the update's: refine the bricks by the last frame's times */
+    int fb_have, fb_rounds; /* rank 0: fb_time holds the current bricks' times; refinements so far */
+    double *fb_time; /* rank 0: each rank's render CPU seconds in the last frame */
+    float *wgrid;    /* rank 0: the macrocell weights (lib/balance.c) */
 };
+
+#define CTX_FB_ROUNDS 4   /* refinements by measured time after a TF's balance */
+#define CTX_FB_RATIO 1.1  /* ... while the slowest rank takes this much more than the mean */
 
 static double frame_cpu(void)
 {
@@ -89,6 +96,8 @@ void pvr_ctx_destroy(pvr_ctx *c)
     pvr_brick_destroy(c->brick);
     pvr_image_destroy(c->img);
     pvr_scratch_free(&c->scratch);
+    free(c->fb_time);
+    free(c->wgrid);
     free(c);
 }
 
@@ -102,7 +111,26 @@ void pvr_ctx_set_threads(pvr_ctx *c, int threads)
 }
 void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags) { if (c) c->comp_flags = flags; }
 void pvr_ctx_set_show_bricks(pvr_ctx *c, int on) { if (c) c->show_bricks = on != 0; }
-void pvr_ctx_set_balance(pvr_ctx *c, pvr_balance mode) { if (c) c->balance = mode == PVR_BALANCE_COST; }
+void pvr_ctx_set_balance(pvr_ctx *c, pvr_balance mode)
+{
+    if (c) c->balance = mode == PVR_BALANCE_COST || mode == PVR_BALANCE_TIME ? (int)mode : 0;
+}
+
+/* Rank 0: whether the next frame should refine the bricks by the times
+ * measured on them (PVR_BALANCE_TIME; the frame skips it if the TF
+ * changed). */
+static int ctx_want_feedback(const pvr_ctx *c)
+{
+    double mx = 0, sum = 0;
+    int r;
+    if (c->balance != PVR_BALANCE_TIME || c->p < 2 || !c->balanced || !c->fb_have || c->fb_rounds >= CTX_FB_ROUNDS)
+        return 0;
+    for (r = 0; r < c->p; r++) {
+        if (c->fb_time[r] > mx) mx = c->fb_time[r];
+        sum += c->fb_time[r];
+    }
+    return sum > 0 && mx > CTX_FB_RATIO * sum / c->p;
+}
 
 /* FNV-1a over bytes, to notice a changed TF */
 static uint64_t ctx_hash(uint64_t h, const void *p, size_t n)
@@ -306,6 +334,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
             h[34] = tf_in->unit_d; h[35] = tf_in->unit_diag; h[36] = c->show_bricks;
             h[37] = rp_in->jitter;
             h[38] = c->balance;
+            h[39] = ctx_want_feedback(c);
         }
     }
     if ((s = ctx_bcast(c, h, sizeof h, err, "update"))) return s;
@@ -315,7 +344,8 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
         !(h[27] >= 0 && h[27] <= FRAME_MAX_TF_POINTS) || !(h[34] >= 0 && h[34] < INFINITY))
         return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0");
     c->show_bricks = h[36] != 0;
-    c->balance = h[38] == 1;
+    c->balance = h[38] == 1 || h[38] == 2 ? (int)h[38] : 0;
+    c->fb_want = h[39] == 1;
     c->compositor = (int)h[1];
     nrgb = (int)h[26];
     nal = (int)h[27];
@@ -420,6 +450,7 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
         return PVR_OK;
     }
     if (c->rank == 0 && !(lens = calloc((size_t)c->p, sizeof *lens))) return PVR_ENOMEM;
+    if (c->rank == 0 && c->balance == PVR_BALANCE_TIME && !c->fb_time) c->fb_time = calloc((size_t)c->p, sizeof *c->fb_time);
     s = pvr_gatherv(c->t, 0, mine, sizeof mine, c->rank == 0 ? (void **)&all : NULL, lens);
     if (!s && c->rank == 0) {
         for (r = 0; r < c->p; r++)
@@ -443,8 +474,10 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st)
             if (r > 0) st->voxels_moved += (uint64_t)x[11];
             if (x[12] > st->max_render_cpu) st->max_render_cpu = x[12];
             st->mean_render_cpu += x[12] / c->p;
+            if (c->fb_time) c->fb_time[r] = x[12];
         }
     }
+    if (!s && c->rank == 0 && c->fb_time) c->fb_have = 1; /* times of the bricks this frame rendered */
     free(all);
     free(lens);
     return s;
@@ -505,15 +538,21 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
             return pvr_err_set(err, s, "frame: cannot allocate a %dx%d image: %s", cam.width, cam.height, why);
         }
     }
-    if (c->balance && c->p > 1 && (!c->balanced || c->bal_key != c->upd_key)) {
-        /* every rank sees the same header and TF, so all come here together */
+    if (c->balance && c->p > 1 && (!c->balanced || c->bal_key != c->upd_key || c->fb_want)) {
+        /* every rank sees the same header and TF, so all come here together;
+         * a new TF balances non-empty macrocells, the same one refines by
+         * the last frame's times (rank 0's) */
+        int by_time = c->balanced && c->bal_key == c->upd_key;
         t0 = frame_now();
-        s = pvri_rebalance(c->t, c->rank, c->p, &c->decomp, &c->brick, tf, &rp, &st.voxels_moved, &st.rebalanced,
+        s = pvri_rebalance(c->t, c->rank, c->p, &c->decomp, &c->brick, tf, &rp,
+                           by_time && c->rank == 0 ? c->fb_time : NULL, &c->wgrid, &st.voxels_moved, &st.rebalanced,
                            err);
         if (s) {
             pvr_tf_destroy(tf);
             return s;
         }
+        c->fb_rounds = by_time ? c->fb_rounds + 1 : 0;
+        c->fb_have = 0;
         c->balanced = 1;
         c->bal_key = c->upd_key;
         st.balance = frame_now() - t0;

@@ -16,7 +16,7 @@
  * RMSE, the achieved RMSE against an independent converged reference of
  * the whole frame (frames up to --full-max pixels; larger ones on sampled
  * tiles, pvr_verify_frame), and times (calibration, frame: median of 3).
- * Sweep: rate 0.25 .. 8, pre-integration off/on (rate >= 0.5), shading
+ * Sweep: rate 0.25 .. 8, pre-integration off/on (rate >= 0.5), jitter off/on, shading
  * phong/gouraud/none, supersampling 1/2/3, early termination off/0.99/0.9.
  * Time: median of 3 renders after a warm-up (caches built), one process,
  * all threads. Each point is (time, RMSE); the Pareto front (no other point
@@ -41,6 +41,7 @@
 
 typedef struct acc_row {
     int scene, shading, ss, preint, wire; /* wire: 0 f32, 1 f16, 2 u8 */
+    int jitter;
     double rate, ert, t, rmse, maxabs, psnr, ref_est;
     int pareto, ref_conv;
 } acc_row;
@@ -143,7 +144,7 @@ int bench_accuracy_main(int argc, char **argv)
             pvr_render_params rp;
             pvr_converge_params cp;
             pvr_reference_report rr;
-            int ir, ip, is, ie, pass, first = nrow;
+            int ir, ip, is, ie, ij, pass, first = nrow;
             double t0 = bench_now(), tol = 1e-3, minerr;
             pvr_render_params_default(&rp);
             rp.shading = sh[ish];
@@ -164,7 +165,8 @@ int bench_accuracy_main(int argc, char **argv)
             for (ir = 0; ir < nrate; ir++)
                 for (ip = 0; ip < 2; ip++)
                     for (is = 0; is < nss; is++)
-                        for (ie = 0; ie < nert; ie++) {
+                        for (ie = 0; ie < nert; ie++)
+                        for (ij = 0; ij < 2; ij++) { /* jitter off, on */
                             double t[3];
                             pvr_image_error er;
                             int k;
@@ -173,6 +175,7 @@ int bench_accuracy_main(int argc, char **argv)
                             rp.preintegrate = ip;
                             rp.supersample = sss[is];
                             rp.ert = erts[ie];
+                            rp.jitter = ij;
                             pvr_render_brick(b, tf, &cam, &rp, img, NULL, &e);
                             for (k = 0; k < 3; k++) {
                                 double s0 = bench_now();
@@ -200,6 +203,7 @@ int bench_accuracy_main(int argc, char **argv)
                                 rows[nrow].preint = ip;
                                 rows[nrow].rate = rates[ir];
                                 rows[nrow].ert = erts[ie];
+                                rows[nrow].jitter = ij;
                                 rows[nrow].wire = wire;
                                 rows[nrow].t = bench_median(t, 3) + (wire ? bench_median(tw, 3) : 0);
                                 rows[nrow].rmse = er.rmse;
@@ -241,23 +245,23 @@ int bench_accuracy_main(int argc, char **argv)
             }
         }
     }
-    if (csv && !(cf = bench_csv_open(csv, "scene,shading,rate,preint,supersample,ert,time_s,rmse,max_abs,psnr,pareto,ref_est,ref_converged,wire"))) {
+    if (csv && !(cf = bench_csv_open(csv, "scene,shading,rate,preint,supersample,ert,time_s,rmse,max_abs,psnr,pareto,ref_est,ref_converged,wire,jitter"))) {
         perror(csv);
         return 1;
     }
     printf("pvr-bench accuracy: %dx%d, %d settings; the Pareto fronts per scene and shading (time against RMSE):\n", w, h, nrow);
-    printf("%-17s %-8s %5s %7s %3s %5s %4s %10s %9s %8s\n", "scene", "shading", "rate", "preint", "ss", "ert", "wire",
-           "time_ms", "rmse", "psnr_dB");
+    printf("%-17s %-8s %5s %7s %3s %5s %4s %3s %10s %9s %8s\n", "scene", "shading", "rate", "preint", "ss", "ert", "wire",
+           "jit", "time_ms", "rmse", "psnr_dB");
     for (i = 0; i < nrow; i++) {
         acc_row *r = &rows[i];
         if (cf)
-            fprintf(cf, "%s,%s,%g,%d,%d,%g,%.6f,%.6g,%.6g,%.3f,%d,%.3g,%d,%s\n", scene_name[r->scene],
+            fprintf(cf, "%s,%s,%g,%d,%d,%g,%.6f,%.6g,%.6g,%.3f,%d,%.3g,%d,%s,%d\n", scene_name[r->scene],
                     pvr_shading_name((pvr_shading)r->shading), r->rate, r->preint, r->ss, r->ert, r->t, r->rmse,
-                    r->maxabs, r->psnr, r->pareto, r->ref_est, r->ref_conv, wname[r->wire]);
+                    r->maxabs, r->psnr, r->pareto, r->ref_est, r->ref_conv, wname[r->wire], r->jitter);
         if (r->pareto)
-            printf("%-17s %-8s %5g %7s %3d %5g %4s %10.3f %9.5f %8.2f\n", scene_name[r->scene],
+            printf("%-17s %-8s %5g %7s %3d %5g %4s %3s %10.3f %9.5f %8.2f\n", scene_name[r->scene],
                    pvr_shading_name((pvr_shading)r->shading), r->rate, r->preint ? "yes" : "no", r->ss, r->ert,
-                   wname[r->wire], r->t * 1e3, r->rmse, r->psnr);
+                   wname[r->wire], r->jitter ? "yes" : "no", r->t * 1e3, r->rmse, r->psnr);
     }
     if (cf) fclose(cf);
     if (plot && csv) {

@@ -41,7 +41,7 @@ typedef struct opts {
     double eye[3], focus[3], up[3];
     float bg[3];
     int have_bg, alpha, show_bricks, gif, fps; /* --background, --alpha, --show-bricks, -o x.gif, --fps */
-    int balance_cells;                         /* --balance cells */
+    int balance;                               /* --balance: pvr_balance */
     /* -o as a frame pattern (only with --frames > 1): the one %d field */
     int pat;               /* 1: the name holds a field */
     size_t pat_at, pat_len; /* where the field starts, its length */
@@ -103,8 +103,9 @@ static void usage(FILE *f)
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
             "      --balance MODE     how the ranks split the volume: cost (default) balances the\n"
             "                         macrocells the TF leaves non-empty (re-balanced when the TF\n"
-            "                         changes, moving only the voxels that change owner); cells\n"
-            "                         gives every rank the same number of cells\n"
+            "                         changes, moving only the voxels that change owner); time\n"
+            "                         then refines the split by the ranks' measured render times\n"
+            "                         (up to 4 frames); cells gives every rank the same cells\n"
             "      --jitter           move each ray's samples along it by a fixed hash of its pixel\n"
             "                         (a fraction of a step): low rates show fine noise instead of\n"
             "                         rings; every rank agrees on it, so images stay p-invariant\n"
@@ -304,6 +305,7 @@ static int parse_args(int argc, char **argv, opts *o)
     o->transport = getenv("PVR_TRANSPORT");
     if (o->transport && !*o->transport) o->transport = NULL;
     pvr_render_params_default(&o->rp);
+    o->balance = PVR_BALANCE_COST;
     opterr = 0;
     while ((c = getopt_long(argc, argv, ":o:s:t:S:r:k:e:j:T:c:n:qhV", longopts, NULL)) != -1) {
         switch (c) {
@@ -372,9 +374,10 @@ static int parse_args(int argc, char **argv, opts *o)
         case OPT_ALPHA: o->alpha = 1; break;
         case OPT_SHOWBRICKS: o->show_bricks = 1; break;
         case OPT_BALANCE:
-            if (strcmp(optarg, "cost") == 0) o->balance_cells = 0;
-            else if (strcmp(optarg, "cells") == 0) o->balance_cells = 1;
-            else return fail("--balance '%s': expected cost or cells%s", optarg, "");
+            if (strcmp(optarg, "cost") == 0) o->balance = PVR_BALANCE_COST;
+            else if (strcmp(optarg, "time") == 0) o->balance = PVR_BALANCE_TIME;
+            else if (strcmp(optarg, "cells") == 0) o->balance = PVR_BALANCE_CELLS;
+            else return fail("--balance '%s': expected cost, time or cells%s", optarg, "");
             break;
         case OPT_FPS:
             if (parse_int(optarg, 1, 100, &o->fps)) return fail("--fps '%s': expected 1..100%s", optarg, "");
@@ -711,7 +714,7 @@ int main(int argc, char **argv)
     pvr_ctx_set_threads(ctx, o.rp.threads);
     pvr_ctx_set_composite_flags(ctx, (o.dense ? PVR_COMPOSITE_DENSE : 0u) | (o.copy ? PVR_COMPOSITE_COPY : 0u));
     pvr_ctx_set_show_bricks(ctx, o.show_bricks);
-    pvr_ctx_set_balance(ctx, o.balance_cells ? PVR_BALANCE_CELLS : PVR_BALANCE_COST);
+    pvr_ctx_set_balance(ctx, (pvr_balance)o.balance);
     if (rank == 0 && o.gif && (s = pvr_anim_create(o.output, o.fps, &anim, &err))) {
         fprintf(stderr, "%s: %s\n", prog, err.msg);
         if (p > 1) pvr_ctx_distribute(ctx, NULL, NULL, &err); /* tell the other ranks */
@@ -854,7 +857,7 @@ int main(int argc, char **argv)
                o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.rp.jitter, o.budget, !o.dense, pvr_render_simd(),
                (double)last.total_brick_bytes / ((double)dims[0] * dims[1] * dims[2]),
                (unsigned long long)last.max_brick_bytes, (unsigned long long)last.max_peak_rss,
-               o.balance_cells ? "cells" : "cost", med[1], med_mean, med_ratio, med_cmax, med_cmean, med_cratio, bal_n,
+               o.balance == PVR_BALANCE_COST ? "cost" : o.balance == PVR_BALANCE_TIME ? "time" : "cells", med[1], med_mean, med_ratio, med_cmax, med_cmean, med_cratio, bal_n,
                bal_s,
                (unsigned long long)bal_moved);
         cJSON_free(jfile);

@@ -94,10 +94,14 @@ void pvr_ctx_set_show_bricks(pvr_ctx *c, int on);
  * frame's TF (pvr_decomp_create_cost): on the first frame, and whenever
  * the TF (or its table size) changes, the ranks classify their bricks and
  * move the voxels whose owner changes (ghosts included) before rendering;
- * images are unchanged (the sample lattice is global). Rank 0's setting
- * is broadcast with every frame.
+ * images are unchanged (the sample lattice is global). PVR_BALANCE_TIME:
+ * the same, then refined by measured work: after a frame whose slowest
+ * rank's render CPU time exceeds the mean by 10%, the next frame re-splits
+ * with each macrocell's cost scaled by its brick's measured time per cost
+ * (at most 4 times per TF; the bricks then depend on timing, the images
+ * still do not). Rank 0's setting is broadcast with every frame.
  */
-typedef enum pvr_balance { PVR_BALANCE_CELLS = 0, PVR_BALANCE_COST = 1 } pvr_balance;
+typedef enum pvr_balance { PVR_BALANCE_CELLS = 0, PVR_BALANCE_COST = 1, PVR_BALANCE_TIME = 2 } pvr_balance;
 void pvr_ctx_set_balance(pvr_ctx *c, pvr_balance mode);
 
 /*

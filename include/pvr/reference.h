@@ -50,7 +50,10 @@ typedef struct pvr_reference_params {
 void pvr_reference_params_default(pvr_reference_params *p);
 
 /* Renders the reference into out (the camera's size). The TF's value range
- * is the volume's (pvr_volume_range), also for an analytic field. Empty
+ * is the volume's (pvr_volume_range), also for an analytic field.
+ * rp->jitter is ignored: the reference samples at its own fine rate (and
+ * ref->jitter jitters its rays), it does not imitate the renderer's
+ * lattice. Empty
  * space (8^3 cells whose value range the TF maps to opacity 0) is stepped
  * over: it contributes nothing, so the image is the same. */
 pvr_status pvr_render_reference(const pvr_volume *v, const pvr_tf *tf, const pvr_camera *cam,

@@ -125,6 +125,25 @@ ParameterizedTest(struct view_param *vp, dist, shading_tf_projection, .timeout =
     run_job("shm", vp->p, "tests/progs/dist_check", args);
 }
 
+/* Balanced bricks (and jitter) on shm: the bricks move to balance the
+ * head's non-empty macrocells (and then by measured times), the image
+ * stays the one-process one. */
+Test(dist, balanced_bricks_and_jitter, .timeout = 300)
+{
+    static const char *const cost[] = {"--scene", "builtin:head", "--tf", "opaque", "--balance", "cost", NULL};
+    static const char *const timed[] = {"--scene", "builtin:head", "--balance", "time", "--jitter", "--rate", "0.7",
+                                        NULL};
+    static const char *const jit[] = {"--scene", "builtin:shells:40", "--jitter", NULL};
+    static const int ps[] = {2, 3, 8};
+    size_t i;
+    skip_unavailable("shm");
+    for (i = 0; i < sizeof ps / sizeof ps[0]; i++) {
+        run_job("shm", ps[i], "tests/progs/dist_check", cost);
+        run_job("shm", ps[i], "tests/progs/dist_check", timed);
+    }
+    run_job("shm", 3, "tests/progs/dist_check", jit);
+}
+
 Test(dist, eye_inside_the_volume, .timeout = 200)
 {
     static const char *const a[] = {"--zoom", "5", "--shading", "phong", NULL};

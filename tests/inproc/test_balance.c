@@ -8,7 +8,8 @@
  * p = 2, 3, 8 (and with jitter at 5) over a TF change and back: the
  * bricks move on the first frame and on each TF change (voxels moved, the
  * boxes no longer the equal-cell ones), stay when only the camera moves,
- * and the image never changes.
+ * and the image never changes; refined by measured times at p = 4 (the
+ * bricks then depend on timing; the image still must not).
  */
 #include <criterion/criterion.h>
 #include <criterion/parameterized.h>
@@ -56,7 +57,7 @@ static void bal_rank(int rank, void *arg)
     s = pvr_ctx_create(t, "binary-swap", &ctx, &err);
     if (!s) {
         pvr_ctx_set_threads(ctx, 1);
-        pvr_ctx_set_balance(ctx, b->balance ? PVR_BALANCE_COST : PVR_BALANCE_CELLS);
+        pvr_ctx_set_balance(ctx, (pvr_balance)b->balance);
         s = pvr_ctx_distribute(ctx, rank == 0 ? b->vol : NULL, NULL, &err);
     }
     if (!s && rank == 0) s = pvr_image_create(BW, BH, &out);
@@ -121,7 +122,7 @@ struct bal_param {
 
 ParameterizedTestParameters(balance, frames_equal_one_process)
 {
-    static struct bal_param params[] = {{1, 0, 1}, {3, 0, 1}, {8, 0, 1}, {2, 1, 0}, {3, 1, 0}, {8, 1, 0}, {5, 1, 1}};
+    static struct bal_param params[] = {{1, 0, 1}, {3, 0, 1}, {8, 0, 1}, {2, 1, 0}, {3, 1, 0}, {8, 1, 0}, {5, 1, 1}, {4, 2, 1}};
     return cr_make_param_array(struct bal_param, params, sizeof params / sizeof params[0]);
 }
 
@@ -180,7 +181,7 @@ ParameterizedTest(struct bal_param *bp, balance, frames_equal_one_process, .time
                   bp->jitter, k, d);
         pvr_image_destroy(img);
         pvr_ctx_destroy(ctx);
-        if (bp->balance) {
+        if (bp->balance == 1) {
             int differ = 0;
             /* frames 0-2 each bring a new TF (A, B, A); frame 3 only a new camera */
             cr_expect_eq(b->rebalanced[k], k < 3, "p=%d frame %d: rebalanced %d", bp->p, k, b->rebalanced[k]);
@@ -193,7 +194,7 @@ ParameterizedTest(struct bal_param *bp, balance, frames_equal_one_process, .time
                     if (clo[a] != b->box[k][r][a] || chi[a] != b->box[k][r][3 + a]) differ = 1;
             }
             cr_expect(differ, "p=%d frame %d: the bricks are still the equal-cell ones", bp->p, k);
-        } else {
+        } else if (bp->balance == 0) {
             cr_expect_eq(b->rebalanced[k], 0);
         }
     }

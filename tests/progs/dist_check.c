@@ -3,7 +3,7 @@
  *
  *   dist_check --transport NAME [--scene SPEC] [--size WxH] [--shading M] [--tf T]
  *              [--ortho] [--az D] [--el D] [--zoom Z] [--rate R] [--ert A]
- *              [--strategies a,b,c] [--tol T]
+ *              [--strategies a,b,c] [--tol T] [--jitter] [--balance cost|time]
  *
  * Rank 0 reads the scene and distributes it; every strategy renders the
  * same frame; rank 0 compares each final image with the single-process
@@ -22,7 +22,8 @@ int main(int argc, char **argv)
     const char *strategies = "serial,direct-send,binary-swap";
     int w = 96, h = 80, ortho = 0, i, rank, fails = 0, have_look = 0, min_idle = 0;
     double look[6];
-    int preint = 0, noskip = 0;
+    int preint = 0, noskip = 0, jitter = 0;
+    pvr_balance balance = PVR_BALANCE_CELLS;
     double light[3] = {0, 0, 0};
     double az = 30, el = 20, zoom = 1, rate = 1.3, ert = 1, tol = 1e-5;
     pvr_transport *t = NULL;
@@ -40,6 +41,7 @@ int main(int argc, char **argv)
         if (!strcmp(a, "--ortho")) { ortho = 1; continue; }
         if (!strcmp(a, "--preint")) { preint = 1; continue; }
         if (!strcmp(a, "--no-skip")) { noskip = 1; continue; }
+        if (!strcmp(a, "--jitter")) { jitter = 1; continue; }
         if (!v) { fprintf(stderr, "dist_check: %s needs a value\n", a); return 2; }
         i++;
         if (!strcmp(a, "--transport")) tname = v;
@@ -54,6 +56,10 @@ int main(int argc, char **argv)
         else if (!strcmp(a, "--ert")) ert = atof(v);
         else if (!strcmp(a, "--tol")) tol = atof(v);
         else if (!strcmp(a, "--strategies")) strategies = v;
+        else if (!strcmp(a, "--balance")) {
+            if (!v) return 2;
+            balance = !strcmp(v, "cost") ? PVR_BALANCE_COST : !strcmp(v, "time") ? PVR_BALANCE_TIME : PVR_BALANCE_CELLS;
+        }
         else if (!strcmp(a, "--min-idle")) min_idle = atoi(v);
         else if (!strcmp(a, "--light")) {
             if (sscanf(v, "%lf,%lf,%lf", &light[0], &light[1], &light[2]) != 3) return 2;
@@ -73,6 +79,7 @@ int main(int argc, char **argv)
     rank = pvr_transport_rank(t);
     if (rank == 0 && getenv("PVR_JOB")) printf("job %s\n", getenv("PVR_JOB"));
     if ((s = pvr_ctx_create(t, "serial", &ctx, &e))) goto fail;
+    pvr_ctx_set_balance(ctx, balance);
     if (rank == 0) {
         if ((s = pvr_volume_open(scene, &vol, &e))) goto fail;
         if ((s = pvr_tf_preset(tfname, &tf))) goto fail;
@@ -83,6 +90,7 @@ int main(int argc, char **argv)
     rp.ert = ert;
     rp.preintegrate = preint;
     rp.skip_empty = !noskip;
+    rp.jitter = jitter;
     memcpy(rp.light, light, sizeof light);
     if (pvr_shading_parse(shading, &rp.shading)) { fprintf(stderr, "bad shading\n"); goto fail; }
     {
