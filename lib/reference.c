@@ -942,11 +942,12 @@ static const double cal_rates[] = {0.25, 0.5, 1, 2, 4, 8};
 static const int cal_ss[] = {1, 2, 3, 4, 6, 8, 12, 16};
 #define CAL_NS 8
 static const double cal_erts[] = {0.99, 1};
-/* Jitter hook: when the renderer gains jittered ray starts (a field of
- * pvr_render_params), list its settings here and set it in cal_eval; the
- * search then treats it as one more axis of (pre-integration, termination). */
-static const int cal_jitter[] = {0};
-#define CAL_NJ 1
+/* Jitter (pvr_render_params.jitter), one more axis of (pre-integration,
+ * termination): off first, so at equal cost the plain lattice is kept. A
+ * tile's camera hashes its own pixels, a different pattern from the
+ * frame's with the same statistics. */
+static const int cal_jitter[] = {0, 1};
+#define CAL_NJ 2
 
 typedef struct cal_res {
     int done;
@@ -975,7 +976,7 @@ static void cal_params(const cal_ctx *k, int ir, int ip, int is, int ie, int ij,
     rp->preintegrate = ip;
     rp->supersample = cal_ss[is];
     rp->ert = cal_erts[ie];
-    (void)cal_jitter[ij];
+    rp->jitter = cal_jitter[ij];
 }
 
 static pvr_status cal_eval(cal_ctx *k, int ir, int ip, int is, int ie, int ij, cal_res **out, pvr_err *err)

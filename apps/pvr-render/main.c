@@ -747,12 +747,12 @@ int main(int argc, char **argv)
             else snprintf(where, sizeof where, "%d tiles of %dx%d standing for %.0f%% of the frame", cr.ntiles, cr.tile,
                           cr.tile, 100 * cr.coverage);
             fprintf(o.json ? stderr : stdout,
-                    "%s: error budget %g: %s rate %g, %s, %dx%d rays per pixel, early termination %s;"
+                    "%s: error budget %g: %s rate %g, %s, %dx%d rays per pixel, early termination %s%s;"
                     " calibration RMSE %.5f, estimated for the %dx%d frame (%s; %d settings tried, %.3g samples a frame;"
                     " reference error %.2g%s) in %.2f s\n",
                     prog, o.budget, cr.met ? "chose" : "nothing tried meets it; the best achieved is", o.rp.rate,
                     o.rp.preintegrate ? "pre-integrated" : "point sampled", o.rp.supersample, o.rp.supersample,
-                    o.rp.ert >= 1 ? "off" : "0.99", cr.rmse, o.width, o.height, where, cr.tried, cr.cost,
+                    o.rp.ert >= 1 ? "off" : "0.99", o.rp.jitter ? ", jittered" : "", cr.rmse, o.width, o.height, where, cr.tried, cr.cost,
                     cr.ref.estimate, cr.ref.converged ? "" : ", NOT converged", cr.seconds);
         }
     }

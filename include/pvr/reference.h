@@ -148,8 +148,8 @@ double pvr_image_ssim(const pvr_image *img, const pvr_image *ref, pvr_rect rect)
  *
  * Candidates: rate 0.25 .. 8 (x2), pre-integration off/on (rate >= 0.5),
  * 1, 2, 3, 4, 6, 8 rays a side, early termination 0.99/off, with base's
- * shading and lighting (and a jitter axis held at "off" until the renderer
- * has jitter). Cost: the samples they take on the tiles (pre-integrated
+ * shading and lighting, jitter off/on (off first: at equal cost the plain
+ * lattice is kept; a tile's camera jitters by its own pixels). Cost: the samples they take on the tiles (pre-integrated
  * ones weighted 1.25, plus 4 per ray), scaled to the frame: counted, not
  * timed, so the same inputs give the same choice. Search, per rays-per-
  * pixel in increasing order and per pre-integration choice: a gate without
