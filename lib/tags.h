@@ -27,6 +27,9 @@
 /* lib/insitu.c: ghost voxels, at most one message per pair and direction
  * per set/update (collective calls, in the same order on every rank) */
 #define PVRI_TAG_INSITU_GHOST (PVR_TAG_USER_MAX + 0x11)
+/* lib/balance.c: voxels moved when the bricks re-balance, one frame's
+ * update at a time (never during a distribute or a composite) */
+#define PVRI_TAG_BALANCE (PVR_TAG_USER_MAX + 0x12)
 
 /* lib/composite.c and lib/composite/: one composite or gather at a time */
 #define PVRI_TAG_COMPOSITE (PVR_TAG_USER_MAX + 0x100)       /* serial's pieces */
