@@ -924,85 +924,121 @@ pvr_status pvr_image_create_shared(pvr_transport *t, int width, int height, pvr_
     return PVR_OK;
 }
 
-pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_image *img, pvr_rect *piece,
-                         pvr_composite_stats *stats, pvr_err *err)
+/* The strategy `name` over c (filled in but for order/pos/scratch), with
+ * visibility order `order` (p ranks front to back): the part that
+ * pvr_composite and pvri_composite_ordered share. */
+static pvr_status comp_run(const pvri_compositor_ops *ops, const char *param, pvri_comp *c, const int *order,
+                           pvr_rect *piece, pvr_composite_stats *stats)
 {
-    const char *param = NULL;
-    const pvri_compositor_ops *ops = comp_find_param(name, &param);
-    pvri_comp c;
+    const pvr_composite_job *job = c->job;
+    pvr_image *img = c->img;
+    pvr_err *err = c->err;
     pvr_status s;
     int i;
+    if (ops == &pvri_auto_ops) { /* the same choice on every rank: p and the size are shared */
+        pvri_model m;
+        const char *best;
+        pvri_model_default(&m);
+        best = pvri_model_best(&m, c->p, (double)img->width * (double)img->height,
+                               (double)pvri_wire_px_bytes(wire_of_flags(job->flags)));
+        ops = comp_find_param(best, &param);
+    }
+    c->param = param;
+    if (c->p == 1) {
+        *piece = img->active;
+        return PVR_OK;
+    }
+    c->order = malloc((size_t)c->p * sizeof *c->order);
+    c->pos = malloc((size_t)c->p * sizeof *c->pos);
+    c->done_to = calloc(2 * (size_t)c->p, 1);
+    if (!c->order || !c->pos || !c->done_to) {
+        free(c->order);
+        free(c->pos);
+        free(c->done_to);
+        return pvr_err_set(err, PVR_ENOMEM, "composite: out of memory");
+    }
+    c->done_from = c->done_to + c->p;
+    if (order) memcpy(c->order, order, (size_t)c->p * sizeof *c->order);
+    else pvr_decomp_order(job->decomp, job->cam, job->spacing, job->origin, c->order);
+    for (i = 0; i < c->p; i++) c->pos[c->order[i]] = i;
+    c->scratch = job->scratch ? job->scratch : &c->own_scratch;
+    s = ops->composite(c, piece);
+    if (!s) s = comp_release(c);
+    pvr_scratch_free(&c->own_scratch);
+    free(c->order);
+    free(c->pos);
+    free(c->done_to);
+    if (stats) {
+        stats->bytes_sent += c->st.bytes_sent;
+        stats->bytes_recv += c->st.bytes_recv;
+        stats->messages_sent += c->st.messages_sent;
+        stats->pixels_composited += c->st.pixels_composited;
+        stats->pixels_sent += c->st.pixels_sent;
+        stats->sparse_pieces += c->st.sparse_pieces;
+        stats->bytes_in_place += c->st.bytes_in_place;
+    }
+    return s;
+}
+
+/* The job's flags, ert and strategy name checked; c set up from them. */
+static pvr_status comp_setup(const char *name, const pvr_composite_job *job, pvr_image *img, pvr_rect *piece,
+                             pvr_err *err, pvri_comp *c, const pvri_compositor_ops **ops, const char **param)
+{
     if (!piece) return pvr_err_set(err, PVR_EINVAL, "composite: no piece pointer");
     piece->x0 = piece->y0 = piece->x1 = piece->y1 = 0;
-    if (!ops)
+    *ops = comp_find_param(name, param);
+    if (!*ops)
         return pvr_err_set(err, PVR_EINVAL,
                            "composite: unknown strategy '%s' (have serial, direct-send, binary-swap, radix-k, radix-k:K, "
                            "radix-k:AxB..., auto)",
                            name ? name : "(null)");
-    if (!job || !job->decomp || !job->cam || !img) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
+    if (!job || !img) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
     if (job->flags & ~PVR_COMPOSITE_FLAGS_ALL)
         return pvr_err_set(err, PVR_EINVAL, "composite: unknown flags 0x%x in the job", job->flags & ~PVR_COMPOSITE_FLAGS_ALL);
     if ((job->flags & PVR_COMPOSITE_WIRE_F16) && (job->flags & PVR_COMPOSITE_WIRE_U8))
         return pvr_err_set(err, PVR_EINVAL, "composite: two wire formats in the job's flags");
     if (!(job->ert >= 0) || job->ert > 1e300)
         return pvr_err_set(err, PVR_EINVAL, "composite: ert %g: 0 (off) or a threshold in (0, 1] (1 = off)", job->ert);
-    memset(&c, 0, sizeof c);
-    c.job = job;
-    c.t = job->t;
-    c.img = img;
-    c.err = err;
-    c.flags = job->flags;
-    c.param = param;
-    c.ert = job->ert > 0 && job->ert <= 1 ? (float)job->ert : 2.0f;
+    memset(c, 0, sizeof *c);
+    c->job = job;
+    c->t = job->t;
+    c->img = img;
+    c->err = err;
+    c->flags = job->flags;
+    c->ert = job->ert > 0 && job->ert <= 1 ? (float)job->ert : 2.0f;
+    c->rank = job->t ? pvr_transport_rank(job->t) : 0;
+    return PVR_OK;
+}
+
+pvr_status pvr_composite(const char *name, const pvr_composite_job *job, pvr_image *img, pvr_rect *piece,
+                         pvr_composite_stats *stats, pvr_err *err)
+{
+    const char *param = NULL;
+    const pvri_compositor_ops *ops = NULL;
+    pvri_comp c;
+    pvr_status s;
+    if ((s = comp_setup(name, job, img, piece, err, &c, &ops, &param))) return s;
+    if (!job->decomp || !job->cam) return pvr_err_set(err, PVR_EINVAL, "composite: missing argument");
     c.p = pvr_decomp_size(job->decomp);
-    c.rank = job->t ? pvr_transport_rank(job->t) : 0;
     if ((job->t ? pvr_transport_size(job->t) : 1) != c.p)
         return pvr_err_set(err, PVR_EINVAL, "composite: decomposition has %d ranks, transport %d", c.p,
                            job->t ? pvr_transport_size(job->t) : 1);
     if (img->width != job->cam->width || img->height != job->cam->height)
         return pvr_err_set(err, PVR_EINVAL, "composite: image and camera sizes differ");
-    if (ops == &pvri_auto_ops) { /* the same choice on every rank: p and the size are shared */
-        pvri_model m;
-        const char *best;
-        pvri_model_default(&m);
-        best = pvri_model_best(&m, c.p, (double)img->width * (double)img->height,
-                               (double)pvri_wire_px_bytes(wire_of_flags(job->flags)));
-        ops = comp_find_param(best, &param);
-        c.param = param;
-    }
-    if (c.p == 1) {
-        *piece = img->active;
-        return PVR_OK;
-    }
-    c.order = malloc((size_t)c.p * sizeof *c.order);
-    c.pos = malloc((size_t)c.p * sizeof *c.pos);
-    c.done_to = calloc(2 * (size_t)c.p, 1);
-    if (!c.order || !c.pos || !c.done_to) {
-        free(c.order);
-        free(c.pos);
-        free(c.done_to);
-        return pvr_err_set(err, PVR_ENOMEM, "composite: out of memory");
-    }
-    c.done_from = c.done_to + c.p;
-    pvr_decomp_order(job->decomp, job->cam, job->spacing, job->origin, c.order);
-    for (i = 0; i < c.p; i++) c.pos[c.order[i]] = i;
-    c.scratch = job->scratch ? job->scratch : &c.own_scratch;
-    s = ops->composite(&c, piece);
-    if (!s) s = comp_release(&c);
-    pvr_scratch_free(&c.own_scratch);
-    free(c.order);
-    free(c.pos);
-    free(c.done_to);
-    if (stats) {
-        stats->bytes_sent += c.st.bytes_sent;
-        stats->bytes_recv += c.st.bytes_recv;
-        stats->messages_sent += c.st.messages_sent;
-        stats->pixels_composited += c.st.pixels_composited;
-        stats->pixels_sent += c.st.pixels_sent;
-        stats->sparse_pieces += c.st.sparse_pieces;
-        stats->bytes_in_place += c.st.bytes_in_place;
-    }
-    return s;
+    return comp_run(ops, param, &c, NULL, piece, stats);
+}
+
+pvr_status pvri_composite_ordered(const char *name, const pvr_composite_job *job, const int *order, pvr_image *img,
+                                  pvr_rect *piece, pvr_composite_stats *stats, pvr_err *err)
+{
+    const char *param = NULL;
+    const pvri_compositor_ops *ops = NULL;
+    pvri_comp c;
+    pvr_status s;
+    if ((s = comp_setup(name, job, img, piece, err, &c, &ops, &param))) return s;
+    if (!order || job->decomp) return pvr_err_set(err, PVR_EINVAL, "composite: an order and no decomposition");
+    c.p = job->t ? pvr_transport_size(job->t) : 1;
+    return comp_run(ops, param, &c, order, piece, stats);
 }
 
 /* --- the final gather -------------------------------------------------------- */
@@ -1041,7 +1077,7 @@ static void gather_clear_rest(pvr_image *out, const pvr_rect *rs, int n, int *xs
 }
 
 static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_scratch *scratch,
-                               pvr_image *out, pvr_composite_stats *stats, pvr_err *err);
+                               pvr_image *out, int root, pvr_composite_stats *stats, pvr_err *err);
 
 pvr_status pvr_gather_image_ex(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_image *out,
                                pvr_composite_stats *stats, pvr_err *err)
@@ -1049,7 +1085,7 @@ pvr_status pvr_gather_image_ex(pvr_transport *t, pvr_image *img, pvr_rect piece,
     pvr_scratch own;
     pvr_status s;
     memset(&own, 0, sizeof own);
-    s = gather_image(t, img, piece, flags, &own, out, stats, err);
+    s = gather_image(t, img, piece, flags, &own, out, 0, stats, err);
     pvr_scratch_free(&own);
     return s;
 }
@@ -1060,15 +1096,31 @@ pvr_status pvr_gather_image_job(const pvr_composite_job *job, pvr_image *img, pv
     pvr_scratch own;
     pvr_status s;
     if (!job) return pvr_err_set(err, PVR_EINVAL, "gather: no job");
-    if (job->scratch) return gather_image(job->t, img, piece, job->flags, job->scratch, out, stats, err);
+    if (job->scratch) return gather_image(job->t, img, piece, job->flags, job->scratch, out, 0, stats, err);
     memset(&own, 0, sizeof own);
-    s = gather_image(job->t, img, piece, job->flags, &own, out, stats, err);
+    s = gather_image(job->t, img, piece, job->flags, &own, out, 0, stats, err);
+    pvr_scratch_free(&own);
+    return s;
+}
+
+pvr_status pvri_gather_image_root(const pvr_composite_job *job, pvr_image *img, pvr_rect piece, int root,
+                                  pvr_image *out, pvr_composite_stats *stats, pvr_err *err)
+{
+    pvr_scratch own;
+    pvr_status s;
+    int p = job && job->t ? pvr_transport_size(job->t) : 1;
+    if (!job) return pvr_err_set(err, PVR_EINVAL, "gather: no job");
+    if (root < 0 || root >= p) return pvr_err_set(err, PVR_EINVAL, "gather: root %d is not a rank of %d", root, p);
+    if (job->scratch) return gather_image(job->t, img, piece, job->flags, job->scratch, out, root, stats, err);
+    memset(&own, 0, sizeof own);
+    s = gather_image(job->t, img, piece, job->flags, &own, out, root, stats, err);
     pvr_scratch_free(&own);
     return s;
 }
 
 /*
- * The gather. Three steps, each ending the same way on every rank:
+ * The gather ("rank 0" below is `root`, 0 but for pvri_gather_image_root).
+ * Three steps, each ending the same way on every rank:
  *   1. Every rank but 0 announces its piece with one header (pvr_gatherv
  *      up the binomial tree): PVRI_PIECE_WINDOW when rank 0 may read it in
  *      place, else a dense header whose rectangle says which chunks follow
@@ -1087,7 +1139,7 @@ pvr_status pvr_gather_image_job(const pvr_composite_job *job, pvr_image *img, pv
  *      the complete image; it is also the release of in-place pieces.
  */
 static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece, unsigned flags, pvr_scratch *scratch,
-                               pvr_image *out, pvr_composite_stats *stats, pvr_err *err)
+                               pvr_image *out, int root, pvr_composite_stats *stats, pvr_err *err)
 {
     pvri_comp c;
     unsigned char ann[PVRI_PIECE_HDR], *all = NULL, *buf = NULL;
@@ -1120,27 +1172,27 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
      * at once: the rank still takes part, so that the others hear of it
      * from rank 0's answer instead of waiting for this rank until their
      * timeout. */
-    if (rank == 0 && (!out || out->width != img->width || out->height != img->height))
-        bad = pvr_err_set(err, PVR_EINVAL, "gather: rank 0 needs an output image of the same size");
+    if (rank == root && (!out || out->width != img->width || out->height != img->height))
+        bad = pvr_err_set(err, PVR_EINVAL, "gather: rank %d needs an output image of the same size", root);
     memset(&c, 0, sizeof c);
     c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags; c.scratch = scratch;
     cap = pvri_chunk_cap(img->width);
-    if (!(buf = pvri_scratch_get(scratch, rank == 0 ? PVRI_SLOT_RECV : PVRI_SLOT_SEND, cap)) && !bad)
+    if (!(buf = pvri_scratch_get(scratch, rank == root ? PVRI_SLOT_RECV : PVRI_SLOT_SEND, cap)) && !bad)
         bad = pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
-    if (rank != 0 && buf) { /* no memory: an empty block, which rank 0 rejects */
+    if (rank != root && buf) { /* no memory: an empty block, which rank 0 rejects */
         in_place = comp_offers_in_place(&c, piece);
         piece_header(ann, in_place ? PVRI_PIECE_WINDOW : PVRI_PIECE_DENSE, piece);
         annlen = PVRI_PIECE_HDR;
     }
-    if (rank == 0 && (!(lens = calloc((size_t)p, sizeof *lens)) || !(rs = calloc((size_t)p, sizeof *rs)) ||
+    if (rank == root && (!(lens = calloc((size_t)p, sizeof *lens)) || !(rs = calloc((size_t)p, sizeof *rs)) ||
                       !(inpl = calloc((size_t)p, 1)) || !(xs = malloc(2 * (size_t)p * sizeof *xs)))) {
         free(lens);
         free(rs);
         free(inpl);
         return pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
     }
-    s = pvr_gatherv(t, 0, ann, (size_t)annlen, rank == 0 ? (void **)&all : NULL, lens);
-    if (stats && rank != 0) {
+    s = pvr_gatherv(t, root, ann, (size_t)annlen, rank == root ? (void **)&all : NULL, lens);
+    if (stats && rank != root) {
         stats->bytes_sent += (uint64_t)annlen;
         stats->messages_sent++;
     }
@@ -1153,12 +1205,12 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         return pvri_comp_fail(&c, s, "gather");
     }
     s = bad;
-    if (rank == 0 && !s) {
+    if (rank == root && !s) {
         /* step 1: every announcement checked, nothing drawn yet */
         for (i = 0; i < p && !s; i++) {
             int j;
-            if (i == 0) {
-                rs[0] = piece;
+            if (i == root) {
+                rs[i] = piece;
             } else if (lens[i] != PVRI_PIECE_HDR) {
                 s = pvr_err_set(err, PVR_EPROTO, "gather: rank %d announced its piece in %zu bytes, not %d", i,
                                 lens[i], PVRI_PIECE_HDR);
@@ -1188,11 +1240,11 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
          * (rank 0 may be waiting for them), fails, and still waits for the
          * verdict (rank 0 may be reading its image in place) */
         unsigned char go = s ? 1 : 0;
-        pvr_status bs = pvr_bcast(t, 0, &go, 1);
+        pvr_status bs = pvr_bcast(t, root, &go, 1);
         if (bs && !s) s = pvri_comp_fail(&c, bs, "gather");
-        if (!s && go == 1) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 refused the pieces (see its error)");
+        if (!s && go == 1) s = pvr_err_set(err, PVR_EPROTO, "gather: rank %d refused the pieces (see its error)", root);
         if (!s && go > 1) {
-            s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0's answer to the pieces arrived damaged (%u)", go);
+            s = pvr_err_set(err, PVR_EPROTO, "gather: rank %d's answer to the pieces arrived damaged (%u)", root, go);
             stop = 0;
         } else {
             stop = s != PVR_OK;
@@ -1202,7 +1254,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     all = NULL;
     if (stop) goto verdict;
     /* step 2 */
-    if (rank != 0) {
+    if (rank != root) {
         if (!in_place) {
             int n = pvri_stream_chunks(piece), k, allow = !(flags & PVR_COMPOSITE_DENSE) && !pvr_rect_empty(piece) &&
                                                         piece_sparse_pays(img, piece);
@@ -1221,7 +1273,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
                 } else {
                     len = pvri_chunk_pack(img, piece, k, allow, wire, buf, &px, &sparse);
                 }
-                ss = pvr_send(t, 0, PVRI_TAG_GATHER, raw ? raw : buf, len);
+                ss = pvr_send(t, root, PVRI_TAG_GATHER, raw ? raw : buf, len);
                 if (raw) memcpy(raw, saved, PVRI_PIECE_HDR);
                 if (ss) {
                     s = pvri_comp_fail(&c, ss, "gather");
@@ -1241,10 +1293,11 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         pvr_rect act = {0, 0, 0, 0};
         pvr_status bad_piece = PVR_OK;
         gather_clear_rest(out, rs, p, xs);
-        if (out != img) rect_copy(out, rs[0], rect_start(out, rs[0], img->px), 4 * (size_t)out->width);
-        act = rs[0];
-        for (i = 1; i < p && !s; i++) {
+        if (out != img) rect_copy(out, rs[root], rect_start(out, rs[root], img->px), 4 * (size_t)out->width);
+        act = rs[root];
+        for (i = 0; i < p && !s; i++) {
             int n, k;
+            if (i == root) continue;
             if (inpl[i]) {
                 if (!pvr_rect_empty(rs[i]) && !bad_piece) {
                     rect_copy(out, rs[i], rect_start(out, rs[i], pvri_comp_peer_pixels(&c, i)), 4 * (size_t)out->width);
@@ -1309,9 +1362,9 @@ verdict:
      * lost, or the timeout). */
     {
         unsigned char ok = s ? 1 : 0;
-        pvr_status bs = pvr_bcast(t, 0, &ok, 1);
+        pvr_status bs = pvr_bcast(t, root, &ok, 1);
         if (bs && !s) s = pvri_comp_fail(&c, bs, "gather verdict");
-        if (!s && ok) s = pvr_err_set(err, PVR_EPROTO, "gather: rank 0 could not complete the image (see its error)");
+        if (!s && ok) s = pvr_err_set(err, PVR_EPROTO, "gather: rank %d could not complete the image (see its error)", root);
     }
     free(lens);
     free(rs);

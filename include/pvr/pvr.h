@@ -16,6 +16,7 @@
 #include "fault.h"
 #include "decomp.h"
 #include "composite.h"
+#include "compositor.h"
 #include "frame.h"
 #include "reference.h"
 

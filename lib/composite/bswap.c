@@ -17,6 +17,14 @@
  *      active rectangles) and blend front over back, the front side being
  *      the ancestor's child nearer the eye.
  * After stage D - 1 every remaining rank owns 1/2^D of the image.
+ *
+ * With an explicit visibility order and no k-d tree (pvri_composite_ordered,
+ * the compositor-only API) the same scheme runs on order positions: the
+ * tree is the same balanced split of the positions 0 .. p-1 (ceil / floor
+ * halves), position q is played by rank order[q], and every low child is
+ * in front. Consecutive positions are adjacent in the visibility order, so
+ * every blend is still between neighbours in that order ("over" is
+ * associative), whatever the order is.
  * Every exchanged piece travels sparse when that is smaller (empty pixels
  * neither sent nor blended; see composite.h) unless the job says
  * PVR_COMPOSITE_DENSE, streamed in chunks that are blended as they arrive.
@@ -65,6 +73,72 @@ static pvr_status bswap_tree_build(const pvr_decomp *d, int p, bswap_tree *bt)
     return k == bt->np2 ? PVR_OK : PVR_ESTATE;
 }
 
+/* The position tree's depth-D nodes, in order: leaf e holds positions
+ * q0[e] .. q0[e] + n[e] - 1. */
+static void bswap_positions(int q, int n, int depth, int D, int *q0, int *nn, int *k)
+{
+    if (depth == D) {
+        q0[*k] = q;
+        nn[(*k)++] = n;
+        return;
+    }
+    bswap_positions(q, (n + 1) / 2, depth + 1, D, q0, nn, k);
+    bswap_positions(q + (n + 1) / 2, n / 2, depth + 1, D, q0, nn, k);
+}
+
+static void bswap_halves(pvr_rect region, int iam_low, pvr_rect *keep, pvr_rect *give)
+{
+    *keep = *give = region;
+    if (region.x1 - region.x0 >= region.y1 - region.y0) {
+        int mid = region.x0 + (region.x1 - region.x0) / 2;
+        if (iam_low) { keep->x1 = mid; give->x0 = mid; } else { keep->x0 = mid; give->x1 = mid; }
+    } else {
+        int mid = region.y0 + (region.y1 - region.y0) / 2;
+        if (iam_low) { keep->y1 = mid; give->y0 = mid; } else { keep->y0 = mid; give->y1 = mid; }
+    }
+}
+
+/* binary-swap over order positions (no k-d tree). */
+static pvr_status bswap_ordered(pvri_comp *c, pvr_rect *piece)
+{
+    pvr_image *img = c->img;
+    pvr_rect region = {0, 0, img->width, img->height}, none = {0, 0, 0, 0};
+    pvri_dst d;
+    pvr_status s = PVR_OK;
+    int D = 0, np2, *q0, *nn, k = 0, e, pos = c->pos[c->rank], st;
+    while ((2 << D) <= c->p) D++;
+    np2 = 1 << D;
+    q0 = malloc(2 * (size_t)np2 * sizeof *q0);
+    if (!q0) return pvr_err_set(c->err, PVR_ENOMEM, "binary-swap: out of memory");
+    nn = q0 + np2;
+    bswap_positions(0, c->p, 0, D, q0, nn, &k);
+    for (e = 0; e < np2 - 1 && !(pos >= q0[e] && pos < q0[e] + nn[e]); e++) continue;
+    pvri_dst_of_image(img, &d);
+    if (nn[e] == 2) { /* fold: the one behind into the one in front */
+        if (pos == q0[e] + 1) {
+            s = pvri_comp_exchange(c, c->order[q0[e]], img->active, -1, none, PVRI_TAG_FOLD, NULL, 0);
+            goto out;
+        }
+        s = pvri_comp_exchange(c, -1, none, c->order[q0[e] + 1], region, PVRI_TAG_FOLD, &d, 0);
+        if (s) goto out;
+    }
+    for (st = 0; st < D; st++) {
+        int iam_low = !((e >> st) & 1), partner = c->order[q0[e ^ (1 << st)]];
+        pvr_rect keep, give, send_r;
+        bswap_halves(region, iam_low, &keep, &give);
+        send_r = pvr_rect_intersect(img->active, give);
+        img->active = pvr_rect_intersect(img->active, keep);
+        /* the low half (lower positions) is in front */
+        s = pvri_comp_exchange(c, partner, send_r, partner, keep, PVRI_TAG_BSWAP(st), &d, !iam_low);
+        if (s) goto out;
+        region = keep;
+    }
+    *piece = pvr_rect_intersect(img->active, region);
+out:
+    free(q0);
+    return s;
+}
+
 static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
 {
     const pvr_composite_job *job = c->job;
@@ -76,6 +150,7 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
     pvr_status s;
     int e, node = -1, st;
 
+    if (!job->decomp) return bswap_ordered(c, piece);
     pvri_dst_of_image(img, &d);
     if ((s = bswap_tree_build(job->decomp, c->p, &bt))) {
         s = pvr_err_set(c->err, s, "binary-swap: cannot build the swap tree");

@@ -245,6 +245,17 @@ uint64_t pvri_acc_over(pvr_image *img, const pvri_dst *acc, pvr_rect r, float er
  * in it. */
 pvr_status pvri_group_round(pvri_comp *c, const int *members, int k, int g, const pvr_rect *parts, int tag);
 
+/* pvr_composite with an explicit visibility order (p ranks front to back)
+ * instead of a decomposition and camera (job->decomp and job->cam unused:
+ * decomp must be NULL). Strategies that follow the k-d tree (binary-swap)
+ * then pair order positions instead (bswap.c). The caller checks that order
+ * is a permutation, the same on every rank (lib/compositor.c). */
+pvr_status pvri_composite_ordered(const char *name, const pvr_composite_job *job, const int *order, pvr_image *img,
+                                  pvr_rect *piece, pvr_composite_stats *stats, pvr_err *err);
+/* pvr_gather_image_job delivering to rank root instead of rank 0. */
+pvr_status pvri_gather_image_root(const pvr_composite_job *job, pvr_image *img, pvr_rect piece, int root,
+                                  pvr_image *out, pvr_composite_stats *stats, pvr_err *err);
+
 pvr_status pvri_comp_fail(pvri_comp *c, pvr_status s, const char *what);
 
 /* Named scratch slots (pvr_scratch holds PVR_SCRATCH_SLOTS). */
