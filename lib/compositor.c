@@ -254,14 +254,13 @@ static pvr_status check_table(pvr_compositor *c, pvr_err *err)
 {
     const unsigned char *t0 = c->table;
     int r, f;
+    if (get32(c->table + (size_t)c->rank * REC_BYTES + 4 * R_STATUS)) return PVR_EINVAL; /* err says why */
     for (r = 0; r < c->p; r++) {
         const unsigned char *rec = c->table + (size_t)r * REC_BYTES;
         if (get32(rec + 4 * R_MAGIC) != REC_MAGIC)
             return pvr_err_set(err, PVR_EPROTO, "compositor: rank %d's check record is damaged", r);
-        if (get32(rec + 4 * R_STATUS)) {
-            if (r == c->rank) return PVR_EINVAL; /* err holds the reason already */
+        if (get32(rec + 4 * R_STATUS))
             return pvr_err_set(err, PVR_EINVAL, "compositor: rank %d refused its own arguments (see its error)", r);
-        }
     }
     for (r = 0; r < c->p; r++) {
         const unsigned char *rec = c->table + (size_t)r * REC_BYTES;
@@ -279,8 +278,8 @@ static pvr_status check_table(pvr_compositor *c, pvr_err *err)
             if (get32(rec + 4 * f) == get32(t0 + 4 * f)) continue;
             if (f == R_MODE)
                 return pvr_err_set(err, PVR_EINVAL,
-                                   "compositor: rank %d %s an order, rank 0 %s (all ranks an order, or all NULL and a depth)",
-                                   r, geti(rec, R_MODE) ? "passed no" : "passed", geti(t0, R_MODE) ? "none" : "one");
+                                   "compositor: rank %d passed %s order, rank 0 %s (all ranks an order, or all NULL and a depth)",
+                                   r, geti(rec, R_MODE) ? "no" : "an", geti(t0, R_MODE) ? "none" : "one");
             return pvr_err_set(err, PVR_EINVAL, "compositor: rank %d's %s differs from rank 0's (%d, not %d)", r,
                                field_names[f], geti(rec, f), geti(t0, f));
         }
