@@ -73,6 +73,8 @@ OBJ := $(patsubst %.c,$(BUILD)/obj/%.o,$(LIB_C) $(TR_C)) \
 
 APPS      := $(filter-out examples,$(notdir $(wildcard apps/*)))
 APP_BINS  := $(foreach a,$(APPS),$(if $(wildcard apps/$(a)/*.c),$(BUILD)/bin/$(a)))
+# apps/examples/*.c: one program each, against the static library (tests run them)
+EXAMPLE_BINS := $(patsubst apps/examples/%.c,$(BUILD)/examples/%,$(wildcard apps/examples/*.c))
 SUITES    := $(filter-out support progs fuzz stress-data,$(notdir $(wildcard tests/*)))
 TEST_BINS := $(foreach s,$(SUITES),$(if $(wildcard tests/$(s)/*.c),$(BUILD)/tests/test-$(s)))
 PROG_BINS := $(patsubst tests/progs/%.c,$(BUILD)/tests/progs/%,$(wildcard tests/progs/*.c))
@@ -87,7 +89,7 @@ TEST_DEFS := -DPVR_BUILD_DIR='"$(abspath $(BUILD))"' -DPVR_SOURCE_DIR='"$(abspat
 .PHONY: all deps demo test gallery test-loaded mutate bench bench-peers bench-peers-icet print-ext-libs sanitize install uninstall clean lib apps tests fuzz fuzz-smoke tsan valgrind
 all: lib apps tests
 lib: $(LIBA) $(LIBSO)
-apps: $(APP_BINS)
+apps: $(APP_BINS) $(EXAMPLE_BINS)
 tests: $(TEST_BINS) $(PROG_BINS)
 
 # --- compile -----------------------------------------------------------------
@@ -143,6 +145,9 @@ suite_objs = $(patsubst %.c,$(BUILD)/obj/%.o,$(wildcard tests/$(1)/*.c))
 $(BUILD)/bin/%: $$(call app_objs,$$*) $(LIBA)
 	@mkdir -p $(@D)
 	$(CC) $(SAN) -o $@ $(filter %.o,$^) $(LIBA) $(EXT_LIBS)
+$(BUILD)/examples/%: $(BUILD)/obj/apps/examples/%.o $(LIBA)
+	@mkdir -p $(@D)
+	$(CC) $(SAN) -o $@ $< $(LIBA) $(EXT_LIBS)
 # the viewer alone serves HTTP (libmicrohttpd)
 $(BUILD)/bin/pvr-view: EXT_LIBS += $(MHD_LIBS)
 $(BUILD)/tests/test-%: $$(call suite_objs,$$*) $(SUPPORT_O) $(LIBA)

@@ -651,3 +651,77 @@ Test(compositor, refuses_bad_create_arguments)
     }
     pvr_compositor_destroy(pc);
 }
+
+/* --- the example, as processes over shm ---------------------------------------------- */
+
+#include "support/launch.h"
+
+/* Reads a P7 RGB_ALPHA file as written by the example; NULL on any mismatch. */
+static unsigned char *read_pam(const char *path, int w, int h)
+{
+    char head[256];
+    FILE *fp = fopen(path, "rb");
+    unsigned char *px = NULL;
+    int n;
+    if (!fp) return NULL;
+    n = snprintf(head, sizeof head, "P7\nWIDTH %d\nHEIGHT %d\nDEPTH 4\nMAXVAL 255\nTUPLTYPE RGB_ALPHA\nENDHDR\n", w, h);
+    char got[256];
+    if (fread(got, 1, (size_t)n, fp) == (size_t)n && memcmp(got, head, (size_t)n) == 0) {
+        px = malloc(4 * (size_t)w * (size_t)h);
+        if (px && fread(px, 4, (size_t)w * (size_t)h, fp) != (size_t)w * (size_t)h) {
+            free(px);
+            px = NULL;
+        }
+    }
+    fclose(fp);
+    return px;
+}
+
+/* The example's layers as its header describes them, blended here in the
+ * last frame's order over its background, against its output. */
+static void example_check(const char *backend, int p, int frames)
+{
+    static const unsigned char pal[6][3] = {{230, 60, 50}, {60, 200, 80}, {50, 110, 230},
+                                            {240, 200, 40}, {200, 60, 220}, {40, 210, 220}};
+    const int w = 96, h = 64;
+    char path[512], size[32], nfr[16];
+    pvrt_result r;
+    unsigned char *img;
+    snprintf(path, sizeof path, "%s/tests/compositor-example-%s-%d.pam", PVR_BUILD_DIR, backend, p);
+    snprintf(size, sizeof size, "%dx%d", w, h);
+    snprintf(nfr, sizeof nfr, "%d", frames);
+    remove(path);
+    {
+        const char *args[] = {"-s", size, "-n", nfr, "-c", p == 3 ? "binary-swap" : "radix-k", "-o", path, NULL};
+        cr_assert_eq(pvrt_run_job(backend, p, "examples/composite-only", args, 90000, &r), 0);
+    }
+    cr_assert(!r.timed_out, "the example timed out:\n%s", r.out);
+    cr_assert_eq(r.exit_code, 0, "the example failed (exit %d):\n%s", r.exit_code, r.out);
+    pvrt_result_free(&r);
+    cr_assert((img = read_pam(path, w, h)) != NULL, "no image in %s", path);
+    for (int y = 0; y < h; y++)
+        for (int x = 0; x < w; x++) {
+            double acc[4] = {0, 0, 0, 0}, bg[3] = {0.1f, 0.1f, 0.15f};
+            for (int i = 0; i < p; i++) {
+                int k = (i + frames - 1) % p; /* the last frame's order */
+                long cx = (long)w * (k + 1) / (p + 1), cy = h / 2 + (k % 2 ? h / 8 : -(h / 8)), rad = h / 3;
+                long dx = 2 * x + 1 - 2 * cx, dy = 2 * y + 1 - 2 * cy;
+                double a = dx * dx + dy * dy <= 4 * rad * rad ? 170 / 255.0 : 0, t = 1 - acc[3];
+                for (int c = 0; c < 3; c++) acc[c] += t * a * pal[k % 6][c] / 255.0;
+                acc[3] += t * a;
+            }
+            for (int c = 0; c < 3; c++) acc[c] += (1 - acc[3]) * bg[c];
+            for (int c = 0; c < 3; c++) {
+                int want = (int)floor(acc[c] * 255 + 0.5), got = img[4 * (y * w + x) + c];
+                cr_assert(abs(want - got) <= 1, "%s p %d pixel (%d,%d) channel %d: %d, want %d", backend, p, x, y, c,
+                          got, want);
+            }
+            cr_assert_eq(img[4 * (y * w + x) + 3], 255);
+        }
+    free(img);
+    remove(path);
+    cr_expect_eq(pvrt_shm_count("pvr", NULL, 0), 0, "a shm segment was left behind");
+}
+
+Test(compositor, example_over_shm_p3, .timeout = 120) { example_check("shm", 3, 4); }
+Test(compositor, example_over_shm_p4, .timeout = 120) { example_check("shm", 4, 3); }

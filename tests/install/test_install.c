@@ -225,6 +225,28 @@ Test(install, host_app_builds_with_pkg_config_and_renders)
     pvrt_result_free(&r);
 }
 
+/* The compositor-only example, built from the installed copy alone and run
+ * in one process (tests/compositor runs it over shm and checks its image). */
+Test(install, composite_only_example_builds_and_runs)
+{
+    char cmd[2048];
+    pvrt_result r;
+    inst_install();
+    snprintf(cmd, sizeof cmd,
+             "cd '%s' && export PKG_CONFIG_PATH='%s/lib/pkgconfig' && "
+             "cc -std=c99 -pedantic -Wall -Wextra -Werror %s '%s/apps/examples/composite-only.c' -o composite-only "
+             "$(pkg-config --cflags --libs pvr) 2>&1",
+             prefix, prefix, inst_san_flags(), PVR_SOURCE_DIR);
+    inst_sh(cmd, &r);
+    pvrt_result_free(&r);
+    snprintf(cmd, sizeof cmd,
+             "cd '%s' && env -u PVR_TRANSPORT LD_LIBRARY_PATH='%s/lib' ./composite-only -s 64x48 -n 2 -o '%s/layers.pam'",
+             prefix, prefix, prefix);
+    inst_sh(cmd, &r);
+    cr_expect(strstr(r.out, "2 frames of 1 layers") != NULL, "%s", r.out);
+    pvrt_result_free(&r);
+}
+
 Test(install, static_link_through_libs_private)
 {
     char cmd[2048], png[512];
