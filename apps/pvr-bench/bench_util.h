@@ -21,6 +21,7 @@ int bench_skip_main(int argc, char **argv);
 int bench_composite_main(int argc, char **argv);
 int bench_paper_main(int argc, char **argv);
 int bench_model_main(int argc, char **argv);
+int bench_compositor_main(int argc, char **argv);
 
 /* ---- statistics ---- */
 /* Median of n values (n >= 1); v is left untouched. 0 for n == 0. */

@@ -34,6 +34,7 @@ static const bench_cmd bench_cmds[] = {
     {"accuracy", bench_accuracy_main, "time against error over rate, pre-integration, shading, supersampling, ERT"},
     {"composite", bench_composite_main, "compositing strategies x backends x p x image size x empty pixels, checked"},
     {"model", bench_model_main, "the composite cost model fitted to a transport CSV: every strategy up to p = 65536"},
+    {"compositor", bench_compositor_main, "the compositor-only API against pvr_composite + gather on the same images"},
     {"paper", bench_paper_main, "the binary-swap paper's Tables 2 and 3 (ML 128^3, phases per p, shm ranks)"},
     {NULL, NULL, NULL},
 };
