@@ -312,6 +312,21 @@ static void zero_rect(pvr_image *img, pvr_rect r)
                (size_t)(r.x1 - r.x0) * 4 * sizeof(float));
 }
 
+/* Zeroes what of r lies outside keep (at most four bands). */
+static void zero_outside(pvr_image *img, pvr_rect r, pvr_rect keep)
+{
+    pvr_rect k = pvr_rect_intersect(r, keep), band;
+    if (pvr_rect_empty(r)) return;
+    if (pvr_rect_empty(k)) {
+        zero_rect(img, r);
+        return;
+    }
+    band = r; band.y1 = k.y0; zero_rect(img, band);        /* above */
+    band = r; band.y0 = k.y1; zero_rect(img, band);        /* below */
+    band = k; band.x0 = r.x0; band.x1 = k.x0; zero_rect(img, band); /* left */
+    band = k; band.x0 = k.x1; band.x1 = r.x1; zero_rect(img, band); /* right */
+}
+
 /* 8-bit layer pixels inside r into img (premultiplied float). */
 static void convert_in(pvr_image *img, const unsigned char *src, pvr_rect r, int straight)
 {
@@ -447,7 +462,7 @@ pvr_status pvr_compositor_run(pvr_compositor *c, const pvr_layer *layer, const i
         img->active = active;
     } else {
         img = c->work;
-        zero_rect(img, c->dirty);
+        zero_outside(img, c->dirty, active); /* the rest is overwritten now */
         convert_in(img, layer->pixels, active, layer->format == PVR_PIXELS_RGBA8_STRAIGHT);
         img->active = active;
         c->dirty = pvr_rect_union(active, all);
