@@ -720,7 +720,8 @@ static void example_check(const char *backend, int p, int frames)
         }
     free(img);
     remove(path);
-    cr_expect_eq(pvrt_shm_count("pvr", NULL, 0), 0, "a shm segment was left behind");
+    /* left-over /dev/shm segments: tests/run.sh checks after the suites (a
+     * count here would see the other test's job, which runs in parallel) */
 }
 
 Test(compositor, example_over_shm_p3, .timeout = 120) { example_check("shm", 3, 4); }
