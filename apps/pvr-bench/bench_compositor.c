@@ -17,10 +17,15 @@
  *               argument check (one allgather of 80 bytes a rank) is the
  *               difference;
  *   api-u8      the same layer as 8-bit straight RGBA in and out (converted
- *               once in, once out, over a background).
+ *               once in, once out, over a background);
+ *   check       the argument check's collective alone, as the API makes it
+ *               (pvr_gatherv of 80 bytes a rank to rank 0, pvr_bcast of the
+ *               table back): the part of api-f32 that composite lacks.
  * A frame: restore the float input (untimed), barrier, the call(s); its
  * time is the maximum over ranks. A row: the median of --frames frames
- * after --warmup; "overhead" is api-f32 / composite - 1. Rank 0 also
+ * after --warmup; "overhead" is api-f32 / composite - 1 of the medians,
+ * "paired" the median over frames of the same ratio frame by frame (the
+ * two ran back to back, so it is less sensitive to load). Rank 0 also
  * checks that api-f32's image equals composite's (max abs difference).
  *
  * loop runs the ranks as threads of this process; shm, zmq and mpi
@@ -37,9 +42,9 @@
 
 #define BCO_MAXP 64
 #define BCO_MAXL 8
-#define BCO_MODES 3
+#define BCO_MODES 4
 
-static const char *const bco_mode_names[BCO_MODES] = {"composite", "api-f32", "api-u8"};
+static const char *const bco_mode_names[BCO_MODES] = {"composite", "api-f32", "api-u8", "check"};
 
 typedef struct bco_opts {
     const char *backend;
@@ -181,6 +186,15 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
                         pvr_layer in = {PVR_PIXELS_F32, img, NULL, NULL, 0};
                         pvr_output ou = {0, PVR_PIXELS_F32, out2, NULL, NULL};
                         s = pvr_compositor_run(pc, &in, order, &ou, NULL, &e);
+                    } else if (m == 3) {
+                        unsigned char rec[80] = {0}, *table = calloc((size_t)p, 80);
+                        void *all = NULL;
+                        size_t lens[BCO_MAXP];
+                        s = table ? pvr_gatherv(t, 0, rec, sizeof rec, rank == 0 ? &all : NULL, rank == 0 ? lens : NULL)
+                                  : PVR_ENOMEM;
+                        if (!s) s = pvr_bcast(t, 0, table, 80 * (size_t)p);
+                        free(all);
+                        free(table);
                     } else {
                         pvr_layer in = {PVR_PIXELS_RGBA8_STRAIGHT, NULL, u8, NULL, 0};
                         pvr_output ou = {0, PVR_PIXELS_RGBA8_STRAIGHT, NULL, o8, bg};
@@ -203,7 +217,7 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
                     rc = 1;
                 if (!rc && rank == 0) {
                     const double *a = all;
-                    double med[BCO_MODES], v[4096];
+                    double med[BCO_MODES], v[4096], mx2[2][4096], paired;
                     for (int m = 0; m < BCO_MODES; m++) {
                         for (int f = 0; f < o->frames && f < 4096; f++) {
                             double mx = 0;
@@ -213,11 +227,15 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
                                 if (x > mx) mx = x;
                             }
                             v[f] = mx;
+                            if (m < 2) mx2[m][f] = mx;
                         }
                         med[m] = bench_median(v, (size_t)(o->frames < 4096 ? o->frames : 4096));
                     }
-                    fprintf(rows, "row,%s,%d,%d,%s,%.4f,%.4f,%.4f,%.2f,%.2g\n", o->backend, p, W, o->strats[k], 1e3 * med[0],
-                           1e3 * med[1], 1e3 * med[2], 100.0 * (med[1] / med[0] - 1.0), diff);
+                    for (int f = 0; f < o->frames && f < 4096; f++) v[f] = mx2[1][f] / mx2[0][f] - 1.0;
+                    paired = bench_median(v, (size_t)(o->frames < 4096 ? o->frames : 4096));
+                    fprintf(rows, "row,%s,%d,%d,%s,%.4f,%.4f,%.4f,%.4f,%.2f,%.2f,%.2g\n", o->backend, p, W, o->strats[k],
+                            1e3 * med[0], 1e3 * med[1], 1e3 * med[2], 1e3 * med[3], 100.0 * (med[1] / med[0] - 1.0),
+                            100.0 * paired, diff);
                     fflush(rows);
                 }
                 free(all);
@@ -280,13 +298,14 @@ static void bco_row(const char *line, void *ctx)
     bco_rows *rows = ctx;
     char b[32], strat[64];
     int p, w;
-    double a, f32, u8, ov, diff;
+    double a, f32, u8, chk, ov, pd, diff;
     if (strncmp(line, "row,", 4) != 0) return;
-    if (sscanf(line + 4, "%31[^,],%d,%d,%63[^,],%lf,%lf,%lf,%lf,%lf", b, &p, &w, strat, &a, &f32, &u8, &ov, &diff) != 9)
+    if (sscanf(line + 4, "%31[^,],%d,%d,%63[^,],%lf,%lf,%lf,%lf,%lf,%lf,%lf", b, &p, &w, strat, &a, &f32, &u8, &chk,
+               &ov, &pd, &diff) != 11)
         return;
-    printf("%-5s p=%-2d %5dx%-5d %-12s composite %8.3f ms  api-f32 %8.3f ms  api-u8 %8.3f ms  overhead %+6.2f%%  "
-           "diff %.2g\n",
-           b, p, w, w, strat, a, f32, u8, ov, diff);
+    printf("%-5s p=%-2d %4d^2 %-12s composite %8.3f ms  api-f32 %8.3f ms  api-u8 %8.3f ms  check %6.3f ms  "
+           "overhead %+6.2f%% (paired %+6.2f%%)  diff %.2g\n",
+           b, p, w, strat, a, f32, u8, chk, ov, pd, diff);
     if (rows->csv) fprintf(rows->csv, "%s\n", line + 4);
     rows->n++;
 }
@@ -319,7 +338,7 @@ int bench_compositor_main(int argc, char **argv)
         return rc;
     }
     if (o.csv && !(rows.csv = bench_csv_open(o.csv, "backend,p,size,strategy,composite_ms,api_f32_ms,api_u8_ms,"
-                                                     "overhead_pct,max_abs_diff"))) {
+                                                     "check_ms,overhead_pct,paired_overhead_pct,max_abs_diff"))) {
         fprintf(stderr, "pvr-bench compositor: cannot write %s\n", o.csv);
         return 1;
     }
