@@ -5,8 +5,8 @@
  * One run: (1) every rank checks its own arguments and puts what must
  * agree into a fixed 80-byte record (sizes, strategy, flags, root, a hash
  * of its order or its depth, its active rectangle, and whether its own
- * arguments were fine); (2) one allgather of the records (pvr_gatherv to
- * rank 0 and pvr_bcast back), after which every rank holds the same table
+ * arguments were fine); (2) one allgather of the records, after which
+ * every rank holds the same table
  * and so reaches the same verdict: all go on, or all fail with a message
  * naming the rank and the field; (3) the layer becomes the working image
  * (a float layer as it is; an 8-bit one converted into the compositor's
@@ -20,7 +20,7 @@
 #include <string.h>
 
 #include "pvri.h"
-#include "composite/composite.h"
+#include "composite/composite.h" /* includes tags.h */
 #include "pvr/compositor.h"
 
 #define REC_WORDS 20
@@ -195,6 +195,46 @@ static pvr_status check_local(pvr_compositor *c, const pvr_layer *l, const pvr_o
                                        (double)o->background[i]);
     }
     return PVR_OK;
+}
+
+/* The allgather of the records into c->table. Up to CHECK_DIRECT_P ranks
+ * every rank sends its record straight to every other one, p - 1 shifted
+ * sendrecv rounds (one message latency each: at p = 2 a third of the
+ * gatherv + bcast below, measured on shm); above, pvr_gatherv to rank 0
+ * and pvr_bcast of the table, O(log p) steps. A record that arrives with
+ * the wrong length is zeroed, which fails its check (on that rank). */
+#define CHECK_DIRECT_P 8
+static pvr_status exchange_records(pvr_compositor *c, const unsigned char *rec)
+{
+    pvr_status s = PVR_OK;
+    int r;
+    memcpy(c->table + (size_t)c->rank * REC_BYTES, rec, REC_BYTES);
+    if (c->p <= CHECK_DIRECT_P) {
+        for (int k = 1; k < c->p && !s; k++) {
+            int dst = (c->rank + k) % c->p, src = (c->rank - k + c->p) % c->p;
+            size_t len = 0;
+            unsigned char *into = c->table + (size_t)src * REC_BYTES;
+            s = pvr_sendrecv(c->t, dst, PVRI_TAG_CHECK, rec, REC_BYTES, src, PVRI_TAG_CHECK, into, REC_BYTES, &len);
+            if (!s && len != REC_BYTES) memset(into, 0, REC_BYTES);
+        }
+        return s;
+    }
+    {
+        unsigned char *gathered = NULL;
+        size_t *lens = c->rank == 0 ? calloc((size_t)c->p, sizeof *lens) : NULL;
+        if (c->rank == 0 && !lens) return PVR_ENOMEM;
+        s = pvr_gatherv(c->t, 0, rec, REC_BYTES, c->rank == 0 ? (void **)&gathered : NULL, lens);
+        if (!s && c->rank == 0) {
+            for (r = 0; r < c->p; r++)
+                if (lens[r] != REC_BYTES) break;
+            if (r == c->p) memcpy(c->table, gathered, (size_t)c->p * REC_BYTES);
+            else memset(c->table, 0, (size_t)c->p * REC_BYTES); /* damaged: every rank sees it */
+        }
+        free(gathered);
+        free(lens);
+        if (!s) s = pvr_bcast(c->t, 0, c->table, (size_t)c->p * REC_BYTES);
+    }
+    return s;
 }
 
 /* Fills this rank's record. */
@@ -419,22 +459,11 @@ pvr_status pvr_compositor_run(pvr_compositor *c, const pvr_layer *layer, const i
     make_record(c, rec, local, layer, order, out, active);
     /* (2) the allgather of the records */
     if (c->p > 1) {
-        unsigned char *gathered = NULL;
-        size_t *lens = c->rank == 0 ? calloc((size_t)c->p, sizeof *lens) : NULL;
-        if (c->rank == 0 && !lens) return pvr_err_set(err, PVR_ENOMEM, "compositor: out of memory");
-        s = pvr_gatherv(c->t, 0, rec, REC_BYTES, c->rank == 0 ? (void **)&gathered : NULL, lens);
-        if (!s && c->rank == 0) {
-            for (r = 0; r < c->p; r++)
-                if (lens[r] != REC_BYTES) break;
-            if (r == c->p) memcpy(c->table, gathered, (size_t)c->p * REC_BYTES);
-            else memset(c->table, 0, (size_t)c->p * REC_BYTES); /* damaged: every rank sees it */
-        }
-        free(gathered);
-        free(lens);
-        if (!s) s = pvr_bcast(c->t, 0, c->table, (size_t)c->p * REC_BYTES);
+        s = exchange_records(c, rec);
         if (s)
             return pvr_err_set(err, s, "compositor: checking the ranks' arguments on rank %d: %s", c->rank,
-                               pvr_transport_errmsg(c->t)[0] ? pvr_transport_errmsg(c->t) : pvr_strerror(s));
+                               s != PVR_ENOMEM && pvr_transport_errmsg(c->t)[0] ? pvr_transport_errmsg(c->t)
+                                                                               : pvr_strerror(s));
     } else {
         memcpy(c->table, rec, REC_BYTES);
     }

@@ -33,8 +33,10 @@
 #define PVRI_TAG_FOLD (PVRI_TAG_COMPOSITE + 0x100)          /* binary-swap's fold */
 #define PVRI_TAG_DONE (PVRI_TAG_COMPOSITE + 0x101)          /* "I have read your image" */
 #define PVRI_TAG_GATHER (PVRI_TAG_COMPOSITE + 0x102)        /* the gather's chunks */
+/* lib/compositor.c: the argument check's records, one run at a time */
+#define PVRI_TAG_CHECK (PVRI_TAG_COMPOSITE + 0x103)
 
-#define PVRI_TAG_LAST PVRI_TAG_GATHER
+#define PVRI_TAG_LAST PVRI_TAG_CHECK
 #if PVRI_TAG_LAST >= PVR_TAG_USER_MAX + PVRI_TAG_SPAN
 #error "a library tag lies outside its block"
 #endif

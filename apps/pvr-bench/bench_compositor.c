@@ -18,9 +18,10 @@
  *               difference;
  *   api-u8      the same layer as 8-bit straight RGBA in and out (converted
  *               once in, once out, over a background);
- *   check       the argument check's collective alone, as the API makes it
- *               (pvr_gatherv of 80 bytes a rank to rank 0, pvr_bcast of the
- *               table back): the part of api-f32 that composite lacks.
+ *   check       the argument check's exchange alone, as the API makes it
+ *               (up to p = 8: 80 bytes from every rank to every other one in
+ *               p - 1 sendrecv rounds): the part of api-f32 that composite
+ *               lacks.
  * A frame: restore the float input (untimed), barrier, the call(s); its
  * time is the maximum over ranks. A row: the median of --frames frames
  * after --warmup; "overhead" is api-f32 / composite - 1 of the medians,
@@ -187,14 +188,14 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
                         pvr_output ou = {0, PVR_PIXELS_F32, out2, NULL, NULL};
                         s = pvr_compositor_run(pc, &in, order, &ou, NULL, &e);
                     } else if (m == 3) {
-                        unsigned char rec[80] = {0}, *table = calloc((size_t)p, 80);
-                        void *all = NULL;
-                        size_t lens[BCO_MAXP];
-                        s = table ? pvr_gatherv(t, 0, rec, sizeof rec, rank == 0 ? &all : NULL, rank == 0 ? lens : NULL)
-                                  : PVR_ENOMEM;
-                        if (!s) s = pvr_bcast(t, 0, table, 80 * (size_t)p);
-                        free(all);
-                        free(table);
+                        /* as lib/compositor.c does it up to p = 8 (user tag 7 here) */
+                        unsigned char rec[80] = {0}, table[80];
+                        s = PVR_OK;
+                        for (int q = 1; q < p && !s; q++) {
+                            size_t len = 0;
+                            s = pvr_sendrecv(t, (rank + q) % p, 7, rec, sizeof rec, (rank - q + p) % p, 7, table,
+                                             sizeof table, &len);
+                        }
                     } else {
                         pvr_layer in = {PVR_PIXELS_RGBA8_STRAIGHT, NULL, u8, NULL, 0};
                         pvr_output ou = {0, PVR_PIXELS_RGBA8_STRAIGHT, NULL, o8, bg};
