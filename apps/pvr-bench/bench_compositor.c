@@ -28,6 +28,10 @@
  * "paired" the median over frames of the same ratio frame by frame (the
  * two ran back to back, so it is less sensitive to load). Rank 0 also
  * checks that api-f32's image equals composite's (max abs difference).
+ * "check us" is that exchange's own cost without the frame around it: 200
+ * exchanges back to back after a barrier, rank 0's time over 200 (a frame's
+ * "check" also waits for the slowest rank to leave the barrier, which on a
+ * loaded machine is most of it, and which the composite waits for too).
  *
  * loop runs the ranks as threads of this process; shm, zmq and mpi
  * re-execute this program under pvr-run (or mpirun) as one job per p.
@@ -209,6 +213,21 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
                     }
                 }
             if (!rc && rank == 0) diff = pvr_image_max_abs_diff(out, out2);
+            double check_us = 0;
+            if (!rc) {
+                unsigned char rec[80] = {0}, table[80];
+                double t0;
+                pvr_barrier(t);
+                t0 = bench_now();
+                for (int it = 0; it < 200 && !rc; it++)
+                    for (int q = 1; q < p && !rc; q++) {
+                        size_t len = 0;
+                        if (pvr_sendrecv(t, (rank + q) % p, 7, rec, sizeof rec, (rank - q + p) % p, 7, table,
+                                         sizeof table, &len))
+                            rc = 1;
+                    }
+                check_us = (bench_now() - t0) / 200 * 1e6;
+            }
             /* the max over ranks per frame, on rank 0 */
             {
                 void *all = NULL;
@@ -234,9 +253,9 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
                     }
                     for (int f = 0; f < o->frames && f < 4096; f++) v[f] = mx2[1][f] / mx2[0][f] - 1.0;
                     paired = bench_median(v, (size_t)(o->frames < 4096 ? o->frames : 4096));
-                    fprintf(rows, "row,%s,%d,%d,%s,%.4f,%.4f,%.4f,%.4f,%.2f,%.2f,%.2g\n", o->backend, p, W, o->strats[k],
-                            1e3 * med[0], 1e3 * med[1], 1e3 * med[2], 1e3 * med[3], 100.0 * (med[1] / med[0] - 1.0),
-                            100.0 * paired, diff);
+                    fprintf(rows, "row,%s,%d,%d,%s,%.4f,%.4f,%.4f,%.4f,%.2f,%.2f,%.2g,%.1f\n", o->backend, p, W,
+                            o->strats[k], 1e3 * med[0], 1e3 * med[1], 1e3 * med[2], 1e3 * med[3],
+                            100.0 * (med[1] / med[0] - 1.0), 100.0 * paired, diff, check_us);
                     fflush(rows);
                 }
                 free(all);
@@ -299,14 +318,14 @@ static void bco_row(const char *line, void *ctx)
     bco_rows *rows = ctx;
     char b[32], strat[64];
     int p, w;
-    double a, f32, u8, chk, ov, pd, diff;
+    double a, f32, u8, chk, ov, pd, diff, cus;
     if (strncmp(line, "row,", 4) != 0) return;
-    if (sscanf(line + 4, "%31[^,],%d,%d,%63[^,],%lf,%lf,%lf,%lf,%lf,%lf,%lf", b, &p, &w, strat, &a, &f32, &u8, &chk,
-               &ov, &pd, &diff) != 11)
+    if (sscanf(line + 4, "%31[^,],%d,%d,%63[^,],%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf", b, &p, &w, strat, &a, &f32, &u8,
+               &chk, &ov, &pd, &diff, &cus) != 12)
         return;
     printf("%-5s p=%-2d %4d^2 %-12s composite %8.3f ms  api-f32 %8.3f ms  api-u8 %8.3f ms  check %6.3f ms  "
-           "overhead %+6.2f%% (paired %+6.2f%%)  diff %.2g\n",
-           b, p, w, strat, a, f32, u8, chk, ov, pd, diff);
+           "overhead %+6.2f%% (paired %+6.2f%%)  check %.0f us = %.2f%%  diff %.2g\n",
+           b, p, w, strat, a, f32, u8, chk, ov, pd, cus, cus / 10.0 / a, diff);
     if (rows->csv) fprintf(rows->csv, "%s\n", line + 4);
     rows->n++;
 }
@@ -339,7 +358,7 @@ int bench_compositor_main(int argc, char **argv)
         return rc;
     }
     if (o.csv && !(rows.csv = bench_csv_open(o.csv, "backend,p,size,strategy,composite_ms,api_f32_ms,api_u8_ms,"
-                                                     "check_ms,overhead_pct,paired_overhead_pct,max_abs_diff"))) {
+                                                     "check_ms,overhead_pct,paired_overhead_pct,max_abs_diff,check_us"))) {
         fprintf(stderr, "pvr-bench compositor: cannot write %s\n", o.csv);
         return 1;
     }
