@@ -124,6 +124,7 @@ typedef struct test_run {
     int p, w, h, nframes, shared;
     const char *strategy;
     unsigned flags;
+    double tol; /* float outputs */
     pvr_loop_job *job;
     frame_spec fr[MAXF];
     pvr_status open_st[MAXP];
@@ -353,7 +354,7 @@ static void check_frame(test_run *tr, int f)
                 for (int c = 0; c < 4; c++) {
                     double d = fabs(acc[c] - fs->out_f[i + c]);
                     if (d > worst) worst = d;
-                    cr_assert(d <= TOL, "frame %d (%s, p %d) pixel (%d,%d) channel %d: %.7f, want %.7f", f,
+                    cr_assert(d <= tr->tol, "frame %d (%s, p %d) pixel (%d,%d) channel %d: %.7f, want %.7f", f,
                               tr->strategy, tr->p, x, y, c, fs->out_f[i + c], acc[c]);
                 }
             } else {
@@ -388,6 +389,7 @@ static void run_case(const char *strategy, int p, int w, int h, int nframes, uin
     tr->strategy = strategy;
     tr->shared = shared;
     tr->flags = flags;
+    tr->tol = flags & PVR_COMPOSITE_WIRE_F16 ? 4e-3 : TOL;
     make_frames(tr, seed);
     cr_assert_eq(pvr_loop_job_create(p, 0, &tr->job), PVR_OK);
     cr_assert(run_threads(p, rank_body, tr, 120000), "%s at p %d did not finish", strategy, p);
@@ -430,6 +432,12 @@ ParameterizedTest(struct cparam *cp, compositor, equals_serial_blend, .timeout =
 Test(compositor, large_image_binary_swap_p5, .timeout = 240) { run_case("binary-swap", 5, 300, 190, 3, 99, 0, 0); }
 Test(compositor, large_image_radix_k_p7, .timeout = 240) { run_case("radix-k", 7, 300, 190, 3, 98, 0, 0); }
 Test(compositor, dense_flag, .timeout = 240) { run_case("direct-send", 3, 64, 48, 3, 5, 0, PVR_COMPOSITE_DENSE); }
+/* float16 on the wire (each value rounded once per hop: 4e-3 covers p = 5) */
+Test(compositor, wire_f16, .timeout = 240)
+{
+    run_case("binary-swap", 5, 64, 48, 3, 6, 0, PVR_COMPOSITE_WIRE_F16);
+    run_case("radix-k", 3, 64, 48, 3, 7, 0, PVR_COMPOSITE_WIRE_F16);
+}
 
 /* Float layers in shared images: peers read them in place. */
 Test(compositor, shared_images_in_place, .timeout = 240)
