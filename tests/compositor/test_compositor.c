@@ -483,7 +483,7 @@ typedef struct bad_run {
     int bad_active_rank; /* -1: none */
     int bad_strategy_rank;
     pvr_status st[MAXP], after[MAXP];
-    char msg[MAXP][PVR_ERR_MAX], after_msg[MAXP][PVR_ERR_MAX];
+    char msg[MAXP][PVR_ERR_MAX + 16], after_msg[MAXP][PVR_ERR_MAX];
     pvr_loop_job *job;
 } bad_run;
 
