@@ -8,7 +8,8 @@
  *
  * Every rank holds a dense float premultiplied image (alpha 0.4 .. 0.6, the
  * whole image active), the same on every mode. Modes, interleaved frame by
- * frame (in alternating order, so a drifting load hits them alike):
+ * frame (composite and api-f32 back to back, which first alternating, then
+ * api-u8 and check, so the pair always follows the same work):
  *   composite   pvr_composite (k-d order of a 65^3 volume, an orbit camera)
  *               + pvr_gather_image_job to rank 0, a job scratch kept across
  *               frames (as pvr_ctx does);
@@ -176,7 +177,7 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
             if (pvr_compositor_create(t, W, H, o->strats[k], &pc, &e)) { rc = 1; break; }
             for (int f = 0; f < n && !rc; f++)
                 for (int mi = 0; mi < BCO_MODES && !rc; mi++) {
-                    int m = f % 2 ? BCO_MODES - 1 - mi : mi;
+                    int m = mi < 2 && f % 2 ? 1 - mi : mi; /* 0 1 2 3, 1 0 2 3: the pair adjacent */
                     pvr_rect piece;
                     double t0;
                     pvr_status s;
