@@ -734,3 +734,40 @@ static void example_check(const char *backend, int p, int frames)
 
 Test(compositor, example_over_shm_p3, .timeout = 120) { example_check("shm", 3, 4); }
 Test(compositor, example_over_shm_p4, .timeout = 120) { example_check("shm", 4, 3); }
+
+/* --- pvr-bench compositor: runs, and the API's image is pvr_composite's ------------ */
+
+static void bench_smoke(const char *backend, const char *procs, int want_rows)
+{
+    char bench[512], csv[512], line[512];
+    pvrt_result r;
+    FILE *fp;
+    int rows = 0;
+    pvrt_build_path(bench, sizeof bench, "bin/pvr-bench");
+    snprintf(csv, sizeof csv, "%s/tests/compositor-bench-%s.csv", PVR_BUILD_DIR, backend);
+    remove(csv);
+    char *argv[] = {bench,      "compositor", "--backend", (char *)backend, "--procs", (char *)procs, "--sizes",
+                    "48,61",    "--frames",   "3",         "--warmup",      "1",       "--strategies",
+                    "binary-swap,radix-k", "--csv", csv, NULL};
+    cr_assert_eq(pvrt_run(argv, NULL, 120000, &r), 0);
+    cr_assert(!r.timed_out && r.exit_code == 0, "pvr-bench compositor failed (exit %d):\n%s", r.exit_code, r.out);
+    pvrt_result_free(&r);
+    cr_assert((fp = fopen(csv, "r")) != NULL);
+    cr_assert(fgets(line, sizeof line, fp) && strstr(line, "paired_overhead_pct"));
+    while (fgets(line, sizeof line, fp)) {
+        char *f = line;
+        double diff;
+        for (int k = 0; k < 10 && f; k++) f = strchr(f, ',') ? strchr(f, ',') + 1 : NULL;
+        cr_assert(f && sscanf(f, "%lf", &diff) == 1, "bad row %s", line);
+        /* the same images and order through both paths (binary-swap may
+         * pair differently at odd p: rounding only) */
+        cr_expect(diff <= 1e-6, "the API's image differs from pvr_composite's by %g: %s", diff, line);
+        rows++;
+    }
+    fclose(fp);
+    remove(csv);
+    cr_expect_eq(rows, want_rows);
+}
+
+Test(compositor, bench_smoke_loop, .timeout = 150) { bench_smoke("loop", "2,3", 8); }
+Test(compositor, bench_smoke_shm, .timeout = 150) { bench_smoke("shm", "2", 4); }
