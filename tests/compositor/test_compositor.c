@@ -771,3 +771,9 @@ static void bench_smoke(const char *backend, const char *procs, int want_rows)
 
 Test(compositor, bench_smoke_loop, .timeout = 150) { bench_smoke("loop", "2,3", 8); }
 Test(compositor, bench_smoke_shm, .timeout = 150) { bench_smoke("shm", "2", 4); }
+
+Test(compositor, example_over_mpi_p3, .timeout = 150)
+{
+    if (!pvrt_have_mpirun()) cr_skip_test("no mpirun");
+    example_check("mpi", 3, 5);
+}
