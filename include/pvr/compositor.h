@@ -36,13 +36,17 @@
  * The result goes to rank `root`, as float premultiplied or 8-bit RGBA
  * (premultiplied or straight), optionally over a background colour.
  *
- * Checks, every frame (one small allgather): every rank passes the same
- * image size, strategy, flags, root and order (or every rank a depth); an
- * explicit order must be a permutation of 0 .. p-1. A rank whose own
- * arguments are wrong still takes part in the check, so every rank
- * returns PVR_EINVAL (the rank at fault with the reason, the others
- * naming it) instead of leaving its peers waiting. Transport failures are
- * reported as by pvr_composite / pvr_gather_image.
+ * Checks, every frame (an allgather of one 80-byte record per rank: up to
+ * p = 8 sent straight to every peer, p - 1 sendrecv rounds; above, a tree
+ * gather and broadcast): every rank passes the same image size, strategy,
+ * flags, root and order (or every rank a depth); an explicit order must be
+ * a permutation of 0 .. p-1. A rank whose own arguments are wrong still
+ * takes part in the check, so every rank returns PVR_EINVAL (the rank at
+ * fault with the reason, the others naming it) instead of leaving its
+ * peers waiting, and the next run works. Transport failures are reported
+ * as by pvr_composite / pvr_gather_image. The check costs 3 .. 270 us a
+ * frame on shm and loop at p = 2 and 4 on a loaded 2-core machine
+ * (pvr-bench compositor; README).
  *
  * Thread safety: one call per compositor and transport at a time.
  */
