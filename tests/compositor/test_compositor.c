@@ -367,9 +367,9 @@ static void check_frame(test_run *tr, int f)
                 want[3] = ref_u8(acc[3]);
                 for (int c = 0; c < 4; c++) {
                     int d = abs((int)want[c] - (int)fs->out_u8[i + c]);
-                    /* one level: float rounding at a .5 boundary; straight
-                     * colour of a nearly transparent pixel is ill-conditioned */
-                    int tol = fs->out_kind == IN_U8S && c < 3 && acc[3] < 0.05 ? 255 : 1;
+                    /* one level: float rounding at a .5 boundary; the straight
+                     * colour of a pixel whose alpha rounds to 0 is undefined */
+                    int tol = fs->out_kind == IN_U8S && c < 3 && acc[3] < 0.5 / 255 ? 255 : 1;
                     if (d > worst8) worst8 = d;
                     cr_assert(d <= tol, "frame %d (%s, p %d) 8-bit pixel (%d,%d) channel %d: %d, want %d", f,
                               tr->strategy, tr->p, x, y, c, fs->out_u8[i + c], want[c]);
