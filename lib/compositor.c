@@ -91,10 +91,8 @@ pvr_status pvr_compositor_create(pvr_transport *t, int width, int height, const 
     if (width < 1 || height < 1 || width > 65536 || height > 65536)
         return pvr_err_set(err, PVR_EINVAL, "compositor: image %dx%d: sides must be 1..65536", width, height);
     if (!strategy || !pvr_compositor_available(strategy))
-        return pvr_err_set(err, PVR_EINVAL,
-                           "compositor: unknown strategy '%s' (have serial, direct-send, binary-swap, radix-k, "
-                           "radix-k:K, radix-k:AxB..., auto)",
-                           strategy ? strategy : "(null)");
+        return pvr_err_set(err, PVR_EINVAL, "compositor: unknown strategy '%s' (have %s)", strategy ? strategy : "(null)",
+                           pvri_compositor_list());
     if (!(c = calloc(1, sizeof *c))) return pvr_err_set(err, PVR_ENOMEM, "compositor: out of memory");
     c->t = t;
     c->p = t ? pvr_transport_size(t) : 1;

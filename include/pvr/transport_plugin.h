@@ -11,6 +11,10 @@
  * fail set a message with pvri_transport_fail(t, status, fmt, ...) and
  * return its status. close must be safe after a failed open (state zeroed
  * or partly filled). Ops run on one thread at a time.
+ *
+ * The pvri_* helpers below are internal: libpvr.so does not export them
+ * (lib/libpvr.map), so a backend is built into the library (or links
+ * libpvr.a).
  */
 #ifndef PVR_TRANSPORT_PLUGIN_H
 #define PVR_TRANSPORT_PLUGIN_H
@@ -67,6 +71,10 @@ struct pvr_transport {
     void *state;                /* ops->state_size bytes, zeroed */
     char job[128];              /* job id (cfg or PVR_JOB) */
     char errmsg[PVR_ERR_MAX];   /* last error text */
+    int node_size, node_rank;   /* open may set them: the ranks on this
+                                   rank's host and its index among them
+                                   (pvr_transport_node_size); left 0, the
+                                   core takes every rank as local */
     int tag_ub;                 /* open may set it: the largest caller tag
                                    (outside pvr's blocks below) the backend
                                    carries; the core refuses larger ones
