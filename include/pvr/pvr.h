@@ -18,6 +18,7 @@
 #include "composite.h"
 #include "compositor.h"
 #include "frame.h"
+#include "insitu.h"
 #include "reference.h"
 
 #ifdef __cplusplus
