@@ -18,7 +18,8 @@
  *      the ancestor's child nearer the eye.
  * After stage D - 1 every remaining rank owns 1/2^D of the image.
  * A tree of another shape or rank numbering (a host's layout, see
- * pvr/insitu.h) runs the same scheme over the frame's visibility order
+ * pvr/insitu.h), or no tree at all (an explicit order: pvri_composite_ordered,
+ * pvr/compositor.h), runs the same scheme over the frame's visibility order
  * (bswap_by_order below).
  * Every exchanged piece travels sparse when that is smaller (empty pixels
  * neither sent nor blended; see composite.h) unless the job says
@@ -164,6 +165,7 @@ static pvr_status bswap_composite(pvri_comp *c, pvr_rect *piece)
     pvr_status s;
     int e, node = -1, st;
 
+    if (!job->decomp) return bswap_by_order(c, piece); /* an explicit order (pvri_composite_ordered) */
     pvri_dst_of_image(img, &d);
     if ((s = bswap_tree_build(job->decomp, c->p, &bt))) {
         free(bt.leaf);
