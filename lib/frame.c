@@ -9,7 +9,8 @@
  *     rank 0, which extracts and frees one box at a time and makes its own
  *     brick straight from the volume;
  *   update: a header of 40 doubles (status, compositor, camera, render
- *     settings, TF point counts, the TF's unit distance, show-bricks), then
+ *     settings, TF point counts, the TF's unit distance, show-bricks,
+ *     jitter, balance, refine by times), then
  *     the TF points as doubles.
  * Receivers validate every count and value they get.
  */
@@ -23,6 +24,7 @@
 #include "pvr/frame.h"
 #include "composite/composite.h" /* pvri_compositor_code */
 #include "insitui.h"                /* the in-situ path's hooks (lib/insitu.c) */
+#include "balance.h"
 
 #define FRAME_TAG_BRICK PVRI_TAG_FRAME_BRICK /* lib/tags.h */
 #define FRAME_MAX_TF_POINTS PVR_TF_MAX_POINTS /* pvr/tf.h: a TF that parses always fits */
@@ -45,7 +47,24 @@ struct pvr_ctx {
                         rank's own arguments differ from rank 0's, -1 none */
     double mismatch_mine, mismatch_theirs;
     pvri_insitu *insitu; /* the host's layout (pvr_ctx_set_block), or NULL */
+    int balance;     /* pvr_balance; rank 0's is broadcast */
+    int balanced;    /* the bricks were balanced for the TF of key bal_key */
+    uint64_t upd_key, bal_key; /* the update's TF (and table size), hashed */
+    int fb_want;     /* the update's: refine the bricks by the last frame's times */
+    int fb_have, fb_rounds; /* rank 0: fb_time holds the current bricks' times; refinements so far */
+    double *fb_time; /* rank 0: each rank's render CPU seconds in the last frame */
+    float *wgrid;    /* rank 0: the macrocell weights (lib/balance.c) */
 };
+
+#define CTX_FB_ROUNDS 4   /* refinements by measured time after a TF's balance */
+#define CTX_FB_RATIO 1.1  /* ... while the slowest rank takes this much more than the mean */
+
+static double frame_cpu(void)
+{
+    struct timespec ts;
+    if (clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts) != 0) return 0;
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static double frame_now(void)
 {
@@ -102,6 +121,8 @@ void pvr_ctx_destroy(pvr_ctx *c)
     pvr_brick_destroy(c->brick);
     pvr_image_destroy(c->img);
     pvr_scratch_free(&c->scratch);
+    free(c->fb_time);
+    free(c->wgrid);
     free(c);
 }
 
@@ -120,6 +141,35 @@ int pvr_ctx_threads(const pvr_ctx *c)
 }
 void pvr_ctx_set_composite_flags(pvr_ctx *c, unsigned flags) { if (c) c->comp_flags = flags; }
 void pvr_ctx_set_show_bricks(pvr_ctx *c, int on) { if (c) c->show_bricks = on != 0; }
+void pvr_ctx_set_balance(pvr_ctx *c, pvr_balance mode)
+{
+    if (c) c->balance = mode == PVR_BALANCE_COST || mode == PVR_BALANCE_TIME ? (int)mode : 0;
+}
+
+/* Rank 0: whether the next frame should refine the bricks by the times
+ * measured on them (PVR_BALANCE_TIME; the frame skips it if the TF
+ * changed). */
+static int ctx_want_feedback(const pvr_ctx *c)
+{
+    double mx = 0, sum = 0;
+    int r;
+    if (c->balance != PVR_BALANCE_TIME || c->p < 2 || !c->balanced || !c->fb_have || c->fb_rounds >= CTX_FB_ROUNDS)
+        return 0;
+    for (r = 0; r < c->p; r++) {
+        if (c->fb_time[r] > mx) mx = c->fb_time[r];
+        sum += c->fb_time[r];
+    }
+    return sum > 0 && mx > CTX_FB_RATIO * sum / c->p;
+}
+
+/* FNV-1a over bytes, to notice a changed TF */
+static uint64_t ctx_hash(uint64_t h, const void *p, size_t n)
+{
+    const unsigned char *b = p;
+    size_t i;
+    for (i = 0; i < n; i++) h = (h ^ b[i]) * 1099511628211ull;
+    return h;
+}
 
 /* --show-bricks: this rank's pixels in its own tint (colour scaled, alpha
  * kept, so the image stays premultiplied). */
@@ -240,6 +290,7 @@ pvr_status pvr_ctx_distribute(pvr_ctx *c, const pvr_volume *vol, const double ra
     c->decomp = NULL;
     pvr_brick_destroy(c->brick);
     c->brick = NULL;
+    c->balanced = 0; /* the equal-cell bricks again, until a frame balances them */
     if ((s = pvr_decomp_create(c->gdims, c->p, &c->decomp, err))) return s;
     if (c->rank == 0) {
         for (r = c->p - 1; r >= 0; r--) { /* rank 0's own brick last */
@@ -302,6 +353,7 @@ typedef struct upd_vals {
     int tf_relative, tf_nrgb, tf_nalpha, tf_unit_diag;
     double tf_unit_d;
     int compositor, show_bricks;
+    int balance, fb_want; /* pvr_balance; refine the bricks by the last frame's times */
 } upd_vals;
 
 typedef enum { UT_DOUBLE, UT_INT, UT_BOOL, UT_SHADING } upd_type;
@@ -354,6 +406,9 @@ static const upd_field upd_fields[] = {
     {"tf.alpha points", UOFF(tf_nalpha), UT_INT, 0, FRAME_MAX_TF_POINTS, 1},
     {"tf.unit_distance", UOFF(tf_unit_d), UT_DOUBLE, 0, UBIG, 1},
     {"tf.unit_diag", UOFF(tf_unit_diag), UT_BOOL, 0, 1, 1},
+    {"params.jitter", UOFF(rp.jitter), UT_BOOL, 0, 1, 1},
+    {"balance", UOFF(balance), UT_INT, 0, 2, 0},
+    {"balance_feedback", UOFF(fb_want), UT_BOOL, 0, 1, 0},
 };
 #define UPD_NF ((int)(sizeof upd_fields / sizeof upd_fields[0]))
 /* the rows fit the header (C99: a negative array size stops the build) */
@@ -403,6 +458,7 @@ static void upd_from_args(const pvr_ctx *c, const pvr_camera *cam, const pvr_tf 
     v->tf_unit_diag = tf->unit_diag != 0;
     v->compositor = c->compositor;
     v->show_bricks = c->show_bricks;
+    v->balance = c->balance;
 }
 
 static void upd_pack(const upd_vals *v, double *h)
@@ -494,6 +550,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
         } else {
             h[0] = CTX_OP_FRAME;
             upd_from_args(c, cam_in, tf_in, rp_in, &v);
+            v.fb_want = ctx_want_feedback(c);
             upd_pack(&v, h);
         }
     }
@@ -509,6 +566,8 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     if (!pvri_compositor_decode(v.compositor, cname, sizeof cname))
         return pvr_err_set(err, PVR_EPROTO, "update: bad header from rank 0: compositor code %d", v.compositor);
     c->show_bricks = v.show_bricks;
+    c->balance = v.balance;
+    c->fb_want = v.fb_want;
     c->compositor = v.compositor;
     nrgb = v.tf_nrgb;
     nal = v.tf_nalpha;
@@ -521,6 +580,11 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
         return s;
     }
     upd_compare(c, cam_in, tf_in, rp_in, h, pts, npts);
+    {
+        /* what the balance depends on: the TF (table size, points, unit distance) */
+        double kv[6] = {v.rp.tf_table_size, v.tf_relative, v.tf_nrgb, v.tf_nalpha, v.tf_unit_d, v.tf_unit_diag};
+        c->upd_key = ctx_hash(ctx_hash(14695981039346656037ull, kv, sizeof kv), pts, npts * sizeof(double));
+    }
     memset(cam, 0, sizeof *cam);
     for (i = 0; i < 3; i++) {
         cam->eye[i] = v.cam.eye[i];
@@ -537,6 +601,7 @@ static pvr_status ctx_update(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf 
     rp->preintegrate = v.rp.preintegrate;
     rp->preint_size = v.rp.preint_size;
     for (i = 0; i < 3; i++) rp->light[i] = v.rp.light[i];
+    rp->jitter = v.rp.jitter;
     rp->threads = pvr_ctx_threads(c); /* set, else this rank's share of the host */
     s = pvr_camera_update(cam);
     if (s) {
@@ -577,7 +642,7 @@ static uint64_t ctx_peak_rss(void)
  * with them each rank's argument check (upd_compare): on rank 0, *bad_rank
  * gets the first rank whose arguments differ (-1: none), bad the field
  * code, its value and rank 0's. */
-#define CTX_STATS_N 14
+#define CTX_STATS_N 16
 static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st, int *bad_rank, double bad[3])
 {
     double mine[CTX_STATS_N], *all = NULL;
@@ -592,6 +657,8 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st, int *bad_ran
     st->peak_rss = ctx_peak_rss();
     mine[9] = (double)st->brick_bytes; mine[10] = (double)st->peak_rss;
     mine[11] = c->mismatch; mine[12] = c->mismatch_mine; mine[13] = c->mismatch_theirs;
+    mine[14] = (double)st->voxels_moved;
+    mine[15] = st->render_cpu;
     *bad_rank = -1;
     st->ranks = c->p;
     if (c->p == 1) {
@@ -603,9 +670,12 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st, int *bad_ran
         st->ranks_idle = st->counters.pixels_active == 0;
         st->total_brick_bytes = st->max_brick_bytes = st->brick_bytes;
         st->max_peak_rss = st->peak_rss;
+        st->mean_render = st->render;
+        st->max_render_cpu = st->mean_render_cpu = st->render_cpu;
         return PVR_OK;
     }
     if (c->rank == 0 && !(lens = calloc((size_t)c->p, sizeof *lens))) return PVR_ENOMEM;
+    if (c->rank == 0 && c->balance == PVR_BALANCE_TIME && !c->fb_time) c->fb_time = calloc((size_t)c->p, sizeof *c->fb_time);
     s = pvr_gatherv(c->t, 0, mine, sizeof mine, c->rank == 0 ? (void **)&all : NULL, lens);
     if (!s && c->rank == 0) {
         for (r = 0; r < c->p; r++)
@@ -631,8 +701,14 @@ static pvr_status ctx_reduce_stats(pvr_ctx *c, pvr_frame_stats *st, int *bad_ran
             st->total_brick_bytes += (uint64_t)x[9];
             if ((uint64_t)x[9] > st->max_brick_bytes) st->max_brick_bytes = (uint64_t)x[9];
             if ((uint64_t)x[10] > st->max_peak_rss) st->max_peak_rss = (uint64_t)x[10];
+            st->mean_render += x[1] / c->p;
+            if (r > 0) st->voxels_moved += (uint64_t)x[14];
+            if (x[15] > st->max_render_cpu) st->max_render_cpu = x[15];
+            st->mean_render_cpu += x[15] / c->p;
+            if (c->fb_time) c->fb_time[r] = x[15];
         }
     }
+    if (!s && c->rank == 0 && c->fb_time) c->fb_have = 1; /* times of the bricks this frame rendered */
     free(all);
     free(lens);
     return s;
@@ -694,12 +770,34 @@ pvr_status pvr_ctx_frame(pvr_ctx *c, const pvr_camera *cam_in, const pvr_tf *tf_
             return pvr_err_set(err, s, "frame: cannot allocate a %dx%d image: %s", cam.width, cam.height, why);
         }
     }
+    if (c->balance && c->p > 1 && !c->insitu && (!c->balanced || c->bal_key != c->upd_key || c->fb_want)) {
+        /* a host's layout (pvr_ctx_set_block, the same on every rank) stays as
+         * the host made it; every rank sees the same header and TF, so all come here together;
+         * a new TF balances non-empty macrocells, the same one refines by
+         * the last frame's times (rank 0's) */
+        int by_time = c->balanced && c->bal_key == c->upd_key;
+        t0 = frame_now();
+        s = pvri_rebalance(c->t, c->rank, c->p, &c->decomp, &c->brick, tf, &rp,
+                           by_time && c->rank == 0 ? c->fb_time : NULL, &c->wgrid, &st.voxels_moved, &st.rebalanced,
+                           err);
+        if (s) {
+            pvr_tf_destroy(tf);
+            return s;
+        }
+        c->fb_rounds = by_time ? c->fb_rounds + 1 : 0;
+        c->fb_have = 0;
+        c->balanced = 1;
+        c->bal_key = c->upd_key;
+        st.balance = frame_now() - t0;
+    }
     t0 = frame_now();
+    st.render_cpu = frame_cpu();
     s = pvr_render_brick(c->brick, tf, &cam, &rp, c->img, &st.counters, err);
     pvr_tf_destroy(tf);
     if (s) return s;
     if (c->show_bricks) ctx_tint(c->img, c->rank);
     st.render = frame_now() - t0;
+    st.render_cpu = frame_cpu() - st.render_cpu;
     if (c->insitu && (s = pvri_insitu_check_order(c->insitu, &cam, err))) return s; /* a host's order */
     t0 = frame_now();
     memset(&job, 0, sizeof job);

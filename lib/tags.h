@@ -27,6 +27,9 @@
 /* lib/insitu.c: ghost voxels, at most one message per pair and direction
  * per set/update (collective calls, in the same order on every rank) */
 #define PVRI_TAG_INSITU_GHOST (PVR_TAG_USER_MAX + 0x11)
+/* lib/balance.c: voxels moved when the bricks re-balance, one frame's
+ * update at a time (never during a distribute or a composite) */
+#define PVRI_TAG_BALANCE (PVR_TAG_USER_MAX + 0x12)
 
 /* lib/composite.c and lib/composite/: one composite or gather at a time */
 #define PVRI_TAG_COMPOSITE (PVR_TAG_USER_MAX + 0x100)       /* serial's pieces */
@@ -36,8 +39,10 @@
 #define PVRI_TAG_FOLD (PVRI_TAG_COMPOSITE + 0x100)          /* binary-swap's fold */
 #define PVRI_TAG_DONE (PVRI_TAG_COMPOSITE + 0x101)          /* "I have read your image" */
 #define PVRI_TAG_GATHER (PVRI_TAG_COMPOSITE + 0x102)        /* the gather's chunks */
+/* lib/compositor.c: the argument check's records, one run at a time */
+#define PVRI_TAG_CHECK (PVRI_TAG_COMPOSITE + 0x103)
 
-#define PVRI_TAG_LAST PVRI_TAG_GATHER
+#define PVRI_TAG_LAST PVRI_TAG_CHECK
 #if PVRI_TAG_LAST >= PVR_TAG_USER_MAX + PVRI_TAG_SPAN
 #error "a library tag lies outside its block"
 #endif

@@ -47,6 +47,7 @@ typedef struct opts {
     double eye[3], focus[3], up[3];
     float bg[3];
     int have_bg, alpha, show_bricks, gif, fps; /* --background, --alpha, --show-bricks, -o x.gif, --fps */
+    int balance;                               /* --balance: pvr_balance */
     /* -o as a frame pattern (only with --frames > 1): the one %d field */
     int pat;               /* 1: the name holds a field */
     size_t pat_at, pat_len; /* where the field starts, its length */
@@ -113,6 +114,14 @@ static void usage(FILE *f)
             "                         only; gzip/hex/ascii NRRDs and builtin:head are read whole\n"
             "      --orbit DEG        azimuth step between frames (default 360/N)\n"
             "      --preint           pre-integrated transfer function (needs --rate >= 0.5)\n"
+            "      --balance MODE     how the ranks split the volume: cost (default) balances the\n"
+            "                         macrocells the TF leaves non-empty (re-balanced when the TF\n"
+            "                         changes, moving only the voxels that change owner); time\n"
+            "                         then refines the split by the ranks' measured render times\n"
+            "                         (up to 4 frames); cells gives every rank the same cells\n"
+            "      --jitter           move each ray's samples along it by a fixed hash of its pixel\n"
+            "                         (a fraction of a step): low rates show fine noise instead of\n"
+            "                         rings; every rank agrees on it, so images stay p-invariant\n"
             );
     fprintf(f, /* two strings: C99 promises 4095 characters a literal */
             "      --error-budget E   choose rate, pre-integration, supersampling and early\n"
@@ -269,7 +278,7 @@ static int parse_pattern(opts *o)
 enum {
     OPT_AZ = 256, OPT_EL, OPT_ZOOM, OPT_EYE, OPT_FOCUS, OPT_UP, OPT_FOV, OPT_ORTHO, OPT_RAW, OPT_JSON,
     OPT_BG, OPT_ORBIT, OPT_NOSKIP, OPT_NOEMPTY, OPT_PREINT, OPT_BUDGET, OPT_NOSPARSE, OPT_LIGHT, OPT_NOINPLACE,
-    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS, OPT_VERIFY, OPT_DECOMP, OPT_WIRE
+    OPT_DATAROOT, OPT_ALPHA, OPT_SHOWBRICKS, OPT_FPS, OPT_VERIFY, OPT_DECOMP, OPT_WIRE, OPT_JITTER, OPT_BALANCE
 };
 
 static int parse_args(int argc, char **argv, opts *o)
@@ -296,6 +305,7 @@ static int parse_args(int argc, char **argv, opts *o)
         {"fps", required_argument, 0, OPT_FPS}, {"verify", no_argument, 0, OPT_VERIFY},
         {"decomp", required_argument, 0, OPT_DECOMP},
         {"wire", required_argument, 0, OPT_WIRE},
+        {"jitter", no_argument, 0, OPT_JITTER}, {"balance", required_argument, 0, OPT_BALANCE},
         {0, 0, 0, 0}};
     int c;
     double v3[3];
@@ -312,6 +322,7 @@ static int parse_args(int argc, char **argv, opts *o)
     o->transport = getenv("PVR_TRANSPORT");
     if (o->transport && !*o->transport) o->transport = NULL;
     pvr_render_params_default(&o->rp);
+    o->balance = PVR_BALANCE_COST;
     opterr = 0;
     while ((c = getopt_long(argc, argv, ":o:s:t:S:r:k:e:j:T:c:n:qhV", longopts, NULL)) != -1) {
         switch (c) {
@@ -379,6 +390,12 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case OPT_ALPHA: o->alpha = 1; break;
         case OPT_SHOWBRICKS: o->show_bricks = 1; break;
+        case OPT_BALANCE:
+            if (strcmp(optarg, "cost") == 0) o->balance = PVR_BALANCE_COST;
+            else if (strcmp(optarg, "time") == 0) o->balance = PVR_BALANCE_TIME;
+            else if (strcmp(optarg, "cells") == 0) o->balance = PVR_BALANCE_CELLS;
+            else return fail("--balance '%s': expected cost, time or cells%s", optarg, "");
+            break;
         case OPT_FPS:
             if (parse_int(optarg, 1, 100, &o->fps)) return fail("--fps '%s': expected 1..100%s", optarg, "");
             break;
@@ -413,6 +430,7 @@ static int parse_args(int argc, char **argv, opts *o)
             break;
         case OPT_NOEMPTY: o->rp.skip_empty = 0; break;
         case OPT_PREINT: o->rp.preintegrate = 1; break;
+        case OPT_JITTER: o->rp.jitter = 1; break;
         case OPT_BUDGET:
             if (parse_double(optarg, 0, 1, 1, &o->budget))
                 return fail("--error-budget '%s': expected an RMSE in (0, 1]%s", optarg, "");
@@ -961,6 +979,10 @@ int main(int argc, char **argv)
     pvr_frame_stats st, last;
     pvr_status s;
     double *ph[4] = {NULL, NULL, NULL, NULL}, t_all, t_write = 0, med[4] = {0, 0, 0, 0};
+    double *mean_r = NULL, *ratio_r = NULL, *cpu_max = NULL, *cpu_mean = NULL, *cpu_ratio = NULL, bal_s = 0;
+    double med_mean = 0, med_ratio = 0, med_cmax = 0, med_cmean = 0, med_cratio = 0;
+    uint64_t bal_moved = 0;
+    int bal_n = 0;
     int rc, rank = 0, p = 1, f, k, dims[3] = {0, 0, 0};
 
 #if defined(M_TRIM_THRESHOLD) && defined(M_MMAP_THRESHOLD)
@@ -1005,6 +1027,7 @@ int main(int argc, char **argv)
     pvr_ctx_set_threads(ctx, o.rp.threads);
     pvr_ctx_set_composite_flags(ctx, (o.dense ? PVR_COMPOSITE_DENSE : 0u) | (o.copy ? PVR_COMPOSITE_COPY : 0u) | o.wire);
     pvr_ctx_set_show_bricks(ctx, o.show_bricks);
+    pvr_ctx_set_balance(ctx, (pvr_balance)o.balance);
     if (rank == 0 && o.gif && (s = pvr_anim_create(o.output, o.fps, &anim, &err))) {
         fprintf(stderr, "%s: %s\n", prog, err.msg);
         if (p > 1 && o.decomp) pvr_ctx_set_block(ctx, NULL, &err); /* tell the other ranks */
@@ -1041,12 +1064,12 @@ int main(int argc, char **argv)
             else snprintf(where, sizeof where, "%d tiles of %dx%d standing for %.0f%% of the frame", cr.ntiles, cr.tile,
                           cr.tile, 100 * cr.coverage);
             fprintf(o.json ? stderr : stdout,
-                    "%s: error budget %g: %s rate %g, %s, %dx%d rays per pixel, early termination %s;"
+                    "%s: error budget %g: %s rate %g, %s, %dx%d rays per pixel, early termination %s%s;"
                     " calibration RMSE %.5f, estimated for the %dx%d frame (%s; %d settings tried, %.3g samples a frame;"
                     " reference error %.2g%s) in %.2f s\n",
                     prog, o.budget, cr.met ? "chose" : "nothing tried meets it; the best achieved is", o.rp.rate,
                     o.rp.preintegrate ? "pre-integrated" : "point sampled", o.rp.supersample, o.rp.supersample,
-                    o.rp.ert >= 1 ? "off" : "0.99", cr.rmse, o.width, o.height, where, cr.tried, cr.cost,
+                    o.rp.ert >= 1 ? "off" : "0.99", o.rp.jitter ? ", jittered" : "", cr.rmse, o.width, o.height, where, cr.tried, cr.cost,
                     cr.ref.estimate, cr.ref.converged ? "" : ", NOT converged", cr.seconds);
         }
     }
@@ -1061,6 +1084,10 @@ int main(int argc, char **argv)
     }
     for (k = 0; k < 4; k++)
         if (!(ph[k] = calloc((size_t)o.frames, sizeof(double)))) goto out;
+    if (!(mean_r = calloc((size_t)o.frames, sizeof(double))) || !(ratio_r = calloc((size_t)o.frames, sizeof(double))) ||
+        !(cpu_max = calloc((size_t)o.frames, sizeof(double))) || !(cpu_mean = calloc((size_t)o.frames, sizeof(double))) ||
+        !(cpu_ratio = calloc((size_t)o.frames, sizeof(double))))
+        goto out;
     memset(&last, 0, sizeof last);
     t_all = now_s();
     for (f = 0; f < o.frames; f++) {
@@ -1073,6 +1100,14 @@ int main(int argc, char **argv)
             goto out;
         }
         ph[0][f] = st.max_update; ph[1][f] = st.max_render; ph[2][f] = st.max_composite; ph[3][f] = st.max_gather;
+        mean_r[f] = st.mean_render;
+        ratio_r[f] = st.mean_render > 0 ? st.max_render / st.mean_render : 1;
+        cpu_max[f] = st.max_render_cpu;
+        cpu_mean[f] = st.mean_render_cpu;
+        cpu_ratio[f] = st.mean_render_cpu > 0 ? st.max_render_cpu / st.mean_render_cpu : 1;
+        bal_s += st.balance;
+        bal_moved += st.voxels_moved;
+        bal_n += st.rebalanced;
         last = st;
         if (rank == 0) {
             char *name = frame_name(&o, f);
@@ -1102,6 +1137,11 @@ int main(int argc, char **argv)
     }
     t_all = now_s() - t_all;
     for (k = 0; k < 4; k++) med[k] = median(ph[k], o.frames);
+    med_mean = median(mean_r, o.frames);
+    med_ratio = median(ratio_r, o.frames);
+    med_cmax = median(cpu_max, o.frames);
+    med_cmean = median(cpu_mean, o.frames);
+    med_cratio = median(cpu_ratio, o.frames);
     if (rank == 0 && o.json) {
         /* The file name is the user's text: cJSON escapes it. */
         cJSON *js = cJSON_CreateString(o.output);
@@ -1118,8 +1158,11 @@ int main(int argc, char **argv)
                " \"ranks\": %d, \"transport\": \"%s\", \"compositor\": \"%s\", \"frames\": %d, \"fps\": %.4f,"
                " \"write\": %.6f, \"image\": {\"width\": %d, \"height\": %d, \"file\": %s},"
                " \"volume\": [%d, %d, %d],"
-               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"error_budget\": %g, \"sparse\": %d, \"simd\": \"%s\", \"wire\": \"%s\"},"
-               " \"memory\": {\"brick_bytes_per_voxel\": %.4f, \"brick_bytes_max_rank\": %llu, \"peak_rss_max_rank\": %llu}}\n",
+               " \"settings\": {\"shading\": \"%s\", \"rate\": %g, \"supersample\": %d, \"ert\": %g, \"skip_empty\": %d, \"preint\": %d, \"jitter\": %d, \"error_budget\": %g, \"sparse\": %d, \"simd\": \"%s\", \"wire\": \"%s\"},"
+               " \"memory\": {\"brick_bytes_per_voxel\": %.4f, \"brick_bytes_max_rank\": %llu, \"peak_rss_max_rank\": %llu},"
+               " \"balance\": {\"mode\": \"%s\", \"render_slowest\": %.6f, \"render_mean\": %.6f, \"slowest_over_mean\": %.4f,"
+               " \"cpu_slowest\": %.6f, \"cpu_mean\": %.6f, \"cpu_slowest_over_mean\": %.4f,"
+               " \"rebalances\": %d, \"seconds\": %.6f, \"voxels_moved\": %llu}}\n",
                med[0], med[1], med[2], med[3], (unsigned long long)last.total_rays,
                (unsigned long long)last.total_samples, (unsigned long long)last.counters.rays_terminated,
                (unsigned long long)last.counters.pixels_active, (unsigned long long)last.counters.voxels_shaded,
@@ -1128,10 +1171,13 @@ int main(int argc, char **argv)
                (unsigned long long)last.comp.pixels_sent, last.ranks_idle, p,
                o.transport ? o.transport : "none", o.compositor, o.frames, o.frames / t_all, t_write, o.width,
                o.height, jfile, dims[0], dims[1], dims[2], pvr_shading_name(o.rp.shading), o.rp.rate,
-               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.budget, !o.dense, pvr_render_simd(),
+               o.rp.supersample, o.rp.ert, o.rp.skip_empty, o.rp.preintegrate, o.rp.jitter, o.budget, !o.dense, pvr_render_simd(),
                o.wire == PVR_COMPOSITE_WIRE_F16 ? "f16" : o.wire == PVR_COMPOSITE_WIRE_U8 ? "u8" : "f32",
                (double)last.total_brick_bytes / ((double)dims[0] * dims[1] * dims[2]),
-               (unsigned long long)last.max_brick_bytes, (unsigned long long)last.max_peak_rss);
+               (unsigned long long)last.max_brick_bytes, (unsigned long long)last.max_peak_rss,
+               o.balance == PVR_BALANCE_COST ? "cost" : o.balance == PVR_BALANCE_TIME ? "time" : "cells", med[1], med_mean, med_ratio, med_cmax, med_cmean, med_cratio, bal_n,
+               bal_s,
+               (unsigned long long)bal_moved);
         cJSON_free(jfile);
     } else if (rank == 0 && !o.quiet) {
         printf("%s: %dx%dx%d on %d rank%s (%s, %s) -> %dx%d %s, %s shading\n", prog, dims[0], dims[1], dims[2], p,
@@ -1171,6 +1217,11 @@ int main(int argc, char **argv)
     }
 out:
     for (k = 0; k < 4; k++) free(ph[k]);
+    free(mean_r);
+    free(ratio_r);
+    free(cpu_max);
+    free(cpu_mean);
+    free(cpu_ratio);
     pvr_image_destroy(img);
     pvr_anim_destroy(anim);
     pvr_tf_destroy(tf);
