@@ -3,8 +3,8 @@
  * a host order, any strategy, any root.
  *
  * One run: (1) every rank checks its own arguments and puts what must
- * agree into a fixed 80-byte record (sizes, strategy, flags, root, a hash
- * of its order or its depth, its active rectangle, and whether its own
+ * agree into a fixed 128-byte record (sizes, strategy, flags, root, a hash
+ * of its order or its camera, its depth or box, its active rectangle, and whether its own
  * arguments were fine); (2) one allgather of the records, after which
  * every rank holds the same table
  * and so reaches the same verdict: all go on, or all fail with a message
@@ -16,20 +16,22 @@
  * without a background).
  */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "pvri.h"
 #include "composite/composite.h" /* includes tags.h */
 #include "pvr/compositor.h"
+#include "insitui.h" /* pvri_box_order */
 
-#define REC_WORDS 20
+#define REC_WORDS 32
 #define REC_BYTES (4 * REC_WORDS)
 #define REC_MAGIC 0x50564331u /* "PVC1" */
 
 enum {
     R_MAGIC, R_STATUS, R_W, R_H, R_STRAT, R_FLAGS, R_ROOT, R_MODE, R_OHASH_LO, R_OHASH_HI, R_OPROB, R_OIDX, R_OVAL,
-    R_DEPTH_LO, R_DEPTH_HI, R_X0, R_Y0, R_X1, R_Y1, R_SPARE
+    R_DEPTH_LO, R_DEPTH_HI, R_X0, R_Y0, R_X1, R_Y1, R_SPARE, R_BOX /* 12 words: 6 doubles */
 };
 
 #define COMP_FLAGS (PVR_COMPOSITE_DENSE | PVR_COMPOSITE_COPY | PVR_COMPOSITE_WIRE_F16 | PVR_COMPOSITE_WIRE_U8)
@@ -46,6 +48,7 @@ struct pvr_compositor {
     unsigned char *marks; /* p bytes: the permutation check */
     int have_order;
     double *depth;        /* p depths (depth mode) */
+    double (*box)[6];     /* p boxes (bounds mode) */
     pvr_image *work;      /* 8-bit layers, converted */
     pvr_rect dirty;       /* where work may hold non-zero pixels */
     struct pvr_image wrap, owrap; /* float pixel buffers as images (not owned) */
@@ -105,7 +108,8 @@ pvr_status pvr_compositor_create(pvr_transport *t, int width, int height, const 
     c->order = malloc((size_t)c->p * sizeof *c->order);
     c->depth = malloc((size_t)c->p * sizeof *c->depth);
     c->marks = malloc((size_t)c->p);
-    if (!c->strategy || !c->table || !c->order || !c->depth || !c->marks) {
+    c->box = malloc((size_t)c->p * sizeof *c->box);
+    if (!c->strategy || !c->table || !c->order || !c->depth || !c->marks || !c->box) {
         pvr_compositor_destroy(c);
         return pvr_err_set(err, PVR_ENOMEM, "compositor: out of memory");
     }
@@ -125,6 +129,7 @@ void pvr_compositor_destroy(pvr_compositor *c)
     free(c->order);
     free(c->depth);
     free(c->marks);
+    free(c->box);
     free(c);
 }
 
@@ -249,7 +254,7 @@ static void make_record(pvr_compositor *c, unsigned char *rec, pvr_status local,
     w[R_STRAT] = c->strat_hash;
     w[R_FLAGS] = c->flags;
     w[R_ROOT] = o ? (uint32_t)o->root : 0u;
-    w[R_MODE] = order ? 0u : 1u;
+    w[R_MODE] = order ? 0u : l && l->bounds ? 2u : 1u;
     if (order) {
         /* a permutation? */
         int i;
@@ -266,6 +271,25 @@ static void make_record(pvr_compositor *c, unsigned char *rec, pvr_status local,
                 w[R_OIDX] = (uint32_t)i;
                 w[R_OVAL] = (uint32_t)v;
             }
+        }
+    } else if (l && l->bounds) {
+        const double *b = l->bounds;
+        int i;
+        for (i = 0; i < 3; i++)
+            if (!isfinite(b[i]) || !isfinite(b[3 + i]) || b[i] > b[3 + i]) w[R_OPROB] = 4;
+        if (!l->camera) {
+            w[R_OPROB] = 5;
+        } else { /* every rank must pass the same view */
+            const pvr_camera *cm = l->camera;
+            double v[7] = {cm->eye[0], cm->eye[1], cm->eye[2], cm->fwd[0], cm->fwd[1], cm->fwd[2], (double)cm->ortho};
+            oh = 1469598103934665603ull;
+            for (i = 0; i < (int)sizeof v; i++) oh = (oh ^ ((const unsigned char *)v)[i]) * 1099511628211ull;
+        }
+        for (i = 0; i < 6; i++) {
+            uint64_t bits;
+            memcpy(&bits, &b[i], sizeof bits);
+            w[R_BOX + 2 * i] = (uint32_t)bits;
+            w[R_BOX + 2 * i + 1] = (uint32_t)(bits >> 32);
         }
     } else if (l) {
         double d = l->depth;
@@ -285,7 +309,8 @@ static void make_record(pvr_compositor *c, unsigned char *rec, pvr_status local,
 
 static const char *const field_names[REC_WORDS] = {
     "record format", "arguments", "image width", "image height", "strategy", "flags", "root", "order mode",
-    "order", "order", NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL};
+    "order", "order", NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL,
+    NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL};
 
 /* The verdict from the table, the same on every rank. */
 static pvr_status check_table(pvr_compositor *c, pvr_err *err)
@@ -309,19 +334,57 @@ static pvr_status check_table(pvr_compositor *c, pvr_err *err)
                                r, c->p - 1, geti(rec, R_OIDX), geti(rec, R_OVAL),
                                prob == 1 ? "no such rank" : "a repeat");
         if (prob == 3) return pvr_err_set(err, PVR_EINVAL, "compositor: rank %d's layer depth is not finite", r);
+        if (prob == 4)
+            return pvr_err_set(err, PVR_EINVAL, "compositor: rank %d's layer bounds are not a box (finite, lo <= hi)", r);
+        if (prob == 5) return pvr_err_set(err, PVR_EINVAL, "compositor: rank %d passed layer bounds without a camera", r);
     }
     for (r = 1; r < c->p; r++) {
         const unsigned char *rec = c->table + (size_t)r * REC_BYTES;
         for (f = R_W; f <= R_OHASH_HI; f++) {
             if (get32(rec + 4 * f) == get32(t0 + 4 * f)) continue;
-            if (f == R_MODE)
+            if (f == R_MODE) {
+                static const char *const mode[3] = {"an explicit order", "a depth", "bounds"};
                 return pvr_err_set(err, PVR_EINVAL,
-                                   "compositor: rank %d passed %s order, rank 0 %s (all ranks an order, or all NULL and a depth)",
-                                   r, geti(rec, R_MODE) ? "no" : "an", geti(t0, R_MODE) ? "none" : "one");
+                                   "compositor: rank %d passed %s, rank 0 %s (all ranks an order, or all NULL and a "
+                                   "depth, or all NULL and bounds)",
+                                   r, mode[geti(rec, R_MODE)], mode[geti(t0, R_MODE)]);
+            }
+            if ((f == R_OHASH_LO || f == R_OHASH_HI) && geti(t0, R_MODE) == 2)
+                return pvr_err_set(err, PVR_EINVAL, "compositor: rank %d's camera differs from rank 0's", r);
             return pvr_err_set(err, PVR_EINVAL, "compositor: rank %d's %s differs from rank 0's (%d, not %d)", r,
                                field_names[f], geti(rec, f), geti(t0, f));
         }
     }
+    return PVR_OK;
+}
+
+/* Bounds mode: the boxes from the table, ordered by separating planes. */
+static pvr_status order_by_bounds(pvr_compositor *c, const pvr_camera *cam, pvr_err *err)
+{
+    int i, k, nbad = 0;
+    pvr_status s;
+    for (i = 0; i < c->p; i++) {
+        const unsigned char *rec = c->table + (size_t)i * REC_BYTES;
+        for (k = 0; k < 6; k++) {
+            uint64_t bits = (uint64_t)get32(rec + 4 * (R_BOX + 2 * k)) |
+                            (uint64_t)get32(rec + 4 * (R_BOX + 2 * k + 1)) << 32;
+            memcpy(&c->box[i][k], &bits, sizeof bits);
+        }
+    }
+    s = pvri_box_order(c->p, (const double(*)[6])c->box, cam, c->order, &nbad);
+    if (s == PVR_EINVAL) {
+        char list[160];
+        size_t n = 0;
+        for (i = 0; i < nbad && n < sizeof list - 16; i++)
+            n += (size_t)snprintf(list + n, sizeof list - n, "%s%d", i ? ", " : "", c->order[i]);
+        if (i < nbad) snprintf(list + n, sizeof list - n, ", ...");
+        for (i = 0; i < c->p; i++) c->order[i] = i;
+        return pvr_err_set(err, PVR_EINVAL,
+                           "compositor: no axis-aligned plane separates the layer bounds of ranks %s (the boxes overlap "
+                           "or interlock): give an explicit order",
+                           list);
+    }
+    if (s) return pvr_err_set(err, s, "compositor: out of memory");
     return PVR_OK;
 }
 
@@ -467,7 +530,9 @@ pvr_status pvr_compositor_run(pvr_compositor *c, const pvr_layer *layer, const i
     }
     if ((s = check_table(c, err))) return s;
     if (order) memcpy(c->order, order, (size_t)c->p * sizeof *c->order);
-    else order_by_depth(c);
+    else if (layer->bounds) {
+        if ((s = order_by_bounds(c, layer->camera, err))) return s;
+    } else order_by_depth(c);
     c->have_order = 1;
     for (r = 0; r < c->p; r++) {
         const unsigned char *q = c->table + (size_t)r * REC_BYTES;

@@ -303,3 +303,88 @@ void pvri_decomp_set_order(pvr_decomp *d, pvri_order_fn fn, void *user)
     d->order_fn = fn;
     d->order_user = user;
 }
+
+/* The separating plane for n boxes (ranks[0..n-1] index box: lo xyz, hi
+ * xyz): among the planes at a box's low face on each axis that put every
+ * box wholly on one side, with both sides non-empty, the most balanced
+ * (then the one with more boxes below; then the first axis, the first
+ * box). ranks is reordered: the low side first (lo_n boxes), each side in
+ * its previous order. Returns lo_n, or -1 when no plane separates them.
+ * Shared by the in-situ tree (lib/insitu.c, voxel boxes) and the
+ * compositor's order from bounds (lib/compositor.c, world boxes). */
+int pvri_box_split(const double (*box)[6], int *ranks, int n, int *tmp, int *axis, double *plane)
+{
+    int a, i, j, best_axis = -1, best_low = 0, best_cost = 0, lo_n, c;
+    double best_plane = 0.0;
+    for (a = 0; a < 3; a++)
+        for (i = 0; i < n; i++) {
+            double P = box[ranks[i]][a];
+            int low = 0, high = 0, cost;
+            for (j = 0; j < n; j++) {
+                const double *b = box[ranks[j]];
+                if (b[3 + a] <= P) low++;
+                else if (b[a] >= P) high++;
+            }
+            if (low + high != n || low == 0 || high == 0) continue;
+            cost = abs(2 * low - n);
+            if (best_axis < 0 || cost < best_cost || (cost == best_cost && low > best_low)) {
+                best_axis = a;
+                best_plane = P;
+                best_low = low;
+                best_cost = cost;
+            }
+        }
+    if (best_axis < 0) return -1;
+    lo_n = 0;
+    for (i = 0; i < n; i++)
+        if (box[ranks[i]][3 + best_axis] <= best_plane) tmp[lo_n++] = ranks[i];
+    c = lo_n;
+    for (i = 0; i < n; i++)
+        if (!(box[ranks[i]][3 + best_axis] <= best_plane)) tmp[c++] = ranks[i];
+    memcpy(ranks, tmp, (size_t)n * sizeof *ranks);
+    *axis = best_axis;
+    *plane = best_plane;
+    return lo_n;
+}
+
+/* Front to back by recursive splits (pvri_box_split); the side of each
+ * plane the camera sees first as in pvr_decomp_low_first. On failure
+ * ranks[0..*nbad-1] are the boxes no plane separates. */
+static int box_order_rec(const double (*box)[6], const pvr_camera *cam, int *ranks, int n, int *tmp, int *order,
+                         int *k, int *nbad)
+{
+    int axis, lo_n, low_first;
+    double plane;
+    if (n == 1) {
+        order[(*k)++] = ranks[0];
+        return 0;
+    }
+    if ((lo_n = pvri_box_split(box, ranks, n, tmp, &axis, &plane)) < 0) {
+        *nbad = n;
+        memmove(order, ranks, (size_t)n * sizeof *order); /* the culprits, for the message */
+        return -1;
+    }
+    low_first = cam->ortho ? cam->fwd[axis] >= 0 : cam->eye[axis] <= plane;
+    if (low_first) {
+        if (box_order_rec(box, cam, ranks, lo_n, tmp, order, k, nbad)) return -1;
+        return box_order_rec(box, cam, ranks + lo_n, n - lo_n, tmp, order, k, nbad);
+    }
+    if (box_order_rec(box, cam, ranks + lo_n, n - lo_n, tmp, order, k, nbad)) return -1;
+    return box_order_rec(box, cam, ranks, lo_n, tmp, order, k, nbad);
+}
+
+pvr_status pvri_box_order(int p, const double (*box)[6], const pvr_camera *cam, int *order, int *nbad)
+{
+    int *ranks = malloc((size_t)p * sizeof *ranks), *tmp = malloc((size_t)p * sizeof *tmp), k = 0, r, bad;
+    *nbad = 0;
+    if (!ranks || !tmp) {
+        free(ranks);
+        free(tmp);
+        return PVR_ENOMEM;
+    }
+    for (r = 0; r < p; r++) ranks[r] = r;
+    bad = box_order_rec(box, cam, ranks, p, tmp, order, &k, nbad);
+    free(ranks);
+    free(tmp);
+    return bad ? PVR_EINVAL : PVR_OK;
+}

@@ -292,7 +292,7 @@ static pvr_status check_table(pvri_insitu *s, const double *tab, pvr_err *err)
 /* --- the k-d tree over the blocks ------------------------------------------- */
 
 typedef struct tree_build {
-    const ins_box *region;
+    const double (*dbox)[6];
     pvr_decomp_node *node;
     int nnodes;
     int *tmp;
@@ -301,7 +301,8 @@ typedef struct tree_build {
 
 static int build(tree_build *tb, int *ranks, int n, int depth)
 {
-    int me = tb->nnodes++, a, i, best_axis = -1, best_plane = 0, best_low = 0, best_cost = 0, lo_n, c;
+    int me = tb->nnodes++, i, lo_n, c, axis = -1;
+    double plane = 0.0;
     pvr_decomp_node *nd = &tb->node[me];
     int minr = ranks[0];
     for (i = 1; i < n; i++)
@@ -313,24 +314,8 @@ static int build(tree_build *tb, int *ranks, int n, int depth)
     nd->axis = -1;
     nd->plane = 0;
     if (n == 1) return me;
-    for (a = 0; a < 3; a++)
-        for (i = 0; i < n; i++) {
-            int P = tb->region[ranks[i]].lo[a], low = 0, high = 0, j, cost;
-            for (j = 0; j < n; j++) {
-                const ins_box *b = &tb->region[ranks[j]];
-                if (b->hi[a] <= P) low++;
-                else if (b->lo[a] >= P) high++;
-            }
-            if (low + high != n || low == 0 || high == 0) continue;
-            cost = abs(2 * low - n);
-            if (best_axis < 0 || cost < best_cost || (cost == best_cost && low > best_low)) {
-                best_axis = a;
-                best_plane = P;
-                best_low = low;
-                best_cost = cost;
-            }
-        }
-    if (best_axis < 0) {
+    lo_n = pvri_box_split(tb->dbox, ranks, n, tb->tmp, &axis, &plane);
+    if (lo_n < 0) {
         char list[160];
         size_t k = 0;
         for (i = 0; i < n && k < sizeof list - 16; i++)
@@ -342,16 +327,8 @@ static int build(tree_build *tb, int *ranks, int n, int depth)
                     list);
         return -1;
     }
-    nd->axis = best_axis;
-    nd->plane = best_plane;
-    /* partition: low side first, in rank order within each side */
-    lo_n = 0;
-    for (i = 0; i < n; i++)
-        if (tb->region[ranks[i]].hi[best_axis] <= best_plane) tb->tmp[lo_n++] = ranks[i];
-    c = lo_n;
-    for (i = 0; i < n; i++)
-        if (!(tb->region[ranks[i]].hi[best_axis] <= best_plane)) tb->tmp[c++] = ranks[i];
-    memcpy(ranks, tb->tmp, (size_t)n * sizeof *ranks);
+    nd->axis = axis;
+    nd->plane = (int)plane; /* a box face: an integer */
     if ((c = build(tb, ranks, lo_n, depth + 1)) < 0) return -1;
     tb->node[me].lo_child = c;
     if ((c = build(tb, ranks + lo_n, n - lo_n, depth + 1)) < 0) return -1;
@@ -364,13 +341,13 @@ static pvr_status build_tree(pvri_insitu *s, pvr_decomp **out, pvr_err *err)
     tree_build tb;
     int *ranks = malloc((size_t)s->p * sizeof *ranks), r;
     int(*box)[6] = malloc((size_t)s->p * sizeof *box);
+    double(*dbox)[6] = malloc((size_t)s->p * sizeof *dbox);
     pvr_status st;
     memset(&tb, 0, sizeof tb);
-    tb.region = s->region;
     tb.node = calloc((size_t)(2 * s->p), sizeof *tb.node);
     tb.tmp = malloc((size_t)s->p * sizeof *tb.tmp);
     tb.err = err;
-    if (!ranks || !box || !tb.node || !tb.tmp) {
+    if (!ranks || !box || !dbox || !tb.node || !tb.tmp) {
         st = pvr_err_set(err, PVR_ENOMEM, "set_block: out of memory");
         goto out;
     }
@@ -378,7 +355,9 @@ static pvr_status build_tree(pvri_insitu *s, pvr_decomp **out, pvr_err *err)
         ranks[r] = r;
         memcpy(box[r], s->region[r].lo, 3 * sizeof(int));
         memcpy(box[r] + 3, s->region[r].hi, 3 * sizeof(int));
+        for (int a = 0; a < 6; a++) dbox[r][a] = box[r][a];
     }
+    tb.dbox = (const double(*)[6])dbox;
     if (build(&tb, ranks, s->p, 0) < 0) {
         st = PVR_EINVAL;
         goto out;
@@ -388,6 +367,7 @@ static pvr_status build_tree(pvri_insitu *s, pvr_decomp **out, pvr_err *err)
 out:
     free(ranks);
     free(box);
+    free(dbox);
     free(tb.node);
     free(tb.tmp);
     return st;

@@ -32,4 +32,11 @@ pvr_status pvri_insitu_check_order(pvri_insitu *s, const pvr_camera *cam, pvr_er
 pvr_status pvri_decomp_from_nodes(int p, int nnodes, const pvr_decomp_node *nodes, const int (*box)[6],
                                   pvr_decomp **out);
 
+/* decomp.c: axis-aligned boxes (lo xyz, hi xyz) split by separating planes
+ * (see decomp.c); the front-to-back order of p such boxes for cam
+ * (PVR_EINVAL when planes do not split them: order[0..*nbad-1] are the
+ * ranks whose boxes interlock). */
+int pvri_box_split(const double (*box)[6], int *ranks, int n, int *tmp, int *axis, double *plane);
+pvr_status pvri_box_order(int p, const double (*box)[6], const pvr_camera *cam, int *order, int *nbad);
+
 #endif

@@ -93,7 +93,7 @@ int main(int argc, char **argv)
     for (int f = 0; f < frames && !rc; f++) {
         pvr_rect box = draw_layer(layer, w, h, rank, p); /* the host draws its layer */
         for (int i = 0; i < p; i++) order[i] = (i + f) % p; /* and knows the order */
-        pvr_layer in = {PVR_PIXELS_RGBA8_STRAIGHT, NULL, layer, &box, 0};
+        pvr_layer in = {PVR_PIXELS_RGBA8_STRAIGHT, NULL, layer, &box, 0, NULL, NULL};
         pvr_output out = {p - 1, PVR_PIXELS_RGBA8_STRAIGHT, NULL, image, bg};
         if (pvr_compositor_run(pc, &in, order, &out, NULL, &err)) {
             fprintf(stderr, "composite-only: rank %d frame %d: %s\n", rank, f, err.msg);

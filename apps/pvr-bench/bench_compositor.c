@@ -15,12 +15,12 @@
  *               frames (as pvr_ctx does);
  *   api-f32     pvr_compositor_run with the same order given explicitly,
  *               the same float image in, a float image out on rank 0: the
- *               argument check (one allgather of 80 bytes a rank) is the
+ *               argument check (one allgather of 128 bytes a rank) is the
  *               difference;
  *   api-u8      the same layer as 8-bit straight RGBA in and out (converted
  *               once in, once out, over a background);
  *   check       the argument check's exchange alone, as the API makes it
- *               (up to p = 8: 80 bytes from every rank to every other one in
+ *               (up to p = 8: 128 bytes from every rank to every other one in
  *               p - 1 sendrecv rounds): the part of api-f32 that composite
  *               lacks.
  * A frame: restore the float input (untimed), barrier, the call(s); its
@@ -189,12 +189,12 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
                         s = pvr_composite(o->strats[k], &job, img, &piece, NULL, &e);
                         if (!s) s = pvr_gather_image_job(&job, img, piece, rank == 0 ? out : NULL, NULL, &e);
                     } else if (m == 1) {
-                        pvr_layer in = {PVR_PIXELS_F32, img, NULL, NULL, 0};
+                        pvr_layer in = {PVR_PIXELS_F32, img, NULL, NULL, 0, NULL, NULL};
                         pvr_output ou = {0, PVR_PIXELS_F32, out2, NULL, NULL};
                         s = pvr_compositor_run(pc, &in, order, &ou, NULL, &e);
                     } else if (m == 3) {
                         /* as lib/compositor.c does it up to p = 8 (user tag 7 here) */
-                        unsigned char rec[80] = {0}, table[80];
+                        unsigned char rec[128] = {0}, table[128];
                         s = PVR_OK;
                         for (int q = 1; q < p && !s; q++) {
                             size_t len = 0;
@@ -202,7 +202,7 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
                                              sizeof table, &len);
                         }
                     } else {
-                        pvr_layer in = {PVR_PIXELS_RGBA8_STRAIGHT, NULL, u8, NULL, 0};
+                        pvr_layer in = {PVR_PIXELS_RGBA8_STRAIGHT, NULL, u8, NULL, 0, NULL, NULL};
                         pvr_output ou = {0, PVR_PIXELS_RGBA8_STRAIGHT, NULL, o8, bg};
                         s = pvr_compositor_run(pc, &in, order, &ou, NULL, &e);
                     }
@@ -216,7 +216,7 @@ static int bco_rank(pvr_transport *t, const bco_opts *o, FILE *rows)
             if (!rc && rank == 0) diff = pvr_image_max_abs_diff(out, out2);
             double check_us = 0;
             if (!rc) {
-                unsigned char rec[80] = {0}, table[80];
+                unsigned char rec[128] = {0}, table[128];
                 double t0;
                 pvr_barrier(t);
                 t0 = bench_now();

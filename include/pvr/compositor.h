@@ -7,7 +7,7 @@
  *     pvr_compositor *pc;
  *     pvr_compositor_create(t, width, height, "auto", &pc, &err);
  *     per frame, on every rank:
- *         pvr_layer in = {PVR_PIXELS_RGBA8, NULL, my_rgba8, NULL, 0};
+ *         pvr_layer in = {PVR_PIXELS_RGBA8, NULL, my_rgba8, NULL, 0, NULL, NULL};
  *         pvr_output out = {0, PVR_PIXELS_RGBA8, NULL, result, bg};
  *         pvr_compositor_run(pc, &in, order, &out, NULL, &err);
  *     pvr_compositor_destroy(pc);
@@ -16,7 +16,15 @@
  * either an explicit list of the ranks front to back (the same on every
  * rank: checked), or derived by pvr from one depth value per rank (its
  * layer's distance from the eye; nearer in front; an allgather of the
- * values, ties broken by rank number). Any order is legal for every
+ * values, ties broken by rank number), or from one world-space bounding
+ * box per rank and the camera: pvr allgathers the boxes and splits them
+ * recursively by axis-aligned planes that leave every box on one side
+ * (the in-situ path's k-d tree over host blocks, lib/insitu.c); at each
+ * plane the side holding the eye (perspective) or the side the view
+ * direction leaves from (orthographic) is in front. Slabs, pencils, any
+ * a x b x c grid of blocks and any k-d layout are ordered correctly for
+ * every eye position; boxes no plane separates (interlocking) fail the
+ * run with PVR_EINVAL naming the ranks. Any order is legal for every
  * strategy: serial, direct-send and radix-k blend by order position;
  * binary-swap pairs order positions (the rank at position q plays the
  * k-d tree's leaf q), so every blend is between neighbours in the order.
@@ -36,10 +44,11 @@
  * The result goes to rank `root`, as float premultiplied or 8-bit RGBA
  * (premultiplied or straight), optionally over a background colour.
  *
- * Checks, every frame (an allgather of one 80-byte record per rank: up to
+ * Checks, every frame (an allgather of one 128-byte record per rank: up to
  * p = 8 sent straight to every peer, p - 1 sendrecv rounds; above, a tree
  * gather and broadcast): every rank passes the same image size, strategy,
- * flags, root and order (or every rank a depth); an explicit order must be
+ * flags, root and order (or every rank a depth, or every rank a box and
+ * the same camera); an explicit order must be
  * a permutation of 0 .. p-1. A rank whose own arguments are wrong still
  * takes part in the check, so every rank returns PVR_EINVAL (the rank at
  * fault with the reason, the others naming it) instead of leaving its
@@ -57,6 +66,7 @@
 #include "image.h"
 #include "transport.h"
 #include "composite.h"
+#include "camera.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -78,8 +88,14 @@ typedef struct pvr_layer {
     const pvr_rect *active; /* the rectangle holding every non-zero pixel (nothing
                                outside it is read); NULL: the image's own active
                                rectangle for `image`, the whole image for `pixels` */
-    double depth;           /* only when the order is NULL: distance of this layer
-                               from the eye (finite; smaller is in front) */
+    double depth;           /* only when the order is NULL and bounds NULL: distance
+                               of this layer from the eye (finite; smaller is in
+                               front) */
+    const double *bounds;   /* or, when the order is NULL: the world-space box of
+                               what this rank drew, {xlo, ylo, zlo, xhi, yhi, zhi}
+                               (finite, lo <= hi); the boxes of all ranks must not
+                               overlap (shared faces are fine) */
+    const pvr_camera *camera; /* with bounds: the view (the same on every rank) */
 } pvr_layer;
 
 /* Where the result goes. Every rank passes the same root; the rest is
@@ -113,7 +129,7 @@ pvr_status pvr_compositor_set_flags(pvr_compositor *c, unsigned flags, pvr_err *
  * Collective over the compositor's transport: composites every rank's
  * layer in visibility order `order` (p ranks, front to back, the same on
  * every rank) or, when order is NULL on every rank, in the order of the
- * layers' depth values, and delivers the result to out->root. stats (may
+ * layers' bounds (with layer->camera) or of their depth values, and delivers the result to out->root. stats (may
  * be NULL) gets this rank's traffic added (compositing and delivery).
  */
 pvr_status pvr_compositor_run(pvr_compositor *c, const pvr_layer *layer, const int *order, const pvr_output *out,

@@ -17,6 +17,7 @@
 #include "decomp.h"
 #include "composite.h"
 #include "compositor.h"
+#include "stats.h"
 #include "frame.h"
 #include "insitu.h"
 #include "reference.h"

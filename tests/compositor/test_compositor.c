@@ -455,7 +455,7 @@ Test(compositor, one_rank_without_transport)
     unsigned char out[4 * 6];
     float bg[4] = {0, 0, 1, 1};
     pvr_err err = {{0}};
-    pvr_layer in = {PVR_PIXELS_F32, NULL, NULL, NULL, 0};
+    pvr_layer in = {PVR_PIXELS_F32, NULL, NULL, NULL, 0, NULL, NULL};
     pvr_output o = {0, PVR_PIXELS_RGBA8, NULL, out, bg};
     cr_assert_eq(pvr_compositor_create(NULL, 3, 2, "binary-swap", &pc, &err), PVR_OK, "%s", err.msg);
     cr_assert_eq(pvr_image_create(3, 2, &img), PVR_OK);
@@ -509,14 +509,14 @@ static void bad_body(int rank, void *arg)
         goto out;
     }
     {
-        pvr_layer in = {PVR_PIXELS_RGBA8, NULL, px, rank == br->bad_active_rank ? &outside : NULL, (double)rank};
+        pvr_layer in = {PVR_PIXELS_RGBA8, NULL, px, rank == br->bad_active_rank ? &outside : NULL, (double)rank, NULL, NULL};
         pvr_output o = {br->root[rank], PVR_PIXELS_RGBA8, NULL, o8, NULL};
         br->st[rank] = pvr_compositor_run(pc, &in, br->use_order[rank] ? br->order[rank] : NULL, &o, NULL, &err);
         snprintf(br->msg[rank], sizeof br->msg[rank], "%s", err.msg);
     }
     {
         /* the next frame, with good arguments, works */
-        pvr_layer in = {PVR_PIXELS_RGBA8, NULL, px, NULL, 0};
+        pvr_layer in = {PVR_PIXELS_RGBA8, NULL, px, NULL, 0, NULL, NULL};
         pvr_output o = {0, PVR_PIXELS_RGBA8, NULL, o8, NULL};
         for (int i = 0; i < br->p; i++) good[i] = br->p - 1 - i;
         err.msg[0] = 0;
@@ -637,7 +637,7 @@ Test(compositor, refuses_bad_create_arguments)
     cr_expect(strstr(err.msg, "two wire formats") != NULL, "%s", err.msg);
     {
         unsigned char px[64], out[64];
-        pvr_layer in = {7, NULL, px, NULL, 0};
+        pvr_layer in = {7, NULL, px, NULL, 0, NULL, NULL};
         pvr_output o = {0, PVR_PIXELS_RGBA8, NULL, out, NULL};
         float bg[4] = {0, 0, 2, 1};
         cr_expect_eq(pvr_compositor_run(pc, &in, NULL, &o, NULL, &err), PVR_EINVAL);
