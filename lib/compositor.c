@@ -343,7 +343,7 @@ static pvr_status check_table(pvr_compositor *c, pvr_err *err)
         for (f = R_W; f <= R_OHASH_HI; f++) {
             if (get32(rec + 4 * f) == get32(t0 + 4 * f)) continue;
             if (f == R_MODE) {
-                static const char *const mode[3] = {"an explicit order", "a depth", "bounds"};
+                static const char *const mode[3] = {"an explicit order", "no order and a depth", "no order and bounds"};
                 return pvr_err_set(err, PVR_EINVAL,
                                    "compositor: rank %d passed %s, rank 0 %s (all ranks an order, or all NULL and a "
                                    "depth, or all NULL and bounds)",

@@ -777,3 +777,258 @@ Test(compositor, example_over_mpi_p3, .timeout = 150)
     if (!pvrt_have_mpirun()) cr_skip_test("no mpirun");
     example_check("mpi", 3, 5);
 }
+
+/* --- orders from per-rank bounds and the camera ------------------------------ */
+
+/* Truth by rays, independent of pvr: from the eye (or, orthographic, along
+ * the view direction) through random points of every box, the boxes a ray
+ * enters in increasing entry distance must appear in the same order. */
+static int ray_box(const double o[3], const double d[3], const double *b, double *tin)
+{
+    double t0 = -1e300, t1 = 1e300;
+    for (int a = 0; a < 3; a++) {
+        if (fabs(d[a]) < 1e-300) {
+            if (o[a] <= b[a] || o[a] >= b[3 + a]) return 0;
+            continue;
+        }
+        double u = (b[a] - o[a]) / d[a], v = (b[3 + a] - o[a]) / d[a];
+        if (u > v) { double w = u; u = v; v = w; }
+        if (u > t0) t0 = u;
+        if (v < t1) t1 = v;
+    }
+    if (t1 - t0 <= 1e-9 || t1 <= 1e-9) return 0; /* missed, grazed, or behind */
+    *tin = t0 > 0 ? t0 : 0;
+    return 1;
+}
+
+/* 0 when order agrees with every sampled ray; else the first pair out of
+ * order in *bad_a (seen first) and *bad_b. */
+static int order_violation(int p, const double (*box)[6], const pvr_camera *cam, const int *order, uint64_t *s,
+                           int *bad_a, int *bad_b)
+{
+    int pos[MAXP];
+    for (int i = 0; i < p; i++) pos[order[i]] = i;
+    for (int r = 0; r < p; r++)
+        for (int k = 0; k < 300; k++) {
+            double q[3], o[3], d[3], t[MAXP];
+            int hit[MAXP];
+            for (int a = 0; a < 3; a++) q[a] = box[r][a] + (0.02 + 0.96 * rng_u(s)) * (box[r][3 + a] - box[r][a]);
+            for (int a = 0; a < 3; a++) {
+                if (cam->ortho) {
+                    d[a] = cam->fwd[a];
+                    o[a] = q[a] - 1000.0 * d[a];
+                } else {
+                    o[a] = cam->eye[a];
+                    d[a] = q[a] - o[a];
+                }
+            }
+            for (int j = 0; j < p; j++) hit[j] = ray_box(o, d, box[j], &t[j]);
+            for (int i = 0; i < p; i++)
+                for (int j = 0; j < p; j++)
+                    if (hit[i] && hit[j] && t[i] + 1e-9 < t[j] && pos[i] > pos[j]) {
+                        *bad_a = i;
+                        *bad_b = j;
+                        return 1;
+                    }
+        }
+    return 0;
+}
+
+typedef struct bounds_run {
+    int p, w, h;
+    const char *strategy;
+    double box[MAXP][6];
+    pvr_camera cam;
+    float color[MAXP][4]; /* premultiplied, every pixel of rank r's layer */
+    pvr_loop_job *job;
+    pvr_status st[MAXP];
+    char msg[MAXP][PVR_ERR_MAX];
+    int order[MAXP];
+    float *out; /* root 0's image */
+} bounds_run;
+
+static void bounds_body(int rank, void *arg)
+{
+    bounds_run *br = arg;
+    const size_t n = (size_t)br->w * (size_t)br->h;
+    pvr_transport_config cfg;
+    pvr_transport *t = NULL;
+    pvr_compositor *pc = NULL;
+    pvr_err err = {{0}};
+    float *px = malloc(4 * n * sizeof(float));
+    pvr_transport_config_default(&cfg);
+    cfg.rank = rank;
+    cfg.size = br->p;
+    cfg.loop_job = br->job;
+    cfg.timeout_ms = 20000;
+    br->st[rank] = PVR_ESTATE;
+    if (!px || pvr_transport_open("loop", &cfg, &t, &err) ||
+        pvr_compositor_create(t, br->w, br->h, br->strategy, &pc, &err)) {
+        snprintf(br->msg[rank], sizeof br->msg[rank], "%s", err.msg);
+        goto out;
+    }
+    for (size_t i = 0; i < n; i++) memcpy(px + 4 * i, br->color[rank], sizeof br->color[rank]);
+    {
+        pvr_layer in = {PVR_PIXELS_F32, NULL, px, NULL, 0, br->box[rank], &br->cam};
+        pvr_output o = {0, PVR_PIXELS_F32, NULL, br->out, NULL};
+        br->st[rank] = pvr_compositor_run(pc, &in, NULL, &o, NULL, &err);
+        snprintf(br->msg[rank], sizeof br->msg[rank], "%s", err.msg);
+        if (!br->st[rank] && rank == 0) pvr_compositor_last_order(pc, br->order);
+    }
+out:
+    pvr_compositor_destroy(pc);
+    pvr_transport_close(t);
+    free(px);
+}
+
+/* A gx x gy x gz grid of uneven boxes over [0, 1]^3 (shuffled rank
+ * numbering). */
+static void make_grid(bounds_run *br, int gx, int gy, int gz, uint64_t *s)
+{
+    double cut[3][MAXP + 1];
+    const int g[3] = {gx, gy, gz};
+    int perm[MAXP], r = 0;
+    br->p = gx * gy * gz;
+    for (int a = 0; a < 3; a++) {
+        cut[a][0] = 0.0;
+        for (int i = 1; i <= g[a]; i++) cut[a][i] = cut[a][i - 1] + 0.5 + rng_u(s);
+        for (int i = 1; i <= g[a]; i++) cut[a][i] /= cut[a][g[a]];
+    }
+    for (int i = 0; i < br->p; i++) perm[i] = i;
+    for (int i = br->p - 1; i > 0; i--) {
+        int j = rng_i(s, i + 1), x = perm[i];
+        perm[i] = perm[j];
+        perm[j] = x;
+    }
+    for (int k = 0; k < gz; k++)
+        for (int j = 0; j < gy; j++)
+            for (int i = 0; i < gx; i++, r++) {
+                double *b = br->box[perm[r]];
+                const int idx[3] = {i, j, k};
+                for (int a = 0; a < 3; a++) {
+                    b[a] = cut[a][idx[a]];
+                    b[3 + a] = cut[a][idx[a] + 1];
+                }
+            }
+}
+
+/* Runs one composite; checks every rank's status and returns the order. */
+static void bounds_go(bounds_run *br)
+{
+    br->out = calloc(4 * (size_t)br->w * (size_t)br->h, sizeof(float));
+    cr_assert(br->out);
+    cr_assert_eq(pvr_loop_job_create(br->p, 0, &br->job), PVR_OK);
+    cr_assert(run_threads(br->p, bounds_body, br, 60000), "a bounds run did not end on every rank");
+    pvr_loop_job_release(br->job);
+}
+
+static void bounds_case(const char *strategy, int gx, int gy, int gz, int ortho, uint64_t seed)
+{
+    static const double eyes[][3] = {
+        {-2.0, -2.5, -3.0}, {3.0, 0.4, 0.5},   /* outside; inside the range on y and z */
+        {0.5, 0.5, 4.0},    {0.3, -3.0, 0.7},  /* inside on x and y; on x and z */
+        {0.61, 0.37, 0.52}, {-0.5, 2.0, 0.45}, /* inside the grid; inside on z only */
+    };
+    uint64_t s = seed;
+    for (size_t e = 0; e < sizeof eyes / sizeof eyes[0]; e++) {
+        bounds_run *br = calloc(1, sizeof *br);
+        const double focus[3] = {0.5, 0.5, 0.5}, up[3] = {0.0, 0.0, 1.0}, up2[3] = {0.0, 1.0, 0.0};
+        double eye[3];
+        int a, b;
+        cr_assert(br);
+        memcpy(eye, eyes[e], sizeof eye);
+        if (e == 4 && ortho) eye[2] += 3.0; /* orthographic: an eye outside, looking down */
+        br->strategy = strategy;
+        br->w = 9;
+        br->h = 7;
+        make_grid(br, gx, gy, gz, &s);
+        cr_assert_eq(pvr_camera_lookat(&br->cam, eye, focus, fabs(eye[0] - 0.5) + fabs(eye[1] - 0.5) < 1e-9 ? up2 : up,
+                                       40.0, ortho, br->w, br->h),
+                     PVR_OK);
+        for (int r = 0; r < br->p; r++) {
+            float al = 0.2f + 0.6f * (float)rng_u(&s);
+            for (int c = 0; c < 3; c++) br->color[r][c] = al * (float)rng_u(&s);
+            br->color[r][3] = al;
+        }
+        bounds_go(br);
+        for (int r = 0; r < br->p; r++)
+            cr_assert_eq(br->st[r], PVR_OK, "%s %dx%dx%d eye %zu rank %d: %s", strategy, gx, gy, gz, e, r, br->msg[r]);
+        cr_expect_not(order_violation(br->p, (const double(*)[6])br->box, &br->cam, br->order, &s, &a, &b),
+                      "%s %dx%dx%d %s eye (%g, %g, %g): a ray meets rank %d before rank %d, the order puts it after",
+                      strategy, gx, gy, gz, ortho ? "ortho" : "persp", eye[0], eye[1], eye[2], a, b);
+        {
+            /* the image: a serial blend in that (checked) order, here in double */
+            double ref[4] = {0, 0, 0, 0};
+            for (int i = 0; i < br->p; i++)
+                for (int c = 0; c < 4; c++) ref[c] += (1.0 - ref[3]) * br->color[br->order[i]][c];
+            for (size_t i = 0; i < (size_t)br->w * (size_t)br->h; i++)
+                for (int c = 0; c < 4; c++)
+                    cr_assert(fabs(br->out[4 * i + c] - ref[c]) < TOL, "%s pixel %zu channel %d: %g, want %g", strategy,
+                              i, c, (double)br->out[4 * i + c], ref[c]);
+        }
+        free(br->out);
+        free(br);
+    }
+    cr_expect_eq(pvr_loop_jobs_live(), 0);
+}
+
+Test(compositor, bounds_order_z_slabs_serial, .timeout = 120) { bounds_case("serial", 1, 1, 5, 0, 11); }
+Test(compositor, bounds_order_x_slabs_binary_swap, .timeout = 120) { bounds_case("binary-swap", 4, 1, 1, 0, 12); }
+Test(compositor, bounds_order_2x2x2_direct_send, .timeout = 120) { bounds_case("direct-send", 2, 2, 2, 0, 13); }
+Test(compositor, bounds_order_3x2x1_radix_k, .timeout = 120) { bounds_case("radix-k", 3, 2, 1, 0, 14); }
+Test(compositor, bounds_order_1x3x2_ortho, .timeout = 120) { bounds_case("binary-swap", 1, 3, 2, 1, 15); }
+Test(compositor, bounds_order_one_rank, .timeout = 60) { bounds_case("serial", 1, 1, 1, 0, 16); }
+
+/* Slabs seen from outside their range: the one correct order, by hand. */
+Test(compositor, bounds_order_slabs_unique, .timeout = 60)
+{
+    bounds_run *br = calloc(1, sizeof *br);
+    const double eye[3] = {0.5, 0.5, -3.0}, focus[3] = {0.5, 0.5, 0.5}, up[3] = {0, 1, 0};
+    const int want[4] = {2, 0, 3, 1}; /* z ranges: rank 2 lowest, then 0, 3, 1 */
+    const double z[4][2] = {{0.25, 0.5}, {0.75, 1.0}, {0.0, 0.25}, {0.5, 0.75}};
+    cr_assert(br);
+    br->p = 4;
+    br->w = 4;
+    br->h = 4;
+    br->strategy = "direct-send";
+    for (int r = 0; r < 4; r++) {
+        double b[6] = {0, 0, z[r][0], 1, 1, z[r][1]};
+        memcpy(br->box[r], b, sizeof b);
+        br->color[r][r % 3] = 0.5f;
+        br->color[r][3] = 0.5f;
+    }
+    cr_assert_eq(pvr_camera_lookat(&br->cam, eye, focus, up, 40.0, 0, br->w, br->h), PVR_OK);
+    bounds_go(br);
+    for (int r = 0; r < 4; r++) cr_assert_eq(br->st[r], PVR_OK, "rank %d: %s", r, br->msg[r]);
+    for (int i = 0; i < 4; i++) cr_expect_eq(br->order[i], want[i], "place %d: rank %d, want %d", i, br->order[i], want[i]);
+    free(br->out);
+    free(br);
+}
+
+/* Four boxes in a pinwheel: no axis-aligned plane separates them. */
+Test(compositor, bounds_refuses_interlocking_boxes, .timeout = 60)
+{
+    bounds_run *br = calloc(1, sizeof *br);
+    const double eye[3] = {1.0, 1.0, 5.0}, focus[3] = {1.0, 1.0, 0.5}, up[3] = {0, 1, 0};
+    const double pin[4][6] = {{0, 0, 0, 2, 1, 1}, {2, 0, 0, 3, 2, 1}, {1, 2, 0, 3, 3, 1}, {0, 1, 0, 1, 3, 1}};
+    cr_assert(br);
+    br->p = 5;
+    br->w = 4;
+    br->h = 4;
+    br->strategy = "serial";
+    for (int r = 0; r < 4; r++) memcpy(br->box[r + 1], pin[r], sizeof pin[r]);
+    { /* rank 0 above them all, separable */
+        const double b[6] = {0, 0, 1, 3, 3, 2};
+        memcpy(br->box[0], b, sizeof b);
+    }
+    cr_assert_eq(pvr_camera_lookat(&br->cam, eye, focus, up, 40.0, 0, br->w, br->h), PVR_OK);
+    bounds_go(br);
+    for (int r = 0; r < 5; r++) {
+        cr_expect_eq(br->st[r], PVR_EINVAL, "rank %d: status %d", r, br->st[r]);
+        cr_expect(strstr(br->msg[r], "ranks 1, 2, 3, 4") != NULL, "rank %d: '%s' does not name ranks 1..4", r,
+                  br->msg[r]);
+    }
+    free(br->out);
+    free(br);
+    cr_expect_eq(pvr_loop_jobs_live(), 0);
+}
