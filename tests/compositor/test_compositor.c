@@ -1032,3 +1032,106 @@ Test(compositor, bounds_refuses_interlocking_boxes, .timeout = 60)
     free(br);
     cr_expect_eq(pvr_loop_jobs_live(), 0);
 }
+
+/* --- pvr_stats_reduce --------------------------------------------------------- */
+
+typedef struct stats_run {
+    int p, nan_rank;
+    pvr_loop_job *job;
+    pvr_status st[MAXP];
+    char msg[MAXP][PVR_ERR_MAX];
+    pvr_stats_summary got[MAXP];
+} stats_run;
+
+/* rank r's known input for field f */
+static double stats_in(int r, int f) { return (f % 2 ? -1.0 : 1.0) * (double)((r * 7 + f * 3) % 11) + 0.25 * f; }
+
+static void stats_body(int rank, void *arg)
+{
+    stats_run *sr = arg;
+    pvr_transport_config cfg;
+    pvr_transport *t = NULL;
+    pvr_err err = {{0}};
+    pvr_local_stats mine;
+    double *v = (double *)&mine;
+    pvr_transport_config_default(&cfg);
+    cfg.rank = rank;
+    cfg.size = sr->p;
+    cfg.loop_job = sr->job;
+    cfg.timeout_ms = 20000;
+    sr->st[rank] = PVR_ESTATE;
+    if (pvr_transport_open("loop", &cfg, &t, &err)) {
+        snprintf(sr->msg[rank], sizeof sr->msg[rank], "%s", err.msg);
+        return;
+    }
+    for (int f = 0; f < PVR_STATS_NFIELDS; f++) v[f] = stats_in(rank, f);
+    if (rank == sr->nan_rank) mine.samples = NAN;
+    sr->st[rank] = pvr_stats_reduce(t, &mine, &sr->got[rank], &err);
+    snprintf(sr->msg[rank], sizeof sr->msg[rank], "%s", err.msg);
+    pvr_transport_close(t);
+}
+
+static void stats_case(int p, int nan_rank)
+{
+    stats_run *sr = calloc(1, sizeof *sr);
+    cr_assert(sr);
+    sr->p = p;
+    sr->nan_rank = nan_rank;
+    cr_assert_eq(pvr_loop_job_create(p, 0, &sr->job), PVR_OK);
+    cr_assert(run_threads(p, stats_body, sr, 60000), "stats at p %d did not end", p);
+    pvr_loop_job_release(sr->job);
+    for (int r = 0; r < p; r++) {
+        const pvr_stats_summary *g = &sr->got[r];
+        const double *mx = (const double *)&g->max, *mn = (const double *)&g->min, *me = (const double *)&g->mean,
+                     *su = (const double *)&g->sum, *ar = (const double *)&g->max_rank;
+        if (nan_rank >= 0) {
+            cr_expect_eq(sr->st[r], PVR_EINVAL, "rank %d: status %d", r, sr->st[r]);
+            cr_expect(strstr(sr->msg[r], "samples") && strstr(sr->msg[r], "rank 1"), "rank %d: '%s'", r, sr->msg[r]);
+            continue;
+        }
+        cr_assert_eq(sr->st[r], PVR_OK, "p %d rank %d: %s", p, r, sr->msg[r]);
+        cr_expect_eq(g->ranks, p);
+        for (int f = 0; f < PVR_STATS_NFIELDS; f++) {
+            double hi = -1e300, lo = 1e300, sum = 0;
+            int arg = -1;
+            for (int q = 0; q < p; q++) {
+                double x = stats_in(q, f);
+                if (x > hi) { hi = x; arg = q; }
+                if (x < lo) lo = x;
+                sum += x;
+            }
+            cr_expect_eq(mx[f], hi, "p %d rank %d field %d max %g, want %g", p, r, f, mx[f], hi);
+            cr_expect_eq(mn[f], lo, "p %d rank %d field %d min %g, want %g", p, r, f, mn[f], lo);
+            cr_expect(fabs(su[f] - sum) < 1e-12, "p %d rank %d field %d sum %g, want %g", p, r, f, su[f], sum);
+            cr_expect(fabs(me[f] - sum / p) < 1e-12, "p %d rank %d field %d mean %g, want %g", p, r, f, me[f], sum / p);
+            cr_expect_eq((int)ar[f], arg, "p %d rank %d field %d max at rank %g, want %d", p, r, f, ar[f], arg);
+        }
+    }
+    free(sr);
+    cr_expect_eq(pvr_loop_jobs_live(), 0);
+}
+
+Test(compositor, stats_reduce_p1, .timeout = 60) { stats_case(1, -1); }
+Test(compositor, stats_reduce_p3, .timeout = 60) { stats_case(3, -1); }
+Test(compositor, stats_reduce_p8, .timeout = 60) { stats_case(8, -1); }
+Test(compositor, stats_reduce_refuses_nan_on_every_rank, .timeout = 60) { stats_case(3, 1); }
+
+Test(compositor, stats_reduce_without_transport)
+{
+    pvr_local_stats mine = {0};
+    pvr_stats_summary s;
+    pvr_composite_stats cs = {0};
+    pvr_err err = {{0}};
+    cs.bytes_sent = 100;
+    cs.messages_sent = 3;
+    mine.render = 0.5;
+    pvr_stats_add_composite(&mine, &cs);
+    pvr_stats_add_composite(&mine, &cs);
+    cr_assert_eq(pvr_stats_reduce(NULL, &mine, &s, &err), PVR_OK, "%s", err.msg);
+    cr_expect_eq(s.ranks, 1);
+    cr_expect_eq(s.max.render, 0.5);
+    cr_expect_eq(s.sum.bytes_sent, 200.0);
+    cr_expect_eq(s.mean.messages_sent, 6.0);
+    cr_expect_eq(pvr_stats_reduce(NULL, NULL, &s, &err), PVR_EINVAL);
+    cr_expect(strstr(err.msg, "no stats") != NULL, "'%s'", err.msg);
+}
