@@ -531,7 +531,10 @@ pvr_status pvr_compositor_run(pvr_compositor *c, const pvr_layer *layer, const i
     if ((s = check_table(c, err))) return s;
     if (order) memcpy(c->order, order, (size_t)c->p * sizeof *c->order);
     else if (layer->bounds) {
-        if ((s = order_by_bounds(c, layer->camera, err))) return s;
+        if ((s = order_by_bounds(c, layer->camera, err))) {
+            c->have_order = 0; /* c->order is no run's order now */
+            return s;
+        }
     } else order_by_depth(c);
     c->have_order = 1;
     for (r = 0; r < c->p; r++) {

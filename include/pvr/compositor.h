@@ -129,8 +129,10 @@ pvr_status pvr_compositor_set_flags(pvr_compositor *c, unsigned flags, pvr_err *
  * Collective over the compositor's transport: composites every rank's
  * layer in visibility order `order` (p ranks, front to back, the same on
  * every rank) or, when order is NULL on every rank, in the order of the
- * layers' bounds (with layer->camera) or of their depth values, and delivers the result to out->root. stats (may
- * be NULL) gets this rank's traffic added (compositing and delivery).
+ * layers' bounds (with layer->camera) or of their depth values, and
+ * delivers the result to out->root. stats (may be NULL) gets this rank's
+ * traffic added (compositing and delivery; summed over the ranks with
+ * pvr_stats_add_composite + pvr_stats_reduce, stats.h).
  */
 pvr_status pvr_compositor_run(pvr_compositor *c, const pvr_layer *layer, const int *order, const pvr_output *out,
                               pvr_composite_stats *stats, pvr_err *err);
