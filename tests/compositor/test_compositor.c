@@ -21,66 +21,13 @@
 #include <time.h>
 
 #include "pvr/pvr.h"
+#include "support/threads.h"
 
 #define MAXP 8
 #define MAXF 8
 #define TOL 2e-5
 
-/* --- ranks as threads, joined within a bound -------------------------------- */
-
-typedef void (*rank_fn)(int rank, void *arg);
-typedef struct th_run {
-    pthread_mutex_t mu;
-    pthread_cond_t cv;
-    int done;
-    rank_fn fn;
-    void *arg;
-} th_run;
-typedef struct th_one {
-    th_run *run;
-    int rank;
-    pthread_t th;
-} th_one;
-
-static void *th_body(void *a)
-{
-    th_one *me = a;
-    me->run->fn(me->rank, me->run->arg);
-    pthread_mutex_lock(&me->run->mu);
-    me->run->done++;
-    pthread_cond_broadcast(&me->run->cv);
-    pthread_mutex_unlock(&me->run->mu);
-    return NULL;
-}
-
-/* 1 when all p threads ended within bound_ms (then they are joined). */
-static int run_threads(int p, rank_fn fn, void *arg, int bound_ms)
-{
-    static th_run run; /* left alive when a thread hangs: the test fails */
-    th_one th[MAXP];
-    struct timespec dl;
-    int all, r;
-    pthread_mutex_init(&run.mu, NULL);
-    pthread_cond_init(&run.cv, NULL);
-    run.done = 0;
-    run.fn = fn;
-    run.arg = arg;
-    for (r = 0; r < p; r++) {
-        th[r].run = &run;
-        th[r].rank = r;
-        cr_assert(pthread_create(&th[r].th, NULL, th_body, &th[r]) == 0);
-    }
-    clock_gettime(CLOCK_REALTIME, &dl);
-    dl.tv_sec += bound_ms / 1000;
-    pthread_mutex_lock(&run.mu);
-    while (run.done < p)
-        if (pthread_cond_timedwait(&run.cv, &run.mu, &dl) == ETIMEDOUT) break;
-    all = run.done == p;
-    pthread_mutex_unlock(&run.mu);
-    if (all)
-        for (r = 0; r < p; r++) pthread_join(th[r].th, NULL);
-    return all;
-}
+/* ranks as threads, joined within a bound: tests/support/threads.h */
 
 /* --- frames ----------------------------------------------------------------------- */
 
@@ -392,7 +339,7 @@ static void run_case(const char *strategy, int p, int w, int h, int nframes, uin
     tr->tol = flags & PVR_COMPOSITE_WIRE_F16 ? 4e-3 : TOL;
     make_frames(tr, seed);
     cr_assert_eq(pvr_loop_job_create(p, 0, &tr->job), PVR_OK);
-    cr_assert(run_threads(p, rank_body, tr, 120000), "%s at p %d did not finish", strategy, p);
+    cr_assert(pvrt_run_threads(p, rank_body, tr, 120000), "%s at p %d did not finish", strategy, p);
     pvr_loop_job_release(tr->job);
     for (int r = 0; r < p; r++) cr_assert_eq(tr->open_st[r], PVR_OK, "rank %d could not set up", r);
     for (int f = 0; f < nframes; f++) check_frame(tr, f);
@@ -554,7 +501,7 @@ static bad_run *bad_setup(int p)
 static void bad_check(bad_run *br, const char *what, int fault_rank, const char *own)
 {
     cr_assert_eq(pvr_loop_job_create(br->p, 0, &br->job), PVR_OK);
-    cr_assert(run_threads(br->p, bad_body, br, 60000), "a refusal did not end on every rank");
+    cr_assert(pvrt_run_threads(br->p, bad_body, br, 60000), "a refusal did not end on every rank");
     pvr_loop_job_release(br->job);
     for (int r = 0; r < br->p; r++) {
         const char *want = r == fault_rank && own ? own : what;
@@ -918,7 +865,7 @@ static void bounds_go(bounds_run *br)
     br->out = calloc(4 * (size_t)br->w * (size_t)br->h, sizeof(float));
     cr_assert(br->out);
     cr_assert_eq(pvr_loop_job_create(br->p, 0, &br->job), PVR_OK);
-    cr_assert(run_threads(br->p, bounds_body, br, 60000), "a bounds run did not end on every rank");
+    cr_assert(pvrt_run_threads(br->p, bounds_body, br, 60000), "a bounds run did not end on every rank");
     pvr_loop_job_release(br->job);
 }
 
@@ -1078,7 +1025,7 @@ static void stats_case(int p, int nan_rank)
     sr->p = p;
     sr->nan_rank = nan_rank;
     cr_assert_eq(pvr_loop_job_create(p, 0, &sr->job), PVR_OK);
-    cr_assert(run_threads(p, stats_body, sr, 60000), "stats at p %d did not end", p);
+    cr_assert(pvrt_run_threads(p, stats_body, sr, 60000), "stats at p %d did not end", p);
     pvr_loop_job_release(sr->job);
     for (int r = 0; r < p; r++) {
         const pvr_stats_summary *g = &sr->got[r];
