@@ -165,6 +165,15 @@ Test(api_null, decomp)
     pvr_decomp_node_get(d, 0, NULL);
     cr_assert_eq(pvr_camera_orbit(&cam, org, (double[3]){16, 16, 16}, 10, 10, 1, 30, 0, 8, 8), PVR_OK);
     cr_expect_eq(pvr_decomp_low_first(d, 1000, &cam, sp, org), 0);
+    /* exactly one past the last node and the last rank: refused, not read */
+    cr_expect_eq(pvr_decomp_low_first(d, pvr_decomp_nodes(d), &cam, sp, org), 0);
+    cr_expect_eq(pvr_decomp_low_first(d, -1, &cam, sp, org), 0);
+    memset(&nd, 0x55, sizeof nd);
+    pvr_decomp_node_get(d, pvr_decomp_nodes(d), &nd);
+    cr_expect(nd.n == 0 && nd.lo_child == -1 && nd.hi_child == -1, "node nnodes gave a node");
+    lo[0] = hi[0] = 7;
+    pvr_decomp_brick(d, 3, lo, hi);
+    cr_expect(lo[0] == 0 && hi[0] == 0, "rank 3 of 3 gave a box");
     pvr_decomp_order(d, NULL, sp, org, order); /* no camera: nothing written, no crash */
     pvr_decomp_destroy(d);
 }
