@@ -32,6 +32,7 @@ run $B/pvr-render $MR --tf mri-brain --eye 110,-40,330 --focus 64,64,42 --up 0,-
 # and holes), pre-integration at the same rate does not, 8 per voxel is
 # the reference.
 run $B/pvr-render builtin:ml:64 --tf docs/gallery/ml-band.json --rate 0.5 --azimuth 30 --elevation 30 -s 320x320 -q -o $OUT/ml-rate0.5.png
+run $B/pvr-render builtin:ml:64 --tf docs/gallery/ml-band.json --rate 0.5 --jitter --azimuth 30 --elevation 30 -s 320x320 -q -o $OUT/ml-jitter0.5.png
 run $B/pvr-render builtin:ml:64 --tf docs/gallery/ml-band.json --rate 0.5 --preint --azimuth 30 --elevation 30 -s 320x320 -q -o $OUT/ml-preint0.5.png
 run $B/pvr-render builtin:ml:64 --tf docs/gallery/ml-band.json --rate 8 --azimuth 30 --elevation 30 -s 320x320 -q -o $OUT/ml-rate8.png
 # Four shm ranks, each rank's part in its tint.
