@@ -23,7 +23,7 @@ PVR_WITH_SHM ?= 1
 
 OPT   ?= -O2 -g
 SAN   ?=
-WARN  := -Wall -Wextra -Werror
+WARN  := -Wall -Wextra -Wformat=2 -Werror
 CSTD  := -std=c99 -pedantic
 DEFS  := -D_POSIX_C_SOURCE=200809L -DPVR_VERSION='"$(VERSION)"'
 CPPFLAGS_ALL = -Iinclude -Ilib $(DEFS) -MMD -MP

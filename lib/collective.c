@@ -34,13 +34,14 @@
 #define COLL_TAG_GTABLE PVRI_TAG_GTABLE
 #define COLL_TAG_GDATA PVRI_TAG_GDATA
 
-static pvr_status coll_fail(pvr_transport *t, pvr_status s, const char *fmt, const char *what,
-                            int peer, unsigned long long a, unsigned long long b)
+/* pvri_transport_fail's message (checked as a format), then the handle is
+ * marked failed; returns s */
+static pvr_status coll_failed(pvr_transport *t, pvr_status s)
 {
-    pvri_transport_fail(t, s, fmt, what, peer, a, b);
     t->failed = 1;
     return s;
 }
+#define coll_fail(t, s, ...) coll_failed((t), pvri_transport_fail((t), (s), __VA_ARGS__))
 
 pvr_status pvr_bcast(pvr_transport *t, int root, void *buf, size_t len)
 {

@@ -15,6 +15,7 @@
 #include <pthread.h>
 #include <signal.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #if defined(__GLIBC__) || defined(__linux__)
 #include <malloc.h>
@@ -158,10 +159,19 @@ static void usage(FILE *f)
             "otherwise the last frame is written. Only rank 0 writes.\n");
 }
 
-static int fail(const char *fmt, const char *a, const char *b)
+/* fmt is always a literal of this file (a user string goes in an argument) */
+static int fail(const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 1, 2)))
+#endif
+    ;
+static int fail(const char *fmt, ...)
 {
+    va_list ap;
     fprintf(stderr, "%s: ", prog);
-    fprintf(stderr, fmt, a, b);
+    va_start(ap, fmt);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
     fputc('\n', stderr);
     return 2;
 }

@@ -46,6 +46,7 @@
 #include <netinet/in.h>
 #include <arpa/inet.h>
 #include <signal.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -247,9 +248,17 @@ typedef struct fault_ctx {
     int nenv;
 } fault_ctx;
 
-static void fault_addenv(fault_ctx *f, const char *fmt, const char *v)
+static void fault_addenv(fault_ctx *f, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+static void fault_addenv(fault_ctx *f, const char *fmt, ...)
 {
-    snprintf(f->envbuf[f->nenv], sizeof f->envbuf[0], fmt, v);
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(f->envbuf[f->nenv], sizeof f->envbuf[0], fmt, ap);
+    va_end(ap);
     f->env[f->nenv] = f->envbuf[f->nenv];
     f->nenv++;
     f->env[f->nenv] = NULL;
