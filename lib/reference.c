@@ -829,6 +829,24 @@ static int plan_cmp(const void *a, const void *b)
 }
 
 /*
+ * The calibration's and the verification's first step: a frame of at most
+ * cp->full_max pixels is one tile, the whole frame (pt[0], returns 0);
+ * otherwise returns the tile edge to plan with (cp->tile, or 16 below 256
+ * pixels on a side, else 32).
+ */
+static int plan_whole_or_tile(const pvr_camera *cam, const pvr_calib_params *cp, plan_tile *pt)
+{
+    if ((long)cam->width * cam->height <= cp->full_max) {
+        pt[0].r.x0 = pt[0].r.y0 = 0;
+        pt[0].r.x1 = cam->width;
+        pt[0].r.y1 = cam->height;
+        pt[0].w = 1;
+        return 0;
+    }
+    return cp->tile ? cp->tile : (cam->width < 256 || cam->height < 256) ? 16 : 32;
+}
+
+/*
  * Tiles of a W x H frame, rated on pv (the frame or a preview of it, any
  * size): content tiles sorted by activity and cut into K strata; from each
  * the most active (top) or a hashed one. Returns the number of tiles
@@ -1139,14 +1157,9 @@ pvr_status pvr_calibrate(const pvr_volume *v, const pvr_tf *tf, const pvr_camera
     k->frame_px = (double)cam->width * cam->height;
     hi[0] = v->dims[0] - 1; hi[1] = v->dims[1] - 1; hi[2] = v->dims[2] - 1;
     if ((s = pvr_brick_create(v, lo, hi, NULL, &k->b, err))) goto out;
-    T = cp.tile ? cp.tile : (cam->width < 256 || cam->height < 256) ? 16 : 32;
-    if ((long)cam->width * cam->height <= cp.full_max) {
+    T = plan_whole_or_tile(cam, &cp, pt);
+    if (!T) {
         nt = 1;
-        pt[0].r.x0 = pt[0].r.y0 = 0;
-        pt[0].r.x1 = cam->width;
-        pt[0].r.y1 = cam->height;
-        pt[0].w = 1;
-        T = 0;
     } else {
         pvr_camera pc = *cam;
         pvr_render_params prp = k->base;
@@ -1288,14 +1301,9 @@ pvr_status pvr_verify_frame(const pvr_volume *v, const pvr_tf *tf, const pvr_cam
         return pvr_err_set(err, PVR_EINVAL, "verify: tiles >= 1, tile >= 0, ref_frac in (0, 1]");
     memset(res, 0, sizeof *res);
     if (!(pt = calloc((size_t)cp.tiles, sizeof *pt))) return pvr_err_set(err, PVR_ENOMEM, "verify: out of memory");
-    T = cp.tile ? cp.tile : (cam->width < 256 || cam->height < 256) ? 16 : 32;
-    if ((long)cam->width * cam->height <= cp.full_max) {
+    T = plan_whole_or_tile(cam, &cp, pt);
+    if (!T) {
         nt = 1;
-        pt[0].r.x0 = pt[0].r.y0 = 0;
-        pt[0].r.x1 = cam->width;
-        pt[0].r.y1 = cam->height;
-        pt[0].w = 1;
-        T = 0;
     } else {
         nt = plan_tiles(frame, cam->width, cam->height, T, cp.tiles, 0, pt, &cov);
         if (nt < 0) {
