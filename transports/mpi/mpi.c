@@ -109,7 +109,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sched.h>
 #include <time.h>
+#include <unistd.h>
 #include <mpi.h>
 #include "pvr/transport_plugin.h"
 
@@ -213,17 +215,24 @@ static int mpitx_bytes_type(size_t len, MPI_Datatype *dt, int *count, int *owned
 }
 
 /* Poll-then-sleep backoff: busy for MPITX_SPIN_MS (latency), then
- * nanosleep from 1 us doubling to 1 ms (no core burnt on a silent peer). */
+ * nanosleep from 1 us doubling to 1 ms (no core burnt on a silent peer).
+ * When the node runs more ranks than it has cores (mpirun --oversubscribe),
+ * a busy poll takes the core from the very peer it waits for: there each
+ * poll of the spin window gives the core away (sched_yield), as Open MPI's
+ * own waits do when oversubscribed (mpi_yield_when_idle). */
 typedef struct mpitx_backoff {
     double t0, deadline;
     long sleep_ns;
+    int yield;
 } mpitx_backoff;
 
-static void mpitx_backoff_init(mpitx_backoff *b, int timeout_ms)
+static void mpitx_backoff_init(mpitx_backoff *b, const pvr_transport *t)
 {
+    long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
     b->t0 = pvri_now_ms();
-    b->deadline = b->t0 + (double)timeout_ms;
+    b->deadline = b->t0 + (double)t->timeout_ms;
     b->sleep_ns = 0;
+    b->yield = ncpu > 0 && t->node_size > ncpu;
 }
 
 /* 1 when the deadline has passed. */
@@ -231,7 +240,10 @@ static int mpitx_backoff_step(mpitx_backoff *b)
 {
     double now = pvri_now_ms();
     if (now >= b->deadline) return 1;
-    if (now - b->t0 < MPITX_SPIN_MS) return 0;
+    if (now - b->t0 < MPITX_SPIN_MS) {
+        if (b->yield) sched_yield();
+        return 0;
+    }
     if (b->sleep_ns == 0) b->sleep_ns = 1000;
     {
         struct timespec ts;
@@ -261,7 +273,7 @@ static pvr_status mpitx_wait_req(pvr_transport *t, MPI_Request *req, const char 
 {
     mpitx_backoff b;
     int flag = 0, rc;
-    mpitx_backoff_init(&b, t->timeout_ms);
+    mpitx_backoff_init(&b, t);
     for (;;) {
         rc = MPI_Test(req, &flag, MPI_STATUS_IGNORE);
         if (rc != MPI_SUCCESS) {
@@ -483,7 +495,7 @@ static pvr_status mpitx_xfer(pvr_transport *t, int dst, int stag, const void *sb
         }
     }
 
-    mpitx_backoff_init(&b, t->timeout_ms);
+    mpitx_backoff_init(&b, t);
     while (!send_done || recv_state != 2) {
         if (recv_state == 0) {
             MPI_Message msg;
