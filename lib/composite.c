@@ -742,30 +742,37 @@ size_t pvri_row_worst(int w)
     return 4 + 8 * (((size_t)w + 1) / 2) + 16 * (size_t)w;
 }
 
-int pvri_band_rows(int w)
+size_t pvri_chunk_bytes(int width, int height)
 {
-    size_t rows = (PVRI_CHUNK_BYTES - PVRI_PIECE_HDR) / pvri_row_worst(w < 1 ? 1 : w);
+    size_t b = 4 * (size_t)(width > 0 ? width : 0) * (size_t)(height > 0 ? height : 0); /* 16 w h / 4 */
+    b = b < PVRI_CHUNK_MIN ? PVRI_CHUNK_MIN : b > PVRI_CHUNK_MAX ? PVRI_CHUNK_MAX : b;
+    return b;
+}
+
+int pvri_band_rows(int w, size_t chunk)
+{
+    size_t rows = (chunk - PVRI_PIECE_HDR) / pvri_row_worst(w < 1 ? 1 : w);
     return rows < 1 ? 1 : rows > 65536 ? 65536 : (int)rows;
 }
 
-size_t pvri_chunk_cap(int width)
+size_t pvri_chunk_cap(int width, size_t chunk)
 {
     size_t one = PVRI_PIECE_HDR + pvri_row_worst(width < 1 ? 1 : width);
-    return one > PVRI_CHUNK_BYTES ? one : PVRI_CHUNK_BYTES;
+    return one > chunk ? one : chunk;
 }
 
-int pvri_stream_chunks(pvr_rect r)
+int pvri_stream_chunks(pvr_rect r, size_t chunk)
 {
     int rows;
     if (pvr_rect_empty(r)) return 1;
-    rows = pvri_band_rows(r.x1 - r.x0);
+    rows = pvri_band_rows(r.x1 - r.x0, chunk);
     return (r.y1 - r.y0 + rows - 1) / rows;
 }
 
 /* Band k of r (r not empty). */
-static pvr_rect band_of(pvr_rect r, int k)
+static pvr_rect band_of(pvr_rect r, int k, size_t chunk)
 {
-    int rows = pvri_band_rows(r.x1 - r.x0);
+    int rows = pvri_band_rows(r.x1 - r.x0, chunk);
     pvr_rect band = r;
     band.y0 = r.y0 + k * rows;
     band.y1 = band.y0 + rows < r.y1 ? band.y0 + rows : r.y1;
@@ -802,12 +809,13 @@ size_t pvri_chunk_pack(const pvr_image *img, pvr_rect r, int k, int allow_sparse
     pvr_rect band;
     int n, last;
     size_t len;
+    const size_t chunk = pvri_chunk_bytes(img->width, img->height);
     uint64_t px = 0;
     if (sparse) *sparse = 0;
     if (pixels) *pixels = 0;
     if (pvr_rect_empty(r)) return pvri_piece_pack(img, r, 0, buf, pixels, sparse);
-    n = pvri_stream_chunks(r);
-    band = band_of(r, k);
+    n = pvri_stream_chunks(r, chunk);
+    band = band_of(r, k, chunk);
     last = k >= n - 1;
     if (allow_sparse && (len = piece_pack_sparse(img, band, buf, PVRI_PIECE_HDR + (pvri_piece_bytes(band) - PVRI_PIECE_HDR) / 16 * pvri_wire_px_bytes(wire), &px, wire)) != 0) {
         if (sparse) *sparse = 1;
@@ -857,7 +865,7 @@ pvr_status pvri_stream_accept(pvri_comp *c, pvri_stream_in *in, int peer, const 
 pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, pvr_rect region, int tag,
                               const pvri_dst *into, int front)
 {
-    const size_t cap = pvri_chunk_cap(c->img->width);
+    const size_t chunk = pvri_chunk_bytes(c->img->width, c->img->height), cap = pvri_chunk_cap(c->img->width, chunk);
     unsigned char *sbuf = NULL, *rbuf = NULL, *raw = NULL, saved[PVRI_PIECE_HDR];
     const unsigned wire = wire_of_flags(c->flags);
     int nsend = 0, k = 0, in_place = 0, allow_sparse = 0;
@@ -869,7 +877,7 @@ pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, p
         if (!(sbuf = pvri_scratch_get(c->scratch, PVRI_SLOT_SEND, cap)))
             return pvr_err_set(c->err, PVR_ENOMEM, "composite: out of memory");
         in_place = comp_offers_in_place(c, send_r);
-        nsend = in_place ? 1 : pvri_stream_chunks(send_r);
+        nsend = in_place ? 1 : pvri_stream_chunks(send_r, chunk);
         allow_sparse = !in_place && !(c->flags & PVR_COMPOSITE_DENSE) && !pvr_rect_empty(send_r) &&
                        piece_sparse_pays(c->img, send_r);
         if (in_place && c->done_from) c->done_from[dst] = 1;
@@ -889,8 +897,8 @@ pvr_status pvri_comp_exchange(pvri_comp *c, int dst, pvr_rect send_r, int src, p
                 piece_header(sbuf, PVRI_PIECE_WINDOW, send_r);
                 slen = PVRI_PIECE_HDR;
                 px = (uint64_t)(send_r.x1 - send_r.x0) * (uint64_t)(send_r.y1 - send_r.y0);
-            } else if (!allow_sparse && !wire && (raw = band_in_place(c->img, band_of(send_r, k))) != NULL) {
-                pvr_rect band = band_of(send_r, k);
+            } else if (!allow_sparse && !wire && (raw = band_in_place(c->img, band_of(send_r, k, chunk))) != NULL) {
+                pvr_rect band = band_of(send_r, k, chunk);
                 memcpy(saved, raw, PVRI_PIECE_HDR);
                 piece_header(raw, PVRI_PIECE_DENSE | (k + 1 < nsend ? PVRI_PIECE_MORE : 0), band);
                 slen = pvri_piece_bytes(band);
@@ -1185,7 +1193,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
 {
     pvri_comp c;
     unsigned char ann[PVRI_PIECE_HDR], *all = NULL, *buf = NULL;
-    size_t *lens = NULL, off = 0, cap;
+    size_t *lens = NULL, off = 0, cap, chunk;
     pvr_rect full, *rs = NULL;
     pvr_status s, bad = PVR_OK;
     int p, rank, i, in_place = 0, annlen = 0, *xs = NULL, stop;
@@ -1218,7 +1226,8 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
         bad = pvr_err_set(err, PVR_EINVAL, "gather: rank %d needs an output image of the same size", root);
     memset(&c, 0, sizeof c);
     c.t = t; c.rank = rank; c.p = p; c.img = img; c.err = err; c.flags = flags; c.scratch = scratch;
-    cap = pvri_chunk_cap(img->width);
+    chunk = pvri_chunk_bytes(img->width, img->height);
+    cap = pvri_chunk_cap(img->width, chunk);
     if (!(buf = pvri_scratch_get(scratch, rank == root ? PVRI_SLOT_RECV : PVRI_SLOT_SEND, cap)) && !bad)
         bad = pvr_err_set(err, PVR_ENOMEM, "gather: out of memory");
     if (rank != root && buf) { /* no memory: an empty block, which rank 0 rejects */
@@ -1298,7 +1307,7 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
     /* step 2 */
     if (rank != root) {
         if (!in_place) {
-            int n = pvri_stream_chunks(piece), k, allow = !(flags & PVR_COMPOSITE_DENSE) && !pvr_rect_empty(piece) &&
+            int n = pvri_stream_chunks(piece, chunk), k, allow = !(flags & PVR_COMPOSITE_DENSE) && !pvr_rect_empty(piece) &&
                                                         piece_sparse_pays(img, piece);
             for (k = 0; k < n; k++) {
                 uint64_t px = 0;
@@ -1306,8 +1315,8 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
                 size_t len;
                 unsigned char *raw = NULL, saved[PVRI_PIECE_HDR];
                 pvr_status ss;
-                if (!allow && !wire && !pvr_rect_empty(piece) && (raw = band_in_place(img, band_of(piece, k))) != NULL) {
-                    pvr_rect band = band_of(piece, k);
+                if (!allow && !wire && !pvr_rect_empty(piece) && (raw = band_in_place(img, band_of(piece, k, chunk))) != NULL) {
+                    pvr_rect band = band_of(piece, k, chunk);
                     memcpy(saved, raw, PVRI_PIECE_HDR);
                     piece_header(raw, PVRI_PIECE_DENSE | (k + 1 < n ? PVRI_PIECE_MORE : 0), band);
                     len = pvri_piece_bytes(band);
@@ -1348,10 +1357,10 @@ static pvr_status gather_image(pvr_transport *t, pvr_image *img, pvr_rect piece,
                 act = pvr_rect_union(act, rs[i]);
                 continue;
             }
-            n = pvri_stream_chunks(rs[i]);
+            n = pvri_stream_chunks(rs[i], chunk);
             for (k = 0; k < n && !s; k++) {
                 size_t len = 0;
-                pvr_rect band = pvr_rect_empty(rs[i]) ? rs[i] : band_of(rs[i], k), got;
+                pvr_rect band = pvr_rect_empty(rs[i]) ? rs[i] : band_of(rs[i], k, chunk), got;
                 unsigned char *into = bad_piece ? NULL : band_in_place(out, band), saved[PVRI_PIECE_HDR];
                 const unsigned char *chunk = buf;
                 /* a full-width band lands in out where it belongs (a dense

@@ -187,8 +187,7 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf);
  * format word carries PVRI_PIECE_MORE when another band follows. Bands are
  * cut by the rectangle's width alone, never by content, so anyone who
  * knows r knows how many chunks come (the gather relies on it). No chunk
- * exceeds pvri_chunk_cap(image width) bytes: one zmq frame (256 KiB) for
- * images up to ~12,000 pixels wide. The receiver blends each chunk as it
+ * exceeds pvri_chunk_cap(image width, pvri_chunk_bytes(image)) bytes. The receiver blends each chunk as it
  * arrives, straight from its receive buffer, while the chunk is still in
  * cache, and the sender packs the next band only then: no image-sized
  * send or receive buffer exists on either side. A chunk's rows must start
@@ -197,16 +196,24 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf);
  * is one header-only dense chunk; an in-place piece one PVRI_PIECE_WINDOW
  * header, never chunked.
  */
-#define PVRI_CHUNK_BYTES ((size_t)256 << 10)
+/* Chunk size: a quarter of the image's float RGBA, at least
+ * PVRI_CHUNK_MIN and at most PVRI_CHUNK_MAX bytes; every rank composites
+ * images of the same size, so every rank derives the same size. Chunks
+ * of a fixed 256 KiB were the slowest choice on 11 of 12 copy-path cells
+ * measured (mpi, 512^2 and 1024^2, p = 2, 4, 8 on 2 cores): a message
+ * costs more than the overlap it buys once pieces are a few MiB. */
+#define PVRI_CHUNK_MIN ((size_t)256 << 10)
+#define PVRI_CHUNK_MAX ((size_t)4 << 20)
+size_t pvri_chunk_bytes(int width, int height);
 /* The most bytes a sparse row of w pixels can take (the bound a band of it
  * is sized with; its dense form is 16 w). */
 size_t pvri_row_worst(int w);
-/* Rows per band of a piece w pixels wide (>= 1). */
-int pvri_band_rows(int w);
+/* Rows per band of a piece w pixels wide (>= 1), chunks of `chunk` bytes. */
+int pvri_band_rows(int w, size_t chunk);
 /* Receive buffer size for chunks of an image `width` pixels wide. */
-size_t pvri_chunk_cap(int width);
+size_t pvri_chunk_cap(int width, size_t chunk);
 /* Chunks that a piece of rectangle r travels in (1 for an empty one). */
-int pvri_stream_chunks(pvr_rect r);
+int pvri_stream_chunks(pvr_rect r, size_t chunk);
 
 void pvri_dst_of_image(pvr_image *img, pvri_dst *d);
 

@@ -7,8 +7,9 @@
  * pieces scale the byte and blend terms alike), one rank per node, no
  * contention between pairs:
  *   a message of n bytes:  alpha * chunks(n) + beta * n, where a piece of n
- *                          bytes travels in chunks(n) = ceil(n / 256 KiB)
- *                          messages (composite.h, "Streams");
+ *                          bytes travels in chunks(n) = ceil(n / C)
+ *                          messages, C = pvri_chunk_bytes of the image
+ *                          (composite.h, "Streams");
  *   a blend of n pixels:   gamma * n;
  *   serial:       (p - 1) (msg(N b) + gamma N) at rank 0;
  *   direct-send:  p - 1 rounds of msg(N b / p) + gamma N / p;
@@ -38,13 +39,19 @@ void pvri_model_default(pvri_model *m)
     m->gamma = 1e-9;
 }
 
-static double chunks(double bytes)
+/* pvri_chunk_bytes for an image of n pixels (the model knows only n). */
+static double chunks(double n, double bytes)
 {
-    double c = ceil(bytes / (double)PVRI_CHUNK_BYTES);
+    double cb = 4 * n, c;
+    cb = cb < (double)PVRI_CHUNK_MIN ? (double)PVRI_CHUNK_MIN : cb > (double)PVRI_CHUNK_MAX ? (double)PVRI_CHUNK_MAX : cb;
+    c = ceil(bytes / cb);
     return c < 1 ? 1 : c;
 }
 
-static double msg(const pvri_model *m, double bytes) { return m->alpha * chunks(bytes) + m->beta * bytes; }
+static double msg(const pvri_model *m, double n, double bytes)
+{
+    return m->alpha * chunks(n, bytes) + m->beta * bytes;
+}
 
 static double log2i(int p)
 {
@@ -56,7 +63,7 @@ static double log2i(int p)
 static double gather(const pvri_model *m, int p, double n, double b, int serial)
 {
     double t = 3 * log2i(p) * m->alpha;
-    if (!serial) t += (p - 1) * chunks(n * b / p) * m->alpha + m->beta * n * b * (1.0 - 1.0 / p);
+    if (!serial) t += (p - 1) * chunks(n, n * b / p) * m->alpha + m->beta * n * b * (1.0 - 1.0 / p);
     return t;
 }
 
@@ -64,16 +71,16 @@ double pvri_model_time(const pvri_model *m, const char *name, int p, double n, d
 {
     double t = 0;
     if (p <= 1) return 0;
-    if (!strcmp(name, "serial")) return (p - 1) * (msg(m, n * b) + m->gamma * n) + gather(m, p, n, b, 1);
-    if (!strcmp(name, "direct-send")) return (p - 1) * (msg(m, n * b / p) + m->gamma * n / p) + gather(m, p, n, b, 0);
+    if (!strcmp(name, "serial")) return (p - 1) * (msg(m, n, n * b) + m->gamma * n) + gather(m, p, n, b, 1);
+    if (!strcmp(name, "direct-send")) return (p - 1) * (msg(m, n, n * b / p) + m->gamma * n / p) + gather(m, p, n, b, 0);
     if (!strcmp(name, "binary-swap")) {
         int q = 1;
         double r = n;
         while (2 * q <= p) q *= 2;
-        if (q != p) t += msg(m, n * b) + m->gamma * n;
+        if (q != p) t += msg(m, n, n * b) + m->gamma * n;
         for (; q > 1; q /= 2) {
             r /= 2;
-            t += msg(m, r * b) + m->gamma * r;
+            t += msg(m, n, r * b) + m->gamma * r;
         }
         return t + gather(m, p, n, b, 0);
     }
@@ -84,7 +91,7 @@ double pvri_model_time(const pvri_model *m, const char *name, int p, double n, d
         if (pvri_radixk_parse(param, &target, k, &km)) return INFINITY;
         if (km == 0) km = pvri_radixk_factor(p, target, k);
         for (i = 0; i < km; i++) {
-            t += (k[i] - 1) * (msg(m, r * b / k[i]) + m->gamma * r / k[i]);
+            t += (k[i] - 1) * (msg(m, n, r * b / k[i]) + m->gamma * r / k[i]);
             r /= k[i];
         }
         return t + gather(m, p, n, b, 0);

@@ -1050,13 +1050,21 @@ ParameterizedTest(struct comp_param *prm, composite, early_termination_across_br
 }
 
 /* "auto" follows the model's default network (model.c): the same pick on
- * every rank, one of its candidates, radix-k while the image's bytes
- * dominate, binary-swap once latency does (many ranks, small pieces). */
+ * every rank, one of its candidates; while the image's bytes dominate
+ * (p = 8, 1024^2) radix-k and binary-swap move the same bytes and differ by
+ * a few message latencies, and binary-swap wins once latency does (many
+ * ranks, small pieces). */
 Test(radixk, auto_follows_the_model)
 {
     pvri_model m;
     pvri_model_default(&m);
-    cr_expect_str_eq(pvri_model_best(&m, 8, 1024.0 * 1024, 16), "radix-k");
+    {
+        double tr = pvri_model_time(&m, "radix-k", 8, 1024.0 * 1024, 16);
+        double tbs = pvri_model_time(&m, "binary-swap", 8, 1024.0 * 1024, 16);
+        const char *b = pvri_model_best(&m, 8, 1024.0 * 1024, 16);
+        cr_expect(!strcmp(b, "radix-k") || !strcmp(b, "binary-swap"), "p=8 1024^2: %s", b);
+        cr_expect_leq(fabs(tr - tbs), 0.01 * tbs, "p=8 1024^2: radix-k %g s, binary-swap %g s", tr, tbs);
+    }
     cr_expect_str_eq(pvri_model_best(&m, 65536, 512.0 * 512, 16), "binary-swap");
     for (int p = 2; p <= 65536; p *= 2) {
         const char *b = pvri_model_best(&m, p, 1024.0 * 1024, 16);

@@ -502,9 +502,9 @@ Test(codec, wire_chunks_blend_as_their_round_trip)
                 pvr_image *src = tc_image(w, h), *rt = tc_image(w, h), *d1 = tc_image(w, h), *d2 = tc_image(w, h),
                           *c1 = tc_image(w, h);
                 pvr_rect full = {0, 0, w, h}, r = {3, 1, w - 2, h - 1};
-                size_t cap = pvri_chunk_cap(w);
+                size_t chunk = pvri_chunk_bytes(w, h), cap = pvri_chunk_cap(w, chunk);
                 unsigned char *buf = malloc(cap), *ref = malloc(pvri_piece_bytes(r));
-                int n = pvri_stream_chunks(r), k, sparse_any = 0;
+                int n = pvri_stream_chunks(r, chunk), k, sparse_any = 0;
                 cr_assert(buf && ref);
                 cr_assert_gt(n, 1, "%dx%d: want several chunks", w, h);
                 tc_fill(src, fills[f]);
