@@ -1,6 +1,6 @@
 /*
- * raycast_simd.c - ray packets: 8 rays at a time with AVX2, 4 with SSE2,
- * chosen at run time; the one file with instruction-set specific code
+ * raycast_simd.c - ray packets: 8 rays at a time with AVX2 (or the same
+ * with AVX-512VL's 32 registers), 4 with SSE2, chosen at run time; the one file with instruction-set specific code
  * (intrinsics in functions marked with their target, so the rest of the
  * library stays plain C99 and runs on any x86-64; elsewhere, or with a
  * compiler without these extensions, only the scalar path exists).
@@ -44,7 +44,10 @@
 
 const char *pvri_simd_name(int path)
 {
-    return path == PVRI_SIMD_AVX2 ? "avx2" : path == PVRI_SIMD_SSE2 ? "sse2" : "scalar";
+    return path == PVRI_SIMD_AVX512 ? "avx512"
+           : path == PVRI_SIMD_AVX2 ? "avx2"
+           : path == PVRI_SIMD_SSE2 ? "sse2"
+                                    : "scalar";
 }
 
 int pvri_simd_path(void)
@@ -55,9 +58,15 @@ int pvri_simd_path(void)
     __builtin_cpu_init();
     if (__builtin_cpu_supports("sse2")) best = PVRI_SIMD_SSE2;
     if (__builtin_cpu_supports("avx2")) best = PVRI_SIMD_AVX2;
+    if (best == PVRI_SIMD_AVX2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+        __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw"))
+        best = PVRI_SIMD_AVX512;
 #endif
     if (!e || !*e) return best;
-    want = strcmp(e, "scalar") == 0 ? PVRI_SIMD_SCALAR : strcmp(e, "sse2") == 0 ? PVRI_SIMD_SSE2 : best;
+    want = strcmp(e, "scalar") == 0 ? PVRI_SIMD_SCALAR
+           : strcmp(e, "sse2") == 0 ? PVRI_SIMD_SSE2
+           : strcmp(e, "avx2") == 0 ? PVRI_SIMD_AVX2
+                                    : best;
     return want < best ? want : best;
 }
 
@@ -346,6 +355,27 @@ PK_FN int step_avx2(pk_lanes *L, int mask)
 
 #include "packet_kernel.h"
 
+/* --- AVX-512VL: the same 8 lanes, the same instructions, 32 registers ------
+ * The phong loop keeps some 40 vectors live (the 16-voxel rows, the 16
+ * stencil pairs, fractions, colour); with AVX2's 16 registers gcc spills
+ * them to the stack on every sample. Compiled for AVX-512VL, the very same
+ * 256-bit operations (EVEX-encoded) have ymm16-31 too: no spills, the same
+ * bits (no fused multiply-add either: -ffp-contract=off). positions and
+ * step are AVX2's, inlined here with this target. */
+#undef PK_FN
+#undef PK_ENTRY
+#undef PK_INL
+#undef PK
+#define PK_FN static inline __attribute__((target("avx2,avx512f,avx512vl,avx512dq,avx512bw"), always_inline))
+#define PK_INL static inline __attribute__((target("avx2,avx512f,avx512vl,avx512dq,avx512bw"), always_inline))
+#define PK_ENTRY static __attribute__((target("avx2,avx512f,avx512vl,avx512dq,avx512bw")))
+#define PK(n) n##_avx512
+#define positions_avx512 positions_avx2
+#define step_avx512 step_avx2
+#include "packet_kernel.h"
+#undef positions_avx512
+#undef step_avx512
+
 #undef W
 #undef VF
 #undef VI
@@ -545,7 +575,7 @@ __attribute__((target("avx2"))) static inline void shade_run_avx2(const void *vo
 void pvri_shade_run(int path, const void *vox, int type, ptrdiff_t idx, int n, ptrdiff_t sy, ptrdiff_t sz,
                     const float s[3], const float L[3], float ka, float kd, float qs, uint16_t *shade)
 {
-    if (path != PVRI_SIMD_AVX2) {
+    if (path != PVRI_SIMD_AVX2 && path != PVRI_SIMD_AVX512) {
         shade_run_scalar(vox, type, idx, n, sy, sz, s, L, ka, kd, qs, shade);
         return;
     }
@@ -563,20 +593,23 @@ void pvri_shade_run(int path, const void *vox, int type, ptrdiff_t idx, int n, p
 typedef void (*pk_fn)(const ray_ctx *, const pvri_rays *, uint64_t *, uint64_t *, uint64_t *);
 
 /* [path - 1][shading][voxel type] */
-static const pk_fn pk_table[2][3][4] = {
+static const pk_fn pk_table[3][3][4] = {
     {{none_u8_sse2, none_i16_sse2, none_u16_sse2, none_f32_sse2},
      {gouraud_u8_sse2, gouraud_i16_sse2, gouraud_u16_sse2, gouraud_f32_sse2},
      {phong_u8_sse2, phong_i16_sse2, phong_u16_sse2, phong_f32_sse2}},
     {{none_u8_avx2, none_i16_avx2, none_u16_avx2, none_f32_avx2},
      {gouraud_u8_avx2, gouraud_i16_avx2, gouraud_u16_avx2, gouraud_f32_avx2},
      {phong_u8_avx2, phong_i16_avx2, phong_u16_avx2, phong_f32_avx2}},
+    {{none_u8_avx512, none_i16_avx512, none_u16_avx512, none_f32_avx512},
+     {gouraud_u8_avx512, gouraud_i16_avx512, gouraud_u16_avx512, gouraud_f32_avx512},
+     {phong_u8_avx512, phong_i16_avx512, phong_u16_avx512, phong_f32_avx512}},
 };
 
 int pvri_cast_packets(int path, const ray_ctx *c, int mode, const pvri_rays *r, uint64_t *nsamp, uint64_t *nterm,
                       uint64_t *nskip)
 {
     const pvr_brick *b = c->b;
-    if (path != PVRI_SIMD_SSE2 && path != PVRI_SIMD_AVX2) return 0;
+    if (path != PVRI_SIMD_SSE2 && path != PVRI_SIMD_AVX2 && path != PVRI_SIMD_AVX512) return 0;
     if (mode < 0 || mode > 2 || c->type < 0 || c->type > 3) return 0;
     /* byte offsets of every voxel read, stencil and padding included, fit in 31 bits */
     if (b->nvox > (size_t)(0x7fffffff - 64) / b->esize) return 0;

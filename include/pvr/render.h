@@ -216,10 +216,11 @@ pvr_status pvr_brick_nonempty_cells(pvr_brick *b, const pvr_tf *tf, const pvr_re
 pvr_status pvr_brick_sample(pvr_brick *b, const double p[3], double *value, double grad[3]);
 
 /* The instruction set pvr_render_brick casts point-sampled rays with, in
- * packets: "avx2" (8 rays), "sse2" (4) or "scalar" (one at a time; also
- * pre-integration, always). The best the CPU has, or a lower one named by
- * the environment variable PVR_SIMD=scalar|sse2|avx2; every path gives
- * the same image and counters. */
+ * packets: "avx512" (8 rays, AVX-512VL's 32 registers), "avx2" (8 rays),
+ * "sse2" (4) or "scalar" (one at a time; also pre-integration, always).
+ * The best the CPU has, or a lower one named by the environment variable
+ * PVR_SIMD=scalar|sse2|avx2|avx512; every path gives the same image and
+ * counters. */
 const char *pvr_render_simd(void);
 
 /* Opacity correction a' = 1 - (1 - a)^r for step ratio r = dt/dt_ref,

@@ -1,5 +1,5 @@
 /*
- * test_simd.c - every ray-packet path the CPU has (PVR_SIMD=sse2, avx2)
+ * test_simd.c - every ray-packet path the CPU has (PVR_SIMD=sse2, avx2, avx512)
  * against the scalar path: the same pixels (within 1e-6; by construction
  * the same bits) and the same counters (samples, skips, terminations,
  * preshaded voxels), for every shading mode and voxel type, with and
@@ -17,7 +17,7 @@
 #include <string.h>
 #include "pvr/pvr.h"
 
-static const char *const paths[] = {"sse2", "avx2"};
+static const char *const paths[] = {"sse2", "avx2", "avx512"};
 
 /* Selects a path for the renders that follow; 0 when the CPU lacks it. */
 static int use_path(const char *name)
@@ -277,9 +277,16 @@ Test(simd, the_environment_chooses_the_path)
     const char *best;
     unsetenv("PVR_SIMD");
     best = pvr_render_simd();
-    cr_expect(!strcmp(best, "avx2") || !strcmp(best, "sse2") || !strcmp(best, "scalar"), "path %s", best);
+    cr_expect(!strcmp(best, "avx512") || !strcmp(best, "avx2") || !strcmp(best, "sse2") || !strcmp(best, "scalar"),
+              "path %s", best);
     setenv("PVR_SIMD", "scalar", 1);
     cr_expect_str_eq(pvr_render_simd(), "scalar");
+    if (!strcmp(best, "avx512")) { /* each lower path can be named */
+        setenv("PVR_SIMD", "avx2", 1);
+        cr_expect_str_eq(pvr_render_simd(), "avx2");
+        setenv("PVR_SIMD", "sse2", 1);
+        cr_expect_str_eq(pvr_render_simd(), "sse2");
+    }
     setenv("PVR_SIMD", "no-such-isa", 1);
     cr_expect_str_eq(pvr_render_simd(), best);
     unsetenv("PVR_SIMD");
