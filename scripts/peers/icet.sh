@@ -1,10 +1,15 @@
 #!/bin/sh
 # make bench-peers-icet: pvr's compositors against IceT's on the same
 # synthetic images, sizes, sparsity and p, in the same run.
-#   1. installs Debian's paraview-dev when missing (it ships IceT 2.2 as
-#      libvtkIceTCore / libvtkIceTMPI with headers under vtkicet/),
+#   1. unpacks IceT 2.2 from Debian's paraview and paraview-dev packages
+#      (libvtkIceTCore / libvtkIceTMPI, headers under vtkicet/) into
+#      BUILD/peers/icet-root with apt-get download + dpkg -x, without
+#      installing them: installing paraview-dev pulls in python3-paraview,
+#      which Conflicts with python3-vtk9, so apt would replace the VTK 9.1
+#      the VTK peer is meant to measure by ParaView's VTK 9.2 (3-4x slower
+#      on its scene here). An installed paraview-dev is used as it is.
 #   2. builds BUILD/peers/icet_peer (scripts/peers/icet_peer.c) against it
-#      and BUILD/lib/libpvr.a, finding IceT's files with dpkg -L,
+#      and BUILD/lib/libpvr.a,
 #   3. runs pvr-bench composite --peer icet over the copy path
 #      (PVR_MPI_NO_SHARED=1) and zmq, writing BUILD/peers/icet.csv and a
 #      table of the ratios (scripts/peers/icet_ratios.py).
@@ -18,19 +23,30 @@ OUT="$BUILD/peers"
 mkdir -p "$OUT"
 st=$(dpkg-query -W -f='${Status}' paraview-dev 2>/dev/null || true)
 case "$st" in
-*"install ok installed"*) ;;
+*"install ok installed"*)
+    hdr=$(dpkg -L paraview-dev | grep '/vtkicet/.*/IceT.h$' | head -1)
+    core=$(dpkg -L paraview-dev paraview libparaview5.11 2>/dev/null | grep 'libvtkIceTCore[^/]*\.so$' | head -1)
+    ;;
 *)
-    echo "bench-peers-icet: installing paraview-dev (IceT)"
-    SUDO=""
-    [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq paraview-dev >/dev/null
+    ROOT="$OUT/icet-root"
+    hdr=$(find "$ROOT" -path '*/vtkicet/*/IceT.h' 2>/dev/null | head -1)
+    core=$(find "$ROOT" -name 'libvtkIceTCore*.so' 2>/dev/null | head -1)
+    if [ -z "$hdr" ] || [ -z "$core" ]; then
+        echo "bench-peers-icet: unpacking IceT from Debian's paraview, paraview-dev into $ROOT (not installed)"
+        SUDO=""
+        [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+        DEBIAN_FRONTEND=noninteractive $SUDO apt-get update -qq
+        rm -rf "$OUT/icet-debs" && mkdir -p "$OUT/icet-debs" "$ROOT"
+        (cd "$OUT/icet-debs" && apt-get download -qq paraview paraview-dev >/dev/null)
+        for d in "$OUT"/icet-debs/*.deb; do dpkg -x "$d" "$ROOT"; done
+        rm -rf "$OUT/icet-debs"
+        hdr=$(find "$ROOT" -path '*/vtkicet/*/IceT.h' | head -1)
+        core=$(find "$ROOT" -name 'libvtkIceTCore*.so' | head -1)
+    fi
     ;;
 esac
-hdr=$(dpkg -L paraview-dev | grep '/vtkicet/.*/IceT.h$' | head -1)
-core=$(dpkg -L paraview-dev libparaview5.11 2>/dev/null | grep 'libvtkIceTCore[^/]*\.so$' | head -1)
-[ -n "$core" ] || core=$(ls /usr/lib/*/libvtkIceTCore*.so 2>/dev/null | head -1)
-mpil=$(dirname "$core")/$(basename "$core" | sed 's/Core/MPI/')
+mpil=""
+[ -n "$core" ] && mpil=$(dirname "$core")/$(basename "$core" | sed 's/Core/MPI/')
 if [ -z "$hdr" ] || [ ! -f "$core" ] || [ ! -f "$mpil" ]; then
     echo "bench-peers-icet: IceT headers or libraries not found (IceT.h: '$hdr', core: '$core')" >&2
     exit 1
