@@ -35,6 +35,13 @@ struct pvr_tf {
     double unit_k;   /* bound (pvr_tf_bind_volume): reference step / distance; 0 unbound */
 };
 
+/* pvr_opacity_correct(pvr_tf_eval(tf, x, range)[3], r) and its colour, for
+ * a ray's successive samples (the double reference): the unit-distance and
+ * step corrections in one power (equal up to rounding), and each curve's
+ * segment search started from hint[0] (colour) and hint[1] (opacity), which
+ * the caller keeps per ray (start them at 0). */
+void pvri_tf_eval_step(const pvr_tf *tf, double x, const double range[2], double r, int hint[2], double rgba[4]);
+
 struct pvr_image {
     int width, height;
     pvr_rect active;

@@ -271,7 +271,7 @@ static void ref_ray(const ref_ctx *c, const double org[3], const double dir[3], 
     const pvr_volume *v = c->v;
     double po[3], pd[3], t0 = -INFINITY, t1 = INFINITY, C[3] = {0, 0, 0}, A = 0, H[3], hn, t;
     long k, n;
-    int a;
+    int a, hint[2] = {0, 0};
     out[0] = out[1] = out[2] = out[3] = 0;
     for (a = 0; a < 3; a++) {
         po[a] = (org[a] - v->origin[a]) / v->spacing[a];
@@ -317,8 +317,8 @@ static void ref_ray(const ref_ctx *c, const double org[3], const double dir[3], 
         ref_sample(c, p, &u, lit ? g : NULL);
         if (u != u) continue;
         x = c->range[0] + u * (c->range[1] - c->range[0]);
-        pvr_tf_eval(c->tf, x, c->range, rgba);
-        al = pvr_opacity_correct(rgba[3], c->r);
+        pvri_tf_eval_step(c->tf, x, c->range, c->r, hint, rgba);
+        al = rgba[3];
         if (!(al > 0)) continue;
         if (lit) {
             double gn = sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);

@@ -321,6 +321,33 @@ static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, doub
     }
 }
 
+/* tf_eval_pts starting from segment *hint: a ray's next sample mostly
+ * lies in the segment of the last one, so the search is skipped there.
+ * The segment p[lo] <= x < p[lo + 1] is unique, so the result is
+ * tf_eval_pts's to the bit. */
+static void tf_eval_pts_hint(const pvri_tf_point *p, int n, int ncomp, double x, double *out, int *hint)
+{
+    int lo = *hint, c;
+    if (x < p[0].x || x >= p[n - 1].x || lo < 0 || lo >= n - 1 || !(p[lo].x <= x && x < p[lo + 1].x)) {
+        int hi = n - 1;
+        if (x < p[0].x || x >= p[n - 1].x) {
+            tf_eval_pts(p, n, ncomp, x, out);
+            return;
+        }
+        lo = 0;
+        while (hi - lo > 1) {
+            int mid = (lo + hi) / 2;
+            if (p[mid].x <= x) lo = mid; else hi = mid;
+        }
+        *hint = lo;
+    }
+    {
+        const int hi = lo + 1;
+        double w = p[hi].x > p[lo].x ? (x - p[lo].x) / (p[hi].x - p[lo].x) : 1.0;
+        for (c = 0; c < ncomp; c++) out[c] = p[lo].v[c] + w * (p[hi].v[c] - p[lo].v[c]);
+    }
+}
+
 /* Opacity over a unit distance to opacity per reference step, once bound
  * (1 - (1 - a)^k, k = step / distance; exact at 0 and 1). */
 static double tf_unit_correct(const pvr_tf *tf, double a)
@@ -383,6 +410,27 @@ void pvr_tf_eval(const pvr_tf *tf, double x, const double range[2], double rgba[
     if (tf->nalpha) tf_eval_pts(tf->alpha, tf->nalpha, 1, u, rgba + 3);
     else rgba[3] = 0.0;
     rgba[3] = tf_unit_correct(tf, rgba[3]);
+}
+
+void pvri_tf_eval_step(const pvr_tf *tf, double x, const double range[2], double r, int hint[2], double rgba[4])
+{
+    double u, a, k;
+    if (!tf) {
+        rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0.0;
+        return;
+    }
+    u = tf_pos(tf, x, range);
+    if (isnan(u)) {
+        rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0.0;
+        return;
+    }
+    if (tf->nrgb) tf_eval_pts_hint(tf->rgb, tf->nrgb, 3, u, rgba, &hint[0]);
+    else rgba[0] = rgba[1] = rgba[2] = 1.0;
+    a = 0.0;
+    if (tf->nalpha) tf_eval_pts_hint(tf->alpha, tf->nalpha, 1, u, &a, &hint[1]);
+    /* tf_unit_correct, then the step's correction, in one power */
+    k = tf->unit_d > 0 && tf->unit_k > 0 ? tf->unit_k * r : r;
+    rgba[3] = !(a > 0) ? 0.0 : a >= 1.0 ? 1.0 : -expm1(k * log1p(-a));
 }
 
 double pvr_tf_max_alpha(const pvr_tf *tf, double x0, double x1, const double range[2])
