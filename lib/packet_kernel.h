@@ -262,12 +262,14 @@ PK_FN void PK(cast)(const ray_ctx *c, const int mode, const int type, const pvri
 
 #undef VLERP
 
-/* The instance's entry points, one per (shading, voxel type). */
+/* The instance's entry points, one per (shading, voxel type); phong's
+ * alone where PK_PHONG_ONLY is defined. */
 #define PK_ENTRY1(NAME, MODE, TYPE)                                                                                \
     PK_ENTRY void PK(NAME)(const ray_ctx *c, const pvri_rays *r, uint64_t *n, uint64_t *t, uint64_t *s)           \
     {                                                                                                              \
         PK(cast)(c, MODE, TYPE, r, n, t, s);                                                                       \
     }
+#ifndef PK_PHONG_ONLY
 PK_ENTRY1(none_u8, PVR_SHADE_NONE, PVR_UINT8)
 PK_ENTRY1(none_i16, PVR_SHADE_NONE, PVR_INT16)
 PK_ENTRY1(none_u16, PVR_SHADE_NONE, PVR_UINT16)
@@ -276,6 +278,7 @@ PK_ENTRY1(gouraud_u8, PVR_SHADE_GOURAUD, PVR_UINT8)
 PK_ENTRY1(gouraud_i16, PVR_SHADE_GOURAUD, PVR_INT16)
 PK_ENTRY1(gouraud_u16, PVR_SHADE_GOURAUD, PVR_UINT16)
 PK_ENTRY1(gouraud_f32, PVR_SHADE_GOURAUD, PVR_FLOAT32)
+#endif
 PK_ENTRY1(phong_u8, PVR_SHADE_PHONG, PVR_UINT8)
 PK_ENTRY1(phong_i16, PVR_SHADE_PHONG, PVR_INT16)
 PK_ENTRY1(phong_u16, PVR_SHADE_PHONG, PVR_UINT16)

@@ -199,8 +199,8 @@ static inline int skip_cell(const ray_ctx *c, const double po[3], const double p
 /* --- ray packets (raycast_simd.c) ------------------------------------------ */
 
 /* The paths a render can take: one ray at a time in C, or packets of 4
- * (SSE2) or 8 (AVX2; AVX512: the same 8 lanes with AVX-512VL's 32
- * registers) rays. */
+ * (SSE2) or 8 (AVX2; AVX512: phong's 8 lanes with AVX-512VL's 32
+ * registers, AVX2's loops otherwise) rays. */
 enum { PVRI_SIMD_SCALAR = 0, PVRI_SIMD_SSE2 = 1, PVRI_SIMD_AVX2 = 2, PVRI_SIMD_AVX512 = 3 };
 
 /* The path for this process: the best the CPU has (__builtin_cpu_supports),

@@ -355,13 +355,16 @@ PK_FN int step_avx2(pk_lanes *L, int mask)
 
 #include "packet_kernel.h"
 
-/* --- AVX-512VL: the same 8 lanes, the same instructions, 32 registers ------
+/* --- AVX-512VL: phong's 8 lanes, the same instructions, 32 registers -------
  * The phong loop keeps some 40 vectors live (the 16-voxel rows, the 16
  * stencil pairs, fractions, colour); with AVX2's 16 registers gcc spills
  * them to the stack on every sample. Compiled for AVX-512VL, the very same
- * 256-bit operations (EVEX-encoded) have ymm16-31 too: no spills, the same
- * bits (no fused multiply-add either: -ffp-contract=off). positions and
- * step are AVX2's, inlined here with this target. */
+ * 256-bit operations (EVEX-encoded) have ymm16-31 too: fewer spills
+ * (167 -> 123 vector stack references in phong_u8), the same bits (no
+ * fused multiply-add either: -ffp-contract=off), 12% less time on a Zen 4
+ * EPYC. The unshaded and gouraud loops fit AVX2's registers and measured
+ * no faster, so the avx512 path runs AVX2's for them. positions and step
+ * are AVX2's, inlined here with this target. */
 #undef PK_FN
 #undef PK_ENTRY
 #undef PK_INL
@@ -372,7 +375,9 @@ PK_FN int step_avx2(pk_lanes *L, int mask)
 #define PK(n) n##_avx512
 #define positions_avx512 positions_avx2
 #define step_avx512 step_avx2
+#define PK_PHONG_ONLY
 #include "packet_kernel.h"
+#undef PK_PHONG_ONLY
 #undef positions_avx512
 #undef step_avx512
 
@@ -600,8 +605,8 @@ static const pk_fn pk_table[3][3][4] = {
     {{none_u8_avx2, none_i16_avx2, none_u16_avx2, none_f32_avx2},
      {gouraud_u8_avx2, gouraud_i16_avx2, gouraud_u16_avx2, gouraud_f32_avx2},
      {phong_u8_avx2, phong_i16_avx2, phong_u16_avx2, phong_f32_avx2}},
-    {{none_u8_avx512, none_i16_avx512, none_u16_avx512, none_f32_avx512},
-     {gouraud_u8_avx512, gouraud_i16_avx512, gouraud_u16_avx512, gouraud_f32_avx512},
+    {{none_u8_avx2, none_i16_avx2, none_u16_avx2, none_f32_avx2},
+     {gouraud_u8_avx2, gouraud_i16_avx2, gouraud_u16_avx2, gouraud_f32_avx2},
      {phong_u8_avx512, phong_i16_avx512, phong_u16_avx512, phong_f32_avx512}},
 };
 
