@@ -15,6 +15,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 #include "pvr/transport_plugin.h"
 
 #ifdef PVR_WITH_MPI
@@ -74,6 +75,12 @@ double pvri_now_ms(void)
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec * 1e3 + (double)ts.tv_nsec * 1e-6;
+}
+
+int pvri_host_has_cores_for(int ranks)
+{
+    long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
+    return ncpu > 0 && ranks <= ncpu;
 }
 
 pvr_status pvri_transport_fail(pvr_transport *t, pvr_status s, const char *fmt, ...)

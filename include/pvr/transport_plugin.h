@@ -118,6 +118,12 @@ pvr_status pvri_transport_fail(pvr_transport *t, pvr_status s, const char *fmt, 
 /* Monotonic clock in milliseconds, for backend timeouts. */
 double pvri_now_ms(void);
 
+/* 1 when `ranks` ranks on this host can each have a core of their own
+ * (the online cores are known and at least as many); 0 when they share
+ * cores, where a busy wait takes the core from the very peer it waits
+ * for. Backends ask once, at open. */
+int pvri_host_has_cores_for(int ranks);
+
 #ifdef __cplusplus
 }
 #endif

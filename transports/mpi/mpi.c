@@ -111,7 +111,6 @@
 #include <string.h>
 #include <sched.h>
 #include <time.h>
-#include <unistd.h>
 #include <mpi.h>
 #include "pvr/transport_plugin.h"
 
@@ -133,6 +132,7 @@ struct mpitx {
     int have_win, win_locked;
     size_t win_len;
     int one_node;           /* every rank shares memory with us */
+    int shared_cores;       /* this node runs more ranks than it has cores: waits yield */
     int win_shared;         /* win came from MPI_Win_allocate_shared */
     void **peer_base;       /* win_shared: every rank's window, mapped here */
     int opened;             /* open succeeded */
@@ -226,13 +226,12 @@ typedef struct mpitx_backoff {
     int yield;
 } mpitx_backoff;
 
-static void mpitx_backoff_init(mpitx_backoff *b, const pvr_transport *t)
+static void mpitx_backoff_init(mpitx_backoff *b, pvr_transport *t)
 {
-    long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
     b->t0 = pvri_now_ms();
     b->deadline = b->t0 + (double)t->timeout_ms;
     b->sleep_ns = 0;
-    b->yield = ncpu > 0 && t->node_size > ncpu;
+    b->yield = ((struct mpitx *)pvri_tstate(t))->shared_cores;
 }
 
 /* 1 when the deadline has passed. */
@@ -389,6 +388,7 @@ static pvr_status mpitx_open(pvr_transport *t, const pvr_transport_config *cfg)
         if (nsize > 0) {
             t->node_size = nsize;
             t->node_rank = nrank;
+            st->shared_cores = !pvri_host_has_cores_for(nsize);
         }
         st->one_node = nsize == t->size && cfg->mpi_shared != PVR_KNOB_OFF;
         if (!st->one_node) t->caps_off |= PVR_CAP_LOADSTORE;

@@ -574,8 +574,7 @@ static pvr_status shmtx_open(pvr_transport *t, const pvr_transport_config *cfg)
     {
         /* spin before sleeping only when every rank can have a core;
          * cfg->shm_spin_us (or PVR_SHM_SPIN_US, 0 = never) overrides */
-        long ncpu = sysconf(_SC_NPROCESSORS_ONLN);
-        s->spin_us = ncpu > 0 && p <= ncpu ? SHMTX_SPIN_US : 0;
+        s->spin_us = pvri_host_has_cores_for(p) ? SHMTX_SPIN_US : 0;
         if (cfg->shm_spin_us > 0) s->spin_us = cfg->shm_spin_us;
         else if (cfg->shm_spin_us < 0) s->spin_us = 0;
     }
