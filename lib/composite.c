@@ -742,11 +742,15 @@ size_t pvri_row_worst(int w)
     return 4 + 8 * (((size_t)w + 1) / 2) + 16 * (size_t)w;
 }
 
+size_t pvri_chunk_bytes_px(double npx)
+{
+    double b = 4 * npx; /* 16 bytes a pixel, a quarter */
+    return !(b > (double)PVRI_CHUNK_MIN) ? PVRI_CHUNK_MIN : b > (double)PVRI_CHUNK_MAX ? PVRI_CHUNK_MAX : (size_t)b;
+}
+
 size_t pvri_chunk_bytes(int width, int height)
 {
-    size_t b = 4 * (size_t)(width > 0 ? width : 0) * (size_t)(height > 0 ? height : 0); /* 16 w h / 4 */
-    b = b < PVRI_CHUNK_MIN ? PVRI_CHUNK_MIN : b > PVRI_CHUNK_MAX ? PVRI_CHUNK_MAX : b;
-    return b;
+    return pvri_chunk_bytes_px((double)(width > 0 ? width : 0) * (double)(height > 0 ? height : 0));
 }
 
 int pvri_band_rows(int w, size_t chunk)

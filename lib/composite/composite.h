@@ -187,9 +187,9 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf);
  * format word carries PVRI_PIECE_MORE when another band follows. Bands are
  * cut by the rectangle's width alone, never by content, so anyone who
  * knows r knows how many chunks come (the gather relies on it). No chunk
- * exceeds pvri_chunk_cap(image width, pvri_chunk_bytes(image)) bytes. The receiver blends each chunk as it
- * arrives, straight from its receive buffer, while the chunk is still in
- * cache, and the sender packs the next band only then: no image-sized
+ * exceeds pvri_chunk_cap(image width, pvri_chunk_bytes(image)) bytes. The
+ * receiver blends each chunk as it arrives, straight from its receive
+ * buffer, while the chunk is still in cache, and the sender packs the next band only then: no image-sized
  * send or receive buffer exists on either side. A chunk's rows must start
  * at or below the previous chunk's end (pvri_stream_accept), so a stream
  * ends after at most height chunks whatever a peer sends. An empty piece
@@ -205,6 +205,8 @@ void pvri_piece_copy(pvr_image *img, pvr_rect r, const unsigned char *buf);
 #define PVRI_CHUNK_MIN ((size_t)256 << 10)
 #define PVRI_CHUNK_MAX ((size_t)4 << 20)
 size_t pvri_chunk_bytes(int width, int height);
+/* The same for an image of npx pixels (the cost model knows only that). */
+size_t pvri_chunk_bytes_px(double npx);
 /* The most bytes a sparse row of w pixels can take (the bound a band of it
  * is sized with; its dense form is 16 w). */
 size_t pvri_row_worst(int w);

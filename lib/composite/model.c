@@ -39,12 +39,10 @@ void pvri_model_default(pvri_model *m)
     m->gamma = 1e-9;
 }
 
-/* pvri_chunk_bytes for an image of n pixels (the model knows only n). */
+/* Messages a piece of `bytes` takes in an image of n pixels. */
 static double chunks(double n, double bytes)
 {
-    double cb = 4 * n, c;
-    cb = cb < (double)PVRI_CHUNK_MIN ? (double)PVRI_CHUNK_MIN : cb > (double)PVRI_CHUNK_MAX ? (double)PVRI_CHUNK_MAX : cb;
-    c = ceil(bytes / cb);
+    double c = ceil(bytes / (double)pvri_chunk_bytes_px(n));
     return c < 1 ? 1 : c;
 }
 
