@@ -299,10 +299,14 @@ static double tf_pos(const pvr_tf *tf, double x, const double range[2])
 }
 
 /* Points of equal x make a step: below x the curve runs to the first of
- * them, from x on it starts at the last (points between are unused). */
-static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, double *out)
+ * them, from x on it starts at the last (points between are unused).
+ * hint (may be NULL): the segment to try first, updated to the one found;
+ * a ray's next sample mostly lies in the segment of the last one. The
+ * segment p[lo] <= x < p[lo + 1] is unique, so a hint never changes the
+ * result. */
+static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, double *out, int *hint)
 {
-    int lo = 0, hi = n - 1, c;
+    int lo = hint ? *hint : 0, hi, c;
     if (x < p[0].x) {
         for (c = 0; c < ncomp; c++) out[c] = p[0].v[c];
         return;
@@ -311,38 +315,17 @@ static void tf_eval_pts(const pvri_tf_point *p, int n, int ncomp, double x, doub
         for (c = 0; c < ncomp; c++) out[c] = p[n - 1].v[c];
         return;
     }
-    while (hi - lo > 1) { /* p[lo].x <= x < p[hi].x */
-        int mid = (lo + hi) / 2;
-        if (p[mid].x <= x) lo = mid; else hi = mid;
-    }
-    {
-        double w = p[hi].x > p[lo].x ? (x - p[lo].x) / (p[hi].x - p[lo].x) : 1.0;
-        for (c = 0; c < ncomp; c++) out[c] = p[lo].v[c] + w * (p[hi].v[c] - p[lo].v[c]);
-    }
-}
-
-/* tf_eval_pts starting from segment *hint: a ray's next sample mostly
- * lies in the segment of the last one, so the search is skipped there.
- * The segment p[lo] <= x < p[lo + 1] is unique, so the result is
- * tf_eval_pts's to the bit. */
-static void tf_eval_pts_hint(const pvri_tf_point *p, int n, int ncomp, double x, double *out, int *hint)
-{
-    int lo = *hint, c;
-    if (x < p[0].x || x >= p[n - 1].x || lo < 0 || lo >= n - 1 || !(p[lo].x <= x && x < p[lo + 1].x)) {
-        int hi = n - 1;
-        if (x < p[0].x || x >= p[n - 1].x) {
-            tf_eval_pts(p, n, ncomp, x, out);
-            return;
-        }
+    if (lo < 0 || lo >= n - 1 || !(p[lo].x <= x && x < p[lo + 1].x)) {
         lo = 0;
-        while (hi - lo > 1) {
+        hi = n - 1;
+        while (hi - lo > 1) { /* p[lo].x <= x < p[hi].x */
             int mid = (lo + hi) / 2;
             if (p[mid].x <= x) lo = mid; else hi = mid;
         }
-        *hint = lo;
+        if (hint) *hint = lo;
     }
+    hi = lo + 1;
     {
-        const int hi = lo + 1;
         double w = p[hi].x > p[lo].x ? (x - p[lo].x) / (p[hi].x - p[lo].x) : 1.0;
         for (c = 0; c < ncomp; c++) out[c] = p[lo].v[c] + w * (p[hi].v[c] - p[lo].v[c]);
     }
@@ -392,45 +375,39 @@ pvr_status pvr_tf_bind_volume(pvr_tf *tf, const int dims[3], const double spacin
     return PVR_OK;
 }
 
-void pvr_tf_eval(const pvr_tf *tf, double x, const double range[2], double rgba[4])
+/* The curves at data value x, opacity not yet corrected; 0 when the TF
+ * is missing or x not a number. hint as tf_eval_pts (NULL, or colour's
+ * and opacity's). Returns 0 when everything is transparent that way. */
+static int tf_eval_raw(const pvr_tf *tf, double x, const double range[2], int *hint, double rgba[4])
 {
     double u;
-    if (!rgba) return;
     if (!tf) { /* no TF: nothing is visible */
         rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0.0;
-        return;
+        return 0;
     }
     u = tf_pos(tf, x, range);
     if (isnan(u)) { /* a NaN voxel is transparent (volume.h) */
         rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0.0;
-        return;
+        return 0;
     }
-    if (tf->nrgb) tf_eval_pts(tf->rgb, tf->nrgb, 3, u, rgba);
+    if (tf->nrgb) tf_eval_pts(tf->rgb, tf->nrgb, 3, u, rgba, hint);
     else rgba[0] = rgba[1] = rgba[2] = 1.0;
-    if (tf->nalpha) tf_eval_pts(tf->alpha, tf->nalpha, 1, u, rgba + 3);
+    if (tf->nalpha) tf_eval_pts(tf->alpha, tf->nalpha, 1, u, rgba + 3, hint ? hint + 1 : NULL);
     else rgba[3] = 0.0;
-    rgba[3] = tf_unit_correct(tf, rgba[3]);
+    return 1;
+}
+
+void pvr_tf_eval(const pvr_tf *tf, double x, const double range[2], double rgba[4])
+{
+    if (!rgba) return;
+    if (tf_eval_raw(tf, x, range, NULL, rgba)) rgba[3] = tf_unit_correct(tf, rgba[3]);
 }
 
 void pvri_tf_eval_step(const pvr_tf *tf, double x, const double range[2], double r, int hint[2], double rgba[4])
 {
-    double u, a, k;
-    if (!tf) {
-        rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0.0;
-        return;
-    }
-    u = tf_pos(tf, x, range);
-    if (isnan(u)) {
-        rgba[0] = rgba[1] = rgba[2] = rgba[3] = 0.0;
-        return;
-    }
-    if (tf->nrgb) tf_eval_pts_hint(tf->rgb, tf->nrgb, 3, u, rgba, &hint[0]);
-    else rgba[0] = rgba[1] = rgba[2] = 1.0;
-    a = 0.0;
-    if (tf->nalpha) tf_eval_pts_hint(tf->alpha, tf->nalpha, 1, u, &a, &hint[1]);
     /* tf_unit_correct, then the step's correction, in one power */
-    k = tf->unit_d > 0 && tf->unit_k > 0 ? tf->unit_k * r : r;
-    rgba[3] = !(a > 0) ? 0.0 : a >= 1.0 ? 1.0 : -expm1(k * log1p(-a));
+    if (tf_eval_raw(tf, x, range, hint, rgba))
+        rgba[3] = pvr_opacity_correct(rgba[3], tf->unit_d > 0 && tf->unit_k > 0 ? tf->unit_k * r : r);
 }
 
 double pvr_tf_max_alpha(const pvr_tf *tf, double x0, double x1, const double range[2])
@@ -442,8 +419,8 @@ double pvr_tf_max_alpha(const pvr_tf *tf, double x0, double x1, const double ran
     u0 = tf_pos(tf, x0, range);
     u1 = tf_pos(tf, x1, range);
     if (isnan(u0) || isnan(u1)) return 0.0; /* as pvr_tf_eval: transparent */
-    tf_eval_pts(tf->alpha, tf->nalpha, 1, u0, &m);
-    tf_eval_pts(tf->alpha, tf->nalpha, 1, u1, &a);
+    tf_eval_pts(tf->alpha, tf->nalpha, 1, u0, &m, NULL);
+    tf_eval_pts(tf->alpha, tf->nalpha, 1, u1, &a, NULL);
     if (a > m) m = a;
     for (i = 0; i < tf->nalpha; i++) /* a linear piece peaks at a point */
         if (tf->alpha[i].x > u0 && tf->alpha[i].x < u1 && tf->alpha[i].v[0] > m) m = tf->alpha[i].v[0];
