@@ -1,9 +1,10 @@
 /*
- * raycast_simd.c - ray packets: 8 rays at a time with AVX2 (or the same
- * with AVX-512VL's 32 registers), 4 with SSE2, chosen at run time; the one file with instruction-set specific code
- * (intrinsics in functions marked with their target, so the rest of the
- * library stays plain C99 and runs on any x86-64; elsewhere, or with a
- * compiler without these extensions, only the scalar path exists).
+ * raycast_simd.c - ray packets: 8 rays at a time with AVX2 (phong also with
+ * AVX-512VL's 32 registers), 4 with SSE2, chosen at run time; the one file
+ * with instruction-set specific code (intrinsics in functions marked with
+ * their target, so the rest of the library stays plain C99 and runs on any
+ * x86-64; elsewhere, or with a compiler without these extensions, only the
+ * scalar path exists).
  *
  * A packet is a set of lanes, each working through one ray of a tile's list
  * and taking the next ray when its own ends (its last owned sample, early

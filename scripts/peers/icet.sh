@@ -29,8 +29,11 @@ case "$st" in
     ;;
 *)
     ROOT="$OUT/icet-root"
-    hdr=$(find "$ROOT" -path '*/vtkicet/*/IceT.h' 2>/dev/null | head -1)
-    core=$(find "$ROOT" -name 'libvtkIceTCore*.so' 2>/dev/null | head -1)
+    find_icet() {
+        hdr=$(find "$ROOT" -path '*/vtkicet/*/IceT.h' 2>/dev/null | head -1)
+        core=$(find "$ROOT" -name 'libvtkIceTCore*.so' 2>/dev/null | head -1)
+    }
+    find_icet
     if [ -z "$hdr" ] || [ -z "$core" ]; then
         echo "bench-peers-icet: unpacking IceT from Debian's paraview, paraview-dev into $ROOT (not installed)"
         SUDO=""
@@ -40,8 +43,7 @@ case "$st" in
         (cd "$OUT/icet-debs" && apt-get download -qq paraview paraview-dev >/dev/null)
         for d in "$OUT"/icet-debs/*.deb; do dpkg -x "$d" "$ROOT"; done
         rm -rf "$OUT/icet-debs"
-        hdr=$(find "$ROOT" -path '*/vtkicet/*/IceT.h' | head -1)
-        core=$(find "$ROOT" -name 'libvtkIceTCore*.so' | head -1)
+        find_icet
     fi
     ;;
 esac
