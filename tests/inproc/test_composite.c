@@ -1081,3 +1081,18 @@ Test(radixk, auto_follows_the_model)
                        1e-12);
     cr_expect(pvr_compositor_available("auto"));
 }
+
+/* README's claim for auto on the model's default network: radix-k (direct-
+ * send there) below, binary-swap from p = 8 at 512^2 and 1024^2, p = 32 at
+ * 2048^2, p = 256 at 4096^2, for every power of two up to 65536. */
+Test(radixk, auto_switches_where_the_readme_says)
+{
+    static const int side[] = {512, 1024, 2048, 4096}, from[] = {8, 8, 32, 256};
+    pvri_model m;
+    pvri_model_default(&m);
+    for (int i = 0; i < 4; i++)
+        for (int p = 2; p <= 65536; p *= 2) {
+            const char *b = pvri_model_best(&m, p, (double)side[i] * side[i], 16);
+            cr_expect_str_eq(b, p >= from[i] ? "binary-swap" : "radix-k", "%d^2, p = %d", side[i], p);
+        }
+}

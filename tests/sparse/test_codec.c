@@ -137,6 +137,21 @@ Test(codec, round_trip_blend_and_copy_bitwise)
         }
 }
 
+/* README: a chunk is a quarter of the image's float RGBA, at least 256 KiB
+ * and at most 4 MiB, the same whichever way the size is asked for. */
+Test(codec, chunk_is_a_quarter_of_the_image_within_bounds)
+{
+    static const int dims[][2] = {{1, 1}, {100, 100}, {256, 256}, {300, 301}, {512, 512}, {1000, 700},
+                                  {1024, 1024}, {2048, 2048}, {5000, 5000}, {0, 0}, {-3, 7}};
+    for (size_t i = 0; i < sizeof dims / sizeof dims[0]; i++) {
+        const int w = dims[i][0], h = dims[i][1];
+        const double quarter = w > 0 && h > 0 ? 16.0 * w * h / 4 : 0;
+        const double want = quarter < 256 << 10 ? 256 << 10 : quarter > 4 << 20 ? 4 << 20 : quarter;
+        cr_expect_eq(pvri_chunk_bytes(w, h), (size_t)want, "%dx%d: %zu", w, h, pvri_chunk_bytes(w, h));
+        if (w > 0 && h > 0) cr_expect_eq(pvri_chunk_bytes_px((double)w * h), (size_t)want, "%dx%d", w, h);
+    }
+}
+
 Test(codec, sizes_and_choice)
 {
     pvr_image *img = tc_image(64, 32);
